@@ -1,0 +1,27 @@
+# Dam break: a water column a x 2a (a = 0.146 m) collapses in a closed 4a x 4a tank.
+# Martin and Moyce (1952) n^2 = 2; the Koshizuka and Oka tank without its obstacle.
+name: dam_break
+dim: 2
+domain:
+  min: [0.0, 0.0]
+  max: [0.584, 0.584]
+gravity: [0.0, -9.81]
+phases:
+  - name: water
+    rho0: 1000.0
+    mu: 1.0e-3
+solids:
+  - type: tank
+    name: tank
+    min: [0.0, 0.0]
+    size: [0.584, 0.584]
+fluids:
+  - phase: water
+    min: [0.0, 0.0]
+    size: [0.146, 0.292]
+numerics:
+  dx: 0.002
+  h_over_dx: 1.3
+  t_end: 1.0
+output:
+  interval: 0.02

@@ -1,0 +1,175 @@
+"""The scene schema: every key a YAML scene may hold, its type, unit, default and range.
+
+The schema is strict: unknown keys, wrong types and out-of-range values are errors. Checks
+that need several keys at once (vector lengths against ``dim``, names that must exist,
+geometry) live in ``validate.py`` so that they can name the dotted key they concern.
+"""
+from __future__ import annotations
+
+from typing import Annotated, Literal, Optional, Union
+
+from pydantic import BaseModel, ConfigDict, Field
+
+Vector = list[float]
+AXES = ("x", "y", "z")
+
+
+class Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True, validate_default=True)
+
+
+# --------------------------------------------------------------------------- domain
+class Periodic(Strict):
+    axis: Literal["x", "y", "z"] = Field(
+        description="Axis along which the domain is periodic; its period is the domain length on that axis.")
+    shift: Optional[Vector] = Field(
+        None,
+        description="[m] Offset added to a particle that leaves through the max face and re-enters at the "
+        "min face (one entry per axis, zero along `axis`), e.g. [0, 0.2] for a channel that "
+        "drops 0.2 m per period. Null means no shift.")
+
+
+class Domain(Strict):
+    min: Vector = Field(description="[m] Lower corner of the region fluid may occupy.")
+    max: Vector = Field(description="[m] Upper corner of the region fluid may occupy; a fluid particle more "
+                        "than h outside this box stops the run as unstable.")
+    periodic: list[Periodic] = Field(default_factory=list, description="Periodic axes (link cells wrap).")
+
+
+# --------------------------------------------------------------------------- phases
+class Phase(Strict):
+    name: str = Field(description="Phase name, referred to by fluid blocks; `mass_<name>` in diagnostics.")
+    rho0: float = Field(gt=0, description="[kg/m^3] Rest density; particle mass = rho0 dx^dim.")
+    mu: float = Field(ge=0, description="[Pa s] Dynamic viscosity.")
+    gamma: float = Field(7.0, gt=0, description="Tait exponent (Eq. 10-11); B = rho0 c0^2 / gamma.")
+
+
+# --------------------------------------------------------------------------- solids
+WallCondition = Literal["no_slip", "free_slip"]
+
+
+class SolidBase(Strict):
+    name: Optional[str] = Field(None, description="Label used in messages.")
+    condition: WallCondition = Field("no_slip", description="Wall condition for the viscous term.")
+
+
+class BoxSolid(SolidBase):
+    type: Literal["box"]
+    min: Vector = Field(description="[m] Lower corner of the solid box.")
+    size: Vector = Field(description="[m] Edge lengths of the solid box.")
+
+
+class TankSolid(SolidBase):
+    type: Literal["tank"]
+    min: Vector = Field(description="[m] Lower corner of the tank's inside.")
+    size: Vector = Field(description="[m] Inside dimensions of the tank; walls are built outside this box.")
+    open: list[Literal["x-", "x+", "y-", "y+", "z-", "z+"]] = Field(
+        default_factory=list, description="Sides of the tank without a wall, e.g. [y+] for an open top.")
+
+
+class PolygonSolid(SolidBase):
+    type: Literal["polygon"]
+    vertices: list[Vector] = Field(min_length=3, description="[m] Corners of a 2D solid polygon, in order.")
+
+
+Solid = Annotated[Union[BoxSolid, TankSolid, PolygonSolid], Field(discriminator="type")]
+SOLID_TYPES = ("box", "tank", "polygon")
+
+
+# --------------------------------------------------------------------------- fluids
+class FluidBlock(Strict):
+    phase: str = Field(description="Name of the phase that fills the block.")
+    min: Vector = Field(description="[m] Lower corner of the block.")
+    size: Vector = Field(description="[m] Edge lengths of the block.")
+    velocity: Optional[Vector] = Field(None, description="[m/s] Initial velocity (null: at rest).")
+    pressure: Literal["hydrostatic", "zero"] = Field(
+        "hydrostatic",
+        description="Initial pressure: hydrostatic below the block's top (density from the inverse Tait "
+        "law), or zero (rest density everywhere).")
+
+
+# --------------------------------------------------------------------------- numerics
+class Sgs(Strict):
+    enabled: bool = Field(False, description="Smagorinsky sub-grid viscosity mu_t = rho (Cs dx)^2 |S| "
+                          "(compiled out when false).")
+    cs: float = Field(0.12, gt=0, le=0.5, description="Smagorinsky constant Cs.")
+
+
+class Guard(Strict):
+    density_band: list[float] = Field(
+        [0.5, 2.0], min_length=2, max_length=2,
+        description="Allowed range of rho/rho0 for fluid particles; outside it the run stops (exit 3).")
+    domain_margin_h: float = Field(1.0, ge=0, description="How far (in h) a fluid particle may be outside "
+                                   "the domain box before the run stops.")
+
+
+class Numerics(Strict):
+    dx: float = Field(gt=0, description="[m] Initial particle spacing.")
+    h_over_dx: float = Field(1.3, ge=1.0, le=3.0, description="Smoothing length over spacing; support is 2h.")
+    kernel: Literal["cubic_spline", "wendland_c2"] = Field(
+        "cubic_spline", description="Smoothing kernel: the paper's cubic spline (Eq. 12) or Wendland C2.")
+    continuity: Literal["eq6", "eq5", "volume"] = Field(
+        "eq6", description="Continuity form: Eq. 6 (paper), Eq. 5 as printed, or the Colagrossi-Landrini "
+        "volume form rho_a sum V_b v_ab.gradW.")
+    momentum: Literal["paper", "textbook", "volume"] = Field(
+        "paper", description="Pressure term: Eq. 8 (m_b/rho_a)(p_a/rho_a + p_b/rho_b), textbook "
+        "m_b(p_a/rho_a^2 + p_b/rho_b^2), or volume form (1/rho_a) V_b (p_a + p_b).")
+    sgs: Sgs = Field(default_factory=Sgs, description="Sub-grid turbulence model.")
+    artificial_viscosity: float = Field(
+        0.02, ge=0, le=1.0,
+        description="Monaghan's alpha: Pi_ab = -alpha c0 h (v_ab.r_ab)/(rho_ab (r^2 + 0.01 h^2)) for approaching "
+        "pairs, added to Eq. 9 (compiled out at 0). At water's viscosity the physical and sub-grid terms alone "
+        "do not damp the noise of a collapsing column; 0.02 keeps the dam break stable (docs/validation.md). "
+        "Set 0 for laminar viscous flows such as Poiseuille.")
+    density_diffusion: float = Field(
+        0.0, ge=0, le=1.0,
+        description="delta-SPH coefficient delta (Molteni and Colagrossi 2009, hydrostatic part removed as in "
+        "Fourtakas et al. 2019), between fluid particles of the same phase (compiled out at 0).")
+    c0: Optional[float] = Field(None, gt=0, description="[m/s] Sound speed; null derives c0_factor * u_ref.")
+    c0_factor: float = Field(10.0, gt=0, description="c0 = c0_factor * u_ref when c0 is null.")
+    u_ref: Optional[float] = Field(
+        None, gt=0, description="[m/s] Expected maximum flow speed; null: sqrt(2 |g| H) with H the height "
+        "of the fluid along gravity (an error when gravity is zero).")
+    cfl: float = Field(0.2, gt=0, le=1.0, description="Acoustic limit dt <= cfl h/(c0 + |v|max).")
+    cfl_force: float = Field(0.25, gt=0, le=1.0, description="Force limit dt <= cfl_force sqrt(h/|a|max).")
+    cfl_viscous: float = Field(0.125, gt=0, le=1.0, description="Viscous limit dt <= cfl_viscous h^2/nu_max.")
+    t_end: float = Field(gt=0, description="[s] Simulated end time.")
+    max_steps: Optional[int] = Field(None, ge=1, description="Stop after this many steps (null: no limit).")
+    precision: Literal["f32", "f64"] = Field("f32", description="Floating-point precision of the fields.")
+    wall_layers: Optional[int] = Field(None, ge=1, le=10, description="Wall layer count; null: ceil(2h/dx).")
+    guard: Guard = Field(default_factory=Guard, description="Instability guard.")
+
+
+# --------------------------------------------------------------------------- output / runtime
+OUTPUT_FIELDS = ("velocity", "pressure", "density", "mass", "phase", "kind", "id")
+OutputField = Literal["velocity", "pressure", "density", "mass", "phase", "kind", "id"]
+
+
+class Output(Strict):
+    interval: Optional[float] = Field(None, gt=0, description="[s] Time between frames; null: t_end/50.")
+    frames: bool = Field(True, description="Write frames/*.vtp and series.pvd.")
+    fields: list[OutputField] = Field(list(OUTPUT_FIELDS), min_length=1, description="Point arrays in frames.")
+    compress: bool = Field(True, description="zlib-compress the VTP arrays.")
+
+
+class Runtime(Strict):
+    arch: Literal["cpu", "gpu", "cuda", "vulkan", "metal"] = Field(
+        "cpu", description="Taichi backend; gpu = best available, falls back to cpu with a warning.")
+    threads: Optional[int] = Field(None, ge=1, description="CPU threads (null: all cores).")
+    offline_cache: bool = Field(True, description="Keep compiled kernels on disk between runs.")
+
+
+# --------------------------------------------------------------------------- scene
+class Scene(Strict):
+    name: Optional[str] = Field(None, description="Scene name (default: the file name).")
+    description: Optional[str] = Field(None, description="Free text.")
+    dim: Literal[2, 3] = Field(2, description="Number of space dimensions (compile-time).")
+    domain: Domain
+    gravity: Vector = Field(description="[m/s^2] Body acceleration, one entry per axis.")
+    phases: list[Phase] = Field(min_length=1, max_length=4, description="Phase table.")
+    solids: list[Solid] = Field(default_factory=list, description="Solid bodies; wall layers are generated "
+                                "behind their surfaces.")
+    fluids: list[FluidBlock] = Field(min_length=1, description="Fluid blocks.")
+    numerics: Numerics
+    output: Output = Field(default_factory=Output)
+    runtime: Runtime = Field(default_factory=Runtime)

@@ -1,0 +1,185 @@
+"""Checks that need several keys at once: vector lengths, names, geometry.
+
+Each problem is "dotted.key: message (got VALUE)". Geometry is checked only once the
+structure is sound, since it needs the derived numbers (h, wall thickness).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .schema import Scene
+
+
+def _vec_problems(scene: Scene) -> list[str]:
+    d = scene.dim
+    out = []
+
+    def need(key, value, length=d):
+        if value is not None and len(value) != length:
+            out.append(f"{key}: needs {length} entries for dim = {d} (got {value!r})")
+
+    need("domain.min", scene.domain.min)
+    need("domain.max", scene.domain.max)
+    need("gravity", scene.gravity)
+    for i, p in enumerate(scene.domain.periodic):
+        need(f"domain.periodic.{i}.shift", p.shift)
+    for i, s in enumerate(scene.solids):
+        if s.type in ("box", "tank"):
+            need(f"solids.{i}.min", s.min)
+            need(f"solids.{i}.size", s.size)
+        if s.type == "polygon":
+            for j, v in enumerate(s.vertices):
+                need(f"solids.{i}.vertices.{j}", v, 2)
+    for i, f in enumerate(scene.fluids):
+        need(f"fluids.{i}.min", f.min)
+        need(f"fluids.{i}.size", f.size)
+        need(f"fluids.{i}.velocity", f.velocity)
+    return out
+
+
+def _structure_problems(scene: Scene) -> list[str]:
+    out = []
+    d = scene.dim
+    lo, hi = np.array(scene.domain.min), np.array(scene.domain.max)
+    for a in range(d):
+        if hi[a] <= lo[a]:
+            out.append(f"domain.max: must exceed domain.min on axis {'xyz'[a]} (got {scene.domain.max!r})")
+    names = [p.name for p in scene.phases]
+    for i, name in enumerate(names):
+        if names.index(name) != i:
+            out.append(f"phases.{i}.name: duplicate phase name (got {name!r})")
+    seen_axes = []
+    shifted = 0
+    for i, p in enumerate(scene.domain.periodic):
+        a = "xyz".index(p.axis)
+        if a >= d:
+            out.append(f"domain.periodic.{i}.axis: no such axis in {d}D (got {p.axis!r})")
+            continue
+        if a in seen_axes:
+            out.append(f"domain.periodic.{i}.axis: axis listed twice (got {p.axis!r})")
+        seen_axes.append(a)
+        if p.shift is not None and any(s != 0 for s in p.shift):
+            shifted += 1
+            if p.shift[a] != 0:
+                out.append(f"domain.periodic.{i}.shift: the component along the periodic axis must be 0 "
+                           f"(got {p.shift!r})")
+    if shifted > 1:
+        out.append("domain.periodic: at most one periodic axis may carry a shift")
+    for i, p in enumerate(scene.domain.periodic):
+        if p.shift is not None and any(s != 0 for s in p.shift):
+            for b in range(d):
+                if p.shift[b] != 0 and b in [("xyz".index(q.axis)) for q in scene.domain.periodic]:
+                    if b != "xyz".index(p.axis):
+                        out.append(f"domain.periodic.{i}.shift: a shift along another periodic axis is not "
+                                   f"supported (got {p.shift!r})")
+    band = scene.numerics.guard.density_band
+    if not band[0] < 1.0 < band[1]:
+        out.append(f"numerics.guard.density_band: must satisfy low < 1 < high (got {band!r})")
+    for i, f in enumerate(scene.fluids):
+        if f.phase not in names:
+            out.append(f"fluids.{i}.phase: no phase of that name; phases are {names} (got {f.phase!r})")
+        if any(s <= 0 for s in f.size):
+            out.append(f"fluids.{i}.size: every edge must be positive (got {f.size!r})")
+    for i, s in enumerate(scene.solids):
+        if s.type in ("box", "tank") and any(v <= 0 for v in s.size):
+            out.append(f"solids.{i}.size: every edge must be positive (got {s.size!r})")
+        if s.type == "polygon" and d != 2:
+            out.append(f"solids.{i}.type: polygons are 2D only (got 'polygon' with dim = {d})")
+        if s.type == "tank":
+            for side in s.open:
+                if "xyz".index(side[0]) >= d:
+                    out.append(f"solids.{i}.open: no side {side!r} in {d}D")
+    return out
+
+
+def _geometry_problems(scene: Scene) -> list[str]:
+    from ..params import derive
+    from ..scene.geometry import Box, Polygon, Tank, make_solid
+    from .loader import ConfigError
+
+    out = []
+    try:
+        params = derive(scene)
+    except ConfigError as exc:
+        return exc.problems
+    d, dx = scene.dim, params.dx
+    lo, hi = np.array(scene.domain.min, float), np.array(scene.domain.max, float)
+    tol = 1e-9 * max(1.0, float(np.abs(hi - lo).max()))
+
+    # features smaller than the particle spacing cannot be resolved
+    for i, f in enumerate(scene.fluids):
+        if min(f.size) < dx:
+            out.append(f"fluids.{i}.size: an edge is smaller than numerics.dx = {dx:g} (got {f.size!r})")
+    solids = []
+    for i, s in enumerate(scene.solids):
+        solid = make_solid(s, params.wall_thickness, i)
+        solids.append(solid)
+        if isinstance(solid, (Box, Tank)) and min(s.size) < dx:
+            out.append(f"solids.{i}.size: an edge is smaller than numerics.dx = {dx:g} (got {s.size!r})")
+        if isinstance(solid, Polygon):
+            ext = solid.v.max(axis=0) - solid.v.min(axis=0)
+            if solid.area() <= 0:
+                out.append(f"solids.{i}.vertices: the polygon has no area (got {s.vertices!r})")
+            elif ext.min() < dx:
+                out.append(f"solids.{i}.vertices: the polygon is thinner than numerics.dx = {dx:g}")
+
+    # fluid blocks inside the domain
+    for i, f in enumerate(scene.fluids):
+        flo = np.array(f.min, float)
+        fhi = flo + np.array(f.size, float)
+        if np.any(flo < lo - tol) or np.any(fhi > hi + tol):
+            out.append(f"fluids.{i}: the block [{_fmt(flo)}, {_fmt(fhi)}] is not inside the domain "
+                       f"[{_fmt(lo)}, {_fmt(hi)}]")
+    if out:
+        return out
+
+    # fluid that gravity would carry out of the domain without meeting a wall
+    g = np.array(scene.gravity, float)
+    periodic_axes = ["xyz".index(p.axis) for p in scene.domain.periodic]
+    g_eff = g.copy()
+    g_eff[periodic_axes] = 0.0
+    gn = float(np.linalg.norm(g_eff))
+    if gn > 0:
+        down = g_eff / gn
+        step = 0.5 * dx
+        nmax = int(math.ceil(np.linalg.norm(hi - lo) / step)) + 2
+        for i, f in enumerate(scene.fluids):
+            flo = np.array(f.min, float)
+            size = np.array(f.size, float)
+            axes = [flo[a] + (np.arange(min(9, max(1, int(size[a] / dx)))) + 0.5) * size[a]
+                    / min(9, max(1, int(size[a] / dx))) for a in range(d)]
+            pts = np.stack([m.ravel() for m in np.meshgrid(*axes, indexing="ij")], axis=1)
+            alive = np.ones(len(pts), bool)
+            for _ in range(nmax):
+                if not alive.any():
+                    break
+                pts = pts + step * down
+                hit = np.zeros(len(pts), bool)
+                for solid in solids:
+                    hit |= solid.sdf(pts) < 0
+                alive &= ~hit
+                outside = np.any((pts < lo - 2 * params.h) | (pts > hi + 2 * params.h), axis=1)
+                escaped = alive & outside
+                if escaped.any():
+                    k = int(np.argmax(escaped))
+                    start = pts[k] - step * down * (_ + 1)
+                    out.append(f"fluids.{i}: fluid near ({_fmt(start)}) would fall out of the domain along "
+                               f"gravity {list(scene.gravity)}: no solid below it (add a wall or a tank)")
+                    break
+    return out
+
+
+def _fmt(a) -> str:
+    return ", ".join(f"{v:g}" for v in a)
+
+
+def validate_scene(scene: Scene, *, check_geometry: bool = True) -> list[str]:
+    problems = _vec_problems(scene)
+    if problems:
+        return problems
+    problems = _structure_problems(scene)
+    if problems or not check_geometry:
+        return problems
+    return _geometry_problems(scene)

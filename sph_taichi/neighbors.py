@@ -1,0 +1,267 @@
+"""Link cells: counting-sort binning that reorders particles by cell, and the one
+neighbour walk every pair term uses.
+
+Cells are at least 2h wide (the kernel support), so the neighbours of a particle lie in
+the 3^d cells around its own. After ``bin_and_reorder`` particles of a cell are contiguous
+in memory, in a deterministic order (cell, then previous index), so repeated runs give
+bit-identical sums.
+
+Periodic axes wrap the cell index. A periodic axis may carry a shift s: a particle leaving
+through the max face re-enters at the min face moved by (-L e_axis + s). A pair across the
+seam is seen through the image of particle i in j's frame, q = x_i + T with
+T = +L e_axis - s (i near the min face looking across it) or -L e_axis + s (near the max
+face); the cells searched on the other axes are those around q, which handles shifts that
+are not a whole number of cells.
+"""
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import taichi as ti
+
+SCAN_BLOCK = 512
+
+
+@dataclass(frozen=True)
+class GridSpec:
+    """Run-time grid numbers; ``periodic`` (which axes) is compile-time structure."""
+
+    origin: tuple[float, ...]
+    cell_size: tuple[float, ...]
+    ncell: tuple[int, ...]
+    period: tuple[float, ...]
+    shift: tuple[tuple[float, ...], ...]  # per axis, the shift vector (zeros if none)
+    periodic: tuple[bool, ...]
+
+    @property
+    def total(self) -> int:
+        return int(np.prod(self.ncell))
+
+
+def make_grid_spec(dim: int, support: float, lo, hi, periodic: dict[int, tuple[float, ...]],
+                   domain_lo, domain_hi) -> GridSpec:
+    """Cells of size >= ``support`` covering [lo, hi]; periodic axes span the domain exactly.
+
+    ``periodic`` maps axis -> shift vector. On a periodic axis the cell size is
+    L / floor(L / support), so whole cells tile the period; at least 3 cells are needed so
+    that the 3 cells around a particle are distinct.
+    """
+    origin, size, ncell, period, shift, per = [], [], [], [], [], []
+    for a in range(dim):
+        if a in periodic:
+            length = float(domain_hi[a] - domain_lo[a])
+            n = int(math.floor(length / support * (1 + 1e-12)))
+            if n < 3:
+                raise ValueError(f"periodic axis {a}: length {length:g} m holds {n} link cells of size "
+                                 f">= 2h = {support:g} m; at least 3 are needed")
+            origin.append(float(domain_lo[a]))
+            size.append(length / n)
+            ncell.append(n)
+            period.append(length)
+            shift.append(tuple(float(s) for s in periodic[a]))
+            per.append(True)
+        else:
+            o = float(lo[a]) - 0.5 * support
+            n = int(math.ceil((float(hi[a]) + 0.5 * support - o) / support)) + 1
+            origin.append(o)
+            size.append(support)
+            ncell.append(max(n, 1))
+            period.append(0.0)
+            shift.append(tuple(0.0 for _ in range(dim)))
+            per.append(False)
+    return GridSpec(tuple(origin), tuple(size), tuple(ncell), tuple(period), tuple(shift), tuple(per))
+
+
+@ti.data_oriented
+class LinkCells:
+    """Cell lists over a fixed grid; ``cell_capacity`` >= the number of cells."""
+
+    def __init__(self, dim: int, capacity: int, cell_capacity: int, real, periodic: tuple[bool, ...],
+                 shifted: bool = False):
+        self.dim = dim
+        self.real = real
+        self.periodic = tuple(bool(p) for p in periodic)
+        self.shifted = bool(shifted)
+        # cells along the first non-periodic axis are contiguous in memory, so the three
+        # cells of a stencil row are one range of particles
+        free = [a for a in range(dim) if not self.periodic[a]]
+        self.row_axis = free[0] if free else -1
+        self.axis_order = ([self.row_axis] if free else []) + [a for a in range(dim) if a != self.row_axis]
+        self.others = [a for a in range(dim) if a != self.row_axis]
+        self.stencil = [(-1, 2)] * len(self.others)
+        self.cell_capacity = cell_capacity
+        self.nblocks_cap = (cell_capacity + SCAN_BLOCK - 1) // SCAN_BLOCK
+        self.cell_count = ti.field(ti.i32, cell_capacity)
+        self.cell_start = ti.field(ti.i32, cell_capacity + 1)
+        self.block_sum = ti.field(ti.i32, self.nblocks_cap + 1)
+        self.cell_of = ti.field(ti.i32, capacity)
+        self.order = ti.field(ti.i32, capacity)
+        vec = ti.types.vector(dim, real)
+        self.grid = ti.Struct.field(
+            {"origin": vec, "inv_size": vec, "ncell": ti.types.vector(dim, ti.i32),
+             "stride": ti.types.vector(dim, ti.i32), "period": vec, "total": ti.i32,
+             "shift": ti.types.matrix(dim, dim, real)},
+            shape=())
+        self.spec: GridSpec | None = None
+        self.pairs: list = []
+
+    def set_grid(self, spec: GridSpec) -> None:
+        if spec.total > self.cell_capacity:
+            raise ValueError(f"grid of {spec.total} cells exceeds the cell capacity {self.cell_capacity}")
+        stride = [1] * self.dim
+        run = 1
+        for a in self.axis_order:
+            stride[a] = run
+            run *= spec.ncell[a]
+        g = self.grid[None]
+        g.origin = list(spec.origin)
+        g.inv_size = [1.0 / s for s in spec.cell_size]
+        g.ncell = list(spec.ncell)
+        g.stride = stride
+        g.period = list(spec.period)
+        g.total = spec.total
+        g.shift = [list(row) for row in spec.shift]
+        self.grid[None] = g
+        self.spec = spec
+
+    # ------------------------------------------------------------------ cell index
+    @ti.func
+    def cell_coord(self, x):
+        g = self.grid[None]
+        c = ti.Vector.zero(ti.i32, self.dim)
+        for a in ti.static(range(self.dim)):
+            k = ti.cast(ti.floor((x[a] - g.origin[a]) * g.inv_size[a]), ti.i32)
+            c[a] = ti.min(ti.max(k, 0), g.ncell[a] - 1)
+        return c
+
+    @ti.func
+    def flat(self, c):
+        g = self.grid[None]
+        k = 0
+        for a in ti.static(range(self.dim)):
+            k += c[a] * g.stride[a]
+        return k
+
+    # ------------------------------------------------------------------ binning
+    def register(self, pairs: list[tuple[object, object]]) -> None:
+        """Fields that the reorder permutes into cell order, each with a scratch field of the
+        same shape and type (compile-time: set once, before the first bin)."""
+        self.pairs = list(pairs)
+
+    @ti.func
+    def count(self, i, xi):
+        """Bin particle i at x_i. Counts are zero between binnings (the scatter leaves them so)."""
+        c = self.flat(self.cell_coord(xi))
+        self.cell_of[i] = c
+        ti.atomic_add(self.cell_count[c], 1)
+
+    @ti.func
+    def build(self, n):
+        """After ``count`` for every particle: cell starts (prefix sum), particle order by
+        (cell, previous index), and the registered fields permuted into that order.
+        Called at a kernel's top level, each loop here is a parallel pass."""
+        total = self.grid[None].total
+        nblocks = (total + SCAN_BLOCK - 1) // SCAN_BLOCK
+        for b in range(nblocks):
+            s = 0
+            for k in range(b * SCAN_BLOCK, ti.min((b + 1) * SCAN_BLOCK, total)):
+                s += self.cell_count[k]
+            self.block_sum[b] = s
+        for _ in range(1):  # one serial pass over the block sums
+            run = 0
+            for b in range(nblocks):
+                s = self.block_sum[b]
+                self.block_sum[b] = run
+                run += s
+            self.block_sum[nblocks] = run
+        for b in range(nblocks):
+            run = self.block_sum[b]
+            for k in range(b * SCAN_BLOCK, ti.min((b + 1) * SCAN_BLOCK, total)):
+                self.cell_start[k] = run
+                run += self.cell_count[k]
+        self.cell_start[total] = self.block_sum[nblocks]
+        for i in range(n[None]):
+            c = self.cell_of[i]
+            old = ti.atomic_sub(self.cell_count[c], 1)
+            self.order[self.cell_start[c] + old - 1] = i
+        # the order within a cell made deterministic: ascending previous index
+        for c in range(total):
+            lo = self.cell_start[c]
+            hi = self.cell_start[c + 1]
+            for k in range(lo + 1, hi):
+                key = self.order[k]
+                m = k - 1
+                while m >= lo and self.order[m] > key:
+                    self.order[m + 1] = self.order[m]
+                    m -= 1
+                self.order[m + 1] = key
+        for k in range(n[None]):
+            src = self.order[k]
+            for pair in ti.static(self.pairs):
+                pair[1][k] = pair[0][src]
+        for k in range(n[None]):
+            for pair in ti.static(self.pairs):
+                pair[0][k] = pair[1][k]
+
+    @ti.kernel
+    def bin_and_reorder(self, x: ti.template(), n: ti.template()):
+        """Bin particles by cell and permute the registered fields into cell order."""
+        for i in range(n[None]):
+            self.count(i, x[i])
+        self.build(n)
+
+    # ------------------------------------------------------------------ the walk
+    @ti.func
+    def for_each_neighbor(self, i, xi, x: ti.template(), task: ti.template(), acc: ti.template()):
+        """Call ``task(i, j, r_ij, acc)`` for every particle j in the 3^d cells around x_i.
+
+        r_ij = x_i - x_j through the periodic image. j == i is included and so are pairs
+        beyond 2h: tasks test the distance (r_ij = 0 for j == i).
+        """
+        g = self.grid[None]
+        ci = self.cell_coord(xi)
+        R = ti.static(self.row_axis)
+        others = ti.static(self.others)
+        for off in ti.static(ti.grouped(ti.ndrange(*self.stencil))):
+            cc = ci
+            q = xi
+            # periodic axes: wrap the index, move the query point into j's frame
+            for n_, a in ti.static(enumerate(others)):
+                cc[a] = ci[a] + off[n_]
+                if ti.static(self.periodic[a]):
+                    if cc[a] < 0:
+                        cc[a] += g.ncell[a]
+                        for b in ti.static(range(self.dim)):
+                            q[b] -= g.shift[a, b]
+                        q[a] += g.period[a]
+                    elif cc[a] >= g.ncell[a]:
+                        cc[a] -= g.ncell[a]
+                        for b in ti.static(range(self.dim)):
+                            q[b] += g.shift[a, b]
+                        q[a] -= g.period[a]
+            valid = True
+            for n_, a in ti.static(enumerate(others)):
+                if ti.static(not self.periodic[a]):
+                    if ti.static(self.shifted):
+                        k = ti.cast(ti.floor((q[a] - g.origin[a]) * g.inv_size[a]), ti.i32)
+                        cc[a] = ti.min(ti.max(k, 0), g.ncell[a] - 1) + off[n_]
+                    if cc[a] < 0 or cc[a] >= g.ncell[a]:
+                        valid = False
+            if valid:
+                if ti.static(R >= 0):
+                    # the row: three consecutive cells along the row axis, one particle range
+                    kr = ci[R]
+                    if ti.static(self.shifted):
+                        kr = ti.min(ti.max(ti.cast(ti.floor((q[R] - g.origin[R]) * g.inv_size[R]), ti.i32), 0),
+                                    g.ncell[R] - 1)
+                    lo_c = cc
+                    lo_c[R] = ti.max(kr - 1, 0)
+                    hi_c = cc
+                    hi_c[R] = ti.min(kr + 1, g.ncell[R] - 1)
+                    for j in range(self.cell_start[self.flat(lo_c)], self.cell_start[self.flat(hi_c) + 1]):
+                        task(i, j, q - x[j], acc)
+                else:
+                    c = self.flat(cc)
+                    for j in range(self.cell_start[c], self.cell_start[c + 1]):
+                        task(i, j, q - x[j], acc)

@@ -1,0 +1,64 @@
+"""CSV diagnostics and JSON documents, written so that a crash leaves readable files."""
+import csv
+import json
+import math
+import os
+from pathlib import Path
+
+
+def write_json(path: Path, data: dict) -> None:
+    tmp = Path(str(path) + ".part")
+    tmp.write_text(json.dumps(_clean(data), indent=2, sort_keys=False) + "\n")
+    os.replace(tmp, path)
+
+
+def _clean(obj):
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else str(obj)
+    if isinstance(obj, dict):
+        return {str(k): _clean(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_clean(v) for v in obj]
+    if hasattr(obj, "item"):
+        return _clean(obj.item())
+    return obj
+
+
+class CsvLog:
+    """Rows with a fixed header, flushed after each row."""
+
+    def __init__(self, path: Path, columns: list[str]):
+        self.columns = list(columns)
+        self._fh = open(path, "w", newline="")
+        self._w = csv.writer(self._fh)
+        self._w.writerow(self.columns)
+        self._fh.flush()
+
+    def write(self, row: dict) -> None:
+        self._w.writerow([_fmt(row.get(c, "")) for c in self.columns])
+        self._fh.flush()
+
+    def close(self) -> None:
+        if not self._fh.closed:
+            self._fh.close()
+
+
+def _fmt(v):
+    if isinstance(v, float):
+        return f"{v:.10g}"
+    return v
+
+
+def read_csv(path) -> dict[str, list]:
+    with open(path, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    if not rows:
+        return {}
+    out = {k: [] for k in rows[0]}
+    for r in rows:
+        for k, v in r.items():
+            try:
+                out[k].append(float(v))
+            except (TypeError, ValueError):
+                out[k].append(v)
+    return out

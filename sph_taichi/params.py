@@ -1,0 +1,167 @@
+"""derive(scene) -> the frozen numbers a run uses: h, c0, Tait B and mass per phase,
+C_mu, wall thickness, time-step limits. Computed once, printed by --check, saved in
+params.json; the solver reads them and nothing else.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from .config.loader import ConfigError
+from .config.schema import Scene
+from .physics.kernels import get_kernel, viscosity_coefficient
+
+ETA = 0.1  # the 0.01 h^2 regularisation of Eq. 9 is (ETA h)^2
+
+
+@dataclass(frozen=True)
+class PhaseParams:
+    name: str
+    rho0: float
+    mu: float
+    gamma: float
+    B: float
+    mass: float
+    nu: float
+
+
+@dataclass(frozen=True)
+class Params:
+    dim: int
+    dx: float
+    h: float
+    support: float
+    volume: float
+    kernel: str
+    kernel_alpha: float
+    c_mu: float
+    c0: float
+    c0_source: str
+    u_ref: float | None
+    phases: tuple[PhaseParams, ...]
+    gravity: tuple[float, ...]
+    wall_layers: int
+    wall_thickness: float
+    continuity: str
+    momentum: str
+    sgs: bool
+    sgs_cs: float
+    artificial_viscosity: float
+    density_diffusion: float
+    cfl: float
+    cfl_force: float
+    cfl_viscous: float
+    dt_acoustic: float
+    dt_force: float
+    dt_viscous: float
+    t_end: float
+    output_interval: float
+    precision: str
+    domain_lo: tuple[float, ...]
+    domain_hi: tuple[float, ...]
+    periodic: dict = field(default_factory=dict)  # axis index -> shift vector
+    density_band: tuple[float, float] = (0.5, 2.0)
+    domain_margin: float = 0.0
+
+    @property
+    def dt_initial(self) -> float:
+        return min(self.dt_acoustic, self.dt_force, self.dt_viscous)
+
+    @property
+    def dt_governing(self) -> str:
+        limits = {"acoustic": self.dt_acoustic, "force": self.dt_force, "viscous": self.dt_viscous}
+        return min(limits, key=limits.get)
+
+    def phase_index(self, name: str) -> int:
+        return [p.name for p in self.phases].index(name)
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["periodic"] = {"xyz"[a]: list(s) for a, s in self.periodic.items()}
+        d["dt_initial"] = self.dt_initial
+        d["dt_governing"] = self.dt_governing
+        return d
+
+
+def dt_limits(h: float, c0: float, vmax: float, amax: float, numax: float, cfl: float, cfl_force: float,
+              cfl_viscous: float) -> dict[str, float]:
+    """The three step limits of the adaptive scheme (physics.md section 6)."""
+    return {
+        "acoustic": cfl * h / (c0 + vmax),
+        "force": cfl_force * math.sqrt(h / amax) if amax > 0 else math.inf,
+        "viscous": cfl_viscous * h * h / numax if numax > 0 else math.inf,
+    }
+
+
+def fluid_height_along_gravity(scene: Scene) -> float:
+    g = np.asarray(scene.gravity, float)
+    gn = np.linalg.norm(g)
+    if gn == 0:
+        return 0.0
+    up = -g / gn
+    tops, bottoms = [], []
+    for block in scene.fluids:
+        lo = np.asarray(block.min, float)
+        hi = lo + np.asarray(block.size, float)
+        corners = np.array(np.meshgrid(*[[lo[a], hi[a]] for a in range(scene.dim)], indexing="ij"))
+        corners = corners.reshape(scene.dim, -1).T
+        s = corners @ up
+        tops.append(s.max())
+        bottoms.append(s.min())
+    return float(max(tops) - min(bottoms))
+
+
+def derive(scene: Scene) -> Params:
+    num = scene.numerics
+    dim = scene.dim
+    dx = num.dx
+    h = num.h_over_dx * dx
+    kernel = get_kernel(num.kernel)
+    g = tuple(float(v) for v in scene.gravity)
+    gmag = math.sqrt(sum(v * v for v in g))
+
+    u_ref = num.u_ref
+    if num.c0 is not None:
+        c0, source = float(num.c0), "numerics.c0"
+    else:
+        if u_ref is None:
+            height = fluid_height_along_gravity(scene)
+            if gmag == 0 or height == 0:
+                raise ConfigError(["numerics.u_ref: needed to set the sound speed when gravity is zero "
+                                   "(or give numerics.c0)"])
+            u_ref = math.sqrt(2.0 * gmag * height)
+            source = f"c0_factor * sqrt(2 |g| H), H = {height:.6g} m"
+        else:
+            source = "c0_factor * numerics.u_ref"
+        c0 = num.c0_factor * u_ref
+
+    volume = dx**dim
+    phases = tuple(
+        PhaseParams(p.name, p.rho0, p.mu, p.gamma, p.rho0 * c0 * c0 / p.gamma, p.rho0 * volume, p.mu / p.rho0)
+        for p in scene.phases
+    )
+    layers = num.wall_layers if num.wall_layers is not None else int(math.ceil(2.0 * h / dx - 1e-9))
+    numax = max(p.nu for p in phases)
+    vmax0 = max((math.sqrt(sum(v * v for v in b.velocity)) for b in scene.fluids if b.velocity), default=0.0)
+    lim = dt_limits(h, c0, vmax0, gmag, numax, num.cfl, num.cfl_force, num.cfl_viscous)
+    periodic = {}
+    for item in scene.domain.periodic:
+        a = "xyz".index(item.axis)
+        periodic[a] = tuple(float(s) for s in (item.shift or [0.0] * dim))
+    interval = scene.output.interval if scene.output.interval is not None else num.t_end / 50.0
+    return Params(
+        dim=dim, dx=dx, h=h, support=2.0 * h, volume=volume, kernel=num.kernel,
+        kernel_alpha=kernel.alpha(dim) / h**dim,
+        c_mu=viscosity_coefficient(kernel, dim, ETA),
+        c0=c0, c0_source=source, u_ref=u_ref, phases=phases, gravity=g,
+        wall_layers=layers, wall_thickness=layers * dx,
+        continuity=num.continuity, momentum=num.momentum, sgs=num.sgs.enabled, sgs_cs=num.sgs.cs,
+        artificial_viscosity=num.artificial_viscosity, density_diffusion=num.density_diffusion,
+        cfl=num.cfl, cfl_force=num.cfl_force, cfl_viscous=num.cfl_viscous,
+        dt_acoustic=lim["acoustic"], dt_force=lim["force"], dt_viscous=lim["viscous"],
+        t_end=num.t_end, output_interval=interval, precision=num.precision,
+        domain_lo=tuple(scene.domain.min), domain_hi=tuple(scene.domain.max), periodic=periodic,
+        density_band=tuple(num.guard.density_band), domain_margin=num.guard.domain_margin_h * h,
+    )

@@ -1,0 +1,1 @@
+"""Physics pieces as Taichi functions: kernels, equation of state, pair terms."""

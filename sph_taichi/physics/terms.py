@@ -1,0 +1,109 @@
+"""Pair terms of the governing equations, as Taichi functions of one pair (a, b).
+
+Symbols follow the paper: m_b mass, rho density, p pressure, V_b = m_b/rho_b volume,
+v_ab = v_a - v_b, r_ab = x_a - x_b, gradW = grad_a W_ab. Every function returns the
+contribution of b to particle a; the solver sums them in one neighbour walk.
+"""
+
+import taichi as ti
+
+
+# ---------------------------------------------------------------- continuity
+@ti.func
+def continuity_eq6(m_b, v_ab, gradW):
+    """Eq. 6: drho_a/dt = sum_b m_b (v_a - v_b) . grad_a W_ab (the paper's choice)."""
+    return m_b * v_ab.dot(gradW)
+
+
+@ti.func
+def continuity_eq5(m_b, v_b, gradW):
+    """Eq. 5 as printed: drho_a/dt = -sum_b m_b v_b . grad_a W_ab (not Galilean invariant;
+    kept for the stability study, the paper reports it unstable at free boundaries)."""
+    return -m_b * v_b.dot(gradW)
+
+
+@ti.func
+def continuity_volume(rho_a, V_b, v_ab, gradW):
+    """Colagrossi and Landrini (2003): drho_a/dt = rho_a sum_b V_b v_ab . grad_a W_ab."""
+    return rho_a * V_b * v_ab.dot(gradW)
+
+
+# ---------------------------------------------------------------- pressure gradient
+@ti.func
+def pressure_paper(m_b, rho_a, rho_b, p_a, p_b, gradW):
+    """Eq. 8 pressure part: -(m_b/rho_a) (p_a/rho_a + p_b/rho_b) grad_a W_ab."""
+    return -(m_b / rho_a) * (p_a / rho_a + p_b / rho_b) * gradW
+
+
+@ti.func
+def pressure_textbook(m_b, rho_a, rho_b, p_a, p_b, gradW):
+    """Monaghan's symmetric form: -m_b (p_a/rho_a^2 + p_b/rho_b^2) grad_a W_ab."""
+    return -m_b * (p_a / (rho_a * rho_a) + p_b / (rho_b * rho_b)) * gradW
+
+
+@ti.func
+def pressure_volume(m_b, rho_a, rho_b, p_a, p_b, gradW):
+    """Colagrossi and Landrini (2003): -(1/rho_a) V_b (p_a + p_b) grad_a W_ab."""
+    return -((m_b / rho_b) / rho_a) * (p_a + p_b) * gradW
+
+
+PRESSURE_TERMS = {"paper": pressure_paper, "textbook": pressure_textbook, "volume": pressure_volume}
+
+
+# ---------------------------------------------------------------- viscosity
+@ti.func
+def viscous_kajtar_monaghan(m_b, rho_a, rho_b, mu_a, mu_b, v_ab, r_ab, r2, h, eta2h2, c_mu, gradW):
+    """-(m_b/rho_a) Pi_ab grad_a W_ab with Pi_ab of Eq. 9:
+
+    Pi_ab = -C_mu (mu_a mu_b)/(rho_b (mu_a + mu_b)) (v_ab . r_ab) / (h sqrt(r^2 + 0.01 h^2)),
+    mu including the sub-grid part. C_mu is derived in kernels.viscosity_coefficient.
+    The same term is used with every pressure form, so formulations differ only in the
+    pressure and continuity terms.
+    """
+    out = gradW * 0.0
+    s = mu_a + mu_b
+    if s > 0.0:
+        mu_ab = mu_a * mu_b / s
+        pi_ab = -c_mu * mu_ab / rho_b * v_ab.dot(r_ab) / (h * ti.sqrt(r2 + eta2h2))
+        out = -(m_b / rho_a) * pi_ab * gradW
+    return out
+
+
+@ti.func
+def artificial_viscosity_monaghan(m_b, rho_a, rho_b, v_ab, r_ab, r2, alpha_c0_h, eta2h2, gradW):
+    """Monaghan (1992) artificial viscosity, -m_b Pi_ab grad_a W_ab with
+    Pi_ab = -alpha c0 h (v_ab . r_ab) / (rho_ab (r^2 + 0.01 h^2)), rho_ab = (rho_a + rho_b)/2,
+    for approaching pairs (v_ab . r_ab < 0) only."""
+    out = gradW * 0.0
+    vr = v_ab.dot(r_ab)
+    if vr < 0.0:
+        pi_ab = -alpha_c0_h * vr / (0.5 * (rho_a + rho_b) * (r2 + eta2h2))
+        out = -m_b * pi_ab * gradW
+    return out
+
+
+# ---------------------------------------------------------------- density diffusion
+@ti.func
+def density_diffusion(delta_c0_h, V_b, rho_a, rho_b, drho_hydro_ab, r_ab, r2, eta2h2, gradW):
+    """delta-SPH term of Molteni and Colagrossi (2009) with the hydrostatic density difference
+    removed (Fourtakas et al. 2019):
+
+    drho_a/dt += delta h c0 sum_b 2 ((rho_a - rho_b) - (rho_a - rho_b)_H) (r_ab . gradW)/(r^2 + 0.01 h^2) V_b,
+
+    a discrete delta h c0 laplacian(rho - rho_H) that damps the acoustic noise of the
+    continuity equation without letting hydrostatic stratification diffuse."""
+    return delta_c0_h * 2.0 * ((rho_a - rho_b) - drho_hydro_ab) * r_ab.dot(gradW) / (r2 + eta2h2) * V_b
+
+
+# ---------------------------------------------------------------- velocity gradient, SGS
+@ti.func
+def velocity_gradient(V_b, v_ab, gradW):
+    """Contribution to grad v_a = sum_b V_b (v_b - v_a) (x) grad_a W_ab (row i: d v_i)."""
+    return -V_b * v_ab.outer_product(gradW)
+
+
+@ti.func
+def smagorinsky_mu_t(rho_a, cs_dx2, grad_v):
+    """mu_t = rho (Cs dx)^2 |S|, |S| = sqrt(2 S:S), S = (grad v + grad v^T)/2."""
+    S = 0.5 * (grad_v + grad_v.transpose())
+    return rho_a * cs_dx2 * ti.sqrt(2.0 * (S * S).sum())

@@ -1,0 +1,44 @@
+"""Taichi start-up: backend, precision, CPU threads and the offline kernel cache."""
+import contextlib
+import io
+import os
+import warnings
+
+import taichi as ti
+
+ARCHES = {"cpu": "cpu", "gpu": "gpu", "cuda": "cuda", "vulkan": "vulkan", "metal": "metal"}
+_current: dict | None = None
+
+
+def _arch_name(arch) -> str:
+    return str(arch).split(".")[-1]
+
+
+def init_taichi(arch: str = "cpu", precision: str = "f32", threads: int | None = None,
+                offline_cache: bool = True, debug: bool = False) -> dict:
+    """Initialise Taichi once per (arch, precision, threads); return what is running.
+
+    ``gpu`` picks the best available GPU backend and falls back to the CPU with a warning.
+    Re-initialising with other settings resets Taichi (fields and kernels are lost), so a
+    process keeps one setting unless it asks for another.
+    """
+    global _current
+    want = {"arch": arch, "precision": precision, "threads": threads, "offline_cache": offline_cache,
+            "debug": debug}
+    if _current is not None and _current["requested"] == want:
+        return _current
+    fp = ti.f32 if precision == "f32" else ti.f64
+    kwargs = dict(default_fp=fp, offline_cache=offline_cache, debug=debug,
+                  random_seed=0)
+    if threads:
+        kwargs["cpu_max_num_threads"] = int(threads)
+    target = getattr(ti, ARCHES[arch])
+    with contextlib.redirect_stdout(io.StringIO()):  # Taichi prints its start-up line
+        ti.init(arch=target, **kwargs)
+    running = _arch_name(ti.lang.impl.current_cfg().arch)
+    if arch != "cpu" and running in ("x64", "arm64"):
+        warnings.warn(f"runtime.arch = {arch!r}: no usable GPU backend found, running on the CPU",
+                      RuntimeWarning, stacklevel=2)
+    _current = {"requested": want, "arch": running, "precision": precision,
+                "threads": threads or os.cpu_count(), "taichi": ".".join(map(str, ti.__version__))}
+    return _current

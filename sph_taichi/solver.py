@@ -1,0 +1,465 @@
+"""The solver: Taichi kernels for one time step and the step schedule.
+
+One step is a kick-drift-kick (velocity Verlet) in which density is a position-like
+variable driven by the velocity:
+
+    kick/drift  v_h = v^n + dt/2 a^n,  x^{n+1} = x^n + dt v_h
+    bin         link cells at x^{n+1}, particles reordered by cell
+    continuity  drho = D(x^{n+1/2}, v_h) (Eq. 6), pair distances taken back to the midpoint;
+                the sub-grid viscosity from grad v_h in the same walk
+    walls       rho^{n+1} = rho^n + dt drho, fluid pressure from the EOS; wall pressure and
+                no-slip velocity extrapolated (Adami et al. 2012)
+    momentum    a^{n+1} = A(x^{n+1}, rho^{n+1}, v_h) (Eq. 8, 9)
+    kick        v^{n+1} = v_h + dt/2 a^{n+1};  guard and step limits
+
+For the acoustic part (rho driven by v, v by rho) this is Stormer-Verlet: second order,
+symplectic, stable up to k dt < 2. The viscous terms see v_h, which makes them a forward
+Euler step (first order, stable for lambda dt < 2); predicting v^{n+1} for them instead
+would be second order but unstable beyond lambda dt ~ 1.2, which the usual viscous limit
+dt <= 0.125 h^2/nu exceeds. (A single fused walk that takes the midpoint velocity
+and density from the previous step's derivatives is not: it amplifies acoustic modes,
+which is why continuity and momentum are two walks.) Cells are 2h + skin wide so that the
+list built at x^{n+1} also holds every midpoint pair; dt keeps dt |v|max below the skin.
+
+Structure is compile-time (dimension, kernel, formulation, phase count, SGS, periodic axes);
+numbers (h, c0, gravity, the phase table, dt) are run-time fields, so a new dx or c0 does
+not recompile anything.
+"""
+
+import math
+
+import numpy as np
+import taichi as ti
+
+from .neighbors import LinkCells, make_grid_spec
+from .params import Params, dt_limits
+from .physics import terms
+from .physics.eos import make_eos
+from .physics.kernels import get_kernel
+from .scene.build import ParticleSet
+from .state import FLUID, NO_SLIP, WALL, ParticleState, capacity_bucket
+
+BIG = 1e30
+NONE = 2147483647
+SKIN = 0.1  # extra cell width, in h, for the midpoint pairs of the continuity walk
+
+
+class Unstable(RuntimeError):
+    """The guard found a bad particle; ``info`` says which, where and why."""
+
+    def __init__(self, message: str, info: dict):
+        super().__init__(message)
+        self.info = info
+
+
+def real_type(precision: str):
+    return ti.f32 if precision == "f32" else ti.f64
+
+
+@ti.data_oriented
+class Solver:
+    def __init__(self, params: Params, particles: ParticleSet, capacity: int | None = None):
+        self.params = params
+        self.dim = dim = params.dim
+        self.real = real = real_type(params.precision)
+        self.n_phases = len(params.phases)
+        n = len(particles)
+        self.capacity = capacity or capacity_bucket(n)
+        # ---- compile-time structure
+        self.kernel = get_kernel(params.kernel)
+        self.continuity = params.continuity
+        self.pressure_term = terms.PRESSURE_TERMS[params.momentum]
+        self.sgs = params.sgs
+        self.av = params.artificial_viscosity > 0.0
+        self.dd = params.density_diffusion > 0.0
+        self.gamma7 = all(p.gamma == 7.0 for p in params.phases)
+        self.eos_p, self.eos_rho = make_eos(self.gamma7)
+        self.has_walls = bool(np.any(particles.kind == WALL))
+        self.periodic_axes = tuple(sorted(params.periodic))
+        periodic = tuple(a in params.periodic for a in range(dim))
+        shifted = any(any(s != 0.0 for s in params.periodic[a]) for a in params.periodic)
+
+        self.state = ParticleState(dim, self.capacity, real, self.n_phases, sgs=self.sgs)
+        lo = np.minimum(particles.x.min(axis=0), params.domain_lo) if n else np.array(params.domain_lo)
+        hi = np.maximum(particles.x.max(axis=0), params.domain_hi) if n else np.array(params.domain_hi)
+        self.cell_min = params.support + SKIN * params.h
+        self.grid_spec = make_grid_spec(dim, self.cell_min, lo, hi, params.periodic,
+                                        params.domain_lo, params.domain_hi)
+        self.skin = min(self.grid_spec.cell_size) - params.support
+        self.cells = LinkCells(dim, self.capacity, capacity_bucket(self.grid_spec.total), real, periodic, shifted)
+        self.cells.set_grid(self.grid_spec)
+        self.cells.register(self.state.reorder_pairs())
+
+        vec = ti.types.vector(dim, real)
+        self.prm = ti.Struct.field(
+            {"h": real, "inv_h": real, "alpha": real, "support2": real, "volume": real,
+             "c_mu": real, "eta2h2": real, "cs_dx2": real, "gravity": vec, "lo": vec, "hi": vec,
+             "band_lo": real, "band_hi": real, "p_b": real, "dt": real, "skin": real,
+             "alpha_c0_h": real, "delta_c0_h": real, "inv_c02": real},
+            shape=())
+        self.ph = ti.Struct.field(
+            {"rho0": real, "mass": real, "B": real, "gamma": real, "inv_gamma": real, "mu": real},
+            shape=self.n_phases)
+        self._set_params()
+        self.state.load(particles.arrays())
+        self.t = 0.0
+        self.steps = 0
+        self.last_stats: dict | None = None
+
+    # ------------------------------------------------------------------ set-up
+    def _set_params(self):
+        P = self.params
+        m = self.prm[None]
+        m.h = P.h
+        m.inv_h = 1.0 / P.h
+        m.alpha = P.kernel_alpha
+        m.support2 = P.support**2
+        m.volume = P.volume
+        m.c_mu = P.c_mu
+        m.eta2h2 = (0.1 * P.h) ** 2
+        m.cs_dx2 = (P.sgs_cs * P.dx) ** 2
+        m.gravity = list(P.gravity)
+        lo = np.array(P.domain_lo, float) - P.domain_margin
+        hi = np.array(P.domain_hi, float) + P.domain_margin
+        for a in P.periodic:
+            lo[a], hi[a] = -BIG, BIG
+        m.lo = lo.tolist()
+        m.hi = hi.tolist()
+        m.band_lo, m.band_hi = P.density_band
+        m.p_b = 0.0
+        m.dt = 0.0
+        m.skin = self.skin
+        m.alpha_c0_h = P.artificial_viscosity * P.c0 * P.h
+        m.delta_c0_h = P.density_diffusion * P.c0 * P.h
+        m.inv_c02 = 1.0 / P.c0**2
+        self.prm[None] = m
+        for k, ph in enumerate(P.phases):
+            e = self.ph[k]
+            e.rho0, e.mass, e.B, e.gamma, e.inv_gamma, e.mu = ph.rho0, ph.mass, ph.B, ph.gamma, 1.0 / ph.gamma, ph.mu
+            self.ph[k] = e
+
+    # ------------------------------------------------------------------ helpers
+    @ti.func
+    def wrap(self, x):
+        """Periodic re-entry: leaving the max face moves a particle by -L e_a + s."""
+        y = x
+        for a in ti.static(self.periodic_axes):
+            L = self.cells.grid[None].period[a]
+            lo = self.cells.grid[None].origin[a]
+            s = ti.Vector(list(self.params.periodic[a]), dt=self.real)
+            if y[a] >= lo + L:
+                y += s
+                y[a] -= L
+            elif y[a] < lo:
+                y -= s
+                y[a] += L
+        return y
+
+    @ti.func
+    def grad_w(self, acc: ti.template(), r, r2):
+        """grad_a W_ab for r = x_a - x_b inside the support (r2 > 0)."""
+        rl = ti.sqrt(r2)
+        return r * (acc.alpha_g * self.kernel.df(rl * acc.inv_h) / rl)
+
+    @ti.func
+    def wall_density(self, j, k):
+        """Density of wall particle j as seen by a fluid particle of phase k."""
+        out = self.state.rho[j]
+        if ti.static(self.n_phases > 1):
+            out = self.state.rho_w[j][k]
+        return out
+
+    @ti.func
+    def phase_of(self, i):
+        """Phase index of particle i (a constant 0 in single-phase scenes)."""
+        k = 0
+        if ti.static(self.n_phases > 1):
+            k = ti.cast(self.state.phase[i], ti.i32)
+        return k
+
+    @ti.func
+    def _own(self, i):
+        """Particle a's values, carried through the walk with its accumulators."""
+        s = self.state
+        k = self.phase_of(i)
+        mu = self.ph[k].mu
+        if ti.static(self.sgs):
+            mu += s.mu_t[i]
+        zero = ti.Vector.zero(self.real, self.dim)
+        P = self.prm[None]
+        return ti.Struct(k=k, rho=s.rho[i], p=s.p[i], v=s.v[i], mu=mu,
+                         drho=0.0, a=zero, gv=ti.Matrix.zero(self.real, self.dim, self.dim),
+                         # run-time constants, read once per particle rather than per pair
+                         support2=P.support2, reach2=(ti.sqrt(P.support2) + P.skin) ** 2, inv_h=P.inv_h,
+                         alpha_g=P.alpha * P.inv_h, half_dt=0.5 * P.dt, volume=P.volume, h=P.h,
+                         eta2h2=P.eta2h2, c_mu=P.c_mu, alpha_c0_h=P.alpha_c0_h, delta_c0_h=P.delta_c0_h,
+                         hydro=self.ph[k].rho0 * P.inv_c02 * P.gravity)
+
+    @ti.func
+    def _neighbour(self, acc: ti.template(), j):
+        """(m_b, rho_b, p_b, mu_b, is_wall, viscous coupling on) of neighbour j for particle a."""
+        s = self.state
+        kb = self.phase_of(j)
+        rho_b = s.rho[j]
+        m_b = self.ph[kb].mass
+        mu_b = self.ph[kb].mu
+        if ti.static(self.sgs):
+            mu_b += s.mu_t[j]
+        wall = False
+        visc = True
+        if ti.static(self.has_walls):
+            if s.kind[j] == WALL:
+                wall = True
+                rho_b = self.wall_density(j, acc.k)
+                m_b = rho_b * acc.volume
+                mu_b = acc.mu
+                visc = s.slip[j] == NO_SLIP
+        return m_b, rho_b, s.p[j], mu_b, wall, visc
+
+    # ------------------------------------------------------------------ step kernels
+    @ti.func
+    def _kick_drift_and_bin(self):
+        s = self.state
+        dt = self.prm[None].dt
+        for i in range(s.n[None]):
+            if s.kind[i] == FLUID:
+                vh = s.v[i] + 0.5 * dt * s.a[i]
+                s.v[i] = vh
+                s.x[i] = self.wrap(s.x[i] + dt * vh)
+            self.cells.count(i, s.x[i])
+
+    @ti.func
+    def _continuity_task(self, i, j, r, acc: ti.template()):
+        s = self.state
+        if r.dot(r) < acc.reach2:
+            v_b = s.v[j]  # zero for (static) walls
+            rm = r - acc.half_dt * (acc.v - v_b)  # the pair at the midpoint x^{n+1/2}
+            r2 = rm.dot(rm)
+            if r2 < acc.support2 and r2 > 0.0:
+                self._continuity_pair(acc, j, v_b, rm, r2)
+
+    @ti.func
+    def _continuity_pair(self, acc: ti.template(), j, v_b, rm, r2):
+        s = self.state
+        m_b, rho_b, p_b, mu_b, wall, visc = self._neighbour(acc, j)
+        gradW = self.grad_w(acc, rm, r2)
+        if ti.static(self.continuity == "eq6"):
+            acc.drho += terms.continuity_eq6(m_b, acc.v - v_b, gradW)
+        elif ti.static(self.continuity == "eq5"):
+            acc.drho += terms.continuity_eq5(m_b, v_b, gradW)
+        else:
+            acc.drho += terms.continuity_volume(acc.rho, m_b / rho_b, acc.v - v_b, gradW)
+        if ti.static(self.dd):
+            same = not wall
+            if ti.static(self.n_phases > 1):
+                same = same and self.phase_of(j) == acc.k
+            if same:
+                # hydrostatic density difference rho_H,a - rho_H,b = rho0 g.r_ab / c0^2
+                acc.drho += terms.density_diffusion(acc.delta_c0_h, m_b / rho_b, acc.rho, rho_b, acc.hydro.dot(rm),
+                                                    rm, r2, acc.eta2h2, gradW)
+        if ti.static(self.sgs):
+            if visc:
+                v_v = v_b
+                if wall:
+                    v_v = s.v_ghost[j]  # a no-slip wall's mirrored velocity
+                acc.gv += terms.velocity_gradient(m_b / rho_b, acc.v - v_v, gradW)
+
+    @ti.func
+    def _continuity(self):
+        s = self.state
+        P = self.prm[None]
+        for i in range(s.n[None]):
+            if s.kind[i] == FLUID:
+                acc = self._own(i)
+                self.cells.for_each_neighbor(i, s.x[i], s.x, self._continuity_task, acc)
+                s.drho[i] = acc.drho
+                if ti.static(self.sgs):
+                    s.mu_t[i] = terms.smagorinsky_mu_t(acc.rho, P.cs_dx2, acc.gv)
+
+    @ti.func
+    def _wall_task(self, i, j, r, acc: ti.template()):
+        s = self.state
+        r2 = r.dot(r)
+        if r2 < acc.support2 and s.kind[j] == FLUID:
+            w = acc.alpha * self.kernel.f(ti.sqrt(r2) * acc.inv_h)
+            acc.sw += w
+            acc.sp += s.p[j] * w
+            acc.srr += s.rho[j] * r * w
+            acc.sv += s.v[j] * w
+
+    @ti.func
+    def _update_and_walls(self, advance):
+        """rho^{n+1} and the fluid pressure, then the wall condition (Adami, Hu and Adams 2012):
+        p_w = (sum_f p_f W_wf + g . sum_f rho_f r_wf W_wf) / sum_f W_wf  (static walls),
+        v_w = -sum_f v*_f W_wf / sum_f W_wf (no-slip mirror), rho_w,k from the inverse EOS."""
+        s = self.state
+        P = self.prm[None]
+        for i in range(s.n[None]):
+            if s.kind[i] != WALL:
+                k = self.phase_of(i)
+                if advance:
+                    s.rho[i] += P.dt * s.drho[i]
+                s.p[i] = self.eos_p(s.rho[i], self.ph[k].rho0, self.ph[k].B, self.ph[k].gamma, P.p_b)
+        if ti.static(self.has_walls):
+            for i in range(s.n[None]):
+                if s.kind[i] == WALL:
+                    zero = ti.Vector.zero(self.real, self.dim)
+                    acc = ti.Struct(sw=0.0, sp=0.0, srr=zero, sv=zero, support2=P.support2, alpha=P.alpha,
+                                    inv_h=P.inv_h)
+                    self.cells.for_each_neighbor(i, s.x[i], s.x, self._wall_task, acc)
+                    pw = P.p_b
+                    vw = zero
+                    if acc.sw > 0.0:
+                        pw = (acc.sp + P.gravity.dot(acc.srr)) / acc.sw
+                        if s.slip[i] == NO_SLIP:
+                            vw = -acc.sv / acc.sw
+                    s.p[i] = pw
+                    s.v_ghost[i] = vw  # walls stay at rest (v = 0); this is the no-slip mirror
+                    if ti.static(self.n_phases > 1):
+                        for k in ti.static(range(self.n_phases)):
+                            s.rho_w[i][k] = self.eos_rho(pw, self.ph[k].rho0, self.ph[k].B, self.ph[k].inv_gamma,
+                                                         P.p_b)
+                        s.rho[i] = s.rho_w[i][0]
+                    else:
+                        s.rho[i] = self.eos_rho(pw, self.ph[0].rho0, self.ph[0].B, self.ph[0].inv_gamma, P.p_b)
+
+    @ti.func
+    def _momentum_task(self, i, j, r, acc: ti.template()):
+        r2 = r.dot(r)
+        if r2 < acc.support2 and r2 > 0.0:
+            s = self.state
+            gradW = self.grad_w(acc, r, r2)
+            m_b, rho_b, p_b, mu_b, wall, visc = self._neighbour(acc, j)
+            acc.a += self.pressure_term(m_b, acc.rho, rho_b, acc.p, p_b, gradW)
+            if visc:
+                v_v = s.v[j]
+                if ti.static(self.has_walls):
+                    if wall:
+                        v_v = s.v_ghost[j]
+                acc.a += terms.viscous_kajtar_monaghan(m_b, acc.rho, rho_b, acc.mu, mu_b, acc.v - v_v, r, r2,
+                                                       acc.h, acc.eta2h2, acc.c_mu, gradW)
+            if ti.static(self.av):
+                # v_b = 0 for a wall: the wall itself is at rest
+                acc.a += terms.artificial_viscosity_monaghan(m_b, acc.rho, rho_b, acc.v - s.v[j], r, r2, acc.alpha_c0_h,
+                                                             acc.eta2h2, gradW)
+
+    @ti.func
+    def _momentum(self):
+        s = self.state
+        g = self.prm[None].gravity
+        for i in range(s.n[None]):
+            if s.kind[i] == FLUID:
+                acc = self._own(i)
+                self.cells.for_each_neighbor(i, s.x[i], s.x, self._momentum_task, acc)
+                s.a[i] = acc.a + g
+
+    @ti.func
+    def _kick(self, advance):
+        """Second half kick, the guard, and the maxima for the next step's limits."""
+        s = self.state
+        P = self.prm[None]
+        vmax2 = 0.0
+        amax2 = 0.0
+        numax = 0.0
+        bad = NONE
+        for i in range(s.n[None]):
+            if s.kind[i] == FLUID:
+                k = self.phase_of(i)
+                if advance:
+                    s.v[i] += 0.5 * P.dt * s.a[i]
+                xi = s.x[i]
+                rho = s.rho[i]
+                v2 = s.v[i].dot(s.v[i])
+                a2 = s.a[i].dot(s.a[i])
+                ok = ti.abs(v2) < BIG and ti.abs(a2) < BIG and ti.abs(rho) < BIG
+                for d in ti.static(range(self.dim)):
+                    ok = ok and xi[d] >= P.lo[d] and xi[d] <= P.hi[d]
+                ratio = rho / self.ph[k].rho0
+                ok = ok and ratio >= P.band_lo and ratio <= P.band_hi
+                if not ok:
+                    ti.atomic_min(bad, i)
+                ti.atomic_max(vmax2, v2)
+                ti.atomic_max(amax2, a2)
+                mu = self.ph[k].mu
+                if ti.static(self.sgs):
+                    mu += s.mu_t[i]
+                ti.atomic_max(numax, mu / rho)
+        return ti.Vector([vmax2, amax2, numax, ti.cast(bad, ti.f32)])
+
+    # ------------------------------------------------------------------ schedule
+    @ti.kernel
+    def _step(self, dt: float) -> ti.types.vector(4, ti.f32):
+        """One whole step in one launch; each loop in the functions below is a parallel pass."""
+        self.prm[None].dt = dt
+        self._kick_drift_and_bin()
+        self.cells.build(self.state.n)
+        self._continuity()
+        self._update_and_walls(1)
+        self._momentum()
+        return self._kick(1)
+
+    @ti.kernel
+    def _start(self) -> ti.types.vector(4, ti.f32):
+        """Bin the initial state and compute its accelerations (the first kick needs them)."""
+        s = self.state
+        for i in range(s.n[None]):
+            self.cells.count(i, s.x[i])
+        self.cells.build(s.n)
+        self._update_and_walls(0)
+        self._momentum()
+        return self._kick(0)
+
+    def initialise(self):
+        self._read_stats(self._start())
+
+    def _read_stats(self, st) -> int:
+        st = st.to_numpy()
+        self.last_stats = {"vmax": math.sqrt(max(float(st[0]), 0.0)), "amax": math.sqrt(max(float(st[1]), 0.0)),
+                           "numax": float(st[2])}
+        return int(st[3])
+
+    def next_dt(self) -> tuple[float, str]:
+        P = self.params
+        s = self.last_stats
+        lim = dt_limits(P.h, P.c0, s["vmax"], s["amax"], s["numax"], P.cfl, P.cfl_force, P.cfl_viscous)
+        # the continuity walk looks up midpoint pairs in the cells of x^{n+1}
+        lim["skin"] = 0.5 * self.skin / s["vmax"] if s["vmax"] > 0 else math.inf
+        name = min(lim, key=lim.get)
+        return lim[name], name
+
+    def step(self, dt: float) -> None:
+        """Advance by dt; raise Unstable with the bad particle's details if the guard fires."""
+        bad = self._read_stats(self._step(dt))
+        self.t += dt
+        self.steps += 1
+        if bad < NONE - 1000:
+            raise Unstable(*self._describe_bad(bad))
+
+    def _describe_bad(self, i: int) -> tuple[str, dict]:
+        s = self.state
+        P = self.params
+        x = s.x[i].to_numpy()
+        v = s.v[i].to_numpy()
+        rho = float(s.rho[i])
+        k = int(s.phase[i])
+        pid = int(s.id[i])
+        phase = P.phases[k]
+        reasons = []
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(v)) and math.isfinite(rho)):
+            reasons.append("non-finite value")
+        lo = np.array(P.domain_lo) - P.domain_margin
+        hi = np.array(P.domain_hi) + P.domain_margin
+        outside = [a for a in range(self.dim) if a not in P.periodic and not (lo[a] <= x[a] <= hi[a])]
+        if outside:
+            reasons.append("left the domain along " + ",".join("xyz"[a] for a in outside))
+        ratio = rho / phase.rho0
+        if not (P.density_band[0] <= ratio <= P.density_band[1]):
+            reasons.append(f"density ratio rho/rho0 = {ratio:.4g} outside {list(P.density_band)}")
+        if not reasons:
+            reasons.append("speed or acceleration overflow")
+        info = {"t": self.t, "step": self.steps, "id": pid, "phase": phase.name, "x": x.tolist(),
+                "v": v.tolist(), "rho": rho, "reason": "; ".join(reasons)}
+        fmt = lambda a: "(" + ", ".join(f"{c:.6g}" for c in a) + ")"  # noqa: E731
+        msg = (f"unstable at t = {self.t:.6g} s (step {self.steps}): particle id {pid} ({phase.name}) "
+               f"{info['reason']}; x = {fmt(x)} m, v = {fmt(v)} m/s, rho = {rho:.6g} kg/m^3")
+        return msg, info

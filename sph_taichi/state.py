@@ -1,0 +1,126 @@
+"""Particle state as Taichi fields: fixed capacity, an active count, and one way out
+(``snapshot``) that returns numpy arrays.
+
+Particles 0..n-1 are active. Kinds follow the contract: 0 fluid, 1 wall, 2 inflow,
+3 outflow. Particle mass is not stored: it is rho0 dx^d of the particle's phase (the phase
+table), which keeps every phase's mass exactly constant by construction.
+"""
+
+import math
+
+import numpy as np
+import taichi as ti
+
+FLUID, WALL, INFLOW, OUTFLOW = 0, 1, 2, 3
+KIND_NAMES = {FLUID: "fluid", WALL: "wall", INFLOW: "inflow", OUTFLOW: "outflow"}
+NO_SLIP, FREE_SLIP = 0, 1
+
+
+def capacity_bucket(n: int, minimum: int = 1024) -> int:
+    """Round a size up to the next of 1024 * 2^(k/2): few distinct shapes, so compiled
+    kernels are shared (through the offline cache) by scenes of similar size."""
+    n = max(int(n), minimum)
+    k = math.ceil(2.0 * math.log2(n / minimum) - 1e-9)
+    size = minimum * 2.0 ** (k / 2.0)
+    return int(math.ceil(size / 256.0) * 256)
+
+
+def _twin(field, capacity):
+    if isinstance(field, ti.MatrixField):
+        return ti.Vector.field(field.n, field.dtype, shape=capacity)
+    return ti.field(field.dtype, shape=capacity)
+
+
+@ti.data_oriented
+class ParticleState:
+    """Struct-of-arrays particle fields.
+
+    x, v     position and velocity (for wall particles v holds the mirrored no-slip
+             velocity used by the viscous term; walls themselves do not move)
+    rho, p   density and pressure
+    a, drho  dv/dt and drho/dt of the last evaluation
+    v_ghost  for no-slip wall particles: the mirrored velocity the viscous terms see
+    phase, kind, slip, id   integer tags
+    mu_t     sub-grid viscosity (only with SGS)
+    rho_w    wall density as seen by each phase (only with more than one phase)
+    """
+
+    def __init__(self, dim: int, capacity: int, real, n_phases: int, *, sgs: bool = False):
+        self.dim = dim
+        self.capacity = capacity
+        self.real = real
+        self.n_phases = n_phases
+        self.sgs = sgs
+        self.n = ti.field(ti.i32, shape=())
+        vec = lambda: ti.Vector.field(dim, real, shape=capacity)  # noqa: E731
+        sca = lambda: ti.field(real, shape=capacity)  # noqa: E731
+        self.x, self.v, self.v_ghost, self.a = vec(), vec(), vec(), vec()
+        self.rho, self.p, self.drho = sca(), sca(), sca()
+        self.phase = ti.field(ti.u8, shape=capacity)
+        self.kind = ti.field(ti.u8, shape=capacity)
+        self.slip = ti.field(ti.u8, shape=capacity)
+        self.id = ti.field(ti.i32, shape=capacity)
+        self.mu_t = sca() if sgs else None
+        self.rho_w = ti.Vector.field(n_phases, real, shape=capacity) if n_phases > 1 else None
+        # fields that persist across the reorder, each with a scratch twin
+        persistent = [self.x, self.v, self.a, self.rho, self.phase, self.kind, self.slip, self.id]
+        self._reorder = [(f, _twin(f, capacity)) for f in persistent]
+
+    def reorder_pairs(self):
+        """(field, scratch) pairs that the link cells permute into cell order."""
+        return list(self._reorder)
+
+    @property
+    def n_active(self) -> int:
+        return int(self.n[None])
+
+    def nbytes_per_particle(self) -> int:
+        """Bytes of field storage per unit of capacity (for the memory report)."""
+        r = 4 if self.real == ti.f32 else 8
+        # x v v_ghost a, rho p drho, phase kind slip, id; twins of x v a rho phase kind slip id
+        total = 4 * self.dim * r + 3 * r + 3 + 4 + (3 * self.dim * r + r + 3 + 4)
+        if self.sgs:
+            total += r
+        if self.n_phases > 1:
+            total += self.n_phases * r
+        return total
+
+    def load(self, arrays: dict[str, np.ndarray]) -> None:
+        """Copy a numpy particle set (x, v, rho, phase, kind, slip, id) into fields 0..n-1."""
+        n = len(arrays["x"])
+        if n > self.capacity:
+            raise ValueError(f"{n} particles exceed the capacity {self.capacity}")
+        real_np = np.float32 if self.real == ti.f32 else np.float64
+
+        def put(field, data, dtype, shape_tail=()):
+            full = np.zeros((self.capacity, *shape_tail), dtype=dtype)
+            full[:n] = data
+            field.from_numpy(full)
+
+        put(self.x, arrays["x"], real_np, (self.dim,))
+        put(self.v, arrays["v"], real_np, (self.dim,))
+        put(self.v_ghost, np.zeros((n, self.dim)), real_np, (self.dim,))
+        put(self.a, np.zeros((n, self.dim)), real_np, (self.dim,))
+        put(self.rho, arrays["rho"], real_np)
+        put(self.p, np.zeros(n), real_np)
+        put(self.drho, np.zeros(n), real_np)
+        put(self.phase, arrays["phase"], np.uint8)
+        put(self.kind, arrays["kind"], np.uint8)
+        put(self.slip, arrays["slip"], np.uint8)
+        put(self.id, arrays["id"], np.int32)
+        if self.mu_t is not None:
+            put(self.mu_t, np.zeros(n), real_np)
+        if self.rho_w is not None:
+            put(self.rho_w, np.zeros((n, self.n_phases)), real_np, (self.n_phases,))
+        self.n[None] = n
+
+    def snapshot(self, names=("x", "v", "rho", "p", "phase", "kind", "id")) -> dict[str, np.ndarray]:
+        """Numpy copies of the active particles' fields (the only way out of Taichi)."""
+        n = self.n_active
+        out = {}
+        for name in names:
+            field = getattr(self, name)
+            if field is None:
+                continue
+            out[name] = field.to_numpy()[:n].copy()
+        return out
