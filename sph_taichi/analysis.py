@@ -64,7 +64,7 @@ def front_error(times, fronts, a: float, g: float = 9.81, table: dict | None = N
     Z = np.asarray(fronts) / a
 
     def rms(shift):
-        Zs = np.interp(T_ref + shift, T, Z)
+        Zs = np.interp(T_ref - shift, T, Z)  # SPH at T - shift matches the experiment at T
         return float(np.sqrt(np.mean(((Zs - Z_ref) / Z_ref) ** 2)))
 
     shifts = np.linspace(-max_shift, max_shift, 201)

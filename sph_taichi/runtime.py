@@ -42,3 +42,15 @@ def init_taichi(arch: str = "cpu", precision: str = "f32", threads: int | None =
     _current = {"requested": want, "arch": running, "precision": precision,
                 "threads": threads or os.cpu_count(), "taichi": ".".join(map(str, ti.__version__))}
     return _current
+
+
+def ensure_taichi(arch: str = "cpu", precision: str = "f32", threads: int | None = None,
+                  offline_cache: bool = True) -> dict:
+    """Start Taichi if it is not running, or restart it if its precision differs from
+    ``precision`` (fields are typed by it). A running backend and thread count are kept."""
+    if _current is not None and _current["precision"] == precision:
+        return _current
+    if _current is not None:
+        req = _current["requested"]
+        arch, threads, offline_cache = req["arch"], req["threads"], req["offline_cache"]
+    return init_taichi(arch, precision, threads, offline_cache)

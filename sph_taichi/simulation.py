@@ -20,8 +20,11 @@ Observer = Callable[["Simulation", dict], None]
 
 class Simulation:
     def __init__(self, scene: Scene, params: Params | None = None, particles: ParticleSet | None = None):
+        from .runtime import ensure_taichi
+
         self.scene = scene
         self.params = params or derive(scene)
+        ensure_taichi(scene.runtime.arch, self.params.precision, scene.runtime.threads, scene.runtime.offline_cache)
         self.particles = particles if particles is not None else build_particles(scene, self.params)
         t0 = time.perf_counter()
         self.solver = Solver(self.params, self.particles)

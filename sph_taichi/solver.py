@@ -143,16 +143,16 @@ class Solver:
     def wrap(self, x):
         """Periodic re-entry: leaving the max face moves a particle by -L e_a + s."""
         y = x
+        g = self.cells.grid[None]
         for a in ti.static(self.periodic_axes):
-            L = self.cells.grid[None].period[a]
-            lo = self.cells.grid[None].origin[a]
-            s = ti.Vector(list(self.params.periodic[a]), dt=self.real)
-            if y[a] >= lo + L:
-                y += s
-                y[a] -= L
-            elif y[a] < lo:
-                y -= s
-                y[a] += L
+            if y[a] >= g.origin[a] + g.period[a]:
+                for b in ti.static(range(self.dim)):
+                    y[b] += g.shift[a, b]
+                y[a] -= g.period[a]
+            elif y[a] < g.origin[a]:
+                for b in ti.static(range(self.dim)):
+                    y[b] -= g.shift[a, b]
+                y[a] += g.period[a]
         return y
 
     @ti.func

@@ -1,0 +1,142 @@
+"""The command line as a user meets it: every shipped config runs, bad input exits 2 with the
+key named, an unstable run exits 3 and keeps its last good frame."""
+import json
+import math
+from pathlib import Path
+
+import pytest
+import yaml
+
+from sph_taichi.output.logs import read_csv
+from sph_taichi.output.vtk import read_frame, read_pvd
+
+from conftest import CONFIGS, ROOT, run_cli
+
+SHIPPED = sorted(p.name for p in CONFIGS.glob("*.yaml"))
+CONTRACT_ARRAYS = {"velocity", "pressure", "density", "mass", "phase", "kind", "id"}
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_every_shipped_config_runs_a_few_steps(tmp_path, name):
+    out = tmp_path / "run"
+    code, stdout, stderr = run_cli(CONFIGS / name, "--out", out, "--quiet", "--set", "numerics.max_steps=3")
+    assert code == 0, stderr
+    assert "Traceback" not in stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "ok" and summary["steps"] == 3
+    config = yaml.safe_load((out / "config.yaml").read_text())
+    assert config["numerics"]["max_steps"] == 3 and "h_over_dx" in config["numerics"]  # resolved
+    params = json.loads((out / "params.json").read_text())
+    for key in ("dx", "h", "c0", "phases", "counts", "dt_governing", "taichi", "backend"):
+        assert key in params
+    for ph in params["phases"]:
+        assert math.isclose(ph["B"], ph["rho0"] * params["c0"] ** 2 / ph["gamma"], rel_tol=1e-12)
+    diag = read_csv(out / "diagnostics.csv")
+    for col in ("step", "t", "dt", "n_active", "kinetic_energy", "max_speed", "wall_s"):
+        assert col in diag
+    assert any(c.startswith("mass_") for c in diag)
+    frames = read_pvd(out / "series.pvd")
+    assert len(frames) >= 2 and frames[0][0] == 0.0
+    frame = read_frame(frames[-1][1])
+    assert CONTRACT_ARRAYS <= set(frame)
+    assert frame["points"].shape[1] == 3 and frame["velocity"].shape[1] == 3
+    assert len(frame["id"]) == params["counts"]["total"]
+
+
+def test_check_prints_derived_numbers_and_writes_nothing(tmp_path):
+    out = tmp_path / "never"
+    code, stdout, stderr = run_cli(CONFIGS / "dam_break.yaml", "--check", "--out", out)
+    assert code == 0, stderr
+    assert "c0 =" in stdout and "particles:" in stdout and "acoustic governs" in stdout
+    assert not out.exists()
+
+
+def test_set_reaches_list_items(tmp_path):
+    out = tmp_path / "run"
+    code, _, stderr = run_cli(CONFIGS / "dam_break.yaml", "--out", out, "--quiet", "--set", "numerics.max_steps=1",
+                              "--set", "fluids.0.size=[0.1,0.2]", "--set", "fluids.0.min.1=0.01",
+                              "--set", "numerics.dx=0.01")
+    assert code == 0, stderr
+    config = yaml.safe_load((out / "config.yaml").read_text())
+    assert config["fluids"][0]["size"] == [0.1, 0.2] and config["fluids"][0]["min"] == [0.0, 0.01]
+    counts = json.loads((out / "params.json").read_text())["counts"]
+    assert counts["fluid"] == 10 * 20
+
+
+BAD = [
+    (["--set", "numerics.foo=1"], "numerics.foo", "unknown key"),
+    (["--set", "numerics.dx=abc"], "numerics.dx", "number"),
+    (["--set", "numerics.cfl=5"], "numerics.cfl", "less than or equal"),
+    (["--set", "numerics.precision=f16"], "numerics.precision", "f32"),
+    (["--set", "fluids.0.min=[0.5,0.5]"], "fluids.0", "not inside the domain"),
+    (["--set", "fluids.0.phase=oil"], "fluids.0.phase", "oil"),
+    (["--set", "gravity=[0,0,-9.81]"], "gravity", "needs 2 entries"),
+    (["--set", "solids=[]"], "fluids.0", "fall out of the domain"),
+    (["--set", "numerics.dx=0.2"], "fluids.0.size", "smaller than numerics.dx"),
+    (["--set", "fluids.3.min=[0,0]"], "fluids.3", "out of range"),
+    (["--set", "numerics.dx"], "numerics.dx", "key=value"),
+    (["--set", "solids.0.type=sphere"], "solids.0", "sphere"),
+    (["--set", "numerics.guard.density_band=[1.1,2]"], "numerics.guard.density_band", "low < 1 < high"),
+    (["--arch", "tpu"], "--arch", "tpu"),
+]
+
+
+@pytest.mark.parametrize("args,key,text", BAD, ids=[b[1] + ":" + b[2] for b in BAD])
+def test_bad_input_exits_2_naming_the_key(tmp_path, args, key, text):
+    out = tmp_path / "run"
+    code, stdout, stderr = run_cli(CONFIGS / "dam_break.yaml", "--out", out, "--quiet", *args)
+    assert code == 2, (stdout, stderr)
+    assert "Traceback" not in stderr
+    assert key in stderr and text in stderr, stderr
+    assert not out.exists()
+
+
+def test_geometry_errors_of_the_obstacle_scene(tmp_path):
+    code, _, stderr = run_cli(CONFIGS / "dam_break_obstacle.yaml", "--check", "--set", "numerics.dx=0.03")
+    assert code == 2 and "solids.1.size" in stderr and "smaller than numerics.dx" in stderr
+
+
+def test_unreadable_files_exit_2(tmp_path):
+    code, _, stderr = run_cli(tmp_path / "missing.yaml")
+    assert code == 2 and "no such file" in stderr
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("numerics: [1, 2\n")
+    code, _, stderr = run_cli(bad)
+    assert code == 2 and "not valid YAML" in stderr and "line" in stderr
+    bad.write_text("- a\n- b\n")
+    code, _, stderr = run_cli(bad)
+    assert code == 2 and "mapping" in stderr
+
+
+def test_unstable_run_exits_3_and_keeps_the_last_good_frame(tmp_path):
+    """A sound speed of 0.3 m/s for a 0.3 m column: the density leaves its band within a few
+    hundredths of a second. The message names the time, the particle and its position."""
+    out = tmp_path / "run"
+    code, stdout, stderr = run_cli(CONFIGS / "dam_break.yaml", "--out", out, "--quiet", "--set", "numerics.c0=0.3",
+                                   "--set", "numerics.dx=0.01", "--set", "output.interval=0.01")
+    assert code == 3, (stdout, stderr)
+    assert "Traceback" not in stderr
+    assert "unstable at t =" in stderr and "particle id" in stderr and "x = (" in stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "unstable"
+    info = summary["unstable"]
+    assert info["t"] > 0 and len(info["x"]) == 2 and "reason" in info
+    frames = read_pvd(out / "series.pvd")
+    assert frames and all(Path(f).is_file() for _, f in frames)
+    assert frames[-1][0] <= info["t"]
+    assert (out / "unstable.vtp").is_file()
+
+
+def test_rerun_replaces_stale_results(tmp_path):
+    out = tmp_path / "run"
+    run_cli(CONFIGS / "dam_break.yaml", "--out", out, "--quiet", "--set", "numerics.max_steps=2",
+            "--set", "numerics.dx=0.01", "--set", "output.interval=1e-5")
+    n_first = len(list((out / "frames").glob("*.vtp")))
+    code, _, stderr = run_cli(CONFIGS / "dam_break.yaml", "--out", out, "--quiet", "--set", "numerics.max_steps=1",
+                              "--set", "numerics.dx=0.01")
+    assert code == 0, stderr
+    assert len(list((out / "frames").glob("*.vtp"))) == 2 < n_first + 1
+
+
+def test_package_entry_point_is_the_cli():
+    assert (ROOT / "sph_taichi" / "__main__.py").read_text().strip().endswith("raise SystemExit(main())")

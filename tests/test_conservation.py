@@ -1,0 +1,100 @@
+"""Conservation: phase masses, momentum without walls or gravity, energy of the integrator,
+and bit-for-bit repeatability."""
+import numpy as np
+import pytest
+
+from sph_taichi.config import load_scene, scene_from_dict
+from sph_taichi.simulation import Simulation
+
+from conftest import CONFIGS
+
+
+def periodic_box(momentum: str, continuity: str = "eq6", n: int = 24, av: float = 0.0):
+    scene = scene_from_dict({
+        "dim": 2,
+        "domain": {"min": [0, 0], "max": [1, 1], "periodic": [{"axis": "x"}, {"axis": "y"}]},
+        "gravity": [0, 0],
+        "phases": [{"name": "water", "rho0": 1000.0, "mu": 0.0}],
+        "fluids": [{"phase": "water", "min": [0, 0], "size": [1, 1]}],
+        "numerics": {"dx": 1.0 / n, "t_end": 1.0, "u_ref": 1.0, "momentum": momentum, "continuity": continuity,
+                     "artificial_viscosity": av, "precision": "f64"},
+    })
+    return scene
+
+
+def make_sim(scene, velocity_seed=0, amplitude=0.1):
+    from sph_taichi.params import derive
+    from sph_taichi.scene.build import build_particles
+
+    params = derive(scene)
+    particles = build_particles(scene, params)
+    rng = np.random.default_rng(velocity_seed)
+    particles.v[:] = amplitude * rng.standard_normal(particles.v.shape)
+    return Simulation(scene, params, particles)
+
+
+def totals(sim):
+    snap = sim.snapshot()
+    ph = sim.params.phases[0]
+    v = snap["v"].astype(np.float64)
+    momentum = ph.mass * v.sum(axis=0)
+    kinetic = 0.5 * ph.mass * (v**2).sum()
+    r = snap["rho"] / ph.rho0
+    g = ph.gamma
+    # internal energy of the Tait fluid: int_rho0^rho p / rho^2 drho per unit mass
+    internal = ph.mass * np.sum(ph.B / ph.rho0 * (r ** (g - 1) / (g - 1) + 1 / r - g / (g - 1)))
+    return momentum, kinetic + internal
+
+
+@pytest.mark.parametrize("momentum,continuity", [("textbook", "eq6"), ("volume", "volume")])
+def test_momentum_conserved_to_round_off(ti64, momentum, continuity):
+    """Pairwise antisymmetric forms conserve total momentum exactly; in double precision the
+    drift over 300 steps is round-off (1e-12 of sum m |v|). The total energy of the
+    symplectic step stays within 0.2 % (it oscillates, it does not drift)."""
+    scene = periodic_box(momentum, continuity)
+    sim = make_sim(scene)
+    p0, e0 = totals(sim)
+    scale = sim.params.phases[0].mass * np.abs(sim.snapshot()["v"]).sum()
+    for _ in range(300):
+        dt, _ = sim.solver.next_dt()
+        sim.solver.step(dt)
+    p1, e1 = totals(sim)
+    assert np.abs(p1 - p0).max() < 1e-12 * scale
+    assert abs(e1 - e0) < 2e-3 * e0
+
+
+def test_papers_momentum_form_is_conservative_only_to_density_variations(ti64):
+    """Eq. 8 weighs a pair by m_b/rho_a on one side and m_a/rho_b on the other, so momentum
+    changes by O(max |rho_a - rho_b| / rho); here (density variations ~1e-3) the drift stays
+    below 1e-3 of sum m |v| over 300 steps."""
+    scene = periodic_box("paper")
+    sim = make_sim(scene)
+    p0, _ = totals(sim)
+    scale = sim.params.phases[0].mass * np.abs(sim.snapshot()["v"]).sum()
+    for _ in range(300):
+        dt, _ = sim.solver.next_dt()
+        sim.solver.step(dt)
+    p1, _ = totals(sim)
+    assert np.abs(p1 - p0).max() < 1e-3 * scale
+
+
+def test_phase_mass_exactly_constant_and_runs_repeat_bit_for_bit(ti32):
+    """A dam break: no particle is lost or changes phase (mass = count x rho0 dx^d exactly),
+    and a second run of the same scene gives identical arrays."""
+    scene = load_scene(CONFIGS / "dam_break.yaml", ["numerics.dx=0.0146", "numerics.t_end=0.05"])
+
+    def run():
+        sim = Simulation(scene)
+        masses = []
+        summary = sim.run(progress=False, observers=(lambda s, snap: masses.append(s.diagnostics(snap, 0.0)),))
+        snap = sim.snapshot()
+        order = np.argsort(snap["id"])
+        return summary, masses, {k: v[order] for k, v in snap.items()}
+
+    s1, m1, a1 = run()
+    s2, m2, a2 = run()
+    assert s1["status"] == "ok" and s1["steps"] > 50
+    assert len({row["mass_water"] for row in m1}) == 1
+    assert s1["final"]["mass"]["water"]["exact"]
+    for key in a1:
+        np.testing.assert_array_equal(a1[key], a2[key])

@@ -1,0 +1,124 @@
+"""The link-cell walk finds exactly the pairs a brute-force search finds."""
+import numpy as np
+import pytest
+import taichi as ti
+
+from sph_taichi.neighbors import LinkCells, make_grid_spec
+
+MAXN = 160
+
+
+def walk_neighbours(x: np.ndarray, radius: float, lo, hi, periodic: dict, cell_min=None):
+    """Neighbour id sets from LinkCells.for_each_neighbor (after the reorder)."""
+    n, dim = x.shape
+    spec = make_grid_spec(dim, cell_min or radius, x.min(0), x.max(0), periodic, lo, hi)
+    xf = ti.Vector.field(dim, ti.f64, n)
+    ids = ti.field(ti.i32, n)
+    count = ti.field(ti.i32, ())
+    count[None] = n
+    xf.from_numpy(x)
+    ids.from_numpy(np.arange(n, dtype=np.int32))
+    shifted = any(any(v != 0 for v in s) for s in periodic.values())
+    cells = LinkCells(dim, n, spec.total + 8, ti.f64, tuple(a in periodic for a in range(dim)), shifted)
+    cells.set_grid(spec)
+    cells.register([(xf, ti.Vector.field(dim, ti.f64, n)), (ids, ti.field(ti.i32, n))])
+    cells.bin_and_reorder(xf, count)
+    nb = ti.field(ti.i32, (n, MAXN))
+    cnt = ti.field(ti.i32, n)
+    r2max = radius * radius
+
+    @ti.func
+    def task(i, j, r, acc: ti.template()):
+        if r.dot(r) < r2max and i != j:
+            if acc.c < MAXN:
+                nb[i, acc.c] = ids[j]
+            acc.c += 1
+
+    @ti.kernel
+    def walk():
+        for i in range(n):
+            acc = ti.Struct(c=0)
+            cells.for_each_neighbor(i, xf[i], xf, task, acc)
+            cnt[i] = acc.c
+
+    walk()
+    c, table, order = cnt.to_numpy(), nb.to_numpy(), ids.to_numpy()
+    assert c.max() < MAXN
+    out = [None] * n
+    for k in range(n):
+        out[order[k]] = set(table[k, : c[k]].tolist())
+    # the reorder is a permutation that keeps positions with their ids
+    xs = xf.to_numpy()
+    np.testing.assert_array_equal(xs, x[order])
+    return out, spec
+
+
+def brute_force(x: np.ndarray, radius: float, lo, hi, periodic: dict):
+    """All pairs closer than radius, over the images x_j + m (L e_a - s_a), m in {-1, 0, 1}."""
+    n, dim = x.shape
+    images = [np.zeros(dim)]
+    for a, s in periodic.items():
+        L = hi[a] - lo[a]
+        step = np.zeros(dim)
+        step[a] = L
+        step -= np.asarray(s, float)
+        images = [im + m * step for im in images for m in (-1, 0, 1)]
+    d2 = np.full((n, n), np.inf)
+    for im in images:
+        diff = x[:, None, :] - (x[None, :, :] + im)
+        d2 = np.minimum(d2, (diff**2).sum(-1))
+    np.fill_diagonal(d2, np.inf)
+    return [set(np.nonzero(d2[i] < radius * radius)[0].tolist()) for i in range(n)]
+
+
+CASES = {
+    "closed": {},
+    "periodic_x": {0: (0.0, 0.0)},
+    "periodic_x_shift": {0: (0.0, 0.137)},
+    "periodic_xy": {0: (0.0, 0.0), 1: (0.0, 0.0)},
+    "periodic_y": {1: (0.0, 0.0)},
+}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_random_points_2d(ti64, case):
+    rng = np.random.default_rng(7)
+    lo, hi = np.array([0.0, 0.0]), np.array([1.0, 0.6])
+    periodic = CASES[case]
+    x = rng.random((1500, 2)) * (hi - lo) + lo
+    if 0 in periodic and periodic[0][1] != 0:
+        # a stepped channel: points between two shifted floors, so pairs cross the seam
+        x[:, 1] = 0.1 + 0.3 * rng.random(len(x)) - 0.137 * x[:, 0]
+        lo, hi = np.array([0.0, -0.2]), np.array([1.0, 0.6])
+    radius = 0.06
+    got, spec = walk_neighbours(x, radius, lo, hi, periodic)
+    want = brute_force(x, radius, lo, hi, periodic)
+    assert got == want
+    assert np.mean([len(s) for s in want]) > 10
+
+
+def test_points_on_cell_faces(ti64):
+    """A lattice whose rows and columns lie exactly on cell faces, and pairs exactly one
+    cell apart: the strict r < 2h test and the cell index agree with brute force."""
+    radius = 0.05
+    g = np.arange(0, 21) * (radius / 2)
+    x = np.stack([m.ravel() for m in np.meshgrid(g, g, indexing="ij")], axis=1)
+    lo, hi = np.array([0.0, 0.0]), np.array([0.5 + radius / 2, 0.5 + radius / 2])
+    for periodic in ({}, {0: (0.0, 0.0)}):
+        got, spec = walk_neighbours(x, radius, lo, hi, periodic)
+        assert got == brute_force(x, radius, lo, hi, periodic)
+
+
+def test_random_points_3d_with_periodic_z(ti64):
+    rng = np.random.default_rng(11)
+    lo, hi = np.zeros(3), np.array([0.5, 0.4, 0.3])
+    x = rng.random((1200, 3)) * hi
+    radius = 0.07
+    periodic = {2: (0.0, 0.0, 0.0)}
+    got, _ = walk_neighbours(x, radius, lo, hi, periodic)
+    assert got == brute_force(x, radius, lo, hi, periodic)
+
+
+def test_too_short_periodic_axis_is_refused():
+    with pytest.raises(ValueError, match="at least 3"):
+        make_grid_spec(2, 0.1, [0, 0], [0.25, 1], {0: (0.0, 0.0)}, [0, 0], [0.25, 1])

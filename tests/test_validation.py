@@ -1,0 +1,97 @@
+"""Physics against analytic solutions and published data, at resolutions small enough for CI.
+The full-resolution comparisons are scripts/validate_*.py (docs/validation.md)."""
+import math
+
+import numpy as np
+import pytest
+
+from sph_taichi.analysis import front_error, read_reference_csv, row_profile, surge_front
+from sph_taichi.config import load_scene
+from sph_taichi.simulation import Simulation
+
+from conftest import CONFIGS, data_file
+
+
+def test_hydrostatic_tank_settles_to_rho_g_depth(ti32):
+    """Adami et al.'s tank (H = 0.9, g = 1, c0 = 10 sqrt(gH)) at 18 particles over the depth.
+
+    Pressure, averaged over each lattice row, within 2 % of rho0 g H of rho0 g (H - y) at
+    t = 3 s and 4 s. Speed bound: the initial lattice is an SPH equilibrium only to the
+    discretisation error of the pressure gradient, about 1 % of rho0 g H; the acoustic
+    response to such a pressure error is dv = dp / (rho0 c0) ~ 0.01 g H / c0 (1e-3 m/s here).
+    We require max |v| < 0.02 g H / c0, twice that estimate: a mis-set wall pressure (no
+    hydrostatic term, say) or a growing instability exceeds it by orders of magnitude.
+    """
+    scene = load_scene(CONFIGS / "hydrostatic.yaml", ["numerics.dx=0.05", "numerics.t_end=4", "output.interval=1"])
+    H, g, rho0 = 0.9, 1.0, 1000.0
+    checks = []
+
+    def observe(sim, snap):
+        if sim.t < 2.99:
+            return
+        fluid = snap["kind"] == 0
+        y, p = row_profile(snap["x"][fluid, 1], snap["p"][fluid], sim.params.dx)
+        err = np.abs(p - rho0 * g * (H - y)) / (rho0 * g * H)
+        speed = np.linalg.norm(snap["v"][fluid], axis=1).max()
+        checks.append((sim.t, err.max(), speed, sim.params.c0))
+
+    summary = Simulation(scene).run(progress=False, observers=(observe,))
+    assert summary["status"] == "ok"
+    assert len(checks) == 2
+    for t, err, speed, c0 in checks:
+        assert err < 0.02, f"t = {t}: pressure error {err:.4f} of rho g H"
+        assert speed < 0.02 * g * H / c0, f"t = {t}: max speed {speed:.3g} m/s"
+
+
+def test_poiseuille_profile_matches_the_series_solution(ti32):
+    """Start-up Poiseuille flow (configs/poiseuille.yaml, 40 particles across): the row-averaged
+    velocity within 3 % of the centreline value of the series solution (the shared table)
+    at tau = nu t / L^2 = 0.225 and 1.0."""
+    table = read_reference_csv(data_file("poiseuille_series_solution_nondim.csv"))
+    scene = load_scene(CONFIGS / "poiseuille.yaml", ["output.interval=0.0025"])
+    L, nu, F = 1e-3, 1e-6, 2e-4
+    vref = F * L * L / (8 * nu)
+    errors = {}
+
+    def observe(sim, snap):
+        for tau, column in ((0.225, "vstar_tau_0.225"), (1.0, "vstar_tau_1.0")):
+            if abs(sim.t - tau) < 1e-9:
+                fluid = snap["kind"] == 0
+                y, u = row_profile(snap["x"][fluid, 1], snap["v"][fluid, 0] / vref, sim.params.dx)
+                exact = np.interp(y / L, table["eta_y_over_L"], table[column])
+                errors[tau] = np.abs(u - exact).max() / exact.max()
+
+    summary = Simulation(scene).run(progress=False, observers=(observe,))
+    assert summary["status"] == "ok"
+    assert set(errors) == {0.225, 1.0}
+    for tau, err in errors.items():
+        assert err < 0.03, f"tau = {tau}: profile error {err:.4f} of the peak"
+
+
+def test_dam_break_front_follows_martin_and_moyce(ti32):
+    """Surge front of configs/dam_break.yaml at 16 particles across the column (dx = a/16).
+
+    Tolerance: RMS relative error of Z = x/a over Table 2 (0.8 <= T <= 3.3) below 5 % once the
+    best time shift in [0, 0.5] is applied, and below 15 % without it. The experiment's front
+    marks are 0.111 a apart and its gate release delays the start, so SPH fronts run 5-10 %
+    ahead unshifted (../shared/data/README.md); at this resolution the front is known to dx/a
+    = 6 % of a, about 3 % of Z at Z = 2. A wrong wall pressure, missing gravity term or a
+    kernel normalisation error moves the front by far more than these bounds.
+    """
+    table = read_reference_csv(data_file("martin_moyce_1952_n2_2_a2.25in_front_table2.csv"))
+    a = 0.146
+    scene = load_scene(CONFIGS / "dam_break.yaml",
+                       [f"numerics.dx={a / 16}", "numerics.t_end=0.3", "output.interval=0.005"])
+    times, fronts = [], []
+
+    def observe(sim, snap):
+        times.append(sim.t)
+        fronts.append(surge_front(snap, sim.params.dx))
+
+    summary = Simulation(scene).run(progress=False, observers=(observe,))
+    assert summary["status"] == "ok"
+    res = front_error(times, fronts, a, table=table, max_shift=0.5)
+    assert res["rms_shifted"] < 0.05, res["rms_shifted"]
+    assert 0.0 <= res["shift"] <= 0.5
+    assert res["rms"] < 0.15, res["rms"]
+    assert math.isclose(times[-1], 0.3)
