@@ -25,6 +25,7 @@ class PhaseParams:
     B: float
     mass: float
     nu: float
+    density_band: tuple[float, float] = (0.5, 2.0)
 
 
 @dataclass(frozen=True)
@@ -50,6 +51,8 @@ class Params:
     sgs_cs: float
     artificial_viscosity: float
     density_diffusion: float
+    mass_modification: str
+    background_pressure: float
     cfl: float
     cfl_force: float
     cfl_viscous: float
@@ -138,8 +141,10 @@ def derive(scene: Scene) -> Params:
         c0 = num.c0_factor * u_ref
 
     volume = dx**dim
+    band = tuple(num.guard.density_band)
     phases = tuple(
-        PhaseParams(p.name, p.rho0, p.mu, p.gamma, p.rho0 * c0 * c0 / p.gamma, p.rho0 * volume, p.mu / p.rho0)
+        PhaseParams(p.name, p.rho0, p.mu, p.gamma, p.rho0 * c0 * c0 / p.gamma, p.rho0 * volume, p.mu / p.rho0,
+                    tuple(p.density_band) if p.density_band else band)
         for p in scene.phases
     )
     layers = num.wall_layers if num.wall_layers is not None else int(math.ceil(2.0 * h / dx - 1e-9))
@@ -159,9 +164,10 @@ def derive(scene: Scene) -> Params:
         wall_layers=layers, wall_thickness=layers * dx,
         continuity=num.continuity, momentum=num.momentum, sgs=num.sgs.enabled, sgs_cs=num.sgs.cs,
         artificial_viscosity=num.artificial_viscosity, density_diffusion=num.density_diffusion,
+        mass_modification=num.mass_modification, background_pressure=num.background_pressure,
         cfl=num.cfl, cfl_force=num.cfl_force, cfl_viscous=num.cfl_viscous,
         dt_acoustic=lim["acoustic"], dt_force=lim["force"], dt_viscous=lim["viscous"],
         t_end=num.t_end, output_interval=interval, precision=num.precision,
         domain_lo=tuple(scene.domain.min), domain_hi=tuple(scene.domain.max), periodic=periodic,
-        density_band=tuple(num.guard.density_band), domain_margin=num.guard.domain_margin_h * h,
+        density_band=band, domain_margin=num.guard.domain_margin_h * h,
     )

@@ -71,6 +71,7 @@ class Solver:
         self.pressure_term = terms.PRESSURE_TERMS[params.momentum]
         self.sgs = params.sgs
         self.av = params.artificial_viscosity > 0.0
+        self.mass_mod = params.mass_modification if self.n_phases > 1 else "none"
         self.dd = params.density_diffusion > 0.0
         self.gamma7 = all(p.gamma == 7.0 for p in params.phases)
         self.eos_p, self.eos_rho = make_eos(self.gamma7)
@@ -94,11 +95,12 @@ class Solver:
         self.prm = ti.Struct.field(
             {"h": real, "inv_h": real, "alpha": real, "support2": real, "volume": real,
              "c_mu": real, "eta2h2": real, "cs_dx2": real, "gravity": vec, "lo": vec, "hi": vec,
-             "band_lo": real, "band_hi": real, "p_b": real, "dt": real, "skin": real,
+             "p_b": real, "dt": real, "skin": real,
              "alpha_c0_h": real, "delta_c0_h": real, "inv_c02": real},
             shape=())
         self.ph = ti.Struct.field(
-            {"rho0": real, "mass": real, "B": real, "gamma": real, "inv_gamma": real, "mu": real},
+            {"rho0": real, "mass": real, "B": real, "gamma": real, "inv_gamma": real, "mu": real,
+             "band_lo": real, "band_hi": real},
             shape=self.n_phases)
         self._set_params()
         self.state.load(particles.arrays())
@@ -125,8 +127,7 @@ class Solver:
             lo[a], hi[a] = -BIG, BIG
         m.lo = lo.tolist()
         m.hi = hi.tolist()
-        m.band_lo, m.band_hi = P.density_band
-        m.p_b = 0.0
+        m.p_b = P.background_pressure
         m.dt = 0.0
         m.skin = self.skin
         m.alpha_c0_h = P.artificial_viscosity * P.c0 * P.h
@@ -136,6 +137,7 @@ class Solver:
         for k, ph in enumerate(P.phases):
             e = self.ph[k]
             e.rho0, e.mass, e.B, e.gamma, e.inv_gamma, e.mu = ph.rho0, ph.mass, ph.B, ph.gamma, 1.0 / ph.gamma, ph.mu
+            e.band_lo, e.band_hi = ph.density_band
             self.ph[k] = e
 
     # ------------------------------------------------------------------ helpers
@@ -170,6 +172,24 @@ class Solver:
         return out
 
     @ti.func
+    def wall_pressure(self, j, k):
+        out = self.state.p[j]
+        if ti.static(self.n_phases > 1):
+            out = self.state.p_w[j][k]
+        return out
+
+    @ti.func
+    def wall_velocity(self, j, k):
+        """The no-slip mirror velocity of wall particle j as seen by phase k."""
+        out = self.state.v_ghost[j]
+        if ti.static(self.n_phases > 1):
+            for kk in ti.static(range(self.n_phases)):
+                if k == kk:
+                    for d in ti.static(range(self.dim)):
+                        out[d] = self.state.v_ghost_k[j][kk, d]
+        return out
+
+    @ti.func
     def phase_of(self, i):
         """Phase index of particle i (a constant 0 in single-phase scenes)."""
         k = 0
@@ -187,7 +207,7 @@ class Solver:
             mu += s.mu_t[i]
         zero = ti.Vector.zero(self.real, self.dim)
         P = self.prm[None]
-        return ti.Struct(k=k, rho=s.rho[i], p=s.p[i], v=s.v[i], mu=mu,
+        return ti.Struct(k=k, rho=s.rho[i], p=s.p[i], v=s.v[i], mu=mu, m=self.ph[k].mass,
                          drho=0.0, a=zero, gv=ti.Matrix.zero(self.real, self.dim, self.dim),
                          # run-time constants, read once per particle rather than per pair
                          support2=P.support2, reach2=(ti.sqrt(P.support2) + P.skin) ** 2, inv_h=P.inv_h,
@@ -205,16 +225,18 @@ class Solver:
         mu_b = self.ph[kb].mu
         if ti.static(self.sgs):
             mu_b += s.mu_t[j]
+        p_b = s.p[j]
         wall = False
         visc = True
         if ti.static(self.has_walls):
             if s.kind[j] == WALL:
                 wall = True
                 rho_b = self.wall_density(j, acc.k)
+                p_b = self.wall_pressure(j, acc.k)
                 m_b = rho_b * acc.volume
                 mu_b = acc.mu
                 visc = s.slip[j] == NO_SLIP
-        return m_b, rho_b, s.p[j], mu_b, wall, visc
+        return m_b, rho_b, p_b, mu_b, wall, visc
 
     # ------------------------------------------------------------------ step kernels
     @ti.func
@@ -243,10 +265,16 @@ class Solver:
         s = self.state
         m_b, rho_b, p_b, mu_b, wall, visc = self._neighbour(acc, j)
         gradW = self.grad_w(acc, rm, r2)
+        m_c = m_b
+        if ti.static(self.mass_mod != "none"):
+            if not wall and self.phase_of(j) != acc.k:
+                m_c = acc.rho * m_b / rho_b  # cross-phase pair: rho_a V_b in place of m_b
+                if ti.static(self.mass_mod == "light"):
+                    m_c = ti.min(m_c, m_b)
         if ti.static(self.continuity == "eq6"):
-            acc.drho += terms.continuity_eq6(m_b, acc.v - v_b, gradW)
+            acc.drho += terms.continuity_eq6(m_c, acc.v - v_b, gradW)
         elif ti.static(self.continuity == "eq5"):
-            acc.drho += terms.continuity_eq5(m_b, v_b, gradW)
+            acc.drho += terms.continuity_eq5(m_c, v_b, gradW)
         else:
             acc.drho += terms.continuity_volume(acc.rho, m_b / rho_b, acc.v - v_b, gradW)
         if ti.static(self.dd):
@@ -261,7 +289,7 @@ class Solver:
             if visc:
                 v_v = v_b
                 if wall:
-                    v_v = s.v_ghost[j]  # a no-slip wall's mirrored velocity
+                    v_v = self.wall_velocity(j, acc.k)  # a no-slip wall's mirrored velocity
                 acc.gv += terms.velocity_gradient(m_b / rho_b, acc.v - v_v, gradW)
 
     @ti.func
@@ -280,12 +308,22 @@ class Solver:
     def _wall_task(self, i, j, r, acc: ti.template()):
         s = self.state
         r2 = r.dot(r)
-        if r2 < acc.support2 and s.kind[j] == FLUID:
+        if r2 < acc.support2 and s.kind[j] != WALL:
             w = acc.alpha * self.kernel.f(ti.sqrt(r2) * acc.inv_h)
-            acc.sw += w
-            acc.sp += s.p[j] * w
-            acc.srr += s.rho[j] * r * w
-            acc.sv += s.v[j] * w
+            if ti.static(self.n_phases == 1):
+                acc.sw += w
+                acc.sp += s.p[j] * w
+                acc.srr += s.rho[j] * r * w
+                acc.sv += s.v[j] * w
+            else:
+                kb = self.phase_of(j)
+                for k in ti.static(range(self.n_phases)):
+                    if kb == k:
+                        acc.sw[k] += w
+                        acc.sp[k] += s.p[j] * w
+                        for d in ti.static(range(self.dim)):
+                            acc.srr[k, d] += s.rho[j] * r[d] * w
+                            acc.sv[k, d] += s.v[j][d] * w
 
     @ti.func
     def _update_and_walls(self, advance):
@@ -303,25 +341,68 @@ class Solver:
         if ti.static(self.has_walls):
             for i in range(s.n[None]):
                 if s.kind[i] == WALL:
-                    zero = ti.Vector.zero(self.real, self.dim)
-                    acc = ti.Struct(sw=0.0, sp=0.0, srr=zero, sv=zero, support2=P.support2, alpha=P.alpha,
-                                    inv_h=P.inv_h)
-                    self.cells.for_each_neighbor(i, s.x[i], s.x, self._wall_task, acc)
-                    pw = P.p_b
-                    vw = zero
-                    if acc.sw > 0.0:
-                        pw = (acc.sp + P.gravity.dot(acc.srr)) / acc.sw
-                        if s.slip[i] == NO_SLIP:
-                            vw = -acc.sv / acc.sw
-                    s.p[i] = pw
-                    s.v_ghost[i] = vw  # walls stay at rest (v = 0); this is the no-slip mirror
-                    if ti.static(self.n_phases > 1):
-                        for k in ti.static(range(self.n_phases)):
-                            s.rho_w[i][k] = self.eos_rho(pw, self.ph[k].rho0, self.ph[k].B, self.ph[k].inv_gamma,
-                                                         P.p_b)
-                        s.rho[i] = s.rho_w[i][0]
+                    if ti.static(self.n_phases == 1):
+                        self._wall_single(i)
                     else:
-                        s.rho[i] = self.eos_rho(pw, self.ph[0].rho0, self.ph[0].B, self.ph[0].inv_gamma, P.p_b)
+                        self._wall_multi(i)
+
+    @ti.func
+    def _wall_single(self, i):
+        s = self.state
+        P = self.prm[None]
+        zero = ti.Vector.zero(self.real, self.dim)
+        acc = ti.Struct(sw=0.0, sp=0.0, srr=zero, sv=zero, support2=P.support2, alpha=P.alpha, inv_h=P.inv_h)
+        self.cells.for_each_neighbor(i, s.x[i], s.x, self._wall_task, acc)
+        pw = P.p_b
+        vw = zero
+        if acc.sw > 0.0:
+            pw = (acc.sp + P.gravity.dot(acc.srr)) / acc.sw
+            if s.slip[i] == NO_SLIP:
+                vw = -acc.sv / acc.sw
+        s.p[i] = pw
+        s.v_ghost[i] = vw  # walls stay at rest (v = 0); this is the no-slip mirror
+        s.rho[i] = self.eos_rho(pw, self.ph[0].rho0, self.ph[0].B, self.ph[0].inv_gamma, P.p_b)
+
+    @ti.func
+    def _wall_multi(self, i):
+        """Each phase sees the wall extrapolated from its own particles (the water's steep
+        hydrostatic gradient must not reach the air), or from all fluid where that phase has
+        no particle near the wall."""
+        s = self.state
+        P = self.prm[None]
+        NP = ti.static(self.n_phases)
+        acc = ti.Struct(sw=ti.Vector.zero(self.real, NP), sp=ti.Vector.zero(self.real, NP),
+                        srr=ti.Matrix.zero(self.real, NP, self.dim), sv=ti.Matrix.zero(self.real, NP, self.dim),
+                        support2=P.support2, alpha=P.alpha, inv_h=P.inv_h)
+        self.cells.for_each_neighbor(i, s.x[i], s.x, self._wall_task, acc)
+        sw_all = acc.sw.sum()
+        sp_all = acc.sp.sum()
+        srr_all = ti.Vector.zero(self.real, self.dim)
+        sv_all = ti.Vector.zero(self.real, self.dim)
+        for k in ti.static(range(NP)):
+            for d in ti.static(range(self.dim)):
+                srr_all[d] += acc.srr[k, d]
+                sv_all[d] += acc.sv[k, d]
+        for k in ti.static(range(NP)):
+            sw, sp, srr, sv = sw_all, sp_all, srr_all, sv_all
+            if acc.sw[k] > 0.0:
+                sw = acc.sw[k]
+                sp = acc.sp[k]
+                for d in ti.static(range(self.dim)):
+                    srr[d] = acc.srr[k, d]
+                    sv[d] = acc.sv[k, d]
+            pw = P.p_b
+            vw = ti.Vector.zero(self.real, self.dim)
+            if sw > 0.0:
+                pw = (sp + P.gravity.dot(srr)) / sw
+                if s.slip[i] == NO_SLIP:
+                    vw = -sv / sw
+            s.p_w[i][k] = pw
+            s.rho_w[i][k] = self.eos_rho(pw, self.ph[k].rho0, self.ph[k].B, self.ph[k].inv_gamma, P.p_b)
+            for d in ti.static(range(self.dim)):
+                s.v_ghost_k[i][k, d] = vw[d]
+        s.p[i] = s.p_w[i][0]
+        s.rho[i] = s.rho_w[i][0]
 
     @ti.func
     def _momentum_task(self, i, j, r, acc: ti.template()):
@@ -330,12 +411,12 @@ class Solver:
             s = self.state
             gradW = self.grad_w(acc, r, r2)
             m_b, rho_b, p_b, mu_b, wall, visc = self._neighbour(acc, j)
-            acc.a += self.pressure_term(m_b, acc.rho, rho_b, acc.p, p_b, gradW)
+            acc.a += self.pressure_term(acc.m, m_b, acc.rho, rho_b, acc.p, p_b, gradW)
             if visc:
                 v_v = s.v[j]
                 if ti.static(self.has_walls):
                     if wall:
-                        v_v = s.v_ghost[j]
+                        v_v = self.wall_velocity(j, acc.k)
                 acc.a += terms.viscous_kajtar_monaghan(m_b, acc.rho, rho_b, acc.mu, mu_b, acc.v - v_v, r, r2,
                                                        acc.h, acc.eta2h2, acc.c_mu, gradW)
             if ti.static(self.av):
@@ -375,7 +456,7 @@ class Solver:
                 for d in ti.static(range(self.dim)):
                     ok = ok and xi[d] >= P.lo[d] and xi[d] <= P.hi[d]
                 ratio = rho / self.ph[k].rho0
-                ok = ok and ratio >= P.band_lo and ratio <= P.band_hi
+                ok = ok and ratio >= self.ph[k].band_lo and ratio <= self.ph[k].band_hi
                 if not ok:
                     ti.atomic_min(bad, i)
                 ti.atomic_max(vmax2, v2)
@@ -453,8 +534,8 @@ class Solver:
         if outside:
             reasons.append("left the domain along " + ",".join("xyz"[a] for a in outside))
         ratio = rho / phase.rho0
-        if not (P.density_band[0] <= ratio <= P.density_band[1]):
-            reasons.append(f"density ratio rho/rho0 = {ratio:.4g} outside {list(P.density_band)}")
+        if not (phase.density_band[0] <= ratio <= phase.density_band[1]):
+            reasons.append(f"density ratio rho/rho0 = {ratio:.4g} outside {list(phase.density_band)}")
         if not reasons:
             reasons.append("speed or acceleration overflow")
         info = {"t": self.t, "step": self.steps, "id": pid, "phase": phase.name, "x": x.tolist(),

@@ -42,7 +42,8 @@ class ParticleState:
     v_ghost  for no-slip wall particles: the mirrored velocity the viscous terms see
     phase, kind, slip, id   integer tags
     mu_t     sub-grid viscosity (only with SGS)
-    rho_w    wall density as seen by each phase (only with more than one phase)
+    rho_w, p_w, v_ghost_k   wall density, pressure and mirror velocity as seen by each phase
+             (only with more than one phase)
     """
 
     def __init__(self, dim: int, capacity: int, real, n_phases: int, *, sgs: bool = False):
@@ -61,7 +62,10 @@ class ParticleState:
         self.slip = ti.field(ti.u8, shape=capacity)
         self.id = ti.field(ti.i32, shape=capacity)
         self.mu_t = sca() if sgs else None
-        self.rho_w = ti.Vector.field(n_phases, real, shape=capacity) if n_phases > 1 else None
+        multi = n_phases > 1
+        self.rho_w = ti.Vector.field(n_phases, real, shape=capacity) if multi else None
+        self.p_w = ti.Vector.field(n_phases, real, shape=capacity) if multi else None
+        self.v_ghost_k = ti.Matrix.field(n_phases, dim, real, shape=capacity) if multi else None
         # fields that persist across the reorder, each with a scratch twin
         persistent = [self.x, self.v, self.a, self.rho, self.phase, self.kind, self.slip, self.id]
         self._reorder = [(f, _twin(f, capacity)) for f in persistent]
@@ -82,7 +86,7 @@ class ParticleState:
         if self.sgs:
             total += r
         if self.n_phases > 1:
-            total += self.n_phases * r
+            total += self.n_phases * (2 + self.dim) * r
         return total
 
     def load(self, arrays: dict[str, np.ndarray]) -> None:
@@ -112,6 +116,8 @@ class ParticleState:
             put(self.mu_t, np.zeros(n), real_np)
         if self.rho_w is not None:
             put(self.rho_w, np.zeros((n, self.n_phases)), real_np, (self.n_phases,))
+            put(self.p_w, np.zeros((n, self.n_phases)), real_np, (self.n_phases,))
+            put(self.v_ghost_k, np.zeros((n, self.n_phases, self.dim)), real_np, (self.n_phases, self.dim))
         self.n[None] = n
 
     def snapshot(self, names=("x", "v", "rho", "p", "phase", "kind", "id")) -> dict[str, np.ndarray]:

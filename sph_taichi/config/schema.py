@@ -42,6 +42,10 @@ class Phase(Strict):
     rho0: float = Field(gt=0, description="[kg/m^3] Rest density; particle mass = rho0 dx^dim.")
     mu: float = Field(ge=0, description="[Pa s] Dynamic viscosity.")
     gamma: float = Field(7.0, gt=0, description="Tait exponent (Eq. 10-11); B = rho0 c0^2 / gamma.")
+    density_band: Optional[list[float]] = Field(
+        None, min_length=2, max_length=2, description="Allowed rho/rho0 for this phase (null: "
+        "numerics.guard.density_band). With one sound speed, trapped air under a water column compresses "
+        "far more than real air does.")
 
 
 # --------------------------------------------------------------------------- solids
@@ -81,11 +85,34 @@ class FluidBlock(Strict):
     phase: str = Field(description="Name of the phase that fills the block.")
     min: Vector = Field(description="[m] Lower corner of the block.")
     size: Vector = Field(description="[m] Edge lengths of the block.")
+    where: Optional[str] = Field(
+        None, description="Keep only lattice points where this expression of x, y, z holds, e.g. "
+        "'y > 1 - 0.15*sin(2*pi*x)' (numpy functions sin cos tan exp log sqrt abs, pi; "
+        "comparisons, and/or/not). Null keeps the whole block.")
     velocity: Optional[Vector] = Field(None, description="[m/s] Initial velocity (null: at rest).")
     pressure: Literal["hydrostatic", "zero"] = Field(
         "hydrostatic",
-        description="Initial pressure: hydrostatic below the block's top (density from the inverse Tait "
-        "law), or zero (rest density everywhere).")
+        description="Initial pressure: hydrostatic, the weight of the fluid above each particle (all "
+        "phases, summed along its lattice column up to the free surface; density from the inverse Tait "
+        "law), or zero (rest density).")
+
+
+class AirBox(Strict):
+    name: Optional[str] = Field(None, description="Label used in messages.")
+    min: Vector = Field(description="[m] Lower corner of a region to fill with air.")
+    size: Vector = Field(description="[m] Edge lengths of the region.")
+
+
+class Air(Strict):
+    """Air only where it matters (paper, section 3): a band around the water and named boxes."""
+
+    phase: str = Field(description="Name of the air phase in the phase table.")
+    band_h: Optional[float] = Field(None, ge=0, description="Thickness of the air band around every "
+                                    "non-air fluid block, in units of h.")
+    band_m: Optional[float] = Field(None, ge=0, description="[m] The same thickness in metres (give one "
+                                    "of band_h, band_m).")
+    boxes: list[AirBox] = Field(default_factory=list, description="Further regions seeded with air, e.g. "
+                                "the tank floor.")
 
 
 # --------------------------------------------------------------------------- numerics
@@ -111,9 +138,10 @@ class Numerics(Strict):
     continuity: Literal["eq6", "eq5", "volume"] = Field(
         "eq6", description="Continuity form: Eq. 6 (paper), Eq. 5 as printed, or the Colagrossi-Landrini "
         "volume form rho_a sum V_b v_ab.gradW.")
-    momentum: Literal["paper", "textbook", "volume"] = Field(
+    momentum: Literal["paper", "textbook", "volume", "hu_adams"] = Field(
         "paper", description="Pressure term: Eq. 8 (m_b/rho_a)(p_a/rho_a + p_b/rho_b), textbook "
-        "m_b(p_a/rho_a^2 + p_b/rho_b^2), or volume form (1/rho_a) V_b (p_a + p_b).")
+        "m_b(p_a/rho_a^2 + p_b/rho_b^2), volume form (1/rho_a) V_b (p_a + p_b), or Hu and Adams (2006) "
+        "(V_a^2 + V_b^2)/m_a with the density-weighted pair pressure.")
     sgs: Sgs = Field(default_factory=Sgs, description="Sub-grid turbulence model.")
     artificial_viscosity: float = Field(
         0.02, ge=0, le=1.0,
@@ -121,6 +149,13 @@ class Numerics(Strict):
         "pairs, added to Eq. 9 (compiled out at 0). At water's viscosity the physical and sub-grid terms alone "
         "do not damp the noise of a collapsing column; 0.02 keeps the dam break stable (docs/validation.md). "
         "Set 0 for laminar viscous flows such as Poiseuille.")
+    mass_modification: Literal["none", "cross", "light"] = Field(
+        "none", description="Mass in cross-phase pairs of the continuity sum: none (m_b), cross (rho_a V_b "
+        "for every cross-phase pair, physics.md's minimal reading of the paper), or light (min(m_b, "
+        "rho_a V_b): the light particle sees the heavy one's volume, the heavy particle keeps m_b).")
+    background_pressure: float = Field(
+        0.0, ge=0, description="[Pa] Constant added to every phase's Tait pressure (a cure for tensile "
+        "instability in closed domains; at a free surface it pushes particles out).")
     density_diffusion: float = Field(
         0.0, ge=0, le=1.0,
         description="delta-SPH coefficient delta (Molteni and Colagrossi 2009, hydrostatic part removed as in "
@@ -170,6 +205,8 @@ class Scene(Strict):
     solids: list[Solid] = Field(default_factory=list, description="Solid bodies; wall layers are generated "
                                 "behind their surfaces.")
     fluids: list[FluidBlock] = Field(min_length=1, description="Fluid blocks.")
+    air: Optional[Air] = Field(None, description="Air seeded around the water and in boxes, on the water's "
+                               "lattice, never inside solids or other fluid.")
     numerics: Numerics
     output: Output = Field(default_factory=Output)
     runtime: Runtime = Field(default_factory=Runtime)

@@ -30,24 +30,38 @@ def continuity_volume(rho_a, V_b, v_ab, gradW):
 
 # ---------------------------------------------------------------- pressure gradient
 @ti.func
-def pressure_paper(m_b, rho_a, rho_b, p_a, p_b, gradW):
+def pressure_paper(m_a, m_b, rho_a, rho_b, p_a, p_b, gradW):
     """Eq. 8 pressure part: -(m_b/rho_a) (p_a/rho_a + p_b/rho_b) grad_a W_ab."""
     return -(m_b / rho_a) * (p_a / rho_a + p_b / rho_b) * gradW
 
 
 @ti.func
-def pressure_textbook(m_b, rho_a, rho_b, p_a, p_b, gradW):
+def pressure_textbook(m_a, m_b, rho_a, rho_b, p_a, p_b, gradW):
     """Monaghan's symmetric form: -m_b (p_a/rho_a^2 + p_b/rho_b^2) grad_a W_ab."""
     return -m_b * (p_a / (rho_a * rho_a) + p_b / (rho_b * rho_b)) * gradW
 
 
 @ti.func
-def pressure_volume(m_b, rho_a, rho_b, p_a, p_b, gradW):
+def pressure_volume(m_a, m_b, rho_a, rho_b, p_a, p_b, gradW):
     """Colagrossi and Landrini (2003): -(1/rho_a) V_b (p_a + p_b) grad_a W_ab."""
     return -((m_b / rho_b) / rho_a) * (p_a + p_b) * gradW
 
 
-PRESSURE_TERMS = {"paper": pressure_paper, "textbook": pressure_textbook, "volume": pressure_volume}
+@ti.func
+def pressure_hu_adams(m_a, m_b, rho_a, rho_b, p_a, p_b, gradW):
+    """Hu and Adams (2006): -(1/m_a) (V_a^2 + V_b^2) p_ab grad_a W_ab with the density-weighted
+    inter-particle pressure p_ab = (rho_b p_a + rho_a p_b)/(rho_a + rho_b). Across a 1000:1
+    interface p_ab is close to the light particle's pressure on both sides, so the steep
+    hydrostatic gradient of the water does not act on the air. For one phase it reduces to
+    the volume form. Pairwise antisymmetric: conserves momentum."""
+    V_a = m_a / rho_a
+    V_b = m_b / rho_b
+    p_ab = (rho_b * p_a + rho_a * p_b) / (rho_a + rho_b)
+    return -((V_a * V_a + V_b * V_b) / m_a) * p_ab * gradW
+
+
+PRESSURE_TERMS = {"paper": pressure_paper, "textbook": pressure_textbook, "volume": pressure_volume,
+                  "hu_adams": pressure_hu_adams}
 
 
 # ---------------------------------------------------------------- viscosity

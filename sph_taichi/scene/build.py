@@ -1,17 +1,20 @@
-"""Scene -> numpy particle set: fluid blocks on the dx lattice, wall layers behind every
-solid surface, initial density from the hydrostatic pressure. No Taichi here.
+"""Scene -> numpy particle set: fluid blocks on the dx lattice, air seeded around the water
+and in boxes, wall layers behind every solid surface, initial density from the weight of
+the fluid above. No Taichi here.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from ..config.schema import Scene
 from ..params import Params
 from ..physics.eos import tait_density_np
 from ..state import FLUID, FREE_SLIP, KIND_NAMES, NO_SLIP, WALL
-from .geometry import grid_points, lattice_1d, make_solid
+from .expr import evaluate
+from .geometry import box_sdf, grid_points, lattice_1d, make_solid
 
 
 @dataclass
@@ -51,47 +54,156 @@ def min_solid_distance(solids, points: np.ndarray) -> np.ndarray:
     return d
 
 
-def hydrostatic_density(points, top_along_up, up, gmag, phase) -> np.ndarray:
-    depth = np.maximum(top_along_up - points @ up, 0.0)
-    p = phase.rho0 * gmag * depth
-    return tait_density_np(p, phase.rho0, phase.B, phase.gamma)
+class Lattice:
+    """Points placed so far, keyed by their cell on one reference lattice: a new point on the
+    same lattice is a duplicate exactly when it lands on an occupied node."""
+
+    def __init__(self, origin: np.ndarray, dx: float):
+        self.origin = np.asarray(origin, float)
+        self.dx = dx
+        self.keys: set[tuple] = set()
+
+    def _keys(self, pts):
+        return [tuple(k) for k in np.floor((pts - self.origin) / self.dx).astype(np.int64)]
+
+    def free(self, pts: np.ndarray) -> np.ndarray:
+        return np.array([k not in self.keys for k in self._keys(pts)], bool) if len(pts) else np.zeros(0, bool)
+
+    def add(self, pts: np.ndarray) -> None:
+        self.keys.update(self._keys(pts))
+
+
+def hydrostatic_pressure(x: np.ndarray, rho0: np.ndarray, gravity, dx: float) -> np.ndarray:
+    """Weight of the fluid above each particle: sum of rho0 g dx over the particles above it in
+    its lattice column (half its own), restarting at every free surface (a gap > 1.5 dx)."""
+    g = np.asarray(gravity, float)
+    gmag = float(np.linalg.norm(g))
+    n, dim = x.shape
+    if gmag == 0 or n == 0:
+        return np.zeros(n)
+    up = -g / gmag
+    height = x @ up
+    lateral = x - np.outer(height, up)
+    col = np.round(lateral / (0.5 * dx)).astype(np.int64)
+    keys = [col[:, a] for a in range(dim)]
+    order = np.lexsort([-height] + keys[::-1])
+    h_sorted = height[order]
+    c_sorted = col[order]
+    new_col = np.ones(n, bool)
+    new_col[1:] = np.any(c_sorted[1:] != c_sorted[:-1], axis=1)
+    gap = np.zeros(n)
+    gap[1:] = h_sorted[:-1] - h_sorted[1:]
+    start = new_col | (gap > 1.5 * dx)
+    weight = rho0[order] * gmag * dx
+    csum = np.cumsum(weight)
+    run_start = np.maximum.accumulate(np.where(start, np.arange(n), 0))
+    before = np.where(run_start > 0, csum[run_start - 1], 0.0)
+    p_sorted = csum - before - 0.5 * weight
+    p = np.empty(n)
+    p[order] = p_sorted
+    return p
+
+
+def _block_points(block, dim: int, dx: float) -> np.ndarray:
+    lo = np.asarray(block.min, float)
+    size = np.asarray(block.size, float)
+    pts = grid_points([lattice_1d(lo[a], size[a], dx) for a in range(dim)])
+    if block.where:
+        pts = pts[evaluate(block.where, pts)]
+    return pts
+
+
+def _air_points(scene: Scene, params: Params, solids, fluid_x: np.ndarray, fluid_phase: np.ndarray,
+                lattice: Lattice, air_k: int) -> np.ndarray:
+    """Air on the water's lattice: a band of the given thickness around every non-air block,
+    and the named boxes; never in solids, other fluid or outside the domain."""
+    air = scene.air
+    dim, dx = scene.dim, params.dx
+    band = air.band_m if air.band_m is not None else (air.band_h or 0.0) * params.h
+    lo_dom, hi_dom = np.asarray(scene.domain.min, float), np.asarray(scene.domain.max, float)
+    liquid = fluid_x[fluid_phase != air_k]
+    tree = cKDTree(liquid) if len(liquid) else None
+    candidates = []
+    if band > 0 and tree is not None:
+        for block in scene.fluids:
+            if params.phase_index(block.phase) == air_k:
+                continue
+            lo = np.asarray(block.min, float)
+            hi = lo + np.asarray(block.size, float)
+            n_lo = np.ceil(band / dx) + 1
+            axes = []
+            for a in range(dim):
+                k0 = -int(n_lo)
+                k1 = int(np.ceil((hi[a] - lo[a]) / dx + n_lo))
+                axes.append(lo[a] + (np.arange(k0, k1) + 0.5) * dx)
+            pts = grid_points(axes)
+            d, _ = tree.query(pts, distance_upper_bound=band + dx)
+            # within the band of the water surface (dx/2 beyond the outermost water particle)
+            candidates.append(pts[(d > 0.5 * dx) & (d <= band + 0.5 * dx + 1e-9 * dx)])
+    for box in air.boxes:
+        blo = np.asarray(box.min, float)
+        bhi = blo + np.asarray(box.size, float)
+        first = np.ceil((blo - lattice.origin) / dx - 0.5 - 1e-9)
+        last = np.floor((bhi - lattice.origin) / dx - 0.5 + 1e-9)
+        axes = [lattice.origin[a] + (np.arange(first[a], last[a] + 1) + 0.5) * dx for a in range(dim)]
+        pts = grid_points(axes)
+        if tree is not None and len(pts):
+            d, _ = tree.query(pts, distance_upper_bound=dx)
+            pts = pts[d > 0.5 * dx]
+        candidates.append(pts)
+    if not candidates:
+        return np.zeros((0, dim))
+    pts = np.concatenate(candidates)
+    keep = np.all((pts >= lo_dom) & (pts <= hi_dom), axis=1)
+    if solids:
+        keep &= min_solid_distance(solids, pts) >= 0.5 * dx * (1.0 - 1e-6)
+    pts = pts[keep]
+    pts = pts[lattice.free(pts)]
+    # bands of neighbouring blocks and the boxes overlap: keep the first point of each node
+    _, first_idx = np.unique(np.floor((pts - lattice.origin) / dx).astype(np.int64), axis=0, return_index=True)
+    pts = pts[np.sort(first_idx)]
+    lattice.add(pts)
+    return pts
 
 
 def build_particles(scene: Scene, params: Params) -> ParticleSet:
     dim, dx = scene.dim, params.dx
     solids = solids_of(scene, params)
-    g = np.asarray(params.gravity, float)
-    gmag = float(np.linalg.norm(g))
-    up = -g / gmag if gmag > 0 else np.zeros(dim)
+    lattice = Lattice(np.asarray(scene.fluids[0].min, float), dx)
 
-    xs, vs, rhos, phases = [], [], [], []
-    placed_boxes: list[tuple[np.ndarray, np.ndarray]] = []
+    xs, vs, phases, hydro = [], [], [], []
     for block in scene.fluids:
-        lo = np.asarray(block.min, float)
-        size = np.asarray(block.size, float)
-        pts = grid_points([lattice_1d(lo[a], size[a], dx) for a in range(dim)])
+        pts = _block_points(block, dim, dx)
         keep = np.ones(len(pts), bool)
         if solids:
             keep &= min_solid_distance(solids, pts) >= 0.5 * dx * (1.0 - 1e-6)
-        for blo, bhi in placed_boxes:  # earlier blocks win where blocks overlap
-            keep &= ~np.all((pts >= blo) & (pts < bhi), axis=1)
+        keep &= lattice.free(pts)  # earlier blocks win where blocks overlap
         pts = pts[keep]
-        placed_boxes.append((lo, lo + size))
-        k = params.phase_index(block.phase)
-        ph = params.phases[k]
-        if block.pressure == "hydrostatic" and gmag > 0:
-            corners = grid_points([np.array([lo[a], lo[a] + size[a]]) for a in range(dim)])
-            rho = hydrostatic_density(pts, float((corners @ up).max()), up, gmag, ph)
-        else:
-            rho = np.full(len(pts), ph.rho0)
+        lattice.add(pts)
         vel = np.zeros((len(pts), dim))
         if block.velocity is not None:
             vel[:] = np.asarray(block.velocity, float)
         xs.append(pts)
         vs.append(vel)
-        rhos.append(rho)
-        phases.append(np.full(len(pts), k))
-    n_fluid = sum(len(p) for p in xs)
+        phases.append(np.full(len(pts), params.phase_index(block.phase)))
+        hydro.append(np.full(len(pts), block.pressure == "hydrostatic"))
+    if scene.air is not None:
+        air_k = params.phase_index(scene.air.phase)
+        pts = _air_points(scene, params, solids, np.concatenate(xs), np.concatenate(phases), lattice, air_k)
+        xs.append(pts)
+        vs.append(np.zeros((len(pts), dim)))
+        phases.append(np.full(len(pts), air_k))
+        hydro.append(np.ones(len(pts), bool))
+    x_f = np.concatenate(xs)
+    phase_f = np.concatenate(phases).astype(np.int64)
+    rho0 = np.array([p.rho0 for p in params.phases])[phase_f]
+    p = hydrostatic_pressure(x_f, rho0, params.gravity, dx)
+    p = np.where(np.concatenate(hydro), p, 0.0)
+    rho_f = np.empty(len(x_f))
+    for k, ph in enumerate(params.phases):
+        sel = phase_f == k
+        rho_f[sel] = tait_density_np(p[sel], ph.rho0, ph.B, ph.gamma)
+    n_fluid = len(x_f)
 
     wall_x, wall_slip = [], []
     for i, solid in enumerate(solids):
@@ -104,14 +216,16 @@ def build_particles(scene: Scene, params: Params) -> ParticleSet:
         wall_x.append(pts)
         cond = scene.solids[i].condition
         wall_slip.append(np.full(len(pts), FREE_SLIP if cond == "free_slip" else NO_SLIP))
-    n_wall = sum(len(p) for p in wall_x)
+    n_wall = sum(len(w) for w in wall_x)
 
-    x = np.concatenate(xs + wall_x) if (xs or wall_x) else np.zeros((0, dim))
+    x = np.concatenate([x_f] + wall_x) if wall_x else x_f
     n = len(x)
-    rho0_wall = params.phases[0].rho0
     v = np.concatenate(vs + [np.zeros((n_wall, dim))])
-    rho = np.concatenate(rhos + [np.full(n_wall, rho0_wall)])
-    phase = np.concatenate(phases + [np.zeros(n_wall, int)]).astype(np.uint8)
+    rho = np.concatenate([rho_f, np.full(n_wall, params.phases[0].rho0)])
+    phase = np.concatenate([phase_f, np.zeros(n_wall, np.int64)]).astype(np.uint8)
     kind = np.concatenate([np.full(n_fluid, FLUID), np.full(n_wall, WALL)]).astype(np.uint8)
     slip = np.concatenate([np.zeros(n_fluid, int)] + wall_slip).astype(np.uint8)
     return ParticleSet(x=x, v=v, rho=rho, phase=phase, kind=kind, slip=slip, id=np.arange(n, dtype=np.int32))
+
+
+__all__ = ["ParticleSet", "build_particles", "box_sdf", "hydrostatic_pressure"]
