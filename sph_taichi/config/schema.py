@@ -159,6 +159,48 @@ class Runtime(Strict):
     offline_cache: bool = Field(True, description="Keep compiled kernels on disk between runs.")
 
 
+# --------------------------------------------------------------------------- render
+RENDER_FIELDS = ("phase", "speed", "pressure", "density", "vorticity")
+RenderField = Literal["phase", "speed", "pressure", "density", "vorticity"]
+
+
+class Render(Strict):
+    enabled: bool = Field(
+        True, description="Render when the run ends (also after an unstable run, from the frames it kept); "
+        "false keeps these settings for `python -m sph_taichi render OUT` only.")
+    output: Optional[str] = Field(
+        "animation.mp4", description="Movie file, relative to the run folder: a name ending in .mp4 (H.264) or "
+        ".gif. Null: no movie, stills only.")
+    stills: list[float] = Field(
+        default_factory=list, description="[s] Times of still images, each written as still_t<time>.png "
+        "(e.g. still_t0.400.png) from the frame nearest that time.")
+    field: RenderField = Field(
+        "phase", description="Colour by phase (water blue, air light and drawn smaller, walls grey), speed "
+        "|v| [m/s], pressure [Pa], density [kg/m^3] or vorticity [1/s] (z component in 2D, magnitude in 3D; "
+        "computed from the frame's velocities).")
+    cmap: Optional[str] = Field(
+        None, description="Matplotlib colour map of a scalar field; null: viridis, or coolwarm for vorticity in 2D.")
+    range: Optional[list[float]] = Field(
+        None, min_length=2, max_length=2,
+        description="[unit of the field] Colour range [low, high], the same in every frame; null: the 0.5th to "
+        "99.5th percentile of the fluid over all frames (symmetric about zero for vorticity in 2D).")
+    size: list[int] = Field([1280, 720], min_length=2, max_length=2,
+                            description="[px] Image width and height (even numbers for .mp4).")
+    fps: int = Field(25, ge=1, le=120, description="[1/s] Movie frames per second; one movie frame per saved "
+                     "frame.")
+    point_size: Optional[float] = Field(
+        None, gt=0, description="[m] Diameter of a drawn particle in world units; null: numerics.dx. Light "
+        "phases (rest density below a tenth of the heaviest, e.g. air) are drawn at half this size.")
+    walls: bool = Field(True, description="Draw the wall particles (grey).")
+    time_stamp: bool = Field(True, description="Write the simulated time in the top left corner.")
+    colorbar: bool = Field(True, description="Show the colour bar of a scalar field, or the legend of the "
+                           "phases when colouring by phase.")
+    view: Optional[list[Vector]] = Field(
+        None, min_length=2, max_length=2,
+        description="[m] Region to frame, [lower corner, upper corner] with dim entries each, e.g. "
+        "[[0, 0], [0.3, 0.2]]; null: the domain and the walls around it, with a small margin.")
+
+
 # --------------------------------------------------------------------------- scene
 class Scene(Strict):
     name: Optional[str] = Field(None, description="Scene name (default: the file name).")
@@ -173,3 +215,6 @@ class Scene(Strict):
     numerics: Numerics
     output: Output = Field(default_factory=Output)
     runtime: Runtime = Field(default_factory=Runtime)
+    render: Optional[Render] = Field(
+        None, description="Movie and stills rendered offscreen from the frames when the run ends; null: none "
+        "(render later with `python -m sph_taichi render OUT`).")

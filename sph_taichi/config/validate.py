@@ -6,10 +6,11 @@ structure is sound, since it needs the derived numbers (h, wall thickness).
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 
-from .schema import Scene
+from .schema import Render, Scene
 
 
 def _vec_problems(scene: Scene) -> list[str]:
@@ -171,6 +172,53 @@ def _geometry_problems(scene: Scene) -> list[str]:
     return out
 
 
+MOVIE_SUFFIXES = (".mp4", ".gif")
+# point arrays a frame needs to be coloured by each render field
+FIELD_ARRAYS = {"phase": ("phase",), "speed": ("velocity",), "pressure": ("pressure",), "density": ("density",),
+                "vorticity": ("velocity",)}
+
+
+def render_problems(r: Render, dim: int, arrays=None, label=lambda key: f"render.{key}") -> list[str]:
+    """Problems of render settings; ``arrays`` (names of the frames' point arrays) when known,
+    ``label`` turns a Render key into the name the user wrote (a dotted key or a flag)."""
+    out = []
+    movie = r.output
+    if movie is not None:
+        suffix = Path(movie).suffix.lower()
+        if suffix not in MOVIE_SUFFIXES:
+            out.append(f"{label('output')}: the movie must end in .mp4 or .gif (got {movie!r})")
+    elif not r.stills:
+        out.append(f"{label('output')}: no movie and no stills: nothing to render (got null with no stills)")
+    w, h = r.size
+    if not (16 <= w <= 8192 and 16 <= h <= 8192):
+        out.append(f"{label('size')}: width and height must be 16 to 8192 pixels (got {w}x{h})")
+    elif movie is not None and Path(movie).suffix.lower() == ".mp4" and (w % 2 or h % 2):
+        out.append(f"{label('size')}: H.264 (.mp4) needs an even width and height (got {w}x{h})")
+    if r.range is not None and not r.range[0] < r.range[1]:
+        out.append(f"{label('range')}: low must be below high (got {r.range!r})")
+    if r.view is not None:
+        if any(len(corner) != dim for corner in r.view):
+            out.append(f"{label('view')}: each corner needs {dim} entries for dim = {dim} (got {r.view!r})")
+        elif not all(a < b for a, b in zip(*r.view)):
+            out.append(f"{label('view')}: the lower corner must be below the upper one on every axis "
+                       f"(got {r.view!r})")
+    for t in r.stills:
+        if t < 0:
+            out.append(f"{label('stills')}: times must not be negative (got {t!r})")
+    if r.cmap is not None:
+        import matplotlib
+
+        if r.cmap not in matplotlib.colormaps:
+            out.append(f"{label('cmap')}: not a matplotlib colour map, e.g. viridis, plasma, coolwarm, RdBu_r "
+                       f"(got {r.cmap!r})")
+    if arrays is not None:
+        missing = [a for a in FIELD_ARRAYS[r.field] if a not in arrays]
+        if missing:
+            out.append(f"{label('field')}: cannot colour by {r.field!r}: the frames have no {missing[0]!r} "
+                       f"array; they have {', '.join(sorted(arrays))}")
+    return out
+
+
 def _fmt(a) -> str:
     return ", ".join(f"{v:g}" for v in a)
 
@@ -180,6 +228,10 @@ def validate_scene(scene: Scene, *, check_geometry: bool = True) -> list[str]:
     if problems:
         return problems
     problems = _structure_problems(scene)
+    if scene.render is not None:
+        if not scene.output.frames:
+            problems.append("render: rendering needs the frames; set output.frames: true (got output.frames false)")
+        problems += render_problems(scene.render, scene.dim, set(scene.output.fields))
     if problems or not check_geometry:
         return problems
     return _geometry_problems(scene)
