@@ -125,17 +125,27 @@ def cmd_run(argv: list[str]) -> int:
     summary["started"] = started
     summary["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S")
     folder.write_summary(summary)
+    if summary["status"] == "interrupted":
+        print(f"{args.config}: {summary['message']}", file=sys.stderr)
+        return EXIT_ERROR
+    # the render section renders what was saved, also the frames kept by an unstable run
+    render = scene.render is not None and scene.render.enabled and scene.output.frames
     if summary["status"] == "unstable":
         print(f"{args.config}: {summary['message']}", file=sys.stderr)
         print(f"  the run stopped; frames up to t = {summary['t']:.6g} s and unstable.vtp are in {out}",
               file=sys.stderr)
+        if render:
+            from .output.render import render_after_run
+
+            render_after_run(out, args.quiet)
         return EXIT_UNSTABLE
-    if summary["status"] == "interrupted":
-        print(f"{args.config}: {summary['message']}", file=sys.stderr)
-        return EXIT_ERROR
     _say(args.quiet, f"done: t = {summary['t']:.4g} s in {summary['steps']} steps, {summary['loop_s']:.1f} s "
                      f"({summary['particle_steps_per_s'] / 1e6:.2f} M particle-steps/s, "
                      f"{summary['wall_s_per_simulated_s']:.1f} s per simulated s); results in {out}")
+    if render:
+        from .output.render import render_after_run
+
+        return render_after_run(out, args.quiet)
     return EXIT_OK
 
 

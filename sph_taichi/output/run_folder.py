@@ -75,8 +75,9 @@ class RunFolder:
             (self.path / name).unlink(missing_ok=True)
         for name in STALE_DIRS:
             shutil.rmtree(self.path / name, ignore_errors=True)
-        for old in self.path.glob("animation.*"):
-            old.unlink()
+        for pattern in ("animation.*", "still_t*.png"):
+            for old in self.path.glob(pattern):
+                old.unlink()
         self.frames = FrameWriter(self.path, compress) if frames else None
         self.diagnostics: CsvLog | None = None
 
