@@ -94,3 +94,29 @@ def poiseuille_series(eta, tau, terms: int = 200) -> np.ndarray:
         k = 2 * n + 1
         s += 32.0 / (math.pi**3 * k**3) * np.sin(math.pi * k * eta) * math.exp(-(k * math.pi) ** 2 * tau)
     return steady - s
+
+
+# ---------------------------------------------------------------------------- interfaces
+def interface_heights(snap: dict, dx: float, heavy: int = 0, x_range=None, bin_width: float = 2.0):
+    """Height of the heavy phase's top along x: the highest heavy particle in bins of
+    ``bin_width`` dx (bins narrower than 2 dx catch lattice gaps, not the interface)."""
+    fluid = (snap["kind"] == 0) & (snap["phase"] == heavy)
+    x = snap["x"][fluid]
+    lo, hi = x_range if x_range is not None else (x[:, 0].min(), x[:, 0].max() + 1e-12)
+    edges = np.arange(lo, hi + bin_width * dx * 0.5, bin_width * dx)
+    idx = np.digitize(x[:, 0], edges) - 1
+    centres, tops = [], []
+    for k in range(len(edges) - 1):
+        sel = idx == k
+        if sel.any():
+            centres.append(0.5 * (edges[k] + edges[k + 1]))
+            tops.append(x[sel, 1].max())
+    return np.array(centres), np.array(tops)
+
+
+def mixed_particles(snap: dict, y_interface: float, dx: float, heavy: int = 0, light: int = 1) -> int:
+    """Particles on the wrong side of a flat interface by more than dx: light below, heavy above."""
+    fluid = snap["kind"] == 0
+    y = snap["x"][:, 1]
+    return int(np.sum(fluid & (snap["phase"] == light) & (y < y_interface - dx))
+               + np.sum(fluid & (snap["phase"] == heavy) & (y > y_interface + dx)))

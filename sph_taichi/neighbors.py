@@ -93,7 +93,7 @@ class LinkCells:
         self.cell_capacity = cell_capacity
         self.nblocks_cap = (cell_capacity + SCAN_BLOCK - 1) // SCAN_BLOCK
         self.cell_count = ti.field(ti.i32, cell_capacity)
-        self.cell_start = ti.field(ti.i32, cell_capacity + 1)
+        self.cell_start = ti.field(ti.i32, cell_capacity + 2)
         self.block_sum = ti.field(ti.i32, self.nblocks_cap + 1)
         self.cell_of = ti.field(ti.i32, capacity)
         self.order = ti.field(ti.i32, capacity)
@@ -107,7 +107,7 @@ class LinkCells:
         self.pairs: list = []
 
     def set_grid(self, spec: GridSpec) -> None:
-        if spec.total > self.cell_capacity:
+        if spec.total + 1 > self.cell_capacity:
             raise ValueError(f"grid of {spec.total} cells exceeds the cell capacity {self.cell_capacity}")
         stride = [1] * self.dim
         run = 1
@@ -150,9 +150,13 @@ class LinkCells:
         self.pairs = list(pairs)
 
     @ti.func
-    def count(self, i, xi):
-        """Bin particle i at x_i. Counts are zero between binnings (the scatter leaves them so)."""
-        c = self.flat(self.cell_coord(xi))
+    def count(self, i, xi, alive=True):
+        """Bin particle i at x_i; a particle that is not alive goes to an extra bin after the
+        last cell, so the sort moves it past the end of the active range and ``build`` drops
+        it. Counts are zero between binnings (the scatter leaves them so)."""
+        c = self.grid[None].total
+        if alive:
+            c = self.flat(self.cell_coord(xi))
         self.cell_of[i] = c
         ti.atomic_add(self.cell_count[c], 1)
 
@@ -162,10 +166,11 @@ class LinkCells:
         (cell, previous index), and the registered fields permuted into that order.
         Called at a kernel's top level, each loop here is a parallel pass."""
         total = self.grid[None].total
-        nblocks = (total + SCAN_BLOCK - 1) // SCAN_BLOCK
+        bins = total + 1  # the cells and the bin of removed particles
+        nblocks = (bins + SCAN_BLOCK - 1) // SCAN_BLOCK
         for b in range(nblocks):
             s = 0
-            for k in range(b * SCAN_BLOCK, ti.min((b + 1) * SCAN_BLOCK, total)):
+            for k in range(b * SCAN_BLOCK, ti.min((b + 1) * SCAN_BLOCK, bins)):
                 s += self.cell_count[k]
             self.block_sum[b] = s
         for _ in range(1):  # one serial pass over the block sums
@@ -177,10 +182,10 @@ class LinkCells:
             self.block_sum[nblocks] = run
         for b in range(nblocks):
             run = self.block_sum[b]
-            for k in range(b * SCAN_BLOCK, ti.min((b + 1) * SCAN_BLOCK, total)):
+            for k in range(b * SCAN_BLOCK, ti.min((b + 1) * SCAN_BLOCK, bins)):
                 self.cell_start[k] = run
                 run += self.cell_count[k]
-        self.cell_start[total] = self.block_sum[nblocks]
+        self.cell_start[bins] = self.block_sum[nblocks]
         for i in range(n[None]):
             c = self.cell_of[i]
             old = ti.atomic_sub(self.cell_count[c], 1)
@@ -203,6 +208,7 @@ class LinkCells:
         for k in range(n[None]):
             for pair in ti.static(self.pairs):
                 pair[0][k] = pair[1][k]
+        n[None] = self.cell_start[total]  # removed particles are now past the end
 
     @ti.kernel
     def bin_and_reorder(self, x: ti.template(), n: ti.template()):

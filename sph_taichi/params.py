@@ -67,6 +67,7 @@ class Params:
     periodic: dict = field(default_factory=dict)  # axis index -> shift vector
     density_band: tuple[float, float] = (0.5, 2.0)
     domain_margin: float = 0.0
+    remove_escaped: tuple[int, ...] = ()
 
     @property
     def dt_initial(self) -> float:
@@ -170,4 +171,5 @@ def derive(scene: Scene) -> Params:
         t_end=num.t_end, output_interval=interval, precision=num.precision,
         domain_lo=tuple(scene.domain.min), domain_hi=tuple(scene.domain.max), periodic=periodic,
         density_band=band, domain_margin=num.guard.domain_margin_h * h,
+        remove_escaped=tuple(sorted({[p.name for p in scene.phases].index(n) for n in num.guard.remove_escaped})),
     )

@@ -52,9 +52,12 @@ class Simulation:
         fluid = snap["kind"] != WALL
         row = {"step": self.steps, "t": self.t, "dt": self.dt, "dt_limit": self.limit,
                "n_active": int(len(snap["x"])), "wall_s": wall_s}
+        removed = self.solver.removed.to_numpy()
         for k, ph in enumerate(self.params.phases):
             # each particle of a phase carries rho0 dx^d: the phase mass is count x mass
             row[f"mass_{ph.name}"] = int(np.sum(fluid & (snap["phase"] == k))) * ph.mass
+            if k in self.params.remove_escaped:
+                row[f"removed_{ph.name}"] = int(removed[k])
         v = snap["v"][fluid].astype(np.float64)
         m = self.masses[snap["phase"][fluid].astype(np.int64)]
         speed2 = np.einsum("ij,ij->i", v, v)

@@ -37,7 +37,7 @@ from .physics import terms
 from .physics.eos import make_eos
 from .physics.kernels import get_kernel
 from .scene.build import ParticleSet
-from .state import FLUID, NO_SLIP, WALL, ParticleState, capacity_bucket
+from .state import FLUID, NO_SLIP, REMOVED, WALL, ParticleState, capacity_bucket
 
 BIG = 1e30
 NONE = 2147483647
@@ -72,6 +72,8 @@ class Solver:
         self.sgs = params.sgs
         self.av = params.artificial_viscosity > 0.0
         self.mass_mod = params.mass_modification if self.n_phases > 1 else "none"
+        self.remove_escaped = tuple(params.remove_escaped)
+        self.removed = ti.field(ti.i32, shape=self.n_phases)
         self.dd = params.density_diffusion > 0.0
         self.gamma7 = all(p.gamma == 7.0 for p in params.phases)
         self.eos_p, self.eos_rho = make_eos(self.gamma7)
@@ -87,7 +89,8 @@ class Solver:
         self.grid_spec = make_grid_spec(dim, self.cell_min, lo, hi, params.periodic,
                                         params.domain_lo, params.domain_hi)
         self.skin = min(self.grid_spec.cell_size) - params.support
-        self.cells = LinkCells(dim, self.capacity, capacity_bucket(self.grid_spec.total), real, periodic, shifted)
+        self.cells = LinkCells(dim, self.capacity, capacity_bucket(self.grid_spec.total + 1), real, periodic,
+                               shifted)
         self.cells.set_grid(self.grid_spec)
         self.cells.register(self.state.reorder_pairs())
 
@@ -248,7 +251,7 @@ class Solver:
                 vh = s.v[i] + 0.5 * dt * s.a[i]
                 s.v[i] = vh
                 s.x[i] = self.wrap(s.x[i] + dt * vh)
-            self.cells.count(i, s.x[i])
+            self.cells.count(i, s.x[i], s.kind[i] != REMOVED)
 
     @ti.func
     def _continuity_task(self, i, j, r, acc: ti.template()):
@@ -453,10 +456,21 @@ class Solver:
                 v2 = s.v[i].dot(s.v[i])
                 a2 = s.a[i].dot(s.a[i])
                 ok = ti.abs(v2) < BIG and ti.abs(a2) < BIG and ti.abs(rho) < BIG
+                inside = True
                 for d in ti.static(range(self.dim)):
-                    ok = ok and xi[d] >= P.lo[d] and xi[d] <= P.hi[d]
+                    inside = inside and xi[d] >= P.lo[d] and xi[d] <= P.hi[d]
+                if ti.static(len(self.remove_escaped) > 0):
+                    if not inside:
+                        for kk in ti.static(self.remove_escaped):
+                            if k == kk:
+                                s.kind[i] = ti.cast(REMOVED, ti.u8)
+                                ti.atomic_add(self.removed[kk], 1)
                 ratio = rho / self.ph[k].rho0
-                ok = ok and ratio >= self.ph[k].band_lo and ratio <= self.ph[k].band_hi
+                ok = ok and inside and ratio >= self.ph[k].band_lo and ratio <= self.ph[k].band_hi
+                if s.kind[i] == REMOVED:
+                    ok = True
+                    v2 = 0.0
+                    a2 = 0.0
                 if not ok:
                     ti.atomic_min(bad, i)
                 ti.atomic_max(vmax2, v2)
@@ -484,7 +498,7 @@ class Solver:
         """Bin the initial state and compute its accelerations (the first kick needs them)."""
         s = self.state
         for i in range(s.n[None]):
-            self.cells.count(i, s.x[i])
+            self.cells.count(i, s.x[i], s.kind[i] != REMOVED)
         self.cells.build(s.n)
         self._update_and_walls(0)
         self._momentum()

@@ -12,6 +12,7 @@ import numpy as np
 import taichi as ti
 
 FLUID, WALL, INFLOW, OUTFLOW = 0, 1, 2, 3
+REMOVED = 255  # marked for deletion; the next binning moves it past the active range
 KIND_NAMES = {FLUID: "fluid", WALL: "wall", INFLOW: "inflow", OUTFLOW: "outflow"}
 NO_SLIP, FREE_SLIP = 0, 1
 
@@ -27,6 +28,8 @@ def capacity_bucket(n: int, minimum: int = 1024) -> int:
 
 def _twin(field, capacity):
     if isinstance(field, ti.MatrixField):
+        if field.ndim == 2:
+            return ti.Matrix.field(field.n, field.m, field.dtype, shape=capacity)
         return ti.Vector.field(field.n, field.dtype, shape=capacity)
     return ti.field(field.dtype, shape=capacity)
 
@@ -66,8 +69,13 @@ class ParticleState:
         self.rho_w = ti.Vector.field(n_phases, real, shape=capacity) if multi else None
         self.p_w = ti.Vector.field(n_phases, real, shape=capacity) if multi else None
         self.v_ghost_k = ti.Matrix.field(n_phases, dim, real, shape=capacity) if multi else None
-        # fields that persist across the reorder, each with a scratch twin
+        # fields that persist across the reorder, each with a scratch twin; the continuity walk
+        # runs before the wall pass, so the wall values it reads must move with their particles
         persistent = [self.x, self.v, self.a, self.rho, self.phase, self.kind, self.slip, self.id]
+        if sgs:
+            persistent.append(self.v_ghost)
+        if multi:
+            persistent += [self.rho_w, self.v_ghost_k] if sgs else [self.rho_w]
         self._reorder = [(f, _twin(f, capacity)) for f in persistent]
 
     def reorder_pairs(self):
@@ -79,14 +87,17 @@ class ParticleState:
         return int(self.n[None])
 
     def nbytes_per_particle(self) -> int:
-        """Bytes of field storage per unit of capacity (for the memory report)."""
-        r = 4 if self.real == ti.f32 else 8
-        # x v v_ghost a, rho p drho, phase kind slip, id; twins of x v a rho phase kind slip id
-        total = 4 * self.dim * r + 3 * r + 3 + 4 + (3 * self.dim * r + r + 3 + 4)
-        if self.sgs:
-            total += r
-        if self.n_phases > 1:
-            total += self.n_phases * (2 + self.dim) * r
+        """Bytes of field storage per unit of capacity, scratch twins included."""
+        sizes = {ti.f32: 4, ti.f64: 8, ti.i32: 4, ti.u8: 1}
+        fields = [f for f in vars(self).values() if isinstance(f, (ti.Field, ti.MatrixField))]
+        fields += [twin for _, twin in self._reorder]
+        total = 0
+        for f in fields:
+            if f.shape != (self.capacity,):
+                continue
+            comps = f.n * (f.m if isinstance(f, ti.MatrixField) and f.ndim == 2 else 1) \
+                if isinstance(f, ti.MatrixField) else 1
+            total += comps * sizes[f.dtype]
         return total
 
     def load(self, arrays: dict[str, np.ndarray]) -> None:
@@ -123,10 +134,11 @@ class ParticleState:
     def snapshot(self, names=("x", "v", "rho", "p", "phase", "kind", "id")) -> dict[str, np.ndarray]:
         """Numpy copies of the active particles' fields (the only way out of Taichi)."""
         n = self.n_active
+        alive = self.kind.to_numpy()[:n] != REMOVED
         out = {}
         for name in names:
             field = getattr(self, name)
             if field is None:
                 continue
-            out[name] = field.to_numpy()[:n].copy()
+            out[name] = field.to_numpy()[:n][alive].copy()
         return out

@@ -128,6 +128,9 @@ class Guard(Strict):
         description="Allowed range of rho/rho0 for fluid particles; outside it the run stops (exit 3).")
     domain_margin_h: float = Field(1.0, ge=0, description="How far (in h) a fluid particle may be outside "
                                    "the domain box before the run stops.")
+    remove_escaped: list[str] = Field(
+        default_factory=list, description="Phases whose particles are deleted, and counted in diagnostics "
+        "(removed_<phase>), when they leave the domain, instead of stopping the run; e.g. [air].")
 
 
 class Numerics(Strict):

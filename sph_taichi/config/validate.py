@@ -37,6 +37,10 @@ def _vec_problems(scene: Scene) -> list[str]:
         need(f"fluids.{i}.min", f.min)
         need(f"fluids.{i}.size", f.size)
         need(f"fluids.{i}.velocity", f.velocity)
+    if scene.air is not None:
+        for i, b in enumerate(scene.air.boxes):
+            need(f"air.boxes.{i}.min", b.min)
+            need(f"air.boxes.{i}.size", b.size)
     return out
 
 
@@ -75,6 +79,12 @@ def _structure_problems(scene: Scene) -> list[str]:
                     if b != "xyz".index(p.axis):
                         out.append(f"domain.periodic.{i}.shift: a shift along another periodic axis is not "
                                    f"supported (got {p.shift!r})")
+    for i, name in enumerate(scene.numerics.guard.remove_escaped):
+        if name not in names:
+            out.append(f"numerics.guard.remove_escaped.{i}: no phase of that name; phases are {names} (got {name!r})")
+    for i, p in enumerate(scene.phases):
+        if p.density_band is not None and not p.density_band[0] < 1.0 < p.density_band[1]:
+            out.append(f"phases.{i}.density_band: must satisfy low < 1 < high (got {p.density_band!r})")
     band = scene.numerics.guard.density_band
     if not band[0] < 1.0 < band[1]:
         out.append(f"numerics.guard.density_band: must satisfy low < 1 < high (got {band!r})")
@@ -83,6 +93,28 @@ def _structure_problems(scene: Scene) -> list[str]:
             out.append(f"fluids.{i}.phase: no phase of that name; phases are {names} (got {f.phase!r})")
         if any(s <= 0 for s in f.size):
             out.append(f"fluids.{i}.size: every edge must be positive (got {f.size!r})")
+    for i, f in enumerate(scene.fluids):
+        if f.where is not None:
+            from ..scene.expr import ExpressionError, check
+
+            try:
+                check(f.where)
+            except ExpressionError as exc:
+                out.append(f"fluids.{i}.where: {exc} (got {f.where!r})")
+    if scene.air is not None:
+        air = scene.air
+        if air.phase not in names:
+            out.append(f"air.phase: no phase of that name; phases are {names} (got {air.phase!r})")
+        if air.band_h is not None and air.band_m is not None:
+            out.append(f"air.band_m: give band_h or band_m, not both (got band_h = {air.band_h!r}, "
+                       f"band_m = {air.band_m!r})")
+        if air.band_h is None and air.band_m is None and not air.boxes:
+            out.append("air: seeds nothing: give band_h, band_m or boxes")
+        if air.phase in names and all(f.phase == air.phase for f in scene.fluids) and not air.boxes:
+            out.append("air.band_h: there is no non-air fluid block to put a band around")
+        for i, b in enumerate(air.boxes):
+            if any(v <= 0 for v in b.size):
+                out.append(f"air.boxes.{i}.size: every edge must be positive (got {b.size!r})")
     for i, s in enumerate(scene.solids):
         if s.type in ("box", "tank") and any(v <= 0 for v in s.size):
             out.append(f"solids.{i}.size: every edge must be positive (got {s.size!r})")

@@ -1,0 +1,51 @@
+# Two-phase dam break with an obstacle (Koshizuka tank, paper section 3.1): air only where it
+# matters, a band around the water column and a layer on the tank floor. The collapsing
+# column traps air behind the obstacle and against the far wall.
+# Density ratio 1000 by default; the paper's 100 with --set phases.1.rho0=10.
+name: dam_break_obstacle_two_phase
+dim: 2
+domain:
+  min: [0.0, 0.0]
+  max: [0.584, 0.584]
+gravity: [0.0, -9.81]
+phases:
+  - name: water
+    rho0: 1000.0
+    mu: 1.0e-3
+  - name: air
+    rho0: 1.0
+    mu: 1.8e-5
+    # with one sound speed, air under a water column compresses far more than real air
+    density_band: [0.2, 5.0]
+solids:
+  - type: tank
+    name: tank
+    min: [0.0, 0.0]
+    size: [0.584, 0.584]
+  - type: box
+    name: obstacle
+    min: [0.292, 0.0]
+    size: [0.024, 0.048]
+fluids:
+  - phase: water
+    min: [0.0, 0.0]
+    size: [0.146, 0.292]
+air:
+  phase: air
+  band_h: 6
+  boxes:
+    - name: floor
+      min: [0.146, 0.0]
+      size: [0.438, 0.03]
+numerics:
+  dx: 0.002
+  momentum: hu_adams
+  mass_modification: light
+  density_diffusion: 0.1
+  guard:
+    # air squeezed between the water and a wall can be driven through the wall layer; such
+    # particles are deleted and counted (removed_air in diagnostics.csv), water never is
+    remove_escaped: [air]
+  t_end: 1.0
+output:
+  interval: 0.02

@@ -1,0 +1,123 @@
+"""Two phases: the compile-time switch, the air band, the two-layer tank at 1000:1, and every
+formulation option compiling and stepping."""
+import numpy as np
+import pytest
+
+from sph_taichi.analysis import interface_heights, mixed_particles
+from sph_taichi.config import load_scene, scene_from_dict
+from sph_taichi.params import derive
+from sph_taichi.scene.build import build_particles, solids_of
+from sph_taichi.simulation import Simulation
+from sph_taichi.state import FLUID
+
+from conftest import CONFIGS
+
+
+def test_single_phase_results_do_not_depend_on_the_two_phase_code(ti32):
+    """The dam break with one phase compiles none of the two-phase code; the same scene with
+    an unused second phase in the table compiles all of it (per-phase walls, phase lookups).
+    With no air particle present the two give bit-identical particles."""
+    base = ["numerics.dx=0.0146", "numerics.t_end=0.04"]
+    one = load_scene(CONFIGS / "dam_break.yaml", base)
+    two = load_scene(CONFIGS / "dam_break.yaml",
+                     base + ["phases.1={name: air, rho0: 1.0, mu: 1.8e-5}"])
+    out = []
+    for scene in (one, two):
+        sim = Simulation(scene)
+        summary = sim.run(progress=False)
+        assert summary["status"] == "ok"
+        snap = sim.snapshot()
+        order = np.argsort(snap["id"])
+        out.append(({k: v[order] for k, v in snap.items()}, sim.solver))
+    (a, s1), (b, s2) = out
+    assert s1.n_phases == 1 and s1.state.rho_w is None and s1.state.p_w is None
+    assert s2.n_phases == 2 and s2.state.rho_w is not None
+    for key in a:
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+
+
+def test_air_band_fills_the_lattice_around_the_water_without_gaps_or_overlaps():
+    scene = load_scene(CONFIGS / "dam_break_obstacle_two_phase.yaml", ["numerics.dx=0.008"])
+    params = derive(scene)
+    ps = build_particles(scene, params)
+    dx, h = params.dx, params.h
+    water = (ps.kind == FLUID) & (ps.phase == 0)
+    air = (ps.kind == FLUID) & (ps.phase == 1)
+    xw, xa = ps.x[water], ps.x[air]
+    # no overlap: air at least one spacing from water and from other air
+    d_aw = np.sqrt(((xa[:, None, :] - xw[None, :, :]) ** 2).sum(-1))
+    assert d_aw.min() > dx * (1 - 1e-9)
+    d_aa = np.sqrt(((xa[:, None, :] - xa[None, :, :]) ** 2).sum(-1)) + np.eye(len(xa)) * 1e9
+    assert d_aa.min() > dx * (1 - 1e-9)
+    # the band: every lattice node within band_h * h of the water (and allowed) holds air
+    band = scene.air.band_h * h
+    lo = np.asarray(scene.fluids[0].min)
+    n = int(np.ceil(0.584 / dx)) + 2
+    g = lo[0] + (np.arange(-2, n) + 0.5) * dx
+    nodes = np.stack([m.ravel() for m in np.meshgrid(g, g, indexing="ij")], axis=1)
+    inside = np.all((nodes >= 0) & (nodes <= 0.584), axis=1)
+    solids = solids_of(scene, params)
+    free = np.min([s.sdf(nodes) for s in solids], axis=0) >= 0.5 * dx * (1 - 1e-6)
+    d = np.sqrt(((nodes[:, None, :] - xw[None, :, :]) ** 2).sum(-1)).min(axis=1)
+    in_band = (d > 0.5 * dx) & (d <= band + 0.5 * dx + 1e-9) & inside & free
+    floor = scene.air.boxes[0]
+    in_floor = np.all((nodes >= floor.min) & (nodes <= np.add(floor.min, floor.size)), axis=1) & free & (d > 0.5 * dx)
+    expected = nodes[in_band | in_floor]
+    got = {tuple(np.round(p / dx, 6)) for p in xa}
+    want = {tuple(np.round(p / dx, 6)) for p in expected}
+    assert got == want
+    # never inside solids or outside the domain
+    assert np.min([s.sdf(xa) for s in solids], axis=0).min() >= 0.5 * dx * (1 - 1e-6)
+    assert np.all((xa >= 0) & (xa <= 0.584))
+
+
+def test_two_layer_tank_at_1000_to_1_stays_flat_and_quiet(ti32):
+    """configs/two_layer.yaml at 20 particles over each layer for 0.5 s: the interface height
+    (highest water particle in bins of 2 dx) spreads less than half a spacing, the largest speed
+    stays below 1 % of c0, no particle crosses the interface, phase masses are exact."""
+    scene = load_scene(CONFIGS / "two_layer.yaml", ["numerics.dx=0.01", "numerics.t_end=0.5",
+                                                    "output.interval=0.1"])
+    checks = []
+
+    def observe(sim, snap):
+        _, tops = interface_heights(snap, sim.params.dx, heavy=0, x_range=(0.0, 0.4))
+        speed = np.linalg.norm(snap["v"][snap["kind"] == 0], axis=1).max()
+        checks.append((tops.max() - tops.min(), speed, mixed_particles(snap, 0.2, sim.params.dx)))
+
+    sim = Simulation(scene)
+    summary = sim.run(progress=False, observers=(observe,))
+    assert summary["status"] == "ok"
+    dx, c0 = sim.params.dx, sim.params.c0
+    assert max(c[0] for c in checks) < 0.5 * dx
+    assert max(c[1] for c in checks) < 0.01 * c0
+    assert max(c[2] for c in checks) == 0
+    assert all(m["exact"] for m in summary["final"]["mass"].values())
+
+
+FORMS = [
+    {"momentum": "paper", "continuity": "eq6"},
+    {"momentum": "paper", "continuity": "eq6", "mass_modification": "cross"},
+    {"momentum": "textbook", "continuity": "eq5"},
+    {"momentum": "volume", "continuity": "volume"},
+    {"momentum": "hu_adams", "mass_modification": "light", "density_diffusion": 0.1},
+    {"momentum": "paper", "background_pressure": 10.0, "sgs": {"enabled": True}},
+    {"momentum": "textbook", "kernel": "wendland_c2", "artificial_viscosity": 0.0},
+]
+
+
+@pytest.mark.parametrize("form", FORMS, ids=lambda f: ",".join(f"{k}={v}" for k, v in f.items()))
+def test_each_formulation_compiles_and_steps(ti32, form):
+    """A small two-phase tank (ratio 10, so that every form survives a few steps)."""
+    numerics = {"dx": 0.02, "t_end": 1.0, "u_ref": 1.4, "max_steps": 5, **form}
+    scene = scene_from_dict({
+        "dim": 2, "domain": {"min": [0, 0], "max": [0.2, 0.2]}, "gravity": [0, -9.81],
+        "phases": [{"name": "water", "rho0": 1000.0, "mu": 1e-3}, {"name": "air", "rho0": 100.0, "mu": 1e-4}],
+        "solids": [{"type": "tank", "min": [0, 0], "size": [0.2, 0.2]}],
+        "fluids": [{"phase": "water", "min": [0, 0], "size": [0.2, 0.1]},
+                   {"phase": "air", "min": [0, 0.1], "size": [0.2, 0.1]}],
+        "numerics": numerics,
+    })
+    sim = Simulation(scene)
+    summary = sim.run(progress=False)
+    assert summary["status"] == "ok" and summary["steps"] == 5
+    assert np.isfinite(summary["final"]["max_speed"])
