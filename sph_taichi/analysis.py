@@ -120,3 +120,22 @@ def mixed_particles(snap: dict, y_interface: float, dx: float, heavy: int = 0, l
     y = snap["x"][:, 1]
     return int(np.sum(fluid & (snap["phase"] == light) & (y < y_interface - dx))
                + np.sum(fluid & (snap["phase"] == heavy) & (y > y_interface + dx)))
+
+
+# ---------------------------------------------------------------------------- documents
+def write_doc_section(path, name: str, text: str, title: str | None = None) -> None:
+    """Replace the block between ``<!-- name:begin -->`` and ``<!-- name:end -->`` of a
+    Markdown file with ``text`` (appending the block, or creating the file, if missing), so
+    that each script owns its section and the others stay as they are."""
+    path = Path(path)
+    begin, end = f"<!-- {name}:begin -->", f"<!-- {name}:end -->"
+    old = path.read_text() if path.is_file() else (title or "")
+    block = f"{begin}\n{text.rstrip()}\n{end}"
+    if begin in old and end in old:
+        head, rest = old.split(begin, 1)
+        _, tail = rest.split(end, 1)
+        new = head + block + tail
+    else:
+        new = old.rstrip() + ("\n\n" if old.strip() else "") + block + "\n"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(new)

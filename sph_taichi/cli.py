@@ -125,6 +125,9 @@ def cmd_run(argv: list[str]) -> int:
     summary["started"] = started
     summary["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S")
     folder.write_summary(summary)
+    if summary["status"] == "capacity":
+        print(f"{args.config}: {summary['message']}", file=sys.stderr)
+        return EXIT_ERROR
     if summary["status"] == "interrupted":
         print(f"{args.config}: {summary['message']}", file=sys.stderr)
         return EXIT_ERROR

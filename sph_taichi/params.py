@@ -68,6 +68,10 @@ class Params:
     density_band: tuple[float, float] = (0.5, 2.0)
     domain_margin: float = 0.0
     remove_escaped: tuple[int, ...] = ()
+    stage: str = "closed"          # closed, open (inflow/outflow act) or periodic
+    inflow: dict | None = None     # region box, depth, rows (see scene.regions)
+    outflow: dict | None = None
+    capacity: int | None = None
 
     @property
     def dt_initial(self) -> float:
@@ -117,7 +121,19 @@ def fluid_height_along_gravity(scene: Scene) -> float:
     return float(max(tops) - min(bottoms))
 
 
-def derive(scene: Scene) -> Params:
+def stages_of(scene: Scene) -> list[tuple[float, str]]:
+    """(start time, mode) of every stage; a scene without stages has one."""
+    b = scene.boundaries
+    if b.stages:
+        return [(st.t, st.mode) for st in b.stages]
+    if b.inflow is not None or b.outflow is not None:
+        return [(0.0, "open")]
+    return [(0.0, "periodic" if scene.domain.periodic else "closed")]
+
+
+def derive(scene: Scene, stage: str | None = None) -> Params:
+    """The numbers of a run; ``stage`` (open, periodic, closed) defaults to the first stage."""
+    stage = stage or stages_of(scene)[0][1]
     num = scene.numerics
     dim = scene.dim
     dx = num.dx
@@ -153,10 +169,28 @@ def derive(scene: Scene) -> Params:
     vmax0 = max((math.sqrt(sum(v * v for v in b.velocity)) for b in scene.fluids if b.velocity), default=0.0)
     lim = dt_limits(h, c0, vmax0, gmag, numax, num.cfl, num.cfl_force, num.cfl_viscous)
     periodic = {}
-    for item in scene.domain.periodic:
+    for item in (scene.domain.periodic if stage != "open" else []):
         a = "xyz".index(item.axis)
         periodic[a] = tuple(float(s) for s in (item.shift or [0.0] * dim))
     interval = scene.output.interval if scene.output.interval is not None else num.t_end / 50.0
+    lo, hi = list(map(float, scene.domain.min)), list(map(float, scene.domain.max))
+    inflow = outflow = None
+    b = scene.boundaries
+    if stage == "open" and b.inflow is not None:
+        reg = b.inflow
+        rlo = np.asarray(reg.min, float)
+        rhi = rlo + np.asarray(reg.size, float)
+        inflow = {"lo": rlo.tolist(), "hi": rhi.tolist(), "depth": reg.depth, "velocity": reg.velocity,
+                  "profile": reg.profile, "water": [p.name for p in scene.phases].index(reg.water_phase),
+                  "air": [p.name for p in scene.phases].index(reg.air_phase) if reg.air_phase else -1}
+        lo = np.minimum(lo, rlo).tolist()
+        hi = np.maximum(hi, rhi).tolist()
+    if stage == "open" and b.outflow is not None:
+        rlo = np.asarray(b.outflow.min, float)
+        rhi = rlo + np.asarray(b.outflow.size, float)
+        outflow = {"lo": rlo.tolist(), "hi": rhi.tolist(), "velocity": b.outflow.velocity}
+        lo = np.minimum(lo, rlo).tolist()
+        hi = np.maximum(hi, rhi).tolist()
     return Params(
         dim=dim, dx=dx, h=h, support=2.0 * h, volume=volume, kernel=num.kernel,
         kernel_alpha=kernel.alpha(dim) / h**dim,
@@ -169,7 +203,8 @@ def derive(scene: Scene) -> Params:
         cfl=num.cfl, cfl_force=num.cfl_force, cfl_viscous=num.cfl_viscous,
         dt_acoustic=lim["acoustic"], dt_force=lim["force"], dt_viscous=lim["viscous"],
         t_end=num.t_end, output_interval=interval, precision=num.precision,
-        domain_lo=tuple(scene.domain.min), domain_hi=tuple(scene.domain.max), periodic=periodic,
+        domain_lo=tuple(lo), domain_hi=tuple(hi), periodic=periodic,
+        stage=stage, inflow=inflow, outflow=outflow, capacity=num.capacity,
         density_band=band, domain_margin=num.guard.domain_margin_h * h,
         remove_escaped=tuple(sorted({[p.name for p in scene.phases].index(n) for n in num.guard.remove_escaped})),
     )

@@ -1,4 +1,5 @@
-"""The time loop: steps, output times, diagnostics, observers, the guard and the summary."""
+"""The time loop: steps, stages, output times, diagnostics, probes, observers, the guard and
+the summary."""
 from __future__ import annotations
 
 import math
@@ -10,9 +11,9 @@ import numpy as np
 from .config.schema import Scene
 from .output.run_folder import RunFolder
 from .output.vtk import frame_arrays
-from .params import Params, derive
+from .params import Params, derive, stages_of
 from .scene.build import ParticleSet, build_particles
-from .solver import Solver, Unstable
+from .solver import CapacityExceeded, Solver, Unstable
 from .state import FLUID, WALL
 
 Observer = Callable[["Simulation", dict], None]
@@ -23,17 +24,31 @@ class Simulation:
         from .runtime import ensure_taichi
 
         self.scene = scene
-        self.params = params or derive(scene)
+        self.stages = stages_of(scene)
+        self.stage_index = 0
+        self.params = params or derive(scene, self.stages[0][1])
         ensure_taichi(scene.runtime.arch, self.params.precision, scene.runtime.threads, scene.runtime.offline_cache)
         self.particles = particles if particles is not None else build_particles(scene, self.params)
+        self.masses = np.array([p.mass for p in self.params.phases])
+        n_ph = len(self.params.phases)
+        # counters of earlier stages (the solver's own restart at each stage)
+        self._carried = {"removed": np.zeros(n_ph, int), "inflow": np.zeros(n_ph, int),
+                         "outflow": np.zeros(n_ph, int)}
+        self.open_regions = any(m == "open" for _, m in self.stages) and (
+            scene.boundaries.inflow is not None or scene.boundaries.outflow is not None)
         t0 = time.perf_counter()
         self.solver = Solver(self.params, self.particles)
         self.solver.initialise()
         self.setup_s = time.perf_counter() - t0
-        self.masses = np.array([p.mass for p in self.params.phases])
         self.limit_counts = {"acoustic": 0, "force": 0, "viscous": 0, "skin": 0}
         self.dt = 0.0
         self.limit = ""
+        self.events: list[dict] = []
+        self.probes = None
+        if scene.probes:
+            from .probes import ProbeSet
+
+            self.probes = ProbeSet(scene.probes, self)
         self.initial = self.diagnostics(self.snapshot(), 0.0)
 
     # ------------------------------------------------------------------ state
@@ -45,19 +60,34 @@ class Simulation:
     def steps(self) -> int:
         return self.solver.steps
 
+    @property
+    def stage(self) -> str:
+        return self.stages[self.stage_index][1]
+
     def snapshot(self) -> dict:
         return self.solver.state.snapshot()
 
+    def counters(self) -> dict[str, np.ndarray]:
+        s = self.solver
+        return {"removed": self._carried["removed"] + s.removed.to_numpy(),
+                "inflow": self._carried["inflow"] + s.inflow_count.to_numpy(),
+                "outflow": self._carried["outflow"] + s.outflow_count.to_numpy()}
+
     def diagnostics(self, snap: dict, wall_s: float) -> dict:
-        fluid = snap["kind"] != WALL
-        row = {"step": self.steps, "t": self.t, "dt": self.dt, "dt_limit": self.limit,
+        """One row of diagnostics.csv. Masses count the fluid of the main region (kind fluid);
+        inflow_/outflow_ are the cumulative masses that crossed into and out of it."""
+        fluid = snap["kind"] == FLUID
+        row = {"step": self.steps, "t": self.t, "dt": self.dt, "dt_limit": self.limit, "stage": self.stage,
                "n_active": int(len(snap["x"])), "wall_s": wall_s}
-        removed = self.solver.removed.to_numpy()
+        c = self.counters()
         for k, ph in enumerate(self.params.phases):
             # each particle of a phase carries rho0 dx^d: the phase mass is count x mass
             row[f"mass_{ph.name}"] = int(np.sum(fluid & (snap["phase"] == k))) * ph.mass
             if k in self.params.remove_escaped:
-                row[f"removed_{ph.name}"] = int(removed[k])
+                row[f"removed_{ph.name}"] = int(c["removed"][k])
+            if self.open_regions:
+                row[f"inflow_{ph.name}"] = int(c["inflow"][k]) * ph.mass
+                row[f"outflow_{ph.name}"] = int(c["outflow"][k]) * ph.mass
         v = snap["v"][fluid].astype(np.float64)
         m = self.masses[snap["phase"][fluid].astype(np.int64)]
         speed2 = np.einsum("ij,ij->i", v, v)
@@ -69,6 +99,36 @@ class Simulation:
 
     def frame(self, snap: dict):
         return frame_arrays(snap, self.masses, self.scene.output.fields, self.params.dim)
+
+    # ------------------------------------------------------------------ stages
+    def switch_stage(self) -> None:
+        """Start the next stage: a new solver (its compile-time structure may differ: regions,
+        periodicity) on the particles of the main region; inflow and outflow particles end."""
+        old = self.solver
+        c = self.counters()
+        self._carried = c
+        self.stage_index += 1
+        mode = self.stage
+        params = derive(self.scene, mode)
+        snap = old.state.snapshot(("x", "v", "rho", "phase", "kind", "slip", "id"))
+        keep = (snap["kind"] == FLUID) | (snap["kind"] == WALL)
+        x = snap["x"].astype(np.float64)
+        lo, hi = np.array(params.domain_lo), np.array(params.domain_hi)
+        for a in params.periodic:
+            # only the main region is periodic: fluid and walls outside the period end here
+            keep &= (x[:, a] >= lo[a]) & (x[:, a] < hi[a])
+        n_before = int(np.sum(snap["kind"] == FLUID))
+        particles = ParticleSet(x=x[keep], v=snap["v"][keep], rho=snap["rho"][keep], phase=snap["phase"][keep],
+                                kind=snap["kind"][keep], slip=snap["slip"][keep], id=snap["id"][keep])
+        solver = Solver(params, particles)
+        solver.t, solver.steps = old.t, old.steps
+        solver.next_id[None] = int(old.next_id[None])
+        solver.initialise()
+        self.solver, self.params = solver, params
+        self.events.append({"t": self.t, "step": self.steps, "stage": mode,
+                            "fluid_particles": int(np.sum(particles.kind == FLUID)),
+                            "dropped_region_particles": int(len(snap["x"]) - int(keep.sum())),
+                            "fluid_before": n_before})
 
     # ------------------------------------------------------------------ loop
     def run(self, folder: RunFolder | None = None, progress: bool = True, observers: tuple[Observer, ...] = (),
@@ -85,12 +145,17 @@ class Simulation:
         out_index = 0
         blocked_s = 0.0
         status, message, info = "ok", "", None
+        self.particle_steps = 0
+        n_now = self.solver.state.n_active
+        steps_at_count = self.steps
 
         def output():
-            nonlocal out_index, blocked_s
+            nonlocal out_index, blocked_s, n_now, steps_at_count
             tb = time.perf_counter()
             snap = self.snapshot()
             row = self.diagnostics(snap, time.perf_counter() - wall0)
+            self.particle_steps += n_now * (self.steps - steps_at_count)
+            n_now, steps_at_count = row["n_active"], self.steps
             if folder is not None:
                 folder.diagnostics.write(row)
                 if folder.frames is not None:
@@ -107,17 +172,23 @@ class Simulation:
         last_bar = wall0
         try:
             while self.t < t_end * (1 - 1e-12) and (max_steps is None or self.steps < max_steps):
+                next_stage = self.stages[self.stage_index + 1][0] if self.stage_index + 1 < len(self.stages) \
+                    else math.inf
+                if self.t >= next_stage * (1 - 1e-12):
+                    self.switch_stage()
+                    continue
                 dt, limit = self.solver.next_dt()
-                target = min(t_end, next_out)
+                target = min(t_end, next_out, next_stage)
+                hit_out = False
                 if self.t + dt >= target * (1 - 1e-12):
                     dt = max(target - self.t, 0.0)
-                    hit = True
-                else:
-                    hit = False
+                    hit_out = target == next_out or target == t_end
                 self.dt, self.limit = dt, limit
                 self.limit_counts[limit] += 1
                 self.solver.step(dt)
-                if hit:
+                if self.probes is not None:
+                    self.probes.after_step(self)
+                if hit_out:
                     if abs(self.t - t_end) <= 1e-12 * t_end:
                         self.solver.t = t_end
                     last_row = output()
@@ -141,6 +212,8 @@ class Simulation:
                     folder.write_unstable(points, data)
                 except RuntimeError:
                     pass
+        except CapacityExceeded as exc:
+            status, message = "capacity", str(exc)
         except KeyboardInterrupt:
             status, message = "interrupted", f"interrupted at t = {self.t:.6g} s (step {self.steps})"
         finally:
@@ -149,13 +222,15 @@ class Simulation:
                 bar.refresh()
                 bar.close()
         loop_s = time.perf_counter() - wall0
+        self.particle_steps += n_now * (self.steps - steps_at_count)
+        if self.probes is not None and folder is not None:
+            self.probes.write(folder.path)
         if folder is not None:
             folder.close()  # waits for the frame writer
         return self.summary(status, message, info, loop_s, blocked_s, folder)
 
     def summary(self, status, message, info, loop_s, blocked_s, folder) -> dict:
         final = self.diagnostics(self.snapshot(), loop_s)
-        n = final["n_active"]
         mass_check = {}
         for ph in self.params.phases:
             key = f"mass_{ph.name}"
@@ -166,10 +241,10 @@ class Simulation:
             "message": message,
             "t": self.t,
             "steps": self.steps,
-            "n_particles": n,
+            "n_particles": final["n_active"],
             "setup_s": self.setup_s,
             "loop_s": loop_s,
-            "particle_steps_per_s": n * self.steps / loop_s if loop_s > 0 and self.steps else 0.0,
+            "particle_steps_per_s": getattr(self, "particle_steps", 0) / loop_s if loop_s > 0 else 0.0,
             "wall_s_per_simulated_s": loop_s / self.t if self.t > 0 else math.nan,
             "dt_limit_counts": dict(self.limit_counts),
             "final": {"max_speed": final["max_speed"], "kinetic_energy": final["kinetic_energy"],
@@ -178,6 +253,12 @@ class Simulation:
                        "frames": len(folder.frames.entries) if folder and folder.frames else 0,
                        "frame_write_s": folder.frames.write_s if folder and folder.frames else 0.0},
         }
+        if self.events:
+            out["stages"] = self.events
+        if self.open_regions:
+            c = self.counters()
+            out["flux"] = {ph.name: {"in": int(c["inflow"][k]) * ph.mass, "out": int(c["outflow"][k]) * ph.mass}
+                           for k, ph in enumerate(self.params.phases)}
         if info is not None:
             out["unstable"] = info
         return out

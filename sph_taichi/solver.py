@@ -37,11 +37,15 @@ from .physics import terms
 from .physics.eos import make_eos
 from .physics.kernels import get_kernel
 from .scene.build import ParticleSet
-from .state import FLUID, NO_SLIP, REMOVED, WALL, ParticleState, capacity_bucket
+from .state import FLUID, INFLOW, NO_SLIP, OUTFLOW, REMOVED, WALL, ParticleState, capacity_bucket
 
 BIG = 1e30
 NONE = 2147483647
 SKIN = 0.1  # extra cell width, in h, for the midpoint pairs of the continuity walk
+
+
+class CapacityExceeded(RuntimeError):
+    """More particles were needed than the fields hold; nothing was overwritten."""
 
 
 class Unstable(RuntimeError):
@@ -64,7 +68,13 @@ class Solver:
         self.real = real = real_type(params.precision)
         self.n_phases = len(params.phases)
         n = len(particles)
-        self.capacity = capacity or capacity_bucket(n)
+        need = n
+        if params.inflow is not None:  # room to fill the whole domain and the regions
+            box = np.array(params.domain_hi) - np.array(params.domain_lo)
+            need = max(n, int(1.1 * np.prod(box) / params.volume) + n)
+        self.capacity = capacity or params.capacity or capacity_bucket(need)
+        if self.capacity < n:
+            raise CapacityExceeded(f"numerics.capacity = {self.capacity} is below the {n} particles of the scene")
         # ---- compile-time structure
         self.kernel = get_kernel(params.kernel)
         self.continuity = params.continuity
@@ -74,6 +84,20 @@ class Solver:
         self.mass_mod = params.mass_modification if self.n_phases > 1 else "none"
         self.remove_escaped = tuple(params.remove_escaped)
         self.removed = ti.field(ti.i32, shape=self.n_phases)
+        # boundary regions (open stage): compile-time presence, run-time numbers
+        self.has_inflow = params.inflow is not None
+        self.has_outflow = params.outflow is not None
+        self.inflow_count = ti.field(ti.i32, shape=self.n_phases)   # particles that entered the main region
+        self.outflow_count = ti.field(ti.i32, shape=self.n_phases)  # particles that entered the outflow region
+        self.next_id = ti.field(ti.i32, shape=())
+        rows = particles.inflow_rows if self.has_inflow else None
+        self.n_rows = len(rows["y"]) if rows is not None else 1
+        self.row_y = ti.field(real, shape=self.n_rows)
+        self.row_u = ti.field(real, shape=self.n_rows)
+        self.row_rho = ti.field(real, shape=self.n_rows)
+        self.row_phase = ti.field(ti.i32, shape=self.n_rows)
+        self.row_cursor = ti.field(real, shape=self.n_rows)
+        self.out_extrapolate = self.has_outflow and params.outflow["velocity"] == "extrapolate"
         self.dd = params.density_diffusion > 0.0
         self.gamma7 = all(p.gamma == 7.0 for p in params.phases)
         self.eos_p, self.eos_rho = make_eos(self.gamma7)
@@ -99,7 +123,8 @@ class Solver:
             {"h": real, "inv_h": real, "alpha": real, "support2": real, "volume": real,
              "c_mu": real, "eta2h2": real, "cs_dx2": real, "gravity": vec, "lo": vec, "hi": vec,
              "p_b": real, "dt": real, "skin": real,
-             "alpha_c0_h": real, "delta_c0_h": real, "inv_c02": real},
+             "alpha_c0_h": real, "delta_c0_h": real, "inv_c02": real, "dx": real,
+             "in_x0": real, "in_x1": real, "out_x0": real, "out_x1": real},
             shape=())
         self.ph = ti.Struct.field(
             {"rho0": real, "mass": real, "B": real, "gamma": real, "inv_gamma": real, "mu": real,
@@ -107,6 +132,13 @@ class Solver:
             shape=self.n_phases)
         self._set_params()
         self.state.load(particles.arrays())
+        self.next_id[None] = int(particles.id.max()) + 1 if n else 0
+        if rows is not None:
+            self.row_y.from_numpy(np.asarray(rows["y"], dtype=self.state_dtype()))
+            self.row_u.from_numpy(np.asarray(rows["u"], dtype=self.state_dtype()))
+            self.row_rho.from_numpy(np.asarray(rows["rho"], dtype=self.state_dtype()))
+            self.row_phase.from_numpy(np.asarray(rows["phase"], dtype=np.int32))
+            self.row_cursor.from_numpy(np.asarray(rows["cursor"], dtype=self.state_dtype()))
         self.t = 0.0
         self.steps = 0
         self.last_stats: dict | None = None
@@ -136,12 +168,20 @@ class Solver:
         m.alpha_c0_h = P.artificial_viscosity * P.c0 * P.h
         m.delta_c0_h = P.density_diffusion * P.c0 * P.h
         m.inv_c02 = 1.0 / P.c0**2
+        m.dx = P.dx
+        if P.inflow is not None:
+            m.in_x0, m.in_x1 = P.inflow["lo"][0], P.inflow["hi"][0]
+        if P.outflow is not None:
+            m.out_x0, m.out_x1 = P.outflow["lo"][0], P.outflow["hi"][0]
         self.prm[None] = m
         for k, ph in enumerate(P.phases):
             e = self.ph[k]
             e.rho0, e.mass, e.B, e.gamma, e.inv_gamma, e.mu = ph.rho0, ph.mass, ph.B, ph.gamma, 1.0 / ph.gamma, ph.mu
             e.band_lo, e.band_hi = ph.density_band
             self.ph[k] = e
+
+    def state_dtype(self):
+        return np.float32 if self.real == ti.f32 else np.float64
 
     # ------------------------------------------------------------------ helpers
     @ti.func
@@ -243,15 +283,49 @@ class Solver:
 
     # ------------------------------------------------------------------ step kernels
     @ti.func
+    def _mirror_task(self, i, j, r, acc: ti.template()):
+        s = self.state
+        r2 = r.dot(r)
+        if r2 < acc.support2 and s.kind[j] == FLUID:
+            w = acc.alpha * self.kernel.f(ti.sqrt(r2) * acc.inv_h)
+            vol = self.ph[self.phase_of(j)].mass / s.rho[j] * w
+            acc.sw += vol
+            acc.v += vol * s.v[j]
+            acc.p += vol * s.p[j]
+
+    @ti.func
+    def _outlet(self):
+        """Zero-gradient outlet: an outflow particle within 2h of the outlet plane takes the
+        velocity and pressure of the fluid at its mirror image across the plane (Shepard
+        interpolation); farther downstream it keeps what it has."""
+        s = self.state
+        P = self.prm[None]
+        for i in range(s.n[None]):
+            if s.kind[i] == OUTFLOW and s.x[i][0] < P.out_x0 + 2.0 * P.h:
+                q = s.x[i]
+                q[0] = 2.0 * P.out_x0 - q[0]
+                acc = ti.Struct(sw=0.0, v=ti.Vector.zero(self.real, self.dim), p=0.0, support2=P.support2,
+                                alpha=P.alpha, inv_h=P.inv_h)
+                self.cells.for_each_neighbor(i, q, s.x, self._mirror_task, acc)
+                if acc.sw > 0.1:
+                    k = self.phase_of(i)
+                    s.v[i] = acc.v / acc.sw
+                    s.rho[i] = self.eos_rho(acc.p / acc.sw, self.ph[k].rho0, self.ph[k].B, self.ph[k].inv_gamma,
+                                            P.p_b)
+
+    @ti.func
     def _kick_drift_and_bin(self):
         s = self.state
         dt = self.prm[None].dt
         for i in range(s.n[None]):
-            if s.kind[i] == FLUID:
+            kind = s.kind[i]
+            if kind == FLUID:
                 vh = s.v[i] + 0.5 * dt * s.a[i]
                 s.v[i] = vh
                 s.x[i] = self.wrap(s.x[i] + dt * vh)
-            self.cells.count(i, s.x[i], s.kind[i] != REMOVED)
+            elif kind == INFLOW or kind == OUTFLOW:
+                s.x[i] += dt * s.v[i]  # set by the boundary condition: they move as prescribed
+            self.cells.count(i, s.x[i], kind != REMOVED)
 
     @ti.func
     def _continuity_task(self, i, j, r, acc: ti.template()):
@@ -338,7 +412,7 @@ class Solver:
         for i in range(s.n[None]):
             if s.kind[i] != WALL:
                 k = self.phase_of(i)
-                if advance:
+                if advance and s.kind[i] == FLUID:
                     s.rho[i] += P.dt * s.drho[i]
                 s.p[i] = self.eos_p(s.rho[i], self.ph[k].rho0, self.ph[k].B, self.ph[k].gamma, P.p_b)
         if ti.static(self.has_walls):
@@ -423,16 +497,19 @@ class Solver:
                 acc.a += terms.viscous_kajtar_monaghan(m_b, acc.rho, rho_b, acc.mu, mu_b, acc.v - v_v, r, r2,
                                                        acc.h, acc.eta2h2, acc.c_mu, gradW)
             if ti.static(self.av):
-                # v_b = 0 for a wall: the wall itself is at rest
-                acc.a += terms.artificial_viscosity_monaghan(m_b, acc.rho, rho_b, acc.v - s.v[j], r, r2, acc.alpha_c0_h,
-                                                             acc.eta2h2, gradW)
+                # v_b = 0 for a wall (it is at rest); a free-slip wall exerts no tangential stress,
+                # so it takes no part in the artificial viscosity either
+                if visc:
+                    acc.a += terms.artificial_viscosity_monaghan(m_b, acc.rho, rho_b, acc.v - s.v[j], r, r2,
+                                                                 acc.alpha_c0_h, acc.eta2h2, gradW)
 
     @ti.func
     def _momentum(self):
         s = self.state
         g = self.prm[None].gravity
         for i in range(s.n[None]):
-            if s.kind[i] == FLUID:
+            # inflow particles get a too, so that they kick correctly once they become fluid
+            if s.kind[i] == FLUID or (ti.static(self.has_inflow) and s.kind[i] == INFLOW):
                 acc = self._own(i)
                 self.cells.for_each_neighbor(i, s.x[i], s.x, self._momentum_task, acc)
                 s.a[i] = acc.a + g
@@ -479,19 +556,74 @@ class Solver:
                 if ti.static(self.sgs):
                     mu += s.mu_t[i]
                 ti.atomic_max(numax, mu / rho)
+                if ti.static(self.has_outflow):
+                    if s.kind[i] == FLUID and xi[0] >= P.out_x0:
+                        s.kind[i] = ti.cast(OUTFLOW, ti.u8)  # it keeps the velocity it entered with
+                        ti.atomic_add(self.outflow_count[k], 1)
+            elif ti.static(self.has_inflow) and s.kind[i] == INFLOW:
+                if s.x[i][0] >= P.in_x1:
+                    s.kind[i] = ti.cast(FLUID, ti.u8)
+                    ti.atomic_add(self.inflow_count[self.phase_of(i)], 1)
+                ti.atomic_max(vmax2, s.v[i].dot(s.v[i]))
+            elif ti.static(self.has_outflow) and s.kind[i] == OUTFLOW:
+                xi = s.x[i]
+                gone = xi[0] >= P.out_x1
+                for d in ti.static(range(self.dim)):
+                    gone = gone or xi[d] < P.lo[d] or xi[d] > P.hi[d]
+                if gone:
+                    s.kind[i] = ti.cast(REMOVED, ti.u8)
+                else:
+                    ti.atomic_max(vmax2, s.v[i].dot(s.v[i]))
         return ti.Vector([vmax2, amax2, numax, ti.cast(bad, ti.f32)])
+
+    @ti.func
+    def _inject(self):
+        """New inflow particles at the region's upstream end: each lattice row advances by
+        u dt per step and gets a particle whenever it has advanced by dx, so the mass flux is
+        rho u dx per row (rho U A in all)."""
+        s = self.state
+        P = self.prm[None]
+        for r in range(self.n_rows):
+            c = self.row_cursor[r] + P.dt * self.row_u[r]
+            k = self.row_phase[r]
+            while c >= P.dx:
+                c -= P.dx
+                if k >= 0:
+                    slot = ti.atomic_add(s.n[None], 1)
+                    if slot < self.capacity:
+                        s.x[slot] = ti.Vector.zero(self.real, self.dim)
+                        s.x[slot][0] = P.in_x0 + 0.5 * P.dx + c
+                        s.x[slot][1] = self.row_y[r]
+                        s.v[slot] = ti.Vector.zero(self.real, self.dim)
+                        s.v[slot][0] = self.row_u[r]
+                        s.a[slot] = ti.Vector.zero(self.real, self.dim)
+                        s.rho[slot] = self.row_rho[r]
+                        s.phase[slot] = ti.cast(k, ti.u8)
+                        s.kind[slot] = ti.cast(INFLOW, ti.u8)
+                        s.slip[slot] = ti.cast(0, ti.u8)
+                        s.id[slot] = ti.atomic_add(self.next_id[None], 1)
+            self.row_cursor[r] = c
 
     # ------------------------------------------------------------------ schedule
     @ti.kernel
-    def _step(self, dt: float) -> ti.types.vector(4, ti.f32):
+    def _step(self, dt: float) -> ti.types.vector(5, ti.f32):
         """One whole step in one launch; each loop in the functions below is a parallel pass."""
         self.prm[None].dt = dt
         self._kick_drift_and_bin()
         self.cells.build(self.state.n)
+        if ti.static(self.out_extrapolate):
+            self._outlet()
         self._continuity()
         self._update_and_walls(1)
         self._momentum()
-        return self._kick(1)
+        out = self._kick(1)
+        over = 0
+        if ti.static(self.has_inflow):
+            self._inject()
+            if self.state.n[None] > self.capacity:  # never overwrite: report and stop
+                over = self.state.n[None] - self.capacity
+                self.state.n[None] = self.capacity
+        return ti.Vector([out[0], out[1], out[2], out[3], ti.cast(over, ti.f32)])
 
     @ti.kernel
     def _start(self) -> ti.types.vector(4, ti.f32):
@@ -524,11 +656,16 @@ class Solver:
 
     def step(self, dt: float) -> None:
         """Advance by dt; raise Unstable with the bad particle's details if the guard fires."""
-        bad = self._read_stats(self._step(dt))
+        st = self._step(dt)
+        bad = self._read_stats(st)
         self.t += dt
         self.steps += 1
         if bad < NONE - 1000:
             raise Unstable(*self._describe_bad(bad))
+        if st[4] > 0:
+            raise CapacityExceeded(
+                f"at t = {self.t:.6g} s the inflow needed {int(st[4])} particles beyond the capacity of "
+                f"{self.capacity}; set numerics.capacity larger (now {self.capacity})")
 
     def _describe_bad(self, i: int) -> tuple[str, dict]:
         s = self.state

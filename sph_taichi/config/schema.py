@@ -76,8 +76,78 @@ class PolygonSolid(SolidBase):
     vertices: list[Vector] = Field(min_length=3, description="[m] Corners of a 2D solid polygon, in order.")
 
 
-Solid = Annotated[Union[BoxSolid, TankSolid, PolygonSolid], Field(discriminator="type")]
-SOLID_TYPES = ("box", "tank", "polygon")
+class StepsSolid(SolidBase):
+    """A 2D stepped chute falling towards +x: a flat top, ``count`` steps, a flat bottom."""
+
+    type: Literal["steps"]
+    origin: Vector = Field(description="[m] Edge of the first step: the downstream end of the top flat.")
+    step_height: float = Field(gt=0, description="[m] Riser height s.")
+    step_length: Optional[float] = Field(None, gt=0, description="[m] Tread length l (or give slope_deg).")
+    slope_deg: Optional[float] = Field(None, gt=0, lt=90, description="[deg] Chute slope; l = s / tan(slope).")
+    count: int = Field(ge=1, le=100, description="Number of risers; the first is at origin.")
+    upstream: float = Field(0.0, ge=0, description="[m] Length of the flat top before the first riser.")
+    downstream: float = Field(0.0, ge=0, description="[m] Length of the flat after the last riser.")
+
+
+Solid = Annotated[Union[BoxSolid, TankSolid, PolygonSolid, StepsSolid], Field(discriminator="type")]
+SOLID_TYPES = ("box", "tank", "polygon", "steps")
+
+
+# --------------------------------------------------------------------------- boundary regions
+class Inflow(Strict):
+    """Upstream region whose particles are set by the boundary condition (paper, Fig. 1)."""
+
+    min: Vector = Field(description="[m] Lower corner of the inflow region (its floor is a solid).")
+    size: Vector = Field(description="[m] Edge lengths; the flow enters the main region through its +x face.")
+    depth: float = Field(gt=0, description="[m] Water depth above the region's floor; above it, air (if "
+                         "air_phase is set) up to the region's top.")
+    velocity: float = Field(gt=0, description="[m/s] Mean inflow speed U along +x.")
+    profile: Optional[str] = Field(
+        None, description="Velocity profile u(y) as an expression of y (height above the region's floor), "
+        "d (depth) and U, e.g. 'U*(8/7)*(y/d)**(1/7)'; null: uniform U. Air rows move at the surface speed.")
+    water_phase: str = Field(description="Phase injected below the depth.")
+    air_phase: Optional[str] = Field(None, description="Phase injected above the depth (null: none).")
+
+
+class Outflow(Strict):
+    """Downstream region: particles keep the velocity they entered with and are deleted at its end."""
+
+    min: Vector = Field(description="[m] Lower corner of the outflow region.")
+    size: Vector = Field(description="[m] Edge lengths; particles that leave through its +x face are deleted.")
+    velocity: Literal["keep", "extrapolate"] = Field(
+        "keep", description="keep: a particle moves on with the velocity it entered with (the paper's rule; "
+        "right for supercritical outflow); extrapolate: within 2h of the outlet plane it takes the velocity "
+        "and pressure of the fluid at its mirror image across the plane (a zero-gradient outlet), farther "
+        "on it keeps them.")
+
+
+class Stage(Strict):
+    t: float = Field(ge=0, description="[s] Time at which the stage starts.")
+    mode: Literal["open", "periodic"] = Field(
+        description="open: inflow and outflow regions act; periodic: they are removed and the domain is "
+        "periodic along domain.periodic (with its shift).")
+
+
+class Boundaries(Strict):
+    inflow: Optional[Inflow] = None
+    outflow: Optional[Outflow] = None
+    stages: list[Stage] = Field(default_factory=list, description="Boundary modes in time; the first starts "
+                                "at t = 0. Empty: open if regions are given, else as domain.periodic says.")
+
+
+# --------------------------------------------------------------------------- probes
+class Probe(Strict):
+    name: str = Field(description="File stem for OUT/probes/<name>*.csv and .png.")
+    points: Optional[list[Vector]] = Field(None, description="[m] Explicit sampling points.")
+    line: Optional[list[Vector]] = Field(None, min_length=2, max_length=2,
+                                         description="[m] Segment from the first to the second point.")
+    grid: Optional[list[Vector]] = Field(None, min_length=2, max_length=2,
+                                         description="[m] Lower and upper corner of a box of points.")
+    n: list[int] = Field([21], min_length=1, description="Points along the line, or per axis of the grid.")
+    every: int = Field(10, ge=1, description="Sample every this many steps.")
+    average: Optional[list[float]] = Field(
+        None, min_length=2, max_length=2, description="[s] Time window of the running averages (null: the "
+        "whole run).")
 
 
 # --------------------------------------------------------------------------- fluids
@@ -175,6 +245,9 @@ class Numerics(Strict):
     max_steps: Optional[int] = Field(None, ge=1, description="Stop after this many steps (null: no limit).")
     precision: Literal["f32", "f64"] = Field("f32", description="Floating-point precision of the fields.")
     wall_layers: Optional[int] = Field(None, ge=1, le=10, description="Wall layer count; null: ceil(2h/dx).")
+    capacity: Optional[int] = Field(
+        None, ge=1, description="Particle capacity of the fields; null: the initial count, or with an inflow "
+        "enough to fill the domain and the regions. A run that needs more stops with a message.")
     guard: Guard = Field(default_factory=Guard, description="Instability guard.")
 
 
@@ -252,6 +325,10 @@ class Scene(Strict):
     fluids: list[FluidBlock] = Field(min_length=1, description="Fluid blocks.")
     air: Optional[Air] = Field(None, description="Air seeded around the water and in boxes, on the water's "
                                "lattice, never inside solids or other fluid.")
+    boundaries: Boundaries = Field(default_factory=Boundaries, description="Inflow and outflow regions, and "
+                                   "the boundary mode in time.")
+    probes: list[Probe] = Field(default_factory=list, description="Fixed sampling points with SPH "
+                                "interpolation (Eq. 14) and running time averages.")
     numerics: Numerics
     output: Output = Field(default_factory=Output)
     runtime: Runtime = Field(default_factory=Runtime)

@@ -41,6 +41,18 @@ def _vec_problems(scene: Scene) -> list[str]:
         for i, b in enumerate(scene.air.boxes):
             need(f"air.boxes.{i}.min", b.min)
             need(f"air.boxes.{i}.size", b.size)
+    for name in ("inflow", "outflow"):
+        reg = getattr(scene.boundaries, name)
+        if reg is not None:
+            need(f"boundaries.{name}.min", reg.min)
+            need(f"boundaries.{name}.size", reg.size)
+    for i, s in enumerate(scene.solids):
+        if s.type == "steps":
+            need(f"solids.{i}.origin", s.origin, 2)
+    for i, p in enumerate(scene.probes):
+        for key in ("points", "line", "grid"):
+            for j, v in enumerate(getattr(p, key) or []):
+                need(f"probes.{i}.{key}.{j}", v)
     return out
 
 
@@ -115,6 +127,14 @@ def _structure_problems(scene: Scene) -> list[str]:
         for i, b in enumerate(air.boxes):
             if any(v <= 0 for v in b.size):
                 out.append(f"air.boxes.{i}.size: every edge must be positive (got {b.size!r})")
+    out += _region_problems(scene, names)
+    for i, s in enumerate(scene.solids):
+        if s.type == "steps":
+            if d != 2:
+                out.append(f"solids.{i}.type: steps are 2D only (got 'steps' with dim = {d})")
+            if (s.step_length is None) == (s.slope_deg is None):
+                out.append(f"solids.{i}.step_length: give step_length or slope_deg, one of them "
+                           f"(got step_length = {s.step_length!r}, slope_deg = {s.slope_deg!r})")
     for i, s in enumerate(scene.solids):
         if s.type in ("box", "tank") and any(v <= 0 for v in s.size):
             out.append(f"solids.{i}.size: every edge must be positive (got {s.size!r})")
@@ -124,6 +144,58 @@ def _structure_problems(scene: Scene) -> list[str]:
             for side in s.open:
                 if "xyz".index(side[0]) >= d:
                     out.append(f"solids.{i}.open: no side {side!r} in {d}D")
+    return out
+
+
+def _region_problems(scene: Scene, names: list[str]) -> list[str]:
+    out = []
+    b = scene.boundaries
+    if (b.inflow or b.outflow) and scene.dim != 2:
+        out.append("boundaries: inflow and outflow regions are 2D only (flow along +x, gravity along -y)")
+    if b.inflow is not None:
+        reg = b.inflow
+        if any(v <= 0 for v in reg.size):
+            out.append(f"boundaries.inflow.size: every edge must be positive (got {reg.size!r})")
+        elif reg.depth > reg.size[1] + 1e-12:
+            out.append(f"boundaries.inflow.depth: deeper than the region ({reg.size[1]:g} m) (got {reg.depth!r})")
+        if reg.water_phase not in names:
+            out.append(f"boundaries.inflow.water_phase: no phase of that name; phases are {names} "
+                       f"(got {reg.water_phase!r})")
+        if reg.air_phase is not None and reg.air_phase not in names:
+            out.append(f"boundaries.inflow.air_phase: no phase of that name; phases are {names} "
+                       f"(got {reg.air_phase!r})")
+        if reg.profile:
+            from ..scene.expr import ExpressionError, check_value
+
+            try:
+                check_value(reg.profile, {"y", "d", "U"})
+            except ExpressionError as exc:
+                out.append(f"boundaries.inflow.profile: {exc} (got {reg.profile!r})")
+    if b.outflow is not None and any(v <= 0 for v in b.outflow.size):
+        out.append(f"boundaries.outflow.size: every edge must be positive (got {b.outflow.size!r})")
+    times = [st.t for st in b.stages]
+    if b.stages:
+        if times[0] != 0:
+            out.append(f"boundaries.stages.0.t: the first stage starts at t = 0 (got {times[0]!r})")
+        for i in range(1, len(times)):
+            if times[i] <= times[i - 1]:
+                out.append(f"boundaries.stages.{i}.t: stages must start in increasing time (got {times[i]!r})")
+        for i, st in enumerate(b.stages):
+            if st.mode == "periodic" and not scene.domain.periodic:
+                out.append(f"boundaries.stages.{i}.mode: 'periodic' needs domain.periodic (got {st.mode!r})")
+            if st.mode == "open" and b.inflow is None and b.outflow is None:
+                out.append(f"boundaries.stages.{i}.mode: 'open' needs an inflow or outflow region (got {st.mode!r})")
+    probe_names = [p.name for p in scene.probes]
+    for i, p in enumerate(scene.probes):
+        given = [k for k in ("points", "line", "grid") if getattr(p, k) is not None]
+        if len(given) != 1:
+            out.append(f"probes.{i}: give exactly one of points, line, grid (got {given or 'none'})")
+        if probe_names.index(p.name) != i:
+            out.append(f"probes.{i}.name: duplicate probe name (got {p.name!r})")
+        if any(k < 1 for k in p.n):
+            out.append(f"probes.{i}.n: counts must be at least 1 (got {p.n!r})")
+        if p.average is not None and p.average[1] <= p.average[0]:
+            out.append(f"probes.{i}.average: the window must end after it starts (got {p.average!r})")
     return out
 
 
@@ -151,6 +223,13 @@ def _geometry_problems(scene: Scene) -> list[str]:
         solids.append(solid)
         if isinstance(solid, (Box, Tank)) and min(s.size) < dx:
             out.append(f"solids.{i}.size: an edge is smaller than numerics.dx = {dx:g} (got {s.size!r})")
+        if s.type == "steps" and scene.domain.periodic:
+            from ..scene.geometry import step_length
+
+            for key, value in (("step_height", s.step_height), ("step_length", step_length(s))):
+                if abs(value / dx - round(value / dx)) > 1e-6:
+                    out.append(f"solids.{i}.{key}: a periodic stepped channel needs a whole number of dx "
+                               f"(got {value:g} m = {value / dx:.4g} dx)")
         if isinstance(solid, Polygon):
             ext = solid.v.max(axis=0) - solid.v.min(axis=0)
             if solid.area() <= 0:
@@ -158,7 +237,11 @@ def _geometry_problems(scene: Scene) -> list[str]:
             elif ext.min() < dx:
                 out.append(f"solids.{i}.vertices: the polygon is thinner than numerics.dx = {dx:g}")
 
-    # fluid blocks inside the domain
+    # fluid blocks inside the domain (and the boundary regions next to it)
+    for reg in (scene.boundaries.inflow, scene.boundaries.outflow):
+        if reg is not None:
+            lo = np.minimum(lo, np.array(reg.min, float))
+            hi = np.maximum(hi, np.array(reg.min, float) + np.array(reg.size, float))
     for i, f in enumerate(scene.fluids):
         flo = np.array(f.min, float)
         fhi = flo + np.array(f.size, float)

@@ -12,7 +12,7 @@ from scipy.spatial import cKDTree
 from ..config.schema import Scene
 from ..params import Params
 from ..physics.eos import tait_density_np
-from ..state import FLUID, FREE_SLIP, KIND_NAMES, NO_SLIP, WALL
+from ..state import FLUID, FREE_SLIP, INFLOW, KIND_NAMES, NO_SLIP, OUTFLOW, WALL
 from .expr import evaluate
 from .geometry import box_sdf, grid_points, lattice_1d, make_solid
 
@@ -26,6 +26,7 @@ class ParticleSet:
     kind: np.ndarray
     slip: np.ndarray
     id: np.ndarray
+    inflow_rows: dict | None = None  # per lattice row of the inflow region: y, u, rho, phase, cursor
 
     def arrays(self) -> dict[str, np.ndarray]:
         return dict(x=self.x, v=self.v, rho=self.rho, phase=self.phase, kind=self.kind, slip=self.slip,
@@ -166,6 +167,33 @@ def _air_points(scene: Scene, params: Params, solids, fluid_x: np.ndarray, fluid
     return pts
 
 
+def inflow_region(scene: Scene, params: Params):
+    """Lattice of the inflow region, its rows' phase and speed, and the region's particles."""
+    reg = scene.boundaries.inflow
+    dx, dim = params.dx, scene.dim
+    lo = np.asarray(reg.min, float)
+    size = np.asarray(reg.size, float)
+    xs = lattice_1d(lo[0], size[0], dx)
+    ys = lattice_1d(lo[1], size[1], dx)
+    y_rel = ys - lo[1]
+    names = [p.name for p in params.phases]
+    water = names.index(reg.water_phase)
+    air = names.index(reg.air_phase) if reg.air_phase else -1
+    phase = np.where(y_rel < reg.depth, water, air)
+    U, d = reg.velocity, reg.depth
+    if reg.profile:
+        from .expr import evaluate_value
+
+        u_w = evaluate_value(reg.profile, {"y": np.minimum(y_rel, d), "d": d, "U": U})
+    else:
+        u_w = np.full(len(ys), U)
+    u = np.where(y_rel < d, u_w, u_w[y_rel < d].max() if np.any(y_rel < d) else U)
+    keep = phase >= 0
+    pts = grid_points([xs, ys[keep]])
+    row_of = np.tile(np.arange(keep.sum()), len(xs))
+    return {"xs": xs, "ys": ys[keep], "u": u[keep], "phase": phase[keep], "points": pts, "row_of": row_of}
+
+
 def build_particles(scene: Scene, params: Params) -> ParticleSet:
     dim, dx = scene.dim, params.dx
     solids = solids_of(scene, params)
@@ -187,6 +215,16 @@ def build_particles(scene: Scene, params: Params) -> ParticleSet:
         vs.append(vel)
         phases.append(np.full(len(pts), params.phase_index(block.phase)))
         hydro.append(np.full(len(pts), block.pressure == "hydrostatic"))
+    inflow = None
+    if params.inflow is not None:
+        inflow = inflow_region(scene, params)
+        xs.append(inflow["points"])
+        vel = np.zeros((len(inflow["points"]), dim))
+        vel[:, 0] = inflow["u"][inflow["row_of"]]
+        vs.append(vel)
+        phases.append(inflow["phase"][inflow["row_of"]])
+        hydro.append(np.ones(len(inflow["points"]), bool))
+        lattice.add(inflow["points"])
     if scene.air is not None:
         air_k = params.phase_index(scene.air.phase)
         pts = _air_points(scene, params, solids, np.concatenate(xs), np.concatenate(phases), lattice, air_k)
@@ -204,6 +242,18 @@ def build_particles(scene: Scene, params: Params) -> ParticleSet:
         sel = phase_f == k
         rho_f[sel] = tait_density_np(p[sel], ph.rho0, ph.B, ph.gamma)
     n_fluid = len(x_f)
+    kind_f = np.full(n_fluid, FLUID)
+    if params.outflow is not None:  # fluid placed in the outflow region starts as outflow
+        kind_f[x_f[:, 0] >= params.outflow["lo"][0]] = OUTFLOW
+    rows = None
+    if inflow is not None:
+        start = sum(len(a) for a in xs[: len(scene.fluids)])
+        sl = slice(start, start + len(inflow["points"]))
+        kind_f[sl] = INFLOW
+        row_rho = np.zeros(len(inflow["ys"]))
+        row_rho[inflow["row_of"]] = rho_f[sl]
+        rows = {"y": inflow["ys"], "u": inflow["u"], "rho": row_rho, "phase": inflow["phase"],
+                "cursor": np.zeros(len(inflow["ys"]))}
 
     wall_x, wall_slip = [], []
     for i, solid in enumerate(solids):
@@ -223,9 +273,10 @@ def build_particles(scene: Scene, params: Params) -> ParticleSet:
     v = np.concatenate(vs + [np.zeros((n_wall, dim))])
     rho = np.concatenate([rho_f, np.full(n_wall, params.phases[0].rho0)])
     phase = np.concatenate([phase_f, np.zeros(n_wall, np.int64)]).astype(np.uint8)
-    kind = np.concatenate([np.full(n_fluid, FLUID), np.full(n_wall, WALL)]).astype(np.uint8)
+    kind = np.concatenate([kind_f, np.full(n_wall, WALL)]).astype(np.uint8)
     slip = np.concatenate([np.zeros(n_fluid, int)] + wall_slip).astype(np.uint8)
-    return ParticleSet(x=x, v=v, rho=rho, phase=phase, kind=kind, slip=slip, id=np.arange(n, dtype=np.int32))
+    return ParticleSet(x=x, v=v, rho=rho, phase=phase, kind=kind, slip=slip, id=np.arange(n, dtype=np.int32),
+                       inflow_rows=rows)
 
 
 __all__ = ["ParticleSet", "build_particles", "box_sdf", "hydrostatic_pressure"]

@@ -80,3 +80,27 @@ def evaluate(text: str, points: np.ndarray) -> np.ndarray:
     if out.dtype != bool:
         raise ExpressionError("the expression must be a condition (a comparison), not a number")
     return np.broadcast_to(out, (len(points),)).copy()
+
+
+def evaluate_value(text: str, names: dict) -> np.ndarray:
+    """A numeric expression of the given named arrays (for velocity profiles)."""
+    tree = check_value(text, set(names))
+    env = {"pi": np.pi, **FUNCTIONS, **names}
+    with np.errstate(all="ignore"):
+        out = eval(compile(tree, "<profile>", "eval"), {"__builtins__": {}}, env)  # noqa: S307 - checked
+    return np.asarray(out, float) * np.ones_like(next(iter(names.values())), dtype=float)
+
+
+def check_value(text: str, names: set) -> ast.Expression:
+    try:
+        tree = ast.parse(text, mode="eval")
+    except SyntaxError as exc:
+        raise ExpressionError(f"not a valid expression: {exc.msg}") from None
+    for node in ast.walk(tree):
+        if not isinstance(node, ALLOWED) or isinstance(node, (ast.Compare, ast.BoolOp)):
+            raise ExpressionError(f"{type(node).__name__} is not allowed in a value")
+        if isinstance(node, ast.Name) and node.id not in names | {"pi"} and node.id not in FUNCTIONS:
+            raise ExpressionError(f"unknown name {node.id!r} (use {', '.join(sorted(names))}, pi, functions)")
+        if isinstance(node, ast.Call) and not (isinstance(node.func, ast.Name) and node.func.id in FUNCTIONS):
+            raise ExpressionError("only the listed functions may be called")
+    return tree

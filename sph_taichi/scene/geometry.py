@@ -164,6 +164,50 @@ class Polygon:
         return pts[(d < 0.0) & (d > -thickness - 1e-9 * dx)]
 
 
+class Steps(Polygon):
+    """A stepped chute as a solid polygon below its profile: a flat top of length ``upstream``
+    ending at ``origin``, ``count`` risers of height s separated by treads of length l, and a
+    flat bottom of length ``downstream``. The solid reaches max(s, t) + t below the profile,
+    so that every face has a full wall layer of thickness t behind it."""
+
+    def __init__(self, origin, s: float, l: float, count: int, upstream: float, downstream: float,
+                 thickness: float, label: str):
+        x0, y0 = map(float, origin)
+        prof = [(x0 - upstream, y0), (x0, y0)]
+        for k in range(count):
+            xk = x0 + k * l
+            prof.append((xk, y0 - (k + 1) * s))
+            end = x0 + (k + 1) * l if k < count - 1 else x0 + (count - 1) * l + downstream
+            prof.append((end, y0 - (k + 1) * s))
+        depth = max(s, thickness) + thickness
+        below = [(x, y - depth) for x, y in prof[::-1]]
+        super().__init__(prof + below, label)
+        self.origin = np.array([x0, y0])
+        self.profile = np.array(prof)
+
+    def wall_points(self, dx: float, thickness: float) -> np.ndarray:
+        # lattice aligned with the step edges (origin): whole-dx risers and treads line up
+        lo, hi = self.v.min(axis=0), self.v.max(axis=0)
+        axes = []
+        for a in range(2):
+            first = int(np.floor((lo[a] - self.origin[a]) / dx)) - 1
+            last = int(np.ceil((hi[a] - self.origin[a]) / dx)) + 1
+            axes.append(self.origin[a] + (np.arange(first, last) + 0.5) * dx)
+        pts = grid_points(axes)
+        inside = self.contains(pts)
+        # only behind the chute's surface, not behind the polygon's underside
+        d = np.full(len(pts), np.inf)
+        for a, b in zip(self.profile[:-1], self.profile[1:]):
+            d = np.minimum(d, _point_segment_distance(pts, a, b))
+        return pts[inside & (d < thickness + 1e-9 * dx)]
+
+
+def step_length(spec) -> float:
+    if spec.step_length is not None:
+        return float(spec.step_length)
+    return float(spec.step_height / np.tan(np.radians(spec.slope_deg)))
+
+
 def make_solid(spec, thickness: float, index: int):
     label = f"solids.{index}" + (f" ({spec.name})" if spec.name else "")
     if spec.type == "box":
@@ -172,4 +216,7 @@ def make_solid(spec, thickness: float, index: int):
         return Tank(spec.min, spec.size, spec.open, thickness, label)
     if spec.type == "polygon":
         return Polygon(spec.vertices, label)
+    if spec.type == "steps":
+        return Steps(spec.origin, spec.step_height, step_length(spec), spec.count, spec.upstream,
+                     spec.downstream, thickness, label)
     raise ValueError(f"unknown solid type {spec.type!r}")

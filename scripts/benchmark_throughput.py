@@ -1,0 +1,202 @@
+"""Throughput of the solver on the dam break: particle-steps per second (all particles, walls
+included, times steps over wall seconds), compile time, memory per particle, and wall seconds
+per simulated second of the default scene.
+
+    python scripts/benchmark_throughput.py                  # ~20k, ~80k, ~300k particles, f32 and f64
+    python scripts/benchmark_throughput.py --sizes 20000 --precisions f32 --steps 100
+
+Each case runs in its own process (a fresh Taichi and a clean memory count). Prints a table,
+saves docs/benchmark_throughput.json and writes the table into README.md between the
+throughput markers. Run it on an otherwise idle machine: the numbers are wall-clock.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+A = 0.146  # column width of configs/dam_break.yaml
+PEERS = ("On this machine the C++ code DualSPHysics (CPU, 2 threads, 2D dam break, ~21k particles, ~25 "
+         "neighbours, one force evaluation per step) reaches about 2.1 million particle-steps/s and PySPH about "
+         "2.0 million (figures given with the task; neither was run here).")
+
+
+def dx_for(n_target: int) -> float:
+    """Spacing that gives about n_target particles (fluid + 3 wall layers) in the dam break."""
+    lo, hi = 1e-4, 0.02
+    from sph_taichi.config import load_scene
+    from sph_taichi.params import derive
+
+    def count(dx):
+        scene = load_scene(ROOT / "configs" / "dam_break.yaml", [f"numerics.dx={dx}"], check_geometry=False)
+        p = derive(scene)
+        fluid = math.floor(A / dx + 1e-6) * math.floor(2 * A / dx + 1e-6)
+        inner = round(0.584 / dx)
+        wall = 4 * p.wall_layers * inner + 4 * p.wall_layers**2
+        return fluid + wall
+
+    for _ in range(40):
+        mid = math.sqrt(lo * hi)
+        lo, hi = (mid, hi) if count(mid) > n_target else (lo, mid)
+    return round(math.sqrt(lo * hi), 7)
+
+
+def rss_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def one_case(dx: float, precision: str, steps: int, repeats: int, threads: int | None) -> dict:
+    """Runs inside a child process."""
+    import numpy as np
+
+    import sph_taichi  # noqa: F401
+    from sph_taichi.config import load_scene
+    from sph_taichi.runtime import init_taichi
+    from sph_taichi.simulation import Simulation
+
+    rt = init_taichi("cpu", precision, threads)
+    scene = load_scene(ROOT / "configs" / "dam_break.yaml", [f"numerics.dx={dx}", f"numerics.precision={precision}"])
+    base = rss_mb()
+    t0 = time.perf_counter()
+    sim = Simulation(scene)
+    setup = time.perf_counter() - t0
+    n = len(sim.particles)
+    solver = sim.solver
+    for _ in range(10):
+        dt, _ = solver.next_dt()
+        solver.step(dt)
+    rates = []
+    for _ in range(repeats):
+        t1 = time.perf_counter()
+        for _ in range(steps):
+            dt, _ = solver.next_dt()
+            solver.step(dt)
+        rates.append(n * steps / (time.perf_counter() - t1))
+    snap = sim.snapshot()
+    from scipy.spatial import cKDTree
+
+    fluid = snap["kind"] == 0
+    tree = cKDTree(snap["x"])
+    counts = np.array([len(c) - 1 for c in tree.query_ball_point(snap["x"][fluid], 2 * sim.params.h * (1 - 1e-9))])
+    peak = rss_mb()
+    return {"dx": dx, "precision": precision, "particles": n, "capacity": solver.capacity,
+            "setup_s": setup, "rates": rates, "rate_median": float(np.median(rates)), "rate_best": max(rates),
+            "neighbours_mean": float(counts.mean()), "h_over_dx": sim.params.h / sim.params.dx,
+            "field_bytes_per_particle": solver.state.nbytes_per_particle(),
+            "rss_peak_mb": peak, "rss_increment_mb": peak - base,
+            "bytes_per_particle_rss": (peak - base) * 1024 * 1024 / n, "threads": rt["threads"]}
+
+
+def default_time_to_solution(t_sim: float, threads: int | None) -> dict:
+    import sph_taichi  # noqa: F401
+    from sph_taichi.config import load_scene
+    from sph_taichi.runtime import init_taichi
+    from sph_taichi.simulation import Simulation
+
+    init_taichi("cpu", "f32", threads)
+    scene = load_scene(ROOT / "configs" / "dam_break.yaml", [f"numerics.t_end={t_sim}"])
+    sim = Simulation(scene)
+    s = sim.run(progress=False)
+    return {"t": s["t"], "loop_s": s["loop_s"], "steps": s["steps"], "particles": s["n_particles"],
+            "wall_s_per_simulated_s": s["wall_s_per_simulated_s"], "particle_steps_per_s": s["particle_steps_per_s"]}
+
+
+def child(args) -> int:
+    if args.child == "case":
+        out = one_case(args.dx, args.precision, args.steps, args.repeats, args.threads)
+    else:
+        out = default_time_to_solution(args.t_sim, args.threads)
+    print("RESULT " + json.dumps(out))
+    return 0
+
+
+def run_child(extra: list[str]) -> dict:
+    proc = subprocess.run([sys.executable, __file__, *extra], capture_output=True, text=True, cwd=ROOT)
+    for line in proc.stdout.splitlines():
+        if line.startswith("RESULT "):
+            return json.loads(line[7:])
+    raise RuntimeError(f"benchmark child failed:\n{proc.stdout}\n{proc.stderr}")
+
+
+def table(results: list[dict], tts: dict | None) -> str:
+    lines = ["| particles | precision | particle-steps/s (median, best) | compile + set-up | neighbours | "
+             "field bytes/particle | RSS increment/particle |", "|---|---|---|---|---|---|---|"]
+    for r in results:
+        lines.append(f"| {r['particles']:,} | {r['precision']} | {r['rate_median'] / 1e6:.2f} M, {r['rate_best'] / 1e6:.2f} M "
+                     f"| {r['setup_s']:.1f} s | {r['neighbours_mean']:.1f} | {r['field_bytes_per_particle']} B "
+                     f"| {r['bytes_per_particle_rss']:.0f} B |")
+    text = "\n".join(lines) + "\n"
+    if tts:
+        text += (f"\nDefault dam break (`configs/dam_break.yaml`, {tts['particles']:,} particles, f32): "
+                 f"{tts['wall_s_per_simulated_s']:.0f} wall seconds per simulated second "
+                 f"({tts['steps']} steps for {tts['t']:g} s, {tts['particle_steps_per_s'] / 1e6:.2f} M particle-steps/s).\n")
+    return text
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", default="20000,80000,300000")
+    ap.add_argument("--precisions", default="f32,f64")
+    ap.add_argument("--steps", type=int, default=60)
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--threads", type=int, default=None)
+    ap.add_argument("--tts", type=float, default=0.1, help="simulated seconds of the default dam break (0: skip)")
+    ap.add_argument("--no-readme", action="store_true")
+    ap.add_argument("--child", choices=["case", "tts"], help=argparse.SUPPRESS)
+    ap.add_argument("--dx", type=float, help=argparse.SUPPRESS)
+    ap.add_argument("--precision", help=argparse.SUPPRESS)
+    ap.add_argument("--t-sim", type=float, help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.child:
+        return child(args)
+    common = ["--steps", str(args.steps), "--repeats", str(args.repeats)]
+    if args.threads:
+        common += ["--threads", str(args.threads)]
+    results = []
+    for n in [int(s) for s in args.sizes.split(",")]:
+        dx = dx_for(n)
+        for prec in args.precisions.split(","):
+            r = run_child(["--child", "case", "--dx", str(dx), "--precision", prec, *common])
+            r["target"] = n
+            results.append(r)
+            print(f"{r['particles']:>8} {prec}: {r['rate_median'] / 1e6:.2f} M particle-steps/s (best "
+                  f"{r['rate_best'] / 1e6:.2f}), set-up {r['setup_s']:.1f} s, {r['neighbours_mean']:.1f} neighbours, "
+                  f"{r['field_bytes_per_particle']} B/particle in fields, {r['bytes_per_particle_rss']:.0f} B RSS",
+                  flush=True)
+    tts = None
+    if args.tts > 0:
+        tts = run_child(["--child", "tts", "--t-sim", str(args.tts)] + (["--threads", str(args.threads)]
+                                                                          if args.threads else []))
+    machine = f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
+    out = {"date": time.strftime("%Y-%m-%d %H:%M"), "machine": machine, "results": results, "default": tts,
+           "command": "python scripts/benchmark_throughput.py " + " ".join(argv or sys.argv[1:])}
+    (ROOT / "docs").mkdir(exist_ok=True)
+    (ROOT / "docs" / "benchmark_throughput.json").write_text(json.dumps(out, indent=2) + "\n")
+    text = table(results, tts)
+    text += (f"\nMeasured {out['date']} on {machine} (CPU backend, all cores) by `{out['command'].strip()}`; "
+             f"h/dx = 1.3, cells 2h + 0.1h, one step = two neighbour walks (continuity, then momentum). "
+             f"{PEERS}\n")
+    print(text)
+    if not args.no_readme:
+        readme = ROOT / "README.md"
+        t = readme.read_text()
+        b, e = "<!-- throughput:begin -->", "<!-- throughput:end -->"
+        if b in t and e in t:
+            head, rest = t.split(b, 1)
+            _, tail = rest.split(e, 1)
+            readme.write_text(f"{head}{b}\n{text}{e}{tail}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,253 @@
+"""Stability map of the two-phase formulations: formulation x density ratio x CFL x
+resolution, on the two-layer tank at rest and the two-phase dam break with an obstacle.
+
+    python scripts/stress_two_phase.py            # the full map (about an hour on 2 cores)
+    python scripts/stress_two_phase.py --quick    # a few minutes: two ratios, one CFL, coarse
+
+Writes docs/stability_two_phase.csv, docs/images/stability_map.png and the two-phase section
+of docs/stability.md. Every number comes from the runs made here.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import multiprocessing as mp
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from sph_taichi.analysis import write_doc_section  # noqa: E402
+
+FORMS = {
+    "paper": {"momentum": "paper", "continuity": "eq6", "mass_modification": "none"},
+    "paper+cross": {"momentum": "paper", "continuity": "eq6", "mass_modification": "cross"},
+    "paper+light": {"momentum": "paper", "continuity": "eq6", "mass_modification": "light"},
+    "textbook": {"momentum": "textbook", "continuity": "eq6", "mass_modification": "none"},
+    "eq5": {"momentum": "paper", "continuity": "eq5", "mass_modification": "none"},
+    "volume": {"momentum": "volume", "continuity": "volume", "mass_modification": "none"},
+    "paper+pb": {"momentum": "paper", "continuity": "eq6", "mass_modification": "none", "background": True},
+    "hu_adams+light": {"momentum": "hu_adams", "continuity": "eq6", "mass_modification": "light"},
+    "hu_adams+light+delta": {"momentum": "hu_adams", "continuity": "eq6", "mass_modification": "light",
+                             "density_diffusion": 0.1},
+}
+SCENES = {
+    "two_layer": {"config": "configs/two_layer.yaml", "t_end": 1.0, "dx": (0.02, 0.01)},
+    "dam_break": {"config": "configs/dam_break_obstacle_two_phase.yaml", "t_end": 0.6, "dx": (0.0146, 0.0073)},
+}
+RATIOS = (1, 10, 100, 1000)
+CFLS = (0.1, 0.2, 0.3, 0.4)
+
+
+def overrides_for(scene: str, form: dict, ratio: float, cfl: float, dx: float) -> list[str]:
+    rho_air = 1000.0 / ratio
+    out = [f"numerics.dx={dx}", f"numerics.cfl={cfl}", f"numerics.t_end={SCENES[scene]['t_end']}",
+           f"phases.1.rho0={rho_air}", f"phases.1.mu={1.8e-5 * max(1.0, rho_air)}",
+           f"numerics.momentum={form['momentum']}", f"numerics.continuity={form['continuity']}",
+           f"numerics.mass_modification={form['mass_modification']}",
+           f"numerics.density_diffusion={form.get('density_diffusion', 0.0)}",
+           "output.frames=false", "output.interval=0.05", "runtime.threads=1"]
+    return out
+
+
+def run_case(case: dict) -> dict:
+    """One run in a worker process: the outcome and the measured numbers."""
+    import sph_taichi  # noqa: F401
+    from sph_taichi.analysis import interface_heights, mixed_particles
+    from sph_taichi.config import load_scene
+    from sph_taichi.params import derive
+    from sph_taichi.simulation import Simulation
+
+    form = FORMS[case["form"]]
+    ov = overrides_for(case["scene"], form, case["ratio"], case["cfl"], case["dx"])
+    scene = load_scene(ROOT / SCENES[case["scene"]]["config"], ov)
+    if form.get("background"):
+        air = derive(scene).phases[1]
+        scene = load_scene(ROOT / SCENES[case["scene"]]["config"], ov + [f"numerics.background_pressure={air.B}"])
+    rec = dict(case)
+    t0 = time.perf_counter()
+    try:
+        sim = Simulation(scene)
+    except Exception as exc:  # a set-up failure is an outcome too
+        rec.update(status="error", reason=f"{type(exc).__name__}: {exc}", wall_s=time.perf_counter() - t0)
+        return rec
+    dx, c0 = sim.params.dx, sim.params.c0
+    spread, speed, mixed = [0.0], [0.0], [0]
+
+    def observe(s, snap):
+        fluid = snap["kind"] == 0
+        if fluid.any():
+            speed.append(float(np.linalg.norm(snap["v"][fluid], axis=1).max()))
+        if case["scene"] == "two_layer":
+            _, tops = interface_heights(snap, dx, heavy=0, x_range=(0.0, 0.4))
+            spread.append(float(tops.max() - tops.min()))
+            mixed.append(mixed_particles(snap, 0.2, dx))
+
+    summary = sim.run(progress=False, observers=(observe,))
+    m0 = sim.initial
+    final = sim.diagnostics(sim.snapshot(), 0.0)
+    mass_err = max(abs(final[f"mass_{p.name}"] - m0[f"mass_{p.name}"]) / m0[f"mass_{p.name}"]
+                   for p in sim.params.phases if m0[f"mass_{p.name}"] > 0)
+    rec.update(
+        status=summary["status"], t_reached=summary["t"], steps=summary["steps"],
+        reason=summary.get("unstable", {}).get("reason", ""),
+        failed_phase=summary.get("unstable", {}).get("phase", ""),
+        spread_dx=max(spread) / dx, speed_c0=max(speed) / c0, mixed=max(mixed),
+        mass_error=mass_err, air_removed=final.get("removed_air", 0),
+        n_air=int(m0["mass_air"] / sim.params.phases[1].mass + 0.5),
+        wall_s=time.perf_counter() - t0, particles=summary["n_particles"],
+    )
+    return rec
+
+
+def cases(quick: bool) -> list[dict]:
+    forms = ["paper", "volume", "hu_adams+light+delta"] if quick else list(FORMS)
+    ratios = (1, 1000) if quick else RATIOS
+    cfls = (0.2,) if quick else CFLS
+    out = []
+    for scene, spec in SCENES.items():
+        dxs = spec["dx"][:1] if quick else spec["dx"]
+        for form in forms:
+            for ratio in ratios:
+                for cfl in cfls:
+                    for dx in dxs:
+                        out.append({"scene": scene, "form": form, "ratio": ratio, "cfl": cfl, "dx": dx})
+    return out
+
+
+COLUMNS = ["scene", "form", "ratio", "cfl", "dx", "status", "t_reached", "reason", "failed_phase", "spread_dx",
+           "speed_c0", "mixed", "mass_error", "air_removed", "n_air", "steps", "particles", "wall_s"]
+
+
+def stable(r) -> bool:
+    return r["status"] == "ok"
+
+
+def make_figure(rows, path: Path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    forms = list(dict.fromkeys(r["form"] for r in rows))
+    scenes = list(SCENES)
+    ratios = sorted({r["ratio"] for r in rows})
+    cfls = sorted({r["cfl"] for r in rows})
+    fig, axes = plt.subplots(len(scenes), len(forms), figsize=(2.1 * len(forms), 2.4 * len(scenes)),
+                             squeeze=False, sharex=True, sharey=True)
+    for i, scene in enumerate(scenes):
+        for j, form in enumerate(forms):
+            ax = axes[i, j]
+            grid = np.full((len(cfls), len(ratios)), np.nan)
+            for r in rows:
+                if r["scene"] == scene and r["form"] == form:
+                    a, b = cfls.index(r["cfl"]), ratios.index(r["ratio"])
+                    grid[a, b] = np.nansum([grid[a, b], 1.0 if stable(r) else 0.0])
+            n_res = len({r["dx"] for r in rows if r["scene"] == scene})
+            ax.imshow(grid / n_res, origin="lower", cmap="RdYlGn", vmin=0, vmax=1, aspect="auto")
+            ax.set_xticks(range(len(ratios)), [str(x) for x in ratios], fontsize=7)
+            ax.set_yticks(range(len(cfls)), [str(x) for x in cfls], fontsize=7)
+            if i == 0:
+                ax.set_title(form, fontsize=7)
+            if j == 0:
+                ax.set_ylabel(f"{scene}\nCFL", fontsize=8)
+            if i == len(scenes) - 1:
+                ax.set_xlabel("density ratio", fontsize=7)
+    fig.suptitle("fraction of resolutions that ran to the end (green) or stopped unstable (red)", fontsize=9)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def report(rows, quick: bool, elapsed: float, cmd: str) -> str:
+    forms = list(dict.fromkeys(r["form"] for r in rows))
+    ratios = sorted({r["ratio"] for r in rows})
+    lines = [f"Command: `{cmd}` ({'quick' if quick else 'full'} map, {len(rows)} runs, {elapsed / 60:.1f} min on "
+             f"{mp.cpu_count()} cores, {platform.processor() or platform.machine()}, {time.strftime('%Y-%m-%d')}).",
+             "", "Runs that reached the end out of those made, per formulation and density ratio "
+             "(all CFL values and resolutions):", "",
+             "| formulation | " + " | ".join(f"1:{r}" for r in ratios) + " |",
+             "|---|" + "---|" * len(ratios)]
+    for form in forms:
+        cells = []
+        for ratio in ratios:
+            sel = [r for r in rows if r["form"] == form and r["ratio"] == ratio]
+            cells.append(f"{sum(stable(r) for r in sel)}/{len(sel)}")
+        lines.append(f"| {form} | " + " | ".join(cells) + " |")
+    lines += ["", "Two-layer tank at rest, worst over the runs that reached the end: interface spread "
+              "(in dx, bins of 2 dx), largest speed / c0, particles across the interface:", "",
+              "| formulation | ratio | stable | spread/dx | max speed/c0 | mixed | first failure |",
+              "|---|---|---|---|---|---|---|"]
+    for form in forms:
+        for ratio in ratios:
+            sel = [r for r in rows if r["scene"] == "two_layer" and r["form"] == form and r["ratio"] == ratio]
+            ok = [r for r in sel if stable(r)]
+            bad = sorted([r for r in sel if not stable(r)], key=lambda r: r.get("t_reached", 0))
+            fail = f"t = {bad[0]['t_reached']:.3g} s: {bad[0]['reason'][:60]}" if bad else ""
+            spread = f"{max(r['spread_dx'] for r in ok):.2f}" if ok else "-"
+            speed = f"{max(r['speed_c0'] for r in ok):.2e}" if ok else "-"
+            mixed = f"{max(r['mixed'] for r in ok)}" if ok else "-"
+            lines.append(f"| {form} | {ratio} | {len(ok)}/{len(sel)} | {spread} | {speed} | {mixed} | {fail} |")
+    lines += ["", "Two-phase dam break with obstacle (t = 0.6 s, past the impact on the far wall): runs that "
+              "reached the end and the share of air particles deleted after leaving the domain "
+              "(`numerics.guard.remove_escaped: [air]`; water is never deleted, its mass stays exact):", "",
+              "| formulation | ratio | stable | air deleted (worst) | first failure |", "|---|---|---|---|---|"]
+    for form in forms:
+        for ratio in ratios:
+            sel = [r for r in rows if r["scene"] == "dam_break" and r["form"] == form and r["ratio"] == ratio]
+            ok = [r for r in sel if stable(r)]
+            bad = sorted([r for r in sel if not stable(r)], key=lambda r: r.get("t_reached", 0))
+            fail = f"t = {bad[0]['t_reached']:.3g} s: {bad[0]['reason'][:60]}" if bad else ""
+            lost = f"{100 * max(r['air_removed'] / max(r['n_air'], 1) for r in ok):.1f} %" if ok else "-"
+            lines.append(f"| {form} | {ratio} | {len(ok)}/{len(sel)} | {lost} | {fail} |")
+    lines += ["", "![stability map](images/stability_map.png)", "", "Raw data: `docs/stability_two_phase.csv`."]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--jobs", type=int, default=2)
+    args = ap.parse_args(argv)
+    todo = cases(args.quick)
+    print(f"{len(todo)} runs on {args.jobs} worker(s)", flush=True)
+    t0 = time.perf_counter()
+    rows = []
+    with mp.get_context("spawn").Pool(args.jobs, maxtasksperchild=20) as pool:
+        for k, rec in enumerate(pool.imap_unordered(run_case, todo), 1):
+            rows.append(rec)
+            print(f"[{k}/{len(todo)}] {rec['scene']:9s} {rec['form']:22s} 1:{rec['ratio']:<5} cfl {rec['cfl']} "
+                  f"dx {rec['dx']}: {rec['status']} t={rec.get('t_reached', 0):.3g} "
+                  f"v/c0={rec.get('speed_c0', float('nan')):.2e} ({rec['wall_s']:.0f} s)", flush=True)
+    elapsed = time.perf_counter() - t0
+    order = {f: i for i, f in enumerate(FORMS)}
+    rows.sort(key=lambda r: (r["scene"], order[r["form"]], r["ratio"], r["cfl"], r["dx"]))
+    docs = ROOT / "docs"
+    docs.mkdir(exist_ok=True)
+    suffix = "_quick" if args.quick else ""
+    with open(docs / f"stability_two_phase{suffix}.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=COLUMNS, extrasaction="ignore")
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: (f"{v:.6g}" if isinstance(v, float) and math.isfinite(v) else v) for k, v in r.items()})
+    make_figure(rows, docs / "images" / f"stability_map{suffix}.png")
+    cmd = "python scripts/stress_two_phase.py" + (" --quick" if args.quick else "")
+    text = report(rows, args.quick, elapsed, cmd)
+    if args.quick:
+        text = text.replace("images/stability_map.png", "images/stability_map_quick.png").replace(
+            "stability_two_phase.csv", "stability_two_phase_quick.csv")
+    print(text)
+    write_doc_section(docs / "stability.md", "two_phase_quick" if args.quick else "two_phase", text,
+                      title="# Stability\n\nMeasured by the scripts named in each section.\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,198 @@
+"""Open boundaries: injection and deletion on the capacity-and-count state, mass bookkeeping,
+the shifted periodic stepped channel, stages, and probes."""
+import numpy as np
+import pytest
+
+from sph_taichi.config import load_scene, scene_from_dict
+from sph_taichi.params import derive
+from sph_taichi.scene.build import build_particles
+from sph_taichi.scene.geometry import Steps
+from sph_taichi.simulation import Simulation
+from sph_taichi.state import FLUID, INFLOW, OUTFLOW, REMOVED, WALL
+
+from conftest import CONFIGS
+
+
+def raw(sim):
+    st = sim.solver.state
+    n = st.n_active
+    return {k: getattr(st, k).to_numpy()[:n] for k in ("x", "kind", "phase", "id")}
+
+
+def test_injection_and_deletion_keep_ids_unique_arrays_compact_and_mass_booked(ti32):
+    scene = load_scene(CONFIGS / "channel_inflow_outflow.yaml", ["numerics.dx=0.01", "numerics.t_end=1"])
+    sim = Simulation(scene)
+    solver = sim.solver
+    start = raw(sim)
+    n_fluid0 = int(np.sum(start["kind"] == FLUID))
+    max_id0 = int(start["id"].max())
+    rows = solver.n_rows
+    t = 0.0
+    for step in range(400):
+        dt, _ = solver.next_dt()
+        solver.step(dt)
+        t += dt
+        a = raw(sim)
+        assert solver.state.n_active <= solver.capacity
+        # ids stay unique; particles marked in this step's kick are dropped by the next binning
+        assert len(np.unique(a["id"])) == len(a["id"])
+        assert set(np.unique(a["kind"])) <= {FLUID, WALL, INFLOW, OUTFLOW, REMOVED}
+    solver.step(solver.next_dt()[0])  # one more binning compacts the last removals
+    a = raw(sim)
+    removed_now = int(np.sum(a["kind"] == REMOVED))
+    assert removed_now == int(np.sum(a["kind"][: solver.state.n_active] == REMOVED))
+    c = sim.counters()
+    n_fluid = int(np.sum(a["kind"] == FLUID))
+    # every change of the main region's fluid is a crossing counted at a boundary
+    assert n_fluid == n_fluid0 + c["inflow"][0] - c["outflow"][0]
+    # injection: each row gets one particle per dx the lattice advances (U t / dx, +-1)
+    injected = int(np.sum(a["id"] > max_id0))
+    expected = rows * 0.5 * solver.t / 0.01
+    deleted = c["outflow"][0]  # outflow particles deleted so far are gone from the arrays
+    assert abs(injected + 0 - expected) <= rows + 1
+    assert c["inflow"][0] > 0 and deleted > 0
+    ids_alive = a["id"][a["kind"] != REMOVED]
+    assert len(ids_alive) == len(np.unique(ids_alive))
+
+
+def test_capacity_overflow_stops_with_a_message(ti32):
+    scene = load_scene(CONFIGS / "channel_inflow_outflow.yaml", ["numerics.dx=0.01", "numerics.t_end=1"])
+    scene = load_scene(CONFIGS / "channel_inflow_outflow.yaml",
+                       ["numerics.dx=0.01", "numerics.t_end=1", "boundaries.outflow=null", "fluids.0.size=[0.6,0.05]",
+                        "solids.1={type: box, min: [0.6, -0.02], size: [0.03, 0.17]}"])
+    params = derive(scene)
+    n = len(build_particles(scene, params))
+    scene = load_scene(CONFIGS / "channel_inflow_outflow.yaml",
+                       ["numerics.dx=0.01", "numerics.t_end=1", f"numerics.capacity={n + 3}",
+                        "boundaries.outflow=null", "fluids.0.size=[0.6,0.05]",
+                        "solids.1={type: box, min: [0.6, -0.02], size: [0.03, 0.17]}"])
+    summary = Simulation(scene).run(progress=False)
+    assert summary["status"] == "capacity"
+    assert "numerics.capacity" in summary["message"] and str(n + 3) in summary["message"]
+
+
+def test_steady_channel_mass_and_fluxes(ti32):
+    """configs/channel_inflow_outflow.yaml at 10 particles over the depth: after 0.5 s of start-up
+    the main region's water mass stays within 1 % and the mass fluxes in and out agree within 2 %;
+    the particle count in the 3 dx next to each region edge stays within three times the scatter
+    of the same count over the interior (and at least 5 %): no pile-up, no hole."""
+    scene = load_scene(CONFIGS / "channel_inflow_outflow.yaml", ["numerics.dx=0.005", "numerics.t_end=1.5",
+                                                                 "output.interval=0.05"])
+    rows, columns = [], []
+
+    def observe(sim, snap):
+        rows.append(sim.diagnostics(snap, 0.0))
+        if sim.t >= 0.5:
+            x = snap["x"][snap["kind"] == FLUID]
+            w = 3 * sim.params.dx
+            count = lambda x0: np.sum((x[:, 0] >= x0) & (x[:, 0] < x0 + w))  # noqa: E731
+            interior = np.array([count(x0) for x0 in np.arange(0.2, 0.4, w)])
+            scatter = max(0.05, 3 * interior.std() / interior.mean())
+            columns.append((abs(count(0.0) / interior.mean() - 1) / scatter,
+                            abs(count(0.6 - w) / interior.mean() - 1) / scatter))
+
+    summary = Simulation(scene).run(progress=False, observers=(observe,))
+    assert summary["status"] == "ok"
+    late = [r for r in rows if r["t"] >= 0.5 - 1e-9]
+    mass = np.array([r["mass_water"] for r in late])
+    assert (mass.max() - mass.min()) / mass.mean() < 0.01
+    t = np.array([r["t"] for r in late])
+    q_in = np.polyfit(t, [r["inflow_water"] for r in late], 1)[0]
+    q_out = np.polyfit(t, [r["outflow_water"] for r in late], 1)[0]
+    assert q_in == pytest.approx(1000 * 0.5 * 0.05, rel=1e-3)  # rho U A, to the lattice
+    assert abs(q_out - q_in) / q_in < 0.02
+    edge = np.array(columns)
+    assert np.all(edge < 1.0), edge
+
+
+def tilted_channel(extra=()):
+    """The stepped channel's main region alone, periodic with its shift, water only."""
+    return load_scene(CONFIGS / "stepped_channel_d080.yaml", [
+        "boundaries={}", "air=null", "probes=[]", "phases=[{name: water, rho0: 1000.0, mu: 1.0e-3}]",
+        "numerics.guard.remove_escaped=[]",
+        "fluids=[{phase: water, min: [0.0, -0.1], size: [0.35, 0.12]}]", "numerics.dx=0.0125",
+        "numerics.t_end=0.3", "numerics.momentum=paper", "numerics.mass_modification=none",
+        "numerics.density_diffusion=0.0", *extra])
+
+
+def test_tilted_periodic_channel_conserves_mass_exactly(ti32):
+    scene = tilted_channel()
+    sim = Simulation(scene)
+    ids0 = raw(sim)
+    x0 = dict(zip(ids0["id"], ids0["x"][:, 0]))
+    summary = sim.run(progress=False)
+    assert summary["status"] == "ok"
+    assert summary["final"]["mass"]["water"]["exact"]
+    a = raw(sim)
+    fluid = a["kind"] == FLUID
+    lo, hi = scene.domain.min[0], scene.domain.max[0]
+    assert np.all((a["x"][fluid, 0] >= lo) & (a["x"][fluid, 0] < hi))
+    # water has gone through the seam: some particles re-entered upstream (x decreased)
+    jumped = [i for i, x in zip(a["id"][fluid], a["x"][fluid, 0]) if x < x0[i] - 0.1]
+    assert len(jumped) > 0
+
+
+def test_steps_walls_repeat_across_the_shifted_seam():
+    dx, s, l = 0.005, 0.05, 0.175
+    t = 3 * dx
+    steps = Steps([0.0, 0.0], s, l, 6, 0.3, 0.3, t, "steps")
+    w = steps.wall_points(dx, t)
+    L, dz = 2 * l, 2 * s
+    key = lambda p: {tuple(np.round(q / dx, 6)) for q in p}  # noqa: E731
+    band = 2.6 * dx
+    a = w[(w[:, 0] >= l) & (w[:, 0] < l + band)]
+    b = w[(w[:, 0] >= l + L) & (w[:, 0] < l + L + band)]
+    assert len(a) > 0 and key(a) == key(b + np.array([-L, dz]))
+
+
+def test_stages_switch_from_open_to_periodic(ti32):
+    scene = load_scene(CONFIGS / "stepped_channel_d080.yaml", [
+        "numerics.dx=0.0125", "numerics.t_end=0.08", "boundaries.stages.1.t=0.04", "probes.0.every=5",
+        "probes.0.average=[0.0, 0.08]", "air.band_h=2"])
+    sim = Simulation(scene)
+    summary = sim.run(progress=False)
+    assert summary["status"] == "ok", summary["message"]
+    assert [e["stage"] for e in summary["stages"]] == ["periodic"]
+    a = raw(sim)
+    assert not np.any(np.isin(a["kind"], [INFLOW, OUTFLOW]))
+    lo, hi = scene.domain.min[0], scene.domain.max[0]
+    assert np.all((a["x"][:, 0] >= lo) & (a["x"][:, 0] < hi))
+    assert sim.probes.probes[0].count == len(sim.probes.probes[0].times) > 0
+
+
+def probe_scene(velocity_gradient: float):
+    scene = scene_from_dict({
+        "dim": 2, "domain": {"min": [0, 0], "max": [1, 1], "periodic": [{"axis": "x"}, {"axis": "y"}]},
+        "gravity": [0, 0], "phases": [{"name": "water", "rho0": 1000.0, "mu": 1e-3}],
+        "fluids": [{"phase": "water", "min": [0, 0], "size": [1, 1], "pressure": "zero"}],
+        "probes": [{"name": "line", "line": [[0.31, 0.2], [0.31, 0.8]], "n": [13]}],
+        "numerics": {"dx": 0.02, "t_end": 1.0, "u_ref": 1.0, "precision": "f64"},
+    })
+    params = derive(scene)
+    particles = build_particles(scene, params)
+    particles.v[:, 0] = velocity_gradient * particles.x[:, 1]
+    return scene, params, particles
+
+
+def test_probe_on_a_lattice_at_rest_reads_rest_density_and_no_velocity(ti64):
+    scene, params, particles = probe_scene(0.0)
+    sim = Simulation(scene, params, particles)
+    sim.probes.sample(sim)
+    values = sim.probes.probes[0].samples[0]
+    np.testing.assert_array_equal(values[:, :2], 0.0)
+    # partition of unity of the cubic spline at h/dx = 1.3: within 0.5 %
+    assert np.all(np.abs(values[:, 2] / 1000.0 - 1.0) < 0.005)
+    assert np.all(np.abs(values[:, 3] - 1.0) < 0.005)
+
+
+def test_probe_reads_a_linear_velocity_field(ti64):
+    """u = G y: Eq. 14 returns G y at the point to kernel accuracy (0.5 % partition error and a
+    first moment that vanishes on the symmetric lattice): within 1 % of G y_max."""
+    G = 2.0
+    scene, params, particles = probe_scene(G)
+    sim = Simulation(scene, params, particles)
+    sim.probes.sample(sim)
+    p = sim.probes.probes[0]
+    u = p.samples[0][:, 0]
+    np.testing.assert_allclose(u, G * p.points[:, 1], atol=0.01 * G * 0.8)
+    assert np.all(np.abs(p.samples[0][:, 1]) < 1e-12)
