@@ -43,12 +43,25 @@ def surge_front(snap: dict, dx: float, wall_x: float = 0.0, floor_y: float = 0.0
     return float(x[low, 0].max() + 0.5 * dx - wall_x)
 
 
-def column_height(snap: dict, dx: float, wall_x: float = 0.0, band: float = 2.0) -> float:
-    """Residual column height at the back wall: highest water within ``band`` dx of it."""
+def column_height(snap: dict, dx: float, wall_x: float = 0.0, band: float = 2.0, floor_y: float = 0.0,
+                  max_gap: float | None = None) -> float:
+    """Residual column height at the back wall: highest water within ``band`` dx of it, plus
+    half a spacing. With ``max_gap`` (in dx) only the water that is continuous from the floor
+    counts: particles above the first vertical gap wider than ``max_gap`` dx (drops left on
+    the wall, splashes) are left out."""
     fluid = snap["kind"] == 0
     x = snap["x"][fluid]
     near = x[:, 0] < wall_x + band * dx
-    return float(x[near, 1].max() + 0.5 * dx) if near.any() else math.nan
+    if not near.any():
+        return math.nan
+    y = np.sort(x[near, 1])
+    if max_gap is not None:
+        if y[0] - floor_y > max_gap * dx:
+            return 0.0
+        gaps = np.nonzero(np.diff(y) > max_gap * dx)[0]
+        if gaps.size:
+            y = y[: gaps[0] + 1]
+    return float(y[-1] + 0.5 * dx - floor_y)
 
 
 def front_error(times, fronts, a: float, g: float = 9.81, table: dict | None = None,
@@ -74,6 +87,24 @@ def front_error(times, fronts, a: float, g: float = 9.81, table: dict | None = N
             "T_ref": T_ref, "Z_ref": Z_ref, "T": T, "Z": Z}
 
 
+def height_error(times, heights, a: float, g: float = 9.81, table: dict | None = None,
+                 tau_max: float = 2.5, shift_tau: float = 0.0) -> dict:
+    """Largest deviation of H = eta/(2a) from Martin and Moyce's Table 6 (tau = t sqrt(g/a))
+    over the table points with tau <= ``tau_max`` that the run covers. ``shift_tau`` > 0
+    compares the run at tau - shift_tau with the experiment at tau (as in front_error)."""
+    if table is None:
+        table = read_reference_csv(data_path("martin_moyce_1952_n2_2_a2.25in_height_table6.csv"))
+    tau_ref, H_ref = table["tau_t_sqrt_g_over_a"], table["H_eta_over_n2a"]
+    tau = np.asarray(times) * math.sqrt(g / a)
+    H = np.asarray(heights) / (2.0 * a)
+    sel = (tau_ref <= tau_max) & (tau_ref - shift_tau >= tau.min()) & (tau_ref - shift_tau <= tau.max())
+    dev = np.interp(tau_ref[sel] - shift_tau, tau, H) - H_ref[sel]
+    k = int(np.argmax(np.abs(dev))) if dev.size else 0
+    return {"max_abs": float(np.abs(dev).max()) if dev.size else math.nan,
+            "tau_at_max": float(tau_ref[sel][k]) if dev.size else math.nan,
+            "deviation": dev, "tau_ref": tau_ref[sel], "H_ref": H_ref[sel], "tau": tau, "H": H}
+
+
 # ---------------------------------------------------------------------------- profiles
 def row_profile(y: np.ndarray, u: np.ndarray, dx: float, origin: float = 0.0):
     """Mean of u over each lattice row (rows at origin + (k + 1/2) dx)."""
@@ -94,3 +125,32 @@ def poiseuille_series(eta, tau, terms: int = 200) -> np.ndarray:
         k = 2 * n + 1
         s += 32.0 / (math.pi**3 * k**3) * np.sin(math.pi * k * eta) * math.exp(-(k * math.pi) ** 2 * tau)
     return steady - s
+
+
+# ---------------------------------------------------------------------------- documents
+def section_markers(name: str) -> tuple[str, str]:
+    return f"<!-- {name}:begin -->", f"<!-- {name}:end -->"
+
+
+def replace_section(document: str, name: str, text: str) -> str:
+    """``document`` with the text between the markers of section ``name`` replaced by ``text``;
+    the markers and the section are appended when the document has none."""
+    begin, end = section_markers(name)
+    body = f"{begin}\n{text.strip()}\n{end}"
+    i, j = document.find(begin), document.find(end)
+    if i >= 0 and j > i:
+        return document[:i] + body + document[j + len(end):]
+    if i >= 0 or j >= 0:
+        raise ValueError(f"section {name!r}: unmatched markers")
+    sep = "" if not document or document.endswith("\n\n") else ("\n" if document.endswith("\n") else "\n\n")
+    return document + sep + body + "\n"
+
+
+def write_doc_section(path, name: str, text: str, intro: str = "") -> Path:
+    """Replace section ``name`` of the markdown file ``path`` (created with ``intro`` when it
+    does not exist) and leave the rest of the file as it is."""
+    path = Path(path)
+    document = path.read_text() if path.is_file() else intro
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(replace_section(document, name, text))
+    return path

@@ -1,0 +1,51 @@
+"""Measurement and document helpers of sph_taichi.analysis (no simulation)."""
+import math
+
+import numpy as np
+import pytest
+
+from sph_taichi.analysis import column_height, front_error, height_error, replace_section, write_doc_section
+
+
+def test_front_error_finds_a_pure_time_shift():
+    a, g = 0.146, 9.81
+    table = {"T_n_t_sqrt_g_over_a": np.array([1.0, 2.0, 3.0]), "Z_x_over_a": np.array([1.5, 2.5, 3.5])}
+    t = np.linspace(0.0, 0.4, 81)
+    T = t * math.sqrt(2 * g / a)
+    res = front_error(t, (T + 0.5 + 0.2) * a, a, g, table=table)  # Z = T + 0.5, 0.2 ahead
+    assert res["rms"] > 0.03
+    assert res["rms_shifted"] < 1e-3
+    assert res["shift"] == pytest.approx(0.2, abs=0.01)
+
+
+def test_height_error_over_the_table_points_up_to_tau_max():
+    a, g = 0.146, 9.81
+    table = {"tau_t_sqrt_g_over_a": np.array([0.5, 1.0, 2.0, 3.0]), "H_eta_over_n2a": np.array([0.9, 0.8, 0.5, 0.3])}
+    t = np.linspace(0.0, 0.4, 4001)
+    tau = t * math.sqrt(g / a)
+    heights = 2 * a * np.interp(tau, table["tau_t_sqrt_g_over_a"], table["H_eta_over_n2a"])
+    heights[tau > 2.5] += 2 * a * 0.2  # beyond tau_max: ignored
+    res = height_error(t, heights + 2 * a * 0.01, a, g, table=table)
+    assert res["max_abs"] == pytest.approx(0.01, abs=1e-3)
+    assert list(res["tau_ref"]) == [0.5, 1.0, 2.0]
+
+
+def test_doc_sections_are_replaced_in_place_and_appended_when_missing(tmp_path):
+    doc = tmp_path / "docs" / "v.md"
+    write_doc_section(doc, "b", "B one", intro="# Title\n\n<!-- a:begin -->\n<!-- a:end -->\n")
+    write_doc_section(doc, "a", "A one")
+    write_doc_section(doc, "b", "B two\n")
+    text = doc.read_text()
+    assert text == "# Title\n\n<!-- a:begin -->\nA one\n<!-- a:end -->\n\n<!-- b:begin -->\nB two\n<!-- b:end -->\n"
+    with pytest.raises(ValueError):
+        replace_section("<!-- c:begin -->\n", "c", "x")
+
+
+def test_column_height_can_leave_out_drops_above_the_column():
+    dx = 0.01
+    ys = np.r_[np.arange(20) * dx + dx / 2, 0.4, 0.41]  # column to 0.2, two drops at 0.4
+    snap = {"x": np.c_[np.full(ys.size, dx / 2), ys], "kind": np.zeros(ys.size, int)}
+    assert column_height(snap, dx) == pytest.approx(0.41 + dx / 2)
+    assert column_height(snap, dx, max_gap=3) == pytest.approx(0.2)
+    snap["x"][:, 1] += 0.1  # nothing on the floor
+    assert column_height(snap, dx, max_gap=3) == 0.0
