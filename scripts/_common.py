@@ -1,0 +1,157 @@
+"""What the validation scripts share: paths, the run loop, the machine line, tables, figures."""
+from __future__ import annotations
+
+import argparse
+import datetime
+import os
+import platform
+import shlex
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+if str(ROOT) not in sys.path:  # validate this checkout, whatever is installed
+    sys.path.insert(0, str(ROOT))
+
+import matplotlib  # noqa: E402
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402,F401
+
+from sph_taichi.analysis import write_doc_section  # noqa: E402
+from sph_taichi.config import load_scene  # noqa: E402
+from sph_taichi.simulation import Simulation  # noqa: E402
+
+CONFIGS = ROOT / "configs"
+DOC = ROOT / "docs" / "validation.md"
+IMAGES = ROOT / "docs" / "images"
+SECTIONS = ("dam_break", "hydrostatic", "poiseuille")
+
+INTRO = """# Validation
+
+Full-resolution comparisons of the solver with published data and analytic solutions. Each
+section below is written by its script (`scripts/validate_<name>.py`) from the runs it makes,
+and is replaced when that script runs again; the small versions that CI runs are in
+`tests/test_validation.py`. The reference tables are in `../shared/data/` (see its README for
+how each one is compared).
+
+""" + "\n".join(f"<!-- {name}:begin -->\n<!-- {name}:end -->\n" for name in SECTIONS)
+
+
+def parser(description: str) -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(description=description)
+    ap.add_argument("--arch", default=None, help="Taichi backend (runtime.arch; default: the config's)")
+    ap.add_argument("--threads", type=int, default=None, help="CPU threads (runtime.threads)")
+    ap.add_argument("--no-doc", action="store_true", help="print the table, write neither docs nor images")
+    ap.add_argument("--doc", type=Path, default=DOC, help="markdown file to update (default: docs/validation.md)")
+    ap.add_argument("--images", type=Path, default=IMAGES, help="folder for the PNG figures (default: docs/images)")
+    ap.add_argument("--quiet", action="store_true", help="print only the final table")
+    return ap
+
+
+def runtime_overrides(args) -> list[str]:
+    out = []
+    if args.arch:
+        out.append(f"runtime.arch={args.arch}")
+    if args.threads:
+        out.append(f"runtime.threads={args.threads}")
+    return out
+
+
+def log(args, *text):
+    if not args.quiet:
+        print(*text, flush=True)
+
+
+def run(config: str, overrides: list[str], observe) -> tuple[dict, Simulation]:
+    """One run of a shipped config with overrides, no run folder; ``observe(sim, snap)`` at
+    every output time. Returns the run summary (with the resolved dx) and the simulation."""
+    scene = load_scene(CONFIGS / config, overrides)
+    sim = Simulation(scene)
+    summary = sim.run(progress=False, observers=(observe,))
+    summary["dx"] = sim.params.dx
+    summary["h"] = sim.params.h
+    summary["c0"] = sim.params.c0
+    return summary, sim
+
+
+def run_columns(summary: dict) -> list[str]:
+    """Cost columns of a run, in table order: particles, steps, wall s, particle-steps/s."""
+    return [str(summary["n_particles"]), str(summary["steps"]), f"{summary['loop_s']:.0f}",
+            f"{summary['particle_steps_per_s'] / 1e6:.2f} M"]
+
+
+RUN_HEADERS = ["particles", "steps", "wall [s]", "particle-steps/s"]
+
+
+def machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    import taichi as ti
+
+    from sph_taichi.runtime import _current
+
+    arch = _current["arch"] if _current else "?"
+    version = ".".join(map(str, ti.__version__))
+    return (f"{cpu}, {os.cpu_count()} cores visible, {platform.system()} {platform.release()}; "
+            f"Python {platform.python_version()}, Taichi {version} ({arch} backend)")
+
+
+def command() -> str:
+    script = Path(sys.argv[0]).resolve()
+    try:
+        script = script.relative_to(ROOT)
+    except ValueError:
+        pass
+    return " ".join(["python", str(script), *map(shlex.quote, sys.argv[1:])])
+
+
+def span(values, fmt: str = "{:.1f}", sep: str = " to ") -> str:
+    """``lo to hi`` of the formatted values, or the single value when they agree."""
+    lo, hi = fmt.format(min(values)), fmt.format(max(values))
+    return lo if lo == hi else f"{lo}{sep}{hi}"
+
+
+def markdown_table(headers: list[str], rows: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(headers) + " |", "|" + "|".join("---" for _ in headers) + "|"]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def header(title: str, started: float) -> str:
+    took = time.perf_counter() - started
+    return (f"## {title}\n\n"
+            f"Produced by `{command()}` on {datetime.date.today().isoformat()} "
+            f"({took / 60:.1f} min in all).\nMachine: {machine()}.\n")
+
+
+def save_figure(fig, args, name: str) -> str:
+    """Save under the images folder at 100 dpi; return the link relative to the doc
+    (nothing is saved with --no-doc)."""
+    if args.no_doc:
+        plt.close(fig)
+        return ""
+    args.images.mkdir(parents=True, exist_ok=True)
+    path = args.images / name
+    fig.savefig(path, dpi=100, bbox_inches="tight")
+    plt.close(fig)
+    try:
+        return os.path.relpath(path, args.doc.resolve().parent)
+    except ValueError:
+        return str(path)
+
+
+def publish(args, name: str, text: str, table: str):
+    print(table, flush=True)
+    if args.no_doc:
+        return
+    path = write_doc_section(args.doc, name, text, intro=INTRO)
+    print(f"updated {path} (section {name})", flush=True)

@@ -1,0 +1,165 @@
+"""Hydrostatic tank (configs/hydrostatic.yaml; Adami, Hu and Adams 2012) at several particle
+spacings: the row-averaged pressure against p = rho0 g (H - y) at the end of the run, and the
+maximum and RMS speed over time. Writes docs/images/hydrostatic_*.png and the hydrostatic
+section of docs/validation.md.
+
+    python scripts/validate_hydrostatic.py                    # dx = 0.05, 0.025, 0.0125, t_end = 20 s
+    python scripts/validate_hydrostatic.py --quick            # dx = 0.05 only
+    python scripts/validate_hydrostatic.py --dx 0.05 0.025 --t-end 10
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+import _common as C
+from _common import plt
+from sph_taichi.analysis import data_path, read_reference_csv, row_profile
+
+NAME = "hydrostatic"
+TABLE = "hydrostatic_tank_adami2012.csv"
+
+
+def main(argv=None):
+    ap = C.parser(__doc__.split("\n\n")[0])
+    ap.add_argument("--dx", type=float, nargs="+", default=[0.05, 0.025, 0.0125],
+                    help="particle spacings [m] (default: 0.05 0.025 0.0125; 0.025 is the config's)")
+    ap.add_argument("--quick", action="store_true", help="dx = 0.05 only")
+    ap.add_argument("--t-end", type=float, default=None, help="simulated time [s] (default: the config's)")
+    ap.add_argument("--interval", type=float, default=0.1, help="output interval [s] (default 0.1)")
+    args = ap.parse_args(argv)
+    spacings = [0.05] if args.quick else args.dx
+    started = time.perf_counter()
+
+    probe = C.load_scene(C.CONFIGS / "hydrostatic.yaml")
+    t_end = args.t_end if args.t_end is not None else probe.numerics.t_end
+    H = probe.fluids[0].size[1]
+    floor = probe.fluids[0].min[1]
+    g = float(np.linalg.norm(probe.gravity))
+    rho0 = probe.phases[0].rho0
+    scale = rho0 * g * H
+    reference = read_reference_csv(data_path(TABLE))
+
+    results = []
+    for dx in spacings:
+        series = {"t": [], "vmax": [], "vrms": [], "pmax": [], "pmean": []}
+        final = {}
+
+        def observe(sim, snap):
+            fluid = snap["kind"] == 0
+            speed = np.linalg.norm(snap["v"][fluid].astype(np.float64), axis=1)
+            y, p = row_profile(snap["x"][fluid, 1].astype(np.float64), snap["p"][fluid].astype(np.float64),
+                               sim.params.dx, origin=floor)
+            err = (p - rho0 * g * (floor + H - y)) / scale
+            series["t"].append(sim.t)
+            series["vmax"].append(speed.max())
+            series["vrms"].append(math.sqrt(np.mean(speed**2)))
+            series["pmax"].append(np.abs(err).max())
+            series["pmean"].append(np.abs(err).mean())
+            final.update(y=y, p=p, err=err)
+
+        C.log(args, f"dx = {dx:g} m ...")
+        overrides = [f"numerics.dx={dx!r}", f"numerics.t_end={t_end!r}", f"output.interval={args.interval!r}",
+                     *C.runtime_overrides(args)]
+        summary, _ = C.run("hydrostatic.yaml", overrides, observe)
+        s = {k: np.array(v) for k, v in series.items()}
+        k_worst = int(np.argmax(np.abs(final["err"])))
+        results.append({"dx": dx, "summary": summary, "series": s, "final": dict(final),
+                        "y_worst": float(final["y"][k_worst]), "c0": summary["c0"]})
+        C.log(args, f"  {summary['status']}: {summary['steps']} steps, {summary['loop_s']:.0f} s; pressure error "
+                    f"max {s['pmax'][-1]:.4f} mean {s['pmean'][-1]:.4f}; speed max {s['vmax'][-1]:.3g} "
+                    f"rms {s['vrms'][-1]:.3g} m/s")
+
+    headers = ["dx [m]", "H/dx", *C.RUN_HEADERS, "max abs p error / (rho0 g H)", "mean abs p error / (rho0 g H)",
+               "peak of max abs v [m/s]", "max abs v at end [m/s]", "rms abs v at end [m/s]", "status"]
+    rows = []
+    for r in results:
+        s, sm = r["series"], r["summary"]
+        rows.append([f"{r['dx']:g}", f"{H / r['dx']:.0f}", *C.run_columns(sm),
+                     f"{100 * s['pmax'][-1]:.2f} % (y = {r['y_worst']:.3g})", f"{100 * s['pmean'][-1]:.2f} %",
+                     f"{s['vmax'].max():.2e} (t = {s['t'][int(np.argmax(s['vmax']))]:.1f})",
+                     f"{s['vmax'][-1]:.2e}", f"{s['vrms'][-1]:.2e}", sm["status"]])
+    table = C.markdown_table(headers, rows)
+    links = figures(args, results, reference, H, floor, scale)
+    t_final = results[0]["series"]["t"][-1]
+    text = C.header("Hydrostatic tank (Adami, Hu and Adams 2012)", started) + f"""
+Scene `configs/hydrostatic.yaml` (tank 2 x 1, water depth H = {H:g}, g = {g:g}, rho0 = {rho0:g},
+c0 = 10 sqrt(g H); numerics as in the config, gravity on from t = 0) with `numerics.dx` as
+listed, t_end = {t_end:g} s, outputs every {args.interval:g} s. Pressure: averaged over each
+lattice row of fluid particles (`analysis.row_profile`) and compared with rho0 g (H - y) at
+t = {t_final:g} s, as a fraction of rho0 g H = {scale:g} Pa (the worst row's height in brackets).
+Speeds: over all fluid particles at each output.
+
+{table}
+
+![Pressure profile]({links['pressure']})
+
+![Speeds]({links['speed']})
+
+{interpretation(results, H, g)}
+"""
+    C.publish(args, NAME, text, table)
+
+
+def interpretation(results, H, g) -> str:
+    order = np.argsort([-r["dx"] for r in results])
+    rs = [results[k] for k in order]  # coarse to fine
+    pmax = [100 * r["series"]["pmax"][-1] for r in rs]
+    pmean = [100 * r["series"]["pmean"][-1] for r in rs]
+    out = [f"At the end of the run the row-averaged pressure is within {C.span(pmax, '{:.2f}')} % of rho0 g H of "
+           f"the hydrostatic line (mean deviation {C.span(pmean, '{:.2f}')} %, coarse to fine dx "
+           f"{', '.join(format(r['dx'], 'g') for r in rs)})."]
+    if len(rs) > 1:
+        decreasing = all(b <= a for a, b in zip(pmax, pmax[1:]))
+        out.append(f"The largest deviation {'shrinks' if decreasing else 'does not shrink monotonically'} with "
+                   f"refinement ({', '.join(format(v, '.2f') + ' %' for v in pmax)}), in the row at "
+                   f"y = {', '.join(format(r['y_worst'], '.3g') for r in rs)}.")
+    decay = [r["series"]["vmax"].max() / max(r["series"]["vmax"][-1], 1e-300) for r in rs]
+    scale = [g * H / r["c0"] for r in rs]
+    rel = [r["series"]["vmax"][-1] / s for r, s in zip(rs, scale)]
+    out.append(f"The largest speed peaks during the initial transient and has fallen by a factor "
+               f"{C.span(decay, '{:.0f}')} by the end, where it is {C.span(rel, '{:.2g}')} "
+               f"g H / c0 (g H / c0 = {C.span(scale, '{:.3g}')} m/s is the particle speed in a sound wave of "
+               f"pressure amplitude rho0 g H).")
+    return " ".join(out)
+
+
+def figures(args, results, reference, H, floor, scale) -> dict:
+    links = {}
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.2), sharey=True)
+    axes[0].plot(reference["p_over_rho_g_H"],
+                 reference["y"], "k-", lw=1, label="rho0 g (H - y)")
+    for r in results:
+        f = r["final"]
+        axes[0].plot(f["p"] / scale, f["y"], "o", ms=3, mfc="none", label=f"dx = {r['dx']:g}")
+        axes[1].plot(100 * f["err"], f["y"], "-o", ms=2, lw=1, label=f"dx = {r['dx']:g}")
+    axes[0].set_xlabel("p / (rho0 g H)")
+    axes[0].set_ylabel("y")
+    axes[0].legend(fontsize=8)
+    axes[1].axvline(0, color="k", lw=0.8)
+    axes[1].set_xlabel("(p - rho0 g (H - y)) / (rho0 g H)  [%]")
+    axes[1].legend(fontsize=8)
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.set_ylim(floor, floor + H * 1.02)
+    fig.suptitle(f"row-averaged pressure at t = {results[0]['series']['t'][-1]:g} s", fontsize=10)
+    links["pressure"] = C.save_figure(fig, args, "hydrostatic_pressure.png")
+
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    for k, r in enumerate(results):
+        s = r["series"]
+        color = f"C{k}"
+        ax.semilogy(s["t"][1:], s["vmax"][1:], "-", color=color, label=f"dx = {r['dx']:g}, max")
+        ax.semilogy(s["t"][1:], s["vrms"][1:], "--", color=color, label=f"dx = {r['dx']:g}, rms")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("speed [m/s]")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8, ncol=2)
+    links["speed"] = C.save_figure(fig, args, "hydrostatic_speed.png")
+    return links
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,237 @@
+"""Start-up plane Poiseuille flow (configs/poiseuille.yaml) against the series solution at
+several resolutions across the channel, and at the config's resolution with h/dx = 1.3 (where
+the lattice sum of the viscous term is a few per cent short of its continuum value). Writes
+docs/images/poiseuille_*.png and the poiseuille section of docs/validation.md.
+
+    python scripts/validate_poiseuille.py                       # L/dx = 20, 40, 80 and 40 at h/dx = 1.3
+    python scripts/validate_poiseuille.py --quick               # L/dx = 20 only
+    python scripts/validate_poiseuille.py --resolutions 20 40 --alt-h-over-dx 1.2
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+import _common as C
+from _common import plt
+from sph_taichi.analysis import data_path, poiseuille_series, read_reference_csv, row_profile
+
+NAME = "poiseuille"
+TABLE = "poiseuille_series_solution_nondim.csv"
+TAUS = (0.0225, 0.045, 0.1125, 0.225, 0.5, 1.0)
+COLUMNS: dict[float, str] = {}
+CELLS_ALONG_X = 10  # channel length in dx: at least 3 link cells of 2h for h/dx <= 1.5
+
+
+def main(argv=None):
+    ap = C.parser(__doc__.split("\n\n")[0])
+    ap.add_argument("--resolutions", type=int, nargs="+", default=[20, 40, 80],
+                    help="particles across the channel, L/dx, at the config's h/dx (default: 20 40 80)")
+    ap.add_argument("--quick", action="store_true", help="L/dx = 20 only, no second h/dx run")
+    ap.add_argument("--alt-h-over-dx", type=float, default=1.3,
+                    help="h/dx of the extra run at the config's resolution (default 1.3; 0: no extra run)")
+    ap.add_argument("--interval", type=float, default=0.0025, help="output interval in tau (default 0.0025)")
+    ap.add_argument("--precision", choices=("f32", "f64"), default=None, help="numerics.precision (default: config's)")
+    args = ap.parse_args(argv)
+    started = time.perf_counter()
+
+    probe = C.load_scene(C.CONFIGS / "poiseuille.yaml")
+    L = probe.domain.max[1] - probe.domain.min[1]
+    x0 = probe.domain.min[0]
+    y0 = probe.domain.min[1]
+    nu = probe.phases[0].mu / probe.phases[0].rho0
+    F = probe.gravity[0]
+    vref = F * L * L / (8.0 * nu)
+    t_scale = L * L / nu  # t = tau L^2 / nu
+    base_h = probe.numerics.h_over_dx
+    n_config = round(L / probe.numerics.dx)
+    cases = [(n, base_h) for n in ([20] if args.quick else args.resolutions)]
+    if args.alt_h_over_dx and not args.quick:
+        cases.append((n_config, args.alt_h_over_dx))
+    table = read_reference_csv(data_path(TABLE))
+    eta_ref = table["eta_y_over_L"]
+    COLUMNS.update({float(k[len("vstar_tau_"):]): k for k in table if k.startswith("vstar_tau_")})
+    missing = [tau for tau in TAUS if tau not in COLUMNS]
+    if missing:
+        ap.error(f"{TABLE} has no column for tau = {missing}")
+    steps = [tau / args.interval for tau in TAUS]
+    if any(abs(k - round(k)) > 1e-9 for k in steps):
+        ap.error(f"--interval {args.interval:g} does not divide every tau of {TAUS}")
+    interval = args.interval * t_scale
+
+    results = []
+    for n, h_over_dx in cases:
+        dx = L / n
+        length = CELLS_ALONG_X * dx
+        profiles = {}
+
+        def observe(sim, snap):
+            for tau in TAUS:
+                if abs(sim.t - tau * t_scale) <= 1e-9 * t_scale:
+                    fluid = snap["kind"] == 0
+                    y, u = row_profile(snap["x"][fluid, 1].astype(np.float64),
+                                       snap["v"][fluid, 0].astype(np.float64) / vref, sim.params.dx, origin=y0)
+                    profiles[tau] = (y, u, sim.t)
+
+        C.log(args, f"L/dx = {n}, h/dx = {h_over_dx:g} ...")
+        overrides = [f"numerics.dx={dx!r}", f"numerics.h_over_dx={h_over_dx!r}",
+                     f"domain.max.0={x0 + length!r}", f"solids.0.size.0={length!r}", f"fluids.0.size.0={length!r}",
+                     f"output.interval={interval!r}", f"numerics.t_end={max(TAUS) * t_scale!r}",
+                     *C.runtime_overrides(args)]
+        if args.precision:
+            overrides.append(f"numerics.precision={args.precision}")
+        summary, _ = C.run("poiseuille.yaml", overrides, observe)
+        err, err_series, interp, bias = {}, {}, {}, {}
+        for tau, (y, u, _) in profiles.items():
+            eta = (y - y0) / L
+            exact = np.interp(eta, eta_ref, table[column(tau)])
+            series = poiseuille_series(eta, tau)
+            peak = table[column(tau)].max()
+            err[tau] = float(np.abs(u - exact).max() / peak)
+            err_series[tau] = float(np.abs(u - series).max() / peak)
+            interp[tau] = float(np.abs(exact - series).max() / peak)
+            bias[tau] = float(np.mean(u - exact) / np.mean(exact))
+        results.append({"n": n, "h_over_dx": h_over_dx, "summary": summary, "profiles": profiles, "err": err,
+                        "err_series": err_series, "interp": interp, "bias": bias})
+        C.log(args, f"  {summary['status']}: {summary['steps']} steps, {summary['loop_s']:.0f} s; max error / peak "
+                    + ", ".join(f"{e:.4f}" for e in err.values()))
+
+    headers = ["L/dx", "h/dx", *C.RUN_HEADERS, *[f"tau = {tau:g}" for tau in TAUS], "max", "status"]
+    rows = []
+    for r in results:
+        rows.append([str(r["n"]), f"{r['h_over_dx']:g}", *C.run_columns(r["summary"]),
+                     *[f"{100 * r['err'][tau]:.2f} %" if tau in r["err"] else "-" for tau in TAUS],
+                     f"{100 * max(r['err'].values(), default=math.nan):.2f} %", r["summary"]["status"]])
+    text_table = C.markdown_table(headers, rows)
+    base = sorted((r for r in results if r["h_over_dx"] == base_h), key=lambda r: r["n"])
+    order_rows = []
+    for c, f in zip(base, base[1:]):
+        ratio = math.log(f["n"] / c["n"])
+        orders = [math.log(c["err"][tau] / f["err"][tau]) / ratio if tau in c["err"] and tau in f["err"] else math.nan
+                  for tau in TAUS]
+        worst = math.log(max(c["err"].values()) / max(f["err"].values())) / ratio
+        order_rows.append([f"{c['n']} -> {f['n']}", *[f"{o:.2f}" for o in orders], f"{worst:.2f}"])
+    order_table = C.markdown_table(["L/dx", *[f"tau = {tau:g}" for tau in TAUS], "max"], order_rows) if order_rows else ""
+    links = figures(args, results, table, base, L, y0)
+    text = C.header("Start-up Poiseuille flow (Morris, Fox and Zhu 1997)", started) + f"""
+Scene `configs/poiseuille.yaml` (plates at y = 0 and L = {L:g} m, nu = {nu:g} m^2/s, F = {F:g} m/s^2,
+periodic along x, no artificial viscosity) with dx = L/N, the channel {CELLS_ALONG_X} dx long
+(`domain.max.0`, `solids.0.size.0`, `fluids.0.size.0`), outputs every {interval:g} s so that
+they fall on tau = nu t / L^2 = {', '.join(format(t, 'g') for t in TAUS)}. The x velocity,
+averaged over each lattice row (`analysis.row_profile`), is divided by F L^2/(8 nu) and compared
+with the series solution table (`../shared/data/{TABLE}`, interpolated linearly to the rows);
+the error is the largest deviation over the rows divided by the peak of the series profile
+at that tau.
+
+{text_table}
+
+Observed order of convergence, log(e_coarse/e_fine)/log(N_fine/N_coarse), at h/dx = {base_h:g}:
+
+{order_table}
+
+![Profiles]({links['profiles']})
+
+![Errors]({links['errors']})
+
+{interpretation(results, base, base_h)}
+"""
+    C.publish(args, NAME, text, text_table + ("\n\n" + order_table if order_table else ""))
+
+
+def column(tau: float) -> str:
+    """The series table's column for ``tau`` (vstar_tau_<tau>)."""
+    return COLUMNS[tau]
+
+
+def interpretation(results, base, base_h) -> str:
+    out = []
+    if base:
+        worst = [100 * max(r["err"].values()) for r in base]
+        out.append(f"At h/dx = {base_h:g} the largest profile error is "
+                   f"{', '.join(format(w, '.2f') + ' %' for w in worst)} of the peak at L/dx = "
+                   f"{', '.join(str(r['n']) for r in base)}.")
+        if len(base) > 1:
+            c, f = base[0], base[-1]
+            p = math.log(max(c["err"].values()) / max(f["err"].values())) / math.log(f["n"] / c["n"])
+            per_tau = [math.log(c["err"][t] / f["err"][t]) / math.log(f["n"] / c["n"]) for t in TAUS
+                       if t in c["err"] and t in f["err"]]
+            out.append(f"Between L/dx = {c['n']} and {f['n']} it falls at an observed order of {p:.2f} "
+                       f"({C.span(per_tau, '{:.2f}')} at the single times).")
+        interp = max(max(r["interp"].values()) for r in base)
+        diff = max(abs(r["err"][t] - r["err_series"][t]) for r in base for t in r["err"])
+        out.append(f"Interpolating the table (eta step 0.025) to the rows costs at most {100 * interp:.3f} % of the "
+                   f"peak; against the series evaluated at the rows (`analysis.poiseuille_series`) the errors "
+                   f"change by at most {100 * diff:.3f} % of the peak.")
+    alt = [r for r in results if r["h_over_dx"] != base_h]
+    for r in alt:
+        late = max(r["bias"])  # the last tau
+        b = r["bias"][late]
+        same = [q for q in base if q["n"] == r["n"]]
+        ref = f" (against {100 * same[0]['err'][late]:.2f} % at h/dx = {base_h:g})" if same else ""
+        out.append(f"With h/dx = {r['h_over_dx']:g} at L/dx = {r['n']} the profile at tau = {late:g} is "
+                   f"{abs(100 * b):.1f} % {'faster' if b > 0 else 'slower'} than the series on average and its "
+                   f"largest error is {100 * r['err'][late]:.2f} % of the peak{ref}.")
+        if b > 0:
+            out.append("A speed that is high everywhere is what a viscous term weaker than mu laplacian(v) gives "
+                       "(the steady speed goes as 1/nu), the lattice-sum shortfall at this h/dx that the "
+                       "config's comment states.")
+    return " ".join(out)
+
+
+def figures(args, results, table, base, L, y0) -> dict:
+    links = {}
+    ncol = 2
+    nrow = math.ceil(len(results) / ncol)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(10, 3.8 * nrow), sharex=True, sharey=True, squeeze=False)
+    for ax, r in zip(axes.flat, results):
+        for k, tau in enumerate(TAUS):
+            ax.plot(table["eta_y_over_L"], table[column(tau)], "-", color=f"C{k}", lw=1,
+                    label=f"tau = {tau:g}")
+            if tau in r["profiles"]:
+                y, u, _ = r["profiles"][tau]
+                ax.plot((y - y0) / L, u, "o", color=f"C{k}", ms=3, mfc="none")
+        ax.set_title(f"L/dx = {r['n']}, h/dx = {r['h_over_dx']:g}", fontsize=10)
+        ax.grid(alpha=0.3)
+    for ax in axes.flat[len(results):]:
+        ax.set_visible(False)
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, fontsize=8, title="lines: series\nmarkers: SPH", title_fontsize=8,
+               loc="center left", bbox_to_anchor=(0.91, 0.5))
+    for ax in axes.flat[:len(results)]:
+        ax.tick_params(labelbottom=True)
+        ax.set_xlabel("y / L")
+    for ax in axes[:, 0]:
+        ax.set_ylabel("v / (F L^2 / 8 nu)")
+    links["profiles"] = C.save_figure(fig, args, "poiseuille_profiles.png")
+
+    fig, ax = plt.subplots(figsize=(6, 4.2))
+    if base:
+        n = np.array([r["n"] for r in base], float)
+        for k, tau in enumerate(TAUS):
+            e = [r["err"].get(tau, math.nan) for r in base]
+            ax.loglog(n, e, "o-", color=f"C{k}", label=f"tau = {tau:g}")
+        e0 = max(base[0]["err"].values())
+        for p, style in ((1, ":"), (2, "--")):
+            ax.loglog(n, e0 * (n / n[0]) ** -p, "k" + style, lw=0.8, label=f"order {p}")
+    for r in results:
+        if not base or r["h_over_dx"] != base[0]["h_over_dx"]:
+            for k, tau in enumerate(TAUS):
+                if tau in r["err"]:
+                    ax.loglog([r["n"]], [r["err"][tau]], "x", color=f"C{k}", ms=8,
+                              label=f"h/dx = {r['h_over_dx']:g} (x)" if k == 0 else None)
+    ns = sorted({r["n"] for r in results})
+    ax.set_xticks(ns)
+    ax.set_xticklabels([str(v) for v in ns])
+    ax.minorticks_off()
+    ax.set_xlabel("L/dx")
+    ax.set_ylabel("max |error| / peak")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8, loc="center left", bbox_to_anchor=(1.01, 0.5))
+    links["errors"] = C.save_figure(fig, args, "poiseuille_errors.png")
+    return links
+
+
+if __name__ == "__main__":
+    main()
