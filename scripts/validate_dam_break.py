@@ -24,6 +24,7 @@ HEIGHT_TABLE = "martin_moyce_1952_n2_2_a2.25in_height_table6.csv"
 TAU_MAX = 2.5
 T_RANGE = (0.8, 3.3)
 GAP = 3.0  # dx: water above a vertical gap this wide at the back wall is not the column
+INSIDE = 0.25  # dx: a fluid particle whose centre is this far behind a wall surface is inside the wall
 
 
 def main(argv=None):
@@ -47,7 +48,8 @@ def main(argv=None):
     width = probe.solids[0].size[0]
     for n in resolutions:
         dx = a / n
-        series = {"t": [], "front": [], "height": [], "highest": []}
+        series = {"t": [], "front": [], "height": [], "highest": [], "inside": []}
+        first_inside = {}
 
         def observe(sim, snap):
             d = sim.params.dx
@@ -55,6 +57,12 @@ def main(argv=None):
             series["front"].append(surge_front(snap, d, wall_x=wall_x, floor_y=floor_y))
             series["height"].append(column_height(snap, d, wall_x=wall_x, floor_y=floor_y, max_gap=GAP))
             series["highest"].append(column_height(snap, d, wall_x=wall_x, floor_y=floor_y))
+            x = snap["x"][snap["kind"] == 0]
+            inside = ((x[:, 0] < wall_x - INSIDE * d) | (x[:, 0] > wall_x + width + INSIDE * d)
+                      | (x[:, 1] < floor_y - INSIDE * d))
+            series["inside"].append(int(inside.sum()))
+            if inside.any() and not first_inside:
+                first_inside.update(t=sim.t, x=x[np.nonzero(inside)[0][0]].astype(float).tolist())
 
         C.log(args, f"a/dx = {n:g} (dx = {dx:.6g} m) ...")
         overrides = [f"numerics.dx={dx!r}", f"numerics.t_end={args.t_end!r}",
@@ -73,7 +81,7 @@ def main(argv=None):
         at_wall = np.nonzero(front >= wall_x + width - dx)[0]
         results.append({
             "n": n, "a": a, "g": g, "summary": summary, "front": fe, "height": he, "height_shifted": he_shift,
-            "highest": hh, "T_last": T_last, "short": T_last < T_RANGE[1] or t[-1] * math.sqrt(g / a) < TAU_MAX,
+            "highest": hh, "T_last": T_last, "inside": max(series["inside"]), "first_inside": dict(first_inside), "short": T_last < T_RANGE[1] or t[-1] * math.sqrt(g / a) < TAU_MAX,
             "bias": float(np.mean((Z_at_ref - fe["Z_ref"]) / fe["Z_ref"])),
             "T_wall": float(t[at_wall[0]] * math.sqrt(2 * g / a)) if at_wall.size else math.nan,
             "Z_wall": (width - wall_x) / a,
@@ -86,7 +94,7 @@ def main(argv=None):
 
     headers = ["a/dx", "dx [mm]", *C.RUN_HEADERS, "front RMS, unshifted", "front RMS, shifted",
                "best shift dT (ms)", f"max abs dH, tau <= {TAU_MAX:g}", "same, front's shift",
-               "same, highest water", "status"]
+               "same, highest water", "water inside walls", "status"]
     rows = []
     for r in results:
         s, fe = r["summary"], r["front"]
@@ -94,7 +102,7 @@ def main(argv=None):
         rows.append([f"{r['n']:g}", f"{s['dx'] * 1e3:.3g}", *C.run_columns(s), f"{100 * fe['rms']:.1f} %",
                      f"{100 * fe['rms_shifted']:.1f} %", f"{fe['shift']:+.3f} ({ms:+.1f})",
                      f"{r['height']['max_abs']:.3f} (tau {r['height']['tau_at_max']:g})",
-                     f"{r['height_shifted']['max_abs']:.3f}", f"{r['highest']['max_abs']:.3f}",
+                     f"{r['height_shifted']['max_abs']:.3f}", f"{r['highest']['max_abs']:.3f}", str(r["inside"]),
                      s["status"] if s["status"] == "ok" else f"{s['status']} at t = {s['t']:.3f} s"])
     table = C.markdown_table(headers, rows)
 
@@ -109,7 +117,9 @@ T = t sqrt(2g/a); RMS of the relative error, unshifted and with the best time sh
 within 2 dx of the back wall that is continuous from the floor (no vertical gap over {GAP:g} dx),
 plus dx/2 (`analysis.column_height` with `max_gap`), H = eta/(2a) against Table 6 at its points
 tau = t sqrt(g/a) <= {TAU_MAX:g}, unshifted and with the front's shift (dtau = dT/sqrt 2); "highest
-water" counts any water within 2 dx of the wall, drops included. Cost: the loop's wall time and particle-steps per second (wall particles
+water" counts any water within 2 dx of the wall, drops included. "Water inside walls": the
+largest number, over the outputs, of fluid particles whose centre is more than {INSIDE:g} dx behind a
+wall surface (in the wall particle layers). Cost: the loop's wall time and particle-steps per second (wall particles
 included) from the run summary.
 
 {table}
@@ -124,52 +134,65 @@ included) from the run summary.
 
 
 def interpretation(results) -> str:
-    fine = results[-1]
-    a, g = fine["a"], fine["g"]
-    ahead = [r for r in results if r["bias"] > 0]
-    if len(ahead) == len(results):
+    rs = sorted(results, key=lambda r: r["n"])  # coarse to fine
+    a, g = rs[0]["a"], rs[0]["g"]
+    listing = lambda values, fmt: ", ".join(format(v, fmt) for v in values)  # noqa: E731
+    ns = listing([r["n"] for r in rs], "g")
+    ahead = [r for r in rs if r["bias"] > 0]
+    if len(ahead) == len(rs):
         lead = "Unshifted, the SPH front runs ahead of the experiment at every resolution"
     elif not ahead:
         lead = "Unshifted, the SPH front lags behind the experiment at every resolution"
     else:
         lead = "Unshifted, the SPH front is ahead of the experiment at some resolutions and behind at others"
-    rms = [100 * r["front"]["rms"] for r in results]
-    rms_s = [100 * r["front"]["rms_shifted"] for r in results]
-    shifts = [r["front"]["shift"] for r in results]
+    rms = [100 * r["front"]["rms"] for r in rs]
+    rms_s = [100 * r["front"]["rms_shifted"] for r in rs]
+    shifts = [r["front"]["shift"] for r in rs]
     ms = [v / math.sqrt(2 * g / a) * 1e3 for v in shifts]
-    out = [f"{lead} (mean relative lead {C.span([100 * r['bias'] for r in results], '{:+.1f}')} %, "
-           f"RMS error {C.span(rms)} %)."]
-    out.append(f"The best time shift is dT = {C.span(shifts, '{:+.2f}')} ({C.span(ms, '{:+.0f}')} ms), a delay of "
-               f"the size usually put down to the experiment's gate release; with it the RMS error falls to "
-               f"{C.span(rms_s)} %.")
-    order = np.argsort([r["n"] for r in results])
-    finer = [rms_s[k] for k in order]
-    if len(results) > 1:
-        trend = ("decreases monotonically" if all(b <= a_ for a_, b in zip(finer, finer[1:]))
-                 else "does not change monotonically")
-        out.append(f"With refinement the shifted error {trend} ({', '.join(f'{v:.1f} %' for v in finer)} "
-                   f"from coarse to fine).")
-    walls = [r for r in results if r["T_wall"] < 3.3]
+    out = [f"{lead}: mean relative lead {listing([100 * r['bias'] for r in rs], '+.1f')} % and RMS error "
+           f"{listing(rms, '.1f')} % at a/dx = {ns}."]
+    if len(rs) > 1:
+        if all(b > a_ for a_, b in zip(rms, rms[1:])):
+            out.append("The unshifted error grows with refinement: the finer the run, the faster its front.")
+        elif all(b < a_ for a_, b in zip(rms, rms[1:])):
+            out.append("The unshifted error shrinks with refinement.")
+    out.append(f"The best time shift is dT = {listing(shifts, '+.3f')} ({listing(ms, '+.0f')} ms), a delay "
+               f"of the size usually put down to the experiment's gate release; with it the RMS error is "
+               f"{listing(rms_s, '.1f')} %, so once the start is aligned the front speed agrees with the "
+               f"experiment to about {max(rms_s):.0f} %"
+               + (f" at every resolution (no clear trend with dx)." if len(rs) > 1 and not (
+                   all(b <= a_ for a_, b in zip(rms_s, rms_s[1:]))) else "."))
+    walls = [r for r in rs if r["T_wall"] < T_RANGE[1]]
     if walls:
-        out.append(f"The front reaches the far wall (Z = {fine['Z_wall']:g}) at T = "
-                   f"{C.span([r['T_wall'] for r in walls], '{:.2f}')} in "
-                   f"{'the runs' if len(walls) == len(results) else 'some runs'}, "
-                   f"inside the compared range; the last table points are then compared with a front held "
-                   f"at the wall.")
-    band = [r["height"]["max_abs"] for r in results]
+        out.append(f"The front reaches the far wall (Z = {rs[0]['Z_wall']:g}) at T = "
+                   f"{C.span([r['T_wall'] for r in walls], '{:.2f}')}, inside the compared range, so the last "
+                   f"table points are compared with a front held at the wall.")
+    band = [r["height"]["max_abs"] for r in rs]
+    shifted = [r["height_shifted"]["max_abs"] for r in rs]
     within = all(v <= 0.05 for v in band)
-    shifted = [r["height_shifted"]["max_abs"] for r in results]
-    out.append(f"The column height at the back wall deviates from Table 6 by at most {C.span(band, '{:.3f}')} "
-               f"(tau <= {TAU_MAX:g}), {'within' if within else 'not everywhere within'} the ~0.05 that "
-               f"../shared/data/README.md gives; shifted by the front's dT the largest deviation is {C.span(shifted, '{:.3f}')}, "
-               f"so the delay that fits the front makes the height agreement "
-               f"{'worse' if np.mean(shifted) > np.mean(band) else 'better'}.")
-    drops = [r for r in results if r["highest"]["max_abs"] > r["height"]["max_abs"] + 0.05]
-    if drops:
-        out.append(f"At a/dx = {', '.join(format(r['n'], 'g') for r in drops)} water stays on the back wall above "
-                   f"the falling column and slides down slowly, so the highest water within 2 dx of the wall "
-                   f"deviates from Table 6 by up to {max(r['highest']['max_abs'] for r in drops):.2f}; the column "
-                   f"height above leaves it out.")
+    out.append(f"The column height at the back wall deviates from Table 6 by at most {listing(band, '.3f')} "
+               f"(tau <= {TAU_MAX:g}), {'within' if within else 'at or just beyond' if max(band) < 0.07 else 'beyond'} "
+               f"the ~0.05 that ../shared/data/README.md gives; shifted by the front's dT it deviates by "
+               f"{listing(shifted, '.3f')}, so the delay that fits the front "
+               f"{'does not fit' if np.mean(shifted) > np.mean(band) else 'also fits'} the column's fall.")
+    walled = [r for r in rs if r["inside"]]
+    if walled:
+        where = "; ".join(f"a/dx = {r['n']:g}: up to {r['inside']}, the first at t = {r['first_inside']['t']:.3f} s, "
+                          f"(x, y) = ({r['first_inside']['x'][0]:.4f}, {r['first_inside']['x'][1]:.4f}) m"
+                          for r in walled)
+        clean = [r for r in rs if not r["inside"]]
+        out.append(f"Water gets into the wall particle layers ({where})"
+                   + (f"; none at a/dx = {listing([r['n'] for r in clean], 'g')}" if clean else "") + ".")
+        drops = [r for r in walled if r["highest"]["max_abs"] > r["height"]["max_abs"] + 0.05]
+        if drops:
+            out.append(f"Particles caught in the back wall near the top of the column stay there and slide down "
+                       f"slowly; they are what the 'highest water' measure sees (deviations up to "
+                       f"{max(r['highest']['max_abs'] for r in drops):.2f}), and why the column height above "
+                       f"stops at the first gap.")
+        crossed = [r for r in rs if r["summary"]["status"] != "ok" and "left the domain" in r["summary"]["message"]]
+        if crossed:
+            out.append(f"At a/dx = {listing([r['n'] for r in crossed], 'g')} a particle went through a wall and "
+                       f"the guard stopped the run (below).")
     return " ".join(out)
 
 

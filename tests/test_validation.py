@@ -95,3 +95,32 @@ def test_dam_break_front_follows_martin_and_moyce(ti32):
     assert 0.0 <= res["shift"] <= 0.5
     assert res["rms"] < 0.15, res["rms"]
     assert math.isclose(times[-1], 0.3)
+
+
+@pytest.mark.xfail(strict=True, reason="known defect: free-surface water with negative pressure is drawn into the "
+                                       "wall particle layers (docs/validation.md, dam break)")
+def test_dam_break_water_stays_out_of_the_wall_layers(ti32):
+    """No fluid particle centre more than dx/4 behind a wall surface of the dam-break tank.
+
+    At a/dx = 40 particles at the top of the collapsing column, next to the back wall and at
+    slightly negative pressure (tens of Pa below zero), enter the wall layers at t ~ 0.17 s
+    and stay there, sliding down slowly. The wall pressure extrapolated from such particles is
+    about zero or negative, so nothing pushes them back. At t = 0.36 s a particle crosses the
+    far wall in the same way and the guard stops the run (exit 3).
+    """
+    a = 0.146
+    scene = load_scene(CONFIGS / "dam_break.yaml",
+                       [f"numerics.dx={a / 40}", "numerics.t_end=0.2", "output.interval=0.01"])
+    lo, size = np.array(scene.solids[0].min), np.array(scene.solids[0].size)
+    inside = []
+
+    def observe(sim, snap):
+        x = snap["x"][snap["kind"] == 0]
+        margin = 0.25 * sim.params.dx
+        bad = (x[:, 0] < lo[0] - margin) | (x[:, 0] > lo[0] + size[0] + margin) | (x[:, 1] < lo[1] - margin)
+        if bad.any():
+            inside.append((sim.t, x[bad].tolist()))
+
+    summary = Simulation(scene).run(progress=False, observers=(observe,))
+    assert summary["status"] == "ok"
+    assert not inside, f"t = {inside[0][0]:.3f} s: fluid inside a wall at {inside[0][1]}"
