@@ -16,7 +16,7 @@ import numpy as np
 
 import _common as C
 from _common import plt
-from sph_taichi.analysis import data_path, read_reference_csv, row_profile
+from sph_taichi.analysis import data_path, nearest_neighbours, read_reference_csv, row_profile
 
 NAME = "hydrostatic"
 TABLE = "hydrostatic_tank_adami2012.csv"
@@ -44,7 +44,7 @@ def main(argv=None):
 
     results = []
     for dx in spacings:
-        series = {"t": [], "vmax": [], "vrms": [], "pmax": [], "pmean": []}
+        series = {"t": [], "vmax": [], "vrms": [], "pmax": [], "pmean": [], "corr": [], "gap": []}
         final = {}
 
         def observe(sim, snap):
@@ -58,6 +58,14 @@ def main(argv=None):
             series["vrms"].append(math.sqrt(np.mean(speed**2)))
             series["pmax"].append(np.abs(err).max())
             series["pmean"].append(np.abs(err).mean())
+            # particle-scale motion: velocity of each particle against its nearest neighbour's
+            xf, vf = snap["x"][fluid].astype(np.float64), snap["v"][fluid].astype(np.float64)
+            dist, nn = nearest_neighbours(xf, sim.params.dx)
+            ok = nn >= 0
+            num = np.einsum("ij,ij->i", vf[ok], vf[nn[ok]]).sum()
+            den = np.einsum("ij,ij->i", vf, vf).sum()
+            series["corr"].append(num / den if den > 0 else math.nan)
+            series["gap"].append(dist.min() / sim.params.dx)
             final.update(y=y, p=p, err=err)
 
         C.log(args, f"dx = {dx:g} m ...")
@@ -66,21 +74,28 @@ def main(argv=None):
         summary, _ = C.run("hydrostatic.yaml", overrides, observe)
         s = {k: np.array(v) for k, v in series.items()}
         k_worst = int(np.argmax(np.abs(final["err"])))
-        results.append({"dx": dx, "summary": summary, "series": s, "final": dict(final),
+        late = np.nonzero(s["t"] >= 1.0)[0]  # past the first sloshing
+        k_min = int(late[np.argmin(s["vmax"][late])]) if late.size else len(s["t"]) - 1
+        k_settle = int(np.argmin(np.abs(s["t"] - 1.0)))
+        k_corr = int(k_settle + np.nanargmin(s["corr"][k_settle:]))
+        results.append({"dx": dx, "summary": summary, "series": s, "final": dict(final), "k_min": k_min,
+                        "k_settle": k_settle, "k_corr": k_corr,
                         "y_worst": float(final["y"][k_worst]), "c0": summary["c0"]})
         C.log(args, f"  {summary['status']}: {summary['steps']} steps, {summary['loop_s']:.0f} s; pressure error "
                     f"max {s['pmax'][-1]:.4f} mean {s['pmean'][-1]:.4f}; speed max {s['vmax'][-1]:.3g} "
                     f"rms {s['vrms'][-1]:.3g} m/s")
 
     headers = ["dx [m]", "H/dx", *C.RUN_HEADERS, "max abs p error / (rho0 g H)", "mean abs p error / (rho0 g H)",
-               "peak of max abs v [m/s]", "max abs v at end [m/s]", "rms abs v at end [m/s]", "status"]
+               "lowest max abs v [m/s] (t)", "max abs v at end [m/s]", "rms abs v at end [m/s]",
+               "lowest neighbour velocity correlation (t)", "closest pair at end / dx", "status"]
     rows = []
     for r in results:
         s, sm = r["series"], r["summary"]
+        k = r["k_min"]
         rows.append([f"{r['dx']:g}", f"{H / r['dx']:.0f}", *C.run_columns(sm),
                      f"{100 * s['pmax'][-1]:.2f} % (y = {r['y_worst']:.3g})", f"{100 * s['pmean'][-1]:.2f} %",
-                     f"{s['vmax'].max():.2e} (t = {s['t'][int(np.argmax(s['vmax']))]:.1f})",
-                     f"{s['vmax'][-1]:.2e}", f"{s['vrms'][-1]:.2e}", sm["status"]])
+                     f"{s['vmax'][k]:.2e} ({s['t'][k]:.1f})", f"{s['vmax'][-1]:.2e}", f"{s['vrms'][-1]:.2e}",
+                     f"{s['corr'][r['k_corr']]:+.2f} ({s['t'][r['k_corr']]:.1f})", f"{s['gap'][-1]:.2f}", sm["status"]])
     table = C.markdown_table(headers, rows)
     links = figures(args, results, reference, H, floor, scale)
     t_final = results[0]["series"]["t"][-1]
@@ -90,7 +105,10 @@ c0 = 10 sqrt(g H); numerics as in the config, gravity on from t = 0) with `numer
 listed, t_end = {t_end:g} s, outputs every {args.interval:g} s. Pressure: averaged over each
 lattice row of fluid particles (`analysis.row_profile`) and compared with rho0 g (H - y) at
 t = {t_final:g} s, as a fraction of rho0 g H = {scale:g} Pa (the worst row's height in brackets).
-Speeds: over all fluid particles at each output.
+Speeds: over all fluid particles at each output. Neighbour velocity correlation: sum of v_i . v_j
+over each particle i and its nearest neighbour j, over sum of v_i . v_i (+1: neighbours move
+together, as in a flow; -1: against each other, a particle-scale mode); closest pair: the
+smallest particle distance over dx (1 on the initial lattice).
 
 {table}
 
@@ -104,8 +122,8 @@ Speeds: over all fluid particles at each output.
 
 
 def interpretation(results, H, g) -> str:
-    order = np.argsort([-r["dx"] for r in results])
-    rs = [results[k] for k in order]  # coarse to fine
+    rs = sorted(results, key=lambda r: -r["dx"])  # coarse to fine
+    listing = lambda values, fmt: ", ".join(format(v, fmt) for v in values)  # noqa: E731
     pmax = [100 * r["series"]["pmax"][-1] for r in rs]
     pmean = [100 * r["series"]["pmean"][-1] for r in rs]
     out = [f"At the end of the run the row-averaged pressure is within {C.span(pmax, '{:.2f}')} % of rho0 g H of "
@@ -116,13 +134,29 @@ def interpretation(results, H, g) -> str:
         out.append(f"The largest deviation {'shrinks' if decreasing else 'does not shrink monotonically'} with "
                    f"refinement ({', '.join(format(v, '.2f') + ' %' for v in pmax)}), in the row at "
                    f"y = {', '.join(format(r['y_worst'], '.3g') for r in rs)}.")
-    decay = [r["series"]["vmax"].max() / max(r["series"]["vmax"][-1], 1e-300) for r in rs]
     scale = [g * H / r["c0"] for r in rs]
-    rel = [r["series"]["vmax"][-1] / s for r, s in zip(rs, scale)]
-    out.append(f"The largest speed peaks during the initial transient and has fallen by a factor "
-               f"{C.span(decay, '{:.0f}')} by the end, where it is {C.span(rel, '{:.2g}')} "
+    vmin = [r["series"]["vmax"][r["k_min"]] for r in rs]
+    tmin = [r["series"]["t"][r["k_min"]] for r in rs]
+    vend = [r["series"]["vmax"][-1] for r in rs]
+    growth = [e / m for e, m in zip(vend, vmin)]
+    out.append(f"The largest speed falls after the start to {listing(vmin, '.1e')} m/s at t = {listing(tmin, '.1f')} s; "
+               f"at the end it is {listing(vend, '.1e')} m/s, i.e. {listing([v / sc for v, sc in zip(vend, scale)], '.2g')} "
                f"g H / c0 (g H / c0 = {C.span(scale, '{:.3g}')} m/s is the particle speed in a sound wave of "
                f"pressure amplitude rho0 g H).")
+    if max(growth) > 3:
+        corr = [r["series"]["corr"][r["k_corr"]] for r in rs]
+        gap = [r["series"]["gap"][-1] for r in rs]
+        out.append(f"So the tank does not stay at rest: after the minimum the speeds grow again, by a factor "
+                   f"{listing(growth, '.0f')} by t = {rs[0]['series']['t'][-1]:g} s.")
+        if max(corr) < -0.3:
+            out.append(f"The growing motion is at the particle scale, not a flow: nearest neighbours move against "
+                       f"each other (velocity correlation down to {listing(corr, '+.2f')} at t = "
+                       f"{listing([r['series']['t'][r['k_corr']] for r in rs], '.1f')} s, against "
+                       f"{listing([r['series']['corr'][r['k_settle']] for r in rs], '+.2f')} at t = "
+                       f"{rs[0]['series']['t'][rs[0]['k_settle']]:.1f} s), and the closest particle pair is down to "
+                       f"{listing(gap, '.2f')} dx: the initial square lattice rearranges, particles pairing up.")
+        out.append(f"The largest row-averaged pressure error was {listing([100 * r['series']['pmax'][r['k_min']] for r in rs], '.2f')} % "
+                   f"at the speed minimum, against {listing(pmax, '.2f')} % at the end.")
     return " ".join(out)
 
 
@@ -147,16 +181,24 @@ def figures(args, results, reference, H, floor, scale) -> dict:
     fig.suptitle(f"row-averaged pressure at t = {results[0]['series']['t'][-1]:g} s", fontsize=10)
     links["pressure"] = C.save_figure(fig, args, "hydrostatic_pressure.png")
 
-    fig, ax = plt.subplots(figsize=(7, 4.2))
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4.2))
     for k, r in enumerate(results):
         s = r["series"]
         color = f"C{k}"
         ax.semilogy(s["t"][1:], s["vmax"][1:], "-", color=color, label=f"dx = {r['dx']:g}, max")
         ax.semilogy(s["t"][1:], s["vrms"][1:], "--", color=color, label=f"dx = {r['dx']:g}, rms")
+        bx.plot(s["t"][1:], s["corr"][1:], "-", color=color, label=f"dx = {r['dx']:g}, velocity correlation")
+        bx.plot(s["t"], s["gap"], ":", color=color, label=f"dx = {r['dx']:g}, closest pair / dx")
     ax.set_xlabel("t [s]")
     ax.set_ylabel("speed [m/s]")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8, ncol=2)
+    bx.axhline(0, color="k", lw=0.8)
+    bx.set_xlabel("t [s]")
+    bx.set_ylim(-1.05, 1.05)
+    bx.set_title("nearest neighbours", fontsize=10)
+    bx.grid(alpha=0.3)
+    bx.legend(fontsize=7)
     links["speed"] = C.save_figure(fig, args, "hydrostatic_speed.png")
     return links
 

@@ -115,6 +115,29 @@ def row_profile(y: np.ndarray, u: np.ndarray, dx: float, origin: float = 0.0):
     return yy, uu
 
 
+def nearest_neighbours(x: np.ndarray, cell: float) -> tuple[np.ndarray, np.ndarray]:
+    """Distance to and index of each point's nearest other point, searched in the 3^d
+    cells of size ``cell`` around it (inf and -1 where none is that close)."""
+    x = np.asarray(x, float)
+    n, dim = x.shape
+    c = np.floor((x - x.min(axis=0)) / cell).astype(np.int64) + 1
+    shape = tuple(c.max(axis=0) + 2)
+    key = np.ravel_multi_index(c.T, shape)
+    order = np.argsort(key, kind="stable")
+    ks = key[order]
+    counts = np.bincount(key, minlength=int(np.prod(shape)))
+    start = np.concatenate(([0], np.cumsum(counts)[:-1]))
+    table = np.full((counts.size, max(int(counts.max()), 1)), -1, dtype=np.int64)
+    table[ks, np.arange(n) - start[ks]] = order
+    offsets = np.array(np.meshgrid(*[[-1, 0, 1]] * dim, indexing="ij")).reshape(dim, -1).T
+    cand = np.concatenate([table[np.ravel_multi_index((c + o).T, shape)] for o in offsets], axis=1)
+    d2 = np.sum((x[:, None, :] - x[np.maximum(cand, 0)]) ** 2, axis=2)
+    d2[(cand < 0) | (cand == np.arange(n)[:, None])] = np.inf
+    k = np.argmin(d2, axis=1)
+    dist = np.sqrt(d2[np.arange(n), k])
+    return dist, np.where(np.isfinite(dist), cand[np.arange(n), k], -1)
+
+
 def poiseuille_series(eta, tau, terms: int = 200) -> np.ndarray:
     """Start-up plane Poiseuille flow, v / (F L^2 / (8 nu)) at eta = y/L and tau = nu t / L^2
     (Morris, Fox and Zhu 1997)."""

@@ -4,7 +4,8 @@ import math
 import numpy as np
 import pytest
 
-from sph_taichi.analysis import column_height, front_error, height_error, replace_section, write_doc_section
+from sph_taichi.analysis import (column_height, front_error, height_error, nearest_neighbours, replace_section,
+                                 write_doc_section)
 
 
 def test_front_error_finds_a_pure_time_shift():
@@ -49,3 +50,18 @@ def test_column_height_can_leave_out_drops_above_the_column():
     assert column_height(snap, dx, max_gap=3) == pytest.approx(0.2)
     snap["x"][:, 1] += 0.1  # nothing on the floor
     assert column_height(snap, dx, max_gap=3) == 0.0
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_nearest_neighbours_match_brute_force(dim):
+    rng = np.random.default_rng(1)
+    x = rng.random((400, dim))
+    x[7] = x[3]  # a coincident pair
+    dist, idx = nearest_neighbours(x, cell=0.2)
+    d2 = np.sum((x[:, None] - x[None]) ** 2, axis=2)
+    np.fill_diagonal(d2, np.inf)
+    ref = np.sqrt(d2.min(axis=1))
+    close = ref < 0.2  # the cell search finds everything within one cell size
+    assert np.allclose(dist[close], ref[close])
+    assert np.allclose(np.sqrt(d2[np.arange(400), idx])[close], ref[close])
+    assert dist[3] == 0.0 and idx[3] == 7
