@@ -62,9 +62,9 @@ def main(argv=None):
             xf, vf = snap["x"][fluid].astype(np.float64), snap["v"][fluid].astype(np.float64)
             dist, nn = nearest_neighbours(xf, sim.params.dx)
             ok = nn >= 0
-            num = np.einsum("ij,ij->i", vf[ok], vf[nn[ok]]).sum()
-            den = np.einsum("ij,ij->i", vf, vf).sum()
-            series["corr"].append(num / den if den > 0 else math.nan)
+            vi, vj = vf[ok], vf[nn[ok]]
+            den = math.sqrt(np.sum(vi * vi) * np.sum(vj * vj))
+            series["corr"].append(float(np.sum(vi * vj)) / den if den > 0 else math.nan)
             series["gap"].append(dist.min() / sim.params.dx)
             final.update(y=y, p=p, err=err)
 
@@ -106,8 +106,8 @@ listed, t_end = {t_end:g} s, outputs every {args.interval:g} s. Pressure: averag
 lattice row of fluid particles (`analysis.row_profile`) and compared with rho0 g (H - y) at
 t = {t_final:g} s, as a fraction of rho0 g H = {scale:g} Pa (the worst row's height in brackets).
 Speeds: over all fluid particles at each output. Neighbour velocity correlation: sum of v_i . v_j
-over each particle i and its nearest neighbour j, over sum of v_i . v_i (+1: neighbours move
-together, as in a flow; -1: against each other, a particle-scale mode); closest pair: the
+over each particle i and its nearest neighbour j, over sqrt(sum v_i . v_i sum v_j . v_j)
+(+1: neighbours move together, as in a flow; -1: against each other, a particle-scale mode); closest pair: the
 smallest particle distance over dx (1 on the initial lattice).
 
 {table}
@@ -148,13 +148,15 @@ def interpretation(results, H, g) -> str:
         gap = [r["series"]["gap"][-1] for r in rs]
         out.append(f"So the tank does not stay at rest: after the minimum the speeds grow again, by a factor "
                    f"{listing(growth, '.0f')} by t = {rs[0]['series']['t'][-1]:g} s.")
-        if max(corr) < -0.3:
-            out.append(f"The growing motion is at the particle scale, not a flow: nearest neighbours move against "
-                       f"each other (velocity correlation down to {listing(corr, '+.2f')} at t = "
-                       f"{listing([r['series']['t'][r['k_corr']] for r in rs], '.1f')} s, against "
-                       f"{listing([r['series']['corr'][r['k_settle']] for r in rs], '+.2f')} at t = "
-                       f"{rs[0]['series']['t'][rs[0]['k_settle']]:.1f} s), and the closest particle pair is down to "
-                       f"{listing(gap, '.2f')} dx: the initial square lattice rearranges, particles pairing up.")
+        if max(corr) < 0.5 and min(gap) < 0.8:
+            settle = [r["series"]["corr"][r["k_settle"]] for r in rs]
+            end = [r["series"]["corr"][-1] for r in rs]
+            out.append(f"The growth starts at the particle scale: the velocity correlation of nearest neighbours "
+                       f"falls from {listing(settle, '+.2f')} at t = {rs[0]['series']['t'][rs[0]['k_settle']]:.1f} s "
+                       f"to {listing(corr, '+.2f')} at t = {listing([r['series']['t'][r['k_corr']] for r in rs], '.1f')} s "
+                       f"and the closest particle pair shrinks to {listing(gap, '.2f')} dx by the end (1 on the "
+                       f"initial lattice): the initial square lattice rearranges and particles pair up. At the end "
+                       f"the correlation is {listing(end, '+.2f')}.")
         out.append(f"The largest row-averaged pressure error was {listing([100 * r['series']['pmax'][r['k_min']] for r in rs], '.2f')} % "
                    f"at the speed minimum, against {listing(pmax, '.2f')} % at the end.")
     return " ".join(out)

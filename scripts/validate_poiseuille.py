@@ -56,6 +56,7 @@ def main(argv=None):
     missing = [tau for tau in TAUS if tau not in COLUMNS]
     if missing:
         ap.error(f"{TABLE} has no column for tau = {missing}")
+    table_check = max(float(np.abs(table[COLUMNS[tau]] - poiseuille_series(eta_ref, tau)).max()) for tau in TAUS)
     steps = [tau / args.interval for tau in TAUS]
     if any(abs(k - round(k)) > 1e-9 for k in steps):
         ap.error(f"--interval {args.interval:g} does not divide every tau of {TAUS}")
@@ -83,28 +84,36 @@ def main(argv=None):
         if args.precision:
             overrides.append(f"numerics.precision={args.precision}")
         summary, _ = C.run("poiseuille.yaml", overrides, observe)
-        err, err_series, interp, bias = {}, {}, {}, {}
+        err, err_table, interp, bias = {}, {}, {}, {}
         for tau, (y, u, _) in profiles.items():
             eta = (y - y0) / L
             exact = np.interp(eta, eta_ref, table[column(tau)])
             series = poiseuille_series(eta, tau)
             peak = table[column(tau)].max()
-            err[tau] = float(np.abs(u - exact).max() / peak)
-            err_series[tau] = float(np.abs(u - series).max() / peak)
+            err[tau] = float(np.abs(u - series).max() / peak)
+            err_table[tau] = float(np.abs(u - exact).max() / peak)
             interp[tau] = float(np.abs(exact - series).max() / peak)
-            bias[tau] = float(np.mean(u - exact) / np.mean(exact))
+            bias[tau] = float(np.mean(u - series) / np.mean(series))
         results.append({"n": n, "h_over_dx": h_over_dx, "summary": summary, "profiles": profiles, "err": err,
-                        "err_series": err_series, "interp": interp, "bias": bias})
+                        "err_table": err_table, "interp": interp, "bias": bias})
         C.log(args, f"  {summary['status']}: {summary['steps']} steps, {summary['loop_s']:.0f} s; max error / peak "
                     + ", ".join(f"{e:.4f}" for e in err.values()))
 
     headers = ["L/dx", "h/dx", *C.RUN_HEADERS, *[f"tau = {tau:g}" for tau in TAUS], "max", "status"]
-    rows = []
-    for r in results:
-        rows.append([str(r["n"]), f"{r['h_over_dx']:g}", *C.run_columns(r["summary"]),
-                     *[f"{100 * r['err'][tau]:.2f} %" if tau in r["err"] else "-" for tau in TAUS],
-                     f"{100 * max(r['err'].values(), default=math.nan):.2f} %", r["summary"]["status"]])
-    text_table = C.markdown_table(headers, rows)
+
+    def error_rows(key, run_columns=True):
+        out = []
+        for r in results:
+            e = r[key]
+            out.append([str(r["n"]), f"{r['h_over_dx']:g}", *(C.run_columns(r["summary"]) if run_columns else []),
+                        *[f"{100 * e[tau]:.2f} %" if tau in e else "-" for tau in TAUS],
+                        f"{100 * max(e.values(), default=math.nan):.2f} %",
+                        *([r["summary"]["status"]] if run_columns else [])])
+        return out
+
+    text_table = C.markdown_table(headers, error_rows("err"))
+    table_table = C.markdown_table(["L/dx", "h/dx", *[f"tau = {tau:g}" for tau in TAUS], "max"],
+                                   error_rows("err_table", run_columns=False))
     base = sorted((r for r in results if r["h_over_dx"] == base_h), key=lambda r: r["n"])
     order_rows = []
     for c, f in zip(base, base[1:]):
@@ -121,11 +130,18 @@ periodic along x, no artificial viscosity) with dx = L/N, the channel {CELLS_ALO
 (`domain.max.0`, `solids.0.size.0`, `fluids.0.size.0`), outputs every {interval:g} s so that
 they fall on tau = nu t / L^2 = {', '.join(format(t, 'g') for t in TAUS)}. The x velocity,
 averaged over each lattice row (`analysis.row_profile`), is divided by F L^2/(8 nu) and compared
-with the series solution table (`../shared/data/{TABLE}`, interpolated linearly to the rows);
-the error is the largest deviation over the rows divided by the peak of the series profile
-at that tau.
+with the series solution at the rows' heights; the error is the largest deviation over the
+rows divided by the peak of the series profile at that tau. The series is
+`analysis.poiseuille_series` (200 terms), which reproduces the table
+`../shared/data/{TABLE}` at its points to {table_check:.1e} (of a peak of 1).
 
 {text_table}
+
+The same against the table interpolated linearly to the rows (its points are 0.025 L apart, so
+for rows between them the interpolation itself is off by up to {100 * max(max(r['interp'].values()) for r in results):.2f} %
+of the peak, near the walls at early times, and these numbers mix that in):
+
+{table_table}
 
 Observed order of convergence, log(e_coarse/e_fine)/log(N_fine/N_coarse), at h/dx = {base_h:g}:
 
@@ -137,7 +153,7 @@ Observed order of convergence, log(e_coarse/e_fine)/log(N_fine/N_coarse), at h/d
 
 {interpretation(results, base, base_h)}
 """
-    C.publish(args, NAME, text, text_table + ("\n\n" + order_table if order_table else ""))
+    C.publish(args, NAME, text, "\n\n".join(t for t in (text_table, order_table, table_table) if t))
 
 
 def column(tau: float) -> str:
@@ -146,37 +162,38 @@ def column(tau: float) -> str:
 
 
 def interpretation(results, base, base_h) -> str:
+    listing = lambda values, fmt: ", ".join(format(v, fmt) for v in values)  # noqa: E731
+    order = lambda c, f, t: math.log(c["err"][t] / f["err"][t]) / math.log(f["n"] / c["n"])  # noqa: E731
+    first, last = min(TAUS), max(TAUS)
     out = []
     if base:
         worst = [100 * max(r["err"].values()) for r in base]
-        out.append(f"At h/dx = {base_h:g} the largest profile error is "
-                   f"{', '.join(format(w, '.2f') + ' %' for w in worst)} of the peak at L/dx = "
-                   f"{', '.join(str(r['n']) for r in base)}.")
-        if len(base) > 1:
-            c, f = base[0], base[-1]
-            p = math.log(max(c["err"].values()) / max(f["err"].values())) / math.log(f["n"] / c["n"])
-            per_tau = [math.log(c["err"][t] / f["err"][t]) / math.log(f["n"] / c["n"]) for t in TAUS
-                       if t in c["err"] and t in f["err"]]
-            out.append(f"Between L/dx = {c['n']} and {f['n']} it falls at an observed order of {p:.2f} "
-                       f"({C.span(per_tau, '{:.2f}')} at the single times).")
-        interp = max(max(r["interp"].values()) for r in base)
-        diff = max(abs(r["err"][t] - r["err_series"][t]) for r in base for t in r["err"])
-        out.append(f"Interpolating the table (eta step 0.025) to the rows costs at most {100 * interp:.3f} % of the "
-                   f"peak; against the series evaluated at the rows (`analysis.poiseuille_series`) the errors "
-                   f"change by at most {100 * diff:.3f} % of the peak.")
+        ns = listing([r["n"] for r in base], "d")
+        at = [max(r["err"], key=r["err"].get) for r in base]
+        out.append(f"At h/dx = {base_h:g} the largest profile error is {listing(worst, '.2f')} % of the peak at "
+                   f"L/dx = {ns} (at tau = {listing(at, 'g')}).")
+        pairs = list(zip(base, base[1:]))
+        if pairs:
+            out.append(f"At tau = {first:g} the error falls at observed orders {listing([order(c, f, first) for c, f in pairs], '.2f')} "
+                       f"(L/dx {', '.join(str(c['n']) + ' -> ' + str(f['n']) for c, f in pairs)}).")
+            tail = [100 * r["err"][last] for r in base]
+            if tail[-1] > 0.5 * tail[-2]:
+                bias_end = [100 * r["bias"][last] for r in base]
+                out.append(f"The late profiles do not converge: at tau = {last:g} the error is {listing(tail, '.2f')} % "
+                           f"and the mean speed is {listing(bias_end, '+.2f')} % off the series; refining dx at fixed "
+                           f"h/dx does not reduce this small remainder.")
     alt = [r for r in results if r["h_over_dx"] != base_h]
     for r in alt:
-        late = max(r["bias"])  # the last tau
-        b = r["bias"][late]
+        b = r["bias"][last]
         same = [q for q in base if q["n"] == r["n"]]
-        ref = f" (against {100 * same[0]['err'][late]:.2f} % at h/dx = {base_h:g})" if same else ""
-        out.append(f"With h/dx = {r['h_over_dx']:g} at L/dx = {r['n']} the profile at tau = {late:g} is "
+        ref = f" (against {100 * same[0]['err'][last]:.2f} % at h/dx = {base_h:g})" if same else ""
+        out.append(f"With h/dx = {r['h_over_dx']:g} at L/dx = {r['n']} the profile at tau = {last:g} is "
                    f"{abs(100 * b):.1f} % {'faster' if b > 0 else 'slower'} than the series on average and its "
-                   f"largest error is {100 * r['err'][late]:.2f} % of the peak{ref}.")
+                   f"largest error is {100 * r['err'][last]:.2f} % of the peak{ref}.")
         if b > 0:
             out.append("A speed that is high everywhere is what a viscous term weaker than mu laplacian(v) gives "
-                       "(the steady speed goes as 1/nu), the lattice-sum shortfall at this h/dx that the "
-                       "config's comment states.")
+                       "(the steady speed goes as 1/nu): the lattice-sum shortfall of the viscous term at this "
+                       "h/dx that the config's comment states.")
     return " ".join(out)
 
 
