@@ -120,6 +120,11 @@ def span(values, fmt: str = "{:.1f}", sep: str = " to ") -> str:
     return lo if lo == hi else f"{lo}{sep}{hi}"
 
 
+def listing(values, fmt: str) -> str:
+    """The values formatted with ``fmt`` and joined by commas."""
+    return ", ".join(format(v, fmt) for v in values)
+
+
 def markdown_table(headers: list[str], rows: list[list[str]]) -> str:
     lines = ["| " + " | ".join(headers) + " |", "|" + "|".join("---" for _ in headers) + "|"]
     lines += ["| " + " | ".join(r) + " |" for r in rows]

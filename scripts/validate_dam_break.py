@@ -81,7 +81,8 @@ def main(argv=None):
         at_wall = np.nonzero(front >= wall_x + width - dx)[0]
         results.append({
             "n": n, "a": a, "g": g, "summary": summary, "front": fe, "height": he, "height_shifted": he_shift,
-            "highest": hh, "T_last": T_last, "inside": max(series["inside"]), "first_inside": dict(first_inside), "short": T_last < T_RANGE[1] or t[-1] * math.sqrt(g / a) < TAU_MAX,
+            "highest": hh, "T_last": T_last, "inside": max(series["inside"]), "first_inside": dict(first_inside),
+            "short": T_last < T_RANGE[1] or t[-1] * math.sqrt(g / a) < TAU_MAX,
             "bias": float(np.mean((Z_at_ref - fe["Z_ref"]) / fe["Z_ref"])),
             "T_wall": float(t[at_wall[0]] * math.sqrt(2 * g / a)) if at_wall.size else math.nan,
             "Z_wall": (width - wall_x) / a,
@@ -111,7 +112,7 @@ def main(argv=None):
 Scene `configs/dam_break.yaml` (column a = {a:g} m by 2a in a 4a x 4a tank, h/dx and all other
 numerics as in the config) with `numerics.dx = a/N`, t_end = {args.t_end:g} s, outputs every
 {args.interval:g} s. Front: largest x of water within 3 dx of the floor plus dx/2
-(`analysis.surge_front`), compared as Z = x/a with Table 2 at its points 0.8 <= T <= 3.3,
+(`analysis.surge_front`), compared as Z = x/a with Table 2 at its points {T_RANGE[0]:g} <= T <= {T_RANGE[1]:g},
 T = t sqrt(2g/a); RMS of the relative error, unshifted and with the best time shift dT in
 [-0.5, 0.5] (dT > 0: the run is compared dT earlier, i.e. it is ahead). Height: top of the water
 within 2 dx of the back wall that is continuous from the floor (no vertical gap over {GAP:g} dx),
@@ -119,8 +120,8 @@ plus dx/2 (`analysis.column_height` with `max_gap`), H = eta/(2a) against Table 
 tau = t sqrt(g/a) <= {TAU_MAX:g}, unshifted and with the front's shift (dtau = dT/sqrt 2); "highest
 water" counts any water within 2 dx of the wall, drops included. "Water inside walls": the
 largest number, over the outputs, of fluid particles whose centre is more than {INSIDE:g} dx behind a
-wall surface (in the wall particle layers). Cost: the loop's wall time and particle-steps per second (wall particles
-included) from the run summary.
+wall surface (in the wall particle layers). Cost: the loop's wall time and particle-steps per
+second (wall particles included) from the run summary.
 
 {table}
 
@@ -136,7 +137,7 @@ included) from the run summary.
 def interpretation(results) -> str:
     rs = sorted(results, key=lambda r: r["n"])  # coarse to fine
     a, g = rs[0]["a"], rs[0]["g"]
-    listing = lambda values, fmt: ", ".join(format(v, fmt) for v in values)  # noqa: E731
+    listing = C.listing
     ns = listing([r["n"] for r in rs], "g")
     ahead = [r for r in rs if r["bias"] > 0]
     if len(ahead) == len(rs):
@@ -160,7 +161,7 @@ def interpretation(results) -> str:
                f"of the size usually put down to the experiment's gate release; with it the RMS error is "
                f"{listing(rms_s, '.1f')} %, so once the start is aligned the front speed agrees with the "
                f"experiment to about {max(rms_s):.0f} %"
-               + (f" at every resolution (no clear trend with dx)." if len(rs) > 1 and not (
+               + (" at every resolution (no clear trend with dx)." if len(rs) > 1 and not (
                    all(b <= a_ for a_, b in zip(rms_s, rms_s[1:]))) else "."))
     walls = [r for r in rs if r["T_wall"] < T_RANGE[1]]
     if walls:

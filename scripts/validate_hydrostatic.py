@@ -123,7 +123,7 @@ smallest particle distance over dx (1 on the initial lattice).
 
 def interpretation(results, H, g) -> str:
     rs = sorted(results, key=lambda r: -r["dx"])  # coarse to fine
-    listing = lambda values, fmt: ", ".join(format(v, fmt) for v in values)  # noqa: E731
+    listing = C.listing
     pmax = [100 * r["series"]["pmax"][-1] for r in rs]
     pmean = [100 * r["series"]["pmean"][-1] for r in rs]
     out = [f"At the end of the run the row-averaged pressure is within {C.span(pmax, '{:.2f}')} % of rho0 g H of "
@@ -139,8 +139,9 @@ def interpretation(results, H, g) -> str:
     tmin = [r["series"]["t"][r["k_min"]] for r in rs]
     vend = [r["series"]["vmax"][-1] for r in rs]
     growth = [e / m for e, m in zip(vend, vmin)]
-    out.append(f"The largest speed falls after the start to {listing(vmin, '.1e')} m/s at t = {listing(tmin, '.1f')} s; "
-               f"at the end it is {listing(vend, '.1e')} m/s, i.e. {listing([v / sc for v, sc in zip(vend, scale)], '.2g')} "
+    rel = [v / sc for v, sc in zip(vend, scale)]
+    out.append(f"The largest speed falls after the start to {listing(vmin, '.1e')} m/s at t = "
+               f"{listing(tmin, '.1f')} s; at the end it is {listing(vend, '.1e')} m/s, i.e. {listing(rel, '.2g')} "
                f"g H / c0 (g H / c0 = {C.span(scale, '{:.3g}')} m/s is the particle speed in a sound wave of "
                f"pressure amplitude rho0 g H).")
     if max(growth) > 3:
@@ -150,15 +151,17 @@ def interpretation(results, H, g) -> str:
                    f"{listing(growth, '.0f')} by t = {rs[0]['series']['t'][-1]:g} s.")
         if max(corr) < 0.5 and min(gap) < 0.8:
             settle = [r["series"]["corr"][r["k_settle"]] for r in rs]
+            t_corr = [r["series"]["t"][r["k_corr"]] for r in rs]
             end = [r["series"]["corr"][-1] for r in rs]
             out.append(f"The growth starts at the particle scale: the velocity correlation of nearest neighbours "
                        f"falls from {listing(settle, '+.2f')} at t = {rs[0]['series']['t'][rs[0]['k_settle']]:.1f} s "
-                       f"to {listing(corr, '+.2f')} at t = {listing([r['series']['t'][r['k_corr']] for r in rs], '.1f')} s "
+                       f"to {listing(corr, '+.2f')} at t = {listing(t_corr, '.1f')} s "
                        f"and the closest particle pair shrinks to {listing(gap, '.2f')} dx by the end (1 on the "
                        f"initial lattice): the initial square lattice rearranges and particles pair up. At the end "
                        f"the correlation is {listing(end, '+.2f')}.")
-        out.append(f"The largest row-averaged pressure error was {listing([100 * r['series']['pmax'][r['k_min']] for r in rs], '.2f')} % "
-                   f"at the speed minimum, against {listing(pmax, '.2f')} % at the end.")
+        at_min = [100 * r["series"]["pmax"][r["k_min"]] for r in rs]
+        out.append(f"The largest row-averaged pressure error was {listing(at_min, '.2f')} % at the speed minimum, "
+                   f"against {listing(pmax, '.2f')} % at the end.")
     return " ".join(out)
 
 

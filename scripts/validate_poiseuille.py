@@ -122,7 +122,9 @@ def main(argv=None):
                   for tau in TAUS]
         worst = math.log(max(c["err"].values()) / max(f["err"].values())) / ratio
         order_rows.append([f"{c['n']} -> {f['n']}", *[f"{o:.2f}" for o in orders], f"{worst:.2f}"])
-    order_table = C.markdown_table(["L/dx", *[f"tau = {tau:g}" for tau in TAUS], "max"], order_rows) if order_rows else ""
+    order_table = (C.markdown_table(["L/dx", *[f"tau = {tau:g}" for tau in TAUS], "max"], order_rows)
+                   if order_rows else "")
+    worst_interp = 100 * max(max(r["interp"].values()) for r in results)
     links = figures(args, results, table, base, L, y0)
     text = C.header("Start-up Poiseuille flow (Morris, Fox and Zhu 1997)", started) + f"""
 Scene `configs/poiseuille.yaml` (plates at y = 0 and L = {L:g} m, nu = {nu:g} m^2/s, F = {F:g} m/s^2,
@@ -138,8 +140,8 @@ rows divided by the peak of the series profile at that tau. The series is
 {text_table}
 
 The same against the table interpolated linearly to the rows (its points are 0.025 L apart, so
-for rows between them the interpolation itself is off by up to {100 * max(max(r['interp'].values()) for r in results):.2f} %
-of the peak, near the walls at early times, and these numbers mix that in):
+for rows between them the interpolation itself is off by up to {worst_interp:.2f} % of the peak,
+near the walls at early times, and these numbers mix that in):
 
 {table_table}
 
@@ -162,8 +164,11 @@ def column(tau: float) -> str:
 
 
 def interpretation(results, base, base_h) -> str:
-    listing = lambda values, fmt: ", ".join(format(v, fmt) for v in values)  # noqa: E731
-    order = lambda c, f, t: math.log(c["err"][t] / f["err"][t]) / math.log(f["n"] / c["n"])  # noqa: E731
+    listing = C.listing
+
+    def order(c, f, tau):
+        return math.log(c["err"][tau] / f["err"][tau]) / math.log(f["n"] / c["n"])
+
     first, last = min(TAUS), max(TAUS)
     out = []
     if base:
@@ -174,14 +179,15 @@ def interpretation(results, base, base_h) -> str:
                    f"L/dx = {ns} (at tau = {listing(at, 'g')}).")
         pairs = list(zip(base, base[1:]))
         if pairs:
-            out.append(f"At tau = {first:g} the error falls at observed orders {listing([order(c, f, first) for c, f in pairs], '.2f')} "
+            orders = [order(c, f, first) for c, f in pairs]
+            out.append(f"At tau = {first:g} the error falls at observed orders {listing(orders, '.2f')} "
                        f"(L/dx {', '.join(str(c['n']) + ' -> ' + str(f['n']) for c, f in pairs)}).")
             tail = [100 * r["err"][last] for r in base]
             if tail[-1] > 0.5 * tail[-2]:
                 bias_end = [100 * r["bias"][last] for r in base]
-                out.append(f"The late profiles do not converge: at tau = {last:g} the error is {listing(tail, '.2f')} % "
-                           f"and the mean speed is {listing(bias_end, '+.2f')} % off the series; refining dx at fixed "
-                           f"h/dx does not reduce this small remainder.")
+                out.append(f"The late profiles do not converge: at tau = {last:g} the error is "
+                           f"{listing(tail, '.2f')} % and the mean speed is {listing(bias_end, '+.2f')} % off the "
+                           f"series; refining dx at fixed h/dx does not reduce this small remainder.")
     alt = [r for r in results if r["h_over_dx"] != base_h]
     for r in alt:
         b = r["bias"][last]
