@@ -45,10 +45,10 @@ fluids:
 air:
   phase: air
   band_h: 5
-  boxes:
-    - name: step cavities
-      min: [0.0, -0.15]
-      size: [0.65, 0.15]
+  boxes:                      # the cavities below the line of the step edges
+    - {name: cavity 1, min: [0.0, -0.05], size: [0.175, 0.05]}
+    - {name: cavity 2, min: [0.175, -0.1], size: [0.175, 0.05]}
+    - {name: cavity 3, min: [0.35, -0.15], size: [0.3, 0.05]}
 boundaries:
   inflow:
     min: [-0.45, 0.0]

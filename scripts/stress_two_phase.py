@@ -41,6 +41,7 @@ SCENES = {
     "two_layer": {"config": "configs/two_layer.yaml", "t_end": 1.0, "dx": (0.02, 0.01)},
     "dam_break": {"config": "configs/dam_break_obstacle_two_phase.yaml", "t_end": 0.6, "dx": (0.0146, 0.0073)},
 }
+# ratio 1 is the same fluid in both phases: an unstable run there is not a two-phase effect
 RATIOS = (1, 10, 100, 1000)
 CFLS = (0.1, 0.2, 0.3, 0.4)
 
@@ -215,23 +216,42 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--fresh", action="store_true", help="ignore the results of an interrupted run")
     args = ap.parse_args(argv)
-    todo = cases(args.quick)
-    print(f"{len(todo)} runs on {args.jobs} worker(s)", flush=True)
-    t0 = time.perf_counter()
-    rows = []
-    with mp.get_context("spawn").Pool(args.jobs, maxtasksperchild=20) as pool:
-        for k, rec in enumerate(pool.imap_unordered(run_case, todo), 1):
-            rows.append(rec)
-            print(f"[{k}/{len(todo)}] {rec['scene']:9s} {rec['form']:22s} 1:{rec['ratio']:<5} cfl {rec['cfl']} "
-                  f"dx {rec['dx']}: {rec['status']} t={rec.get('t_reached', 0):.3g} "
-                  f"v/c0={rec.get('speed_c0', float('nan')):.2e} ({rec['wall_s']:.0f} s)", flush=True)
-    elapsed = time.perf_counter() - t0
-    order = {f: i for i, f in enumerate(FORMS)}
-    rows.sort(key=lambda r: (r["scene"], order[r["form"]], r["ratio"], r["cfl"], r["dx"]))
+    suffix = "_quick" if args.quick else ""
     docs = ROOT / "docs"
     docs.mkdir(exist_ok=True)
-    suffix = "_quick" if args.quick else ""
+    partial = docs / f"stability_two_phase{suffix}.partial.csv"
+    key = lambda r: (r["scene"], r["form"], float(r["ratio"]), float(r["cfl"]), float(r["dx"]))  # noqa: E731
+    done = {}
+    if partial.is_file() and not args.fresh:  # resume: runs already made are kept
+        with open(partial, newline="") as fh:
+            for r in csv.DictReader(fh):
+                for k in ("ratio", "cfl", "dx", "t_reached", "spread_dx", "speed_c0", "mass_error", "wall_s"):
+                    r[k] = float(r[k]) if r.get(k) not in (None, "") else math.nan
+                for k in ("mixed", "air_removed", "n_air", "steps", "particles"):
+                    r[k] = int(float(r[k])) if r.get(k) not in (None, "") else 0
+                done[key(r)] = r
+    todo = [c for c in cases(args.quick) if key(c) not in done]
+    print(f"{len(todo)} runs to make on {args.jobs} worker(s), {len(done)} kept from {partial.name}", flush=True)
+    t0 = time.perf_counter()
+    rows = list(done.values())
+    new_file = not partial.is_file() or args.fresh
+    with open(partial, "w" if new_file else "a", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=COLUMNS, extrasaction="ignore")
+        if new_file:
+            writer.writeheader()
+        with mp.get_context("spawn").Pool(args.jobs, maxtasksperchild=20) as pool:
+            for k, rec in enumerate(pool.imap_unordered(run_case, todo), 1):
+                rows.append(rec)
+                writer.writerow(rec)
+                fh.flush()
+                print(f"[{k}/{len(todo)}] {rec['scene']:9s} {rec['form']:22s} 1:{rec['ratio']:<5} cfl {rec['cfl']} "
+                      f"dx {rec['dx']}: {rec['status']} t={rec.get('t_reached', 0):.3g} "
+                      f"v/c0={rec.get('speed_c0', float('nan')):.2e} ({rec['wall_s']:.0f} s)", flush=True)
+    elapsed = time.perf_counter() - t0 + sum(r.get("wall_s", 0) for r in done.values()) / max(args.jobs, 1)
+    order = {f: i for i, f in enumerate(FORMS)}
+    rows.sort(key=lambda r: (r["scene"], order[r["form"]], r["ratio"], r["cfl"], r["dx"]))
     with open(docs / f"stability_two_phase{suffix}.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=COLUMNS, extrasaction="ignore")
         w.writeheader()
@@ -245,7 +265,8 @@ def main(argv=None) -> int:
             "stability_two_phase.csv", "stability_two_phase_quick.csv")
     print(text)
     write_doc_section(docs / "stability.md", "two_phase_quick" if args.quick else "two_phase", text,
-                      title="# Stability\n\nMeasured by the scripts named in each section.\n")
+                      "# Stability\n\nMeasured by the scripts named in each section.\n")
+    partial.unlink()
     return 0
 
 

@@ -42,6 +42,7 @@ from .state import FLUID, INFLOW, NO_SLIP, OUTFLOW, REMOVED, WALL, ParticleState
 BIG = 1e30
 NONE = 2147483647
 SKIN = 0.1  # extra cell width, in h, for the midpoint pairs of the continuity walk
+WALL_FRACTION_ESCAPED = 0.75  # sum of V W over wall neighbours: ~0.5 at a wall surface, ~1 inside
 
 
 class CapacityExceeded(RuntimeError):
@@ -122,7 +123,7 @@ class Solver:
         self.prm = ti.Struct.field(
             {"h": real, "inv_h": real, "alpha": real, "support2": real, "volume": real,
              "c_mu": real, "eta2h2": real, "cs_dx2": real, "gravity": vec, "lo": vec, "hi": vec,
-             "p_b": real, "dt": real, "skin": real,
+             "p_b": real, "dt": real, "skin": real, "c0": real,
              "alpha_c0_h": real, "delta_c0_h": real, "inv_c02": real, "dx": real,
              "in_x0": real, "in_x1": real, "out_x0": real, "out_x1": real},
             shape=())
@@ -165,6 +166,7 @@ class Solver:
         m.p_b = P.background_pressure
         m.dt = 0.0
         m.skin = self.skin
+        m.c0 = P.c0
         m.alpha_c0_h = P.artificial_viscosity * P.c0 * P.h
         m.delta_c0_h = P.density_diffusion * P.c0 * P.h
         m.inv_c02 = 1.0 / P.c0**2
@@ -256,7 +258,8 @@ class Solver:
                          support2=P.support2, reach2=(ti.sqrt(P.support2) + P.skin) ** 2, inv_h=P.inv_h,
                          alpha_g=P.alpha * P.inv_h, half_dt=0.5 * P.dt, volume=P.volume, h=P.h,
                          eta2h2=P.eta2h2, c_mu=P.c_mu, alpha_c0_h=P.alpha_c0_h, delta_c0_h=P.delta_c0_h,
-                         hydro=self.ph[k].rho0 * P.inv_c02 * P.gravity)
+                         hydro=self.ph[k].rho0 * P.inv_c02 * P.gravity, wall_fraction=0.0,
+                         p_floor=P.p_b)
 
     @ti.func
     def _neighbour(self, acc: ti.template(), j):
@@ -488,7 +491,14 @@ class Solver:
             s = self.state
             gradW = self.grad_w(acc, r, r2)
             m_b, rho_b, p_b, mu_b, wall, visc = self._neighbour(acc, j)
-            acc.a += self.pressure_term(acc.m, m_b, acc.rho, rho_b, acc.p, p_b, gradW)
+            p_a = acc.p
+            if ti.static(self.has_walls):
+                if wall:
+                    # a wall pushes and never pulls: with the tension of a free surface next to it
+                    # (p < 0), the pair would draw the fluid into the wall layers
+                    p_a = ti.max(p_a, acc.p_floor)
+                    p_b = ti.max(p_b, acc.p_floor)
+            acc.a += self.pressure_term(acc.m, m_b, acc.rho, rho_b, p_a, p_b, gradW)
             if visc:
                 v_v = s.v[j]
                 if ti.static(self.has_walls):
@@ -502,6 +512,9 @@ class Solver:
                 if visc:
                     acc.a += terms.artificial_viscosity_monaghan(m_b, acc.rho, rho_b, acc.v - s.v[j], r, r2,
                                                                  acc.alpha_c0_h, acc.eta2h2, gradW)
+            if ti.static(len(self.remove_escaped) > 0 and self.has_walls):
+                if wall:
+                    acc.wall_fraction += acc.volume * acc.alpha_g * self.kernel.f(ti.sqrt(r2) * acc.inv_h) * acc.h
 
     @ti.func
     def _momentum(self):
@@ -513,6 +526,14 @@ class Solver:
                 acc = self._own(i)
                 self.cells.for_each_neighbor(i, s.x[i], s.x, self._momentum_task, acc)
                 s.a[i] = acc.a + g
+                if ti.static(len(self.remove_escaped) > 0 and self.has_walls):
+                    # a light particle driven into a wall layer (most of its support is wall) has
+                    # escaped the fluid: it is deleted and counted, as if it had left the domain
+                    if acc.wall_fraction > WALL_FRACTION_ESCAPED and s.kind[i] == FLUID:
+                        for kk in ti.static(self.remove_escaped):
+                            if acc.k == kk:
+                                s.kind[i] = ti.cast(REMOVED, ti.u8)
+                                ti.atomic_add(self.removed[kk], 1)
 
     @ti.func
     def _kick(self, advance):
@@ -536,14 +557,18 @@ class Solver:
                 inside = True
                 for d in ti.static(range(self.dim)):
                     inside = inside and xi[d] >= P.lo[d] and xi[d] <= P.hi[d]
+                ratio = rho / self.ph[k].rho0
+                in_band = ratio >= self.ph[k].band_lo and ratio <= self.ph[k].band_hi
                 if ti.static(len(self.remove_escaped) > 0):
-                    if not inside:
+                    # a light particle that left the domain, was crushed or stretched out of its
+                    # density band, or outran the sound speed (outside what a weakly compressible
+                    # model describes) is deleted and counted instead of stopping the run
+                    if not (inside and in_band and ok and v2 < P.c0 * P.c0):
                         for kk in ti.static(self.remove_escaped):
                             if k == kk:
                                 s.kind[i] = ti.cast(REMOVED, ti.u8)
                                 ti.atomic_add(self.removed[kk], 1)
-                ratio = rho / self.ph[k].rho0
-                ok = ok and inside and ratio >= self.ph[k].band_lo and ratio <= self.ph[k].band_hi
+                ok = ok and inside and in_band
                 if s.kind[i] == REMOVED:
                     ok = True
                     v2 = 0.0

@@ -97,16 +97,14 @@ def test_dam_break_front_follows_martin_and_moyce(ti32):
     assert math.isclose(times[-1], 0.3)
 
 
-@pytest.mark.xfail(strict=True, reason="known defect: free-surface water with negative pressure is drawn into the "
-                                       "wall particle layers (docs/validation.md, dam break)")
 def test_dam_break_water_stays_out_of_the_wall_layers(ti32):
     """No fluid particle centre more than dx/4 behind a wall surface of the dam-break tank.
 
-    At a/dx = 40 particles at the top of the collapsing column, next to the back wall and at
-    slightly negative pressure (tens of Pa below zero), enter the wall layers at t ~ 0.17 s
-    and stay there, sliding down slowly. The wall pressure extrapolated from such particles is
-    about zero or negative, so nothing pushes them back. At t = 0.36 s a particle crosses the
-    far wall in the same way and the guard stops the run (exit 3).
+    At a/dx = 40 particles at the top of the collapsing column, next to the back wall, are at
+    slightly negative pressure (tens of Pa below zero) at t ~ 0.17 s. Without the clip of
+    fluid-wall pair pressures at the background pressure the pair pulls them into the wall
+    layers, where the extrapolated wall pressure is about zero and nothing pushes them back;
+    this test failed then (and a particle later crossed the far wall, exit 3).
     """
     a = 0.146
     scene = load_scene(CONFIGS / "dam_break.yaml",

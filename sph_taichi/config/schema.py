@@ -200,7 +200,9 @@ class Guard(Strict):
                                    "the domain box before the run stops.")
     remove_escaped: list[str] = Field(
         default_factory=list, description="Phases whose particles are deleted, and counted in diagnostics "
-        "(removed_<phase>), when they leave the domain, instead of stopping the run; e.g. [air].")
+        "(removed_<phase>), instead of stopping the run when they leave the domain, are driven into a wall "
+        "layer (three quarters of the kernel support in walls), leave their density band or move faster "
+        "than c0; e.g. [air].")
 
 
 class Numerics(Strict):
@@ -268,6 +270,9 @@ class Runtime(Strict):
         "cpu", description="Taichi backend; gpu = best available, falls back to cpu with a warning.")
     threads: Optional[int] = Field(None, ge=1, description="CPU threads (null: all cores).")
     offline_cache: bool = Field(True, description="Keep compiled kernels on disk between runs.")
+    fast_math: bool = Field(True, description="Let the compiler reorder floating-point operations (faster); "
+                            "false keeps the IEEE order, so builds that differ only in compiled-out code "
+                            "(e.g. an unused second phase) give bit-identical results.")
 
 
 # --------------------------------------------------------------------------- render
