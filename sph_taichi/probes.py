@@ -5,8 +5,13 @@ time averages: mean velocity and density, air concentration and turbulence inten
 
 over every non-wall particle regardless of phase; sigma = sum_b (m_b/rho_b) W_ib, the
 filled part of the kernel support, is recorded so that a point outside the fluid reads as
-such. The air concentration follows from the mean density, C = (rho_w - <rho>)/(rho_w - rho_a),
-and the turbulence intensities from the fluctuations of u about its mean at each point.
+such, and so is sigma_wall = sum_walls dx^d W_ib, the part of the support that lies in the
+wall layers. The air concentration follows from the mean density,
+C = (rho_w - <rho>')/(rho_w - rho_a), with <rho>' = <rho>/(1 - sigma_wall): near a step the
+walls fill part of the support, and without that division water next to a tread would read
+as partly air (away from walls sigma_wall = 0 and <rho>' is Eq. 14's density). Empty space
+(above the air band) counts as air. The turbulence intensities come from the fluctuations
+of u about its mean at each point.
 """
 
 import csv
@@ -41,13 +46,15 @@ class ProbeKernel:
         dim, real = solver.dim, solver.real
         self.points = ti.Vector.field(dim, real, shape=self.n)
         self.points.from_numpy(points.astype(solver.state_dtype()))
-        self.out = ti.Vector.field(dim + 2, real, shape=self.n)  # u (dim), rho, sigma
+        self.out = ti.Vector.field(dim + 3, real, shape=self.n)  # u (dim), rho, sigma, sigma_wall
 
     @ti.func
     def _task(self, i, j, r, acc: ti.template()):
         s = self.solver.state
         r2 = r.dot(r)
-        if r2 < acc.support2 and s.kind[j] != WALL:
+        if r2 < acc.support2 and s.kind[j] == WALL:
+            acc.sigma_wall += acc.volume * acc.alpha * self.solver.kernel.f(ti.sqrt(r2) * acc.inv_h)
+        elif r2 < acc.support2:
             w = acc.alpha * self.solver.kernel.f(ti.sqrt(r2) * acc.inv_h)
             m = self.solver.ph[self.solver.phase_of(j)].mass
             vol = m / s.rho[j]
@@ -60,12 +67,13 @@ class ProbeKernel:
         P = self.solver.prm[None]
         for i in range(self.n):
             acc = ti.Struct(u=ti.Vector.zero(self.solver.real, self.solver.dim), rho=0.0, sigma=0.0,
-                            support2=P.support2, alpha=P.alpha, inv_h=P.inv_h)
+                            sigma_wall=0.0, volume=P.volume, support2=P.support2, alpha=P.alpha, inv_h=P.inv_h)
             self.solver.cells.for_each_neighbor(i, self.points[i], self.solver.state.x, self._task, acc)
             for d in ti.static(range(self.solver.dim)):
                 self.out[i][d] = acc.u[d]
             self.out[i][self.solver.dim] = acc.rho
             self.out[i][self.solver.dim + 1] = acc.sigma
+            self.out[i][self.solver.dim + 2] = acc.sigma_wall
 
 
 class Probe:
@@ -78,7 +86,7 @@ class Probe:
         self.times: list[float] = []
         self.samples: list[np.ndarray] = []
         self.count = 0
-        self.sum = np.zeros((n, dim + 1))         # u, rho
+        self.sum = np.zeros((n, dim + 2))         # u, rho, sigma_wall
         self.sum2 = np.zeros((n, dim, dim))       # u_i u_j
         self.kernel = None
 
@@ -93,6 +101,7 @@ class Probe:
             u = values[:, : self.dim]
             self.sum[:, : self.dim] += u
             self.sum[:, self.dim] += values[:, self.dim]
+            self.sum[:, self.dim + 1] += values[:, self.dim + 2]
             self.sum2 += u[:, :, None] * u[:, None, :]
             self.count += 1
 
@@ -100,11 +109,17 @@ class Probe:
         n = max(self.count, 1)
         u = self.sum[:, : self.dim] / n
         rho = self.sum[:, self.dim] / n
+        sigma_wall = self.sum[:, self.dim + 1] / n
         cov = self.sum2 / n - u[:, :, None] * u[:, None, :]
         rms = np.sqrt(np.maximum(np.einsum("pii->pi", cov), 0.0))
-        out = {"u": u, "rho": rho, "rms": rms, "uv": cov[:, 0, 1] if self.dim > 1 else np.zeros(len(u))}
+        out = {"u": u, "rho": rho, "rms": rms, "uv": cov[:, 0, 1] if self.dim > 1 else np.zeros(len(u)),
+               "sigma_wall": sigma_wall}
         if self.rho_a is not None:
-            out["C"] = (self.rho_w - rho) / (self.rho_w - self.rho_a)
+            fill = 1.0 - sigma_wall
+            with np.errstate(divide="ignore", invalid="ignore"):
+                # a point with (almost) all of its support in the walls has no concentration
+                rho_fluid = np.where(fill > 0.2, rho / np.maximum(fill, 0.2), np.nan)
+            out["C"] = (self.rho_w - rho_fluid) / (self.rho_w - self.rho_a)
         return out
 
 
@@ -146,7 +161,7 @@ class ProbeSet:
         for p in self.probes:
             with open(folder / f"{p.spec.name}.csv", "w", newline="") as fh:
                 w = csv.writer(fh)
-                w.writerow(["t", "point"] + [f"{a}" for a in axes] + [f"u_{a}" for a in axes] + ["rho", "sigma"])
+                w.writerow(["t", "point"] + [f"{a}" for a in axes] + [f"u_{a}" for a in axes] + ["rho", "sigma", "sigma_wall"])
                 for t, vals in zip(p.times, p.samples):
                     for k in range(len(p.points)):
                         w.writerow([f"{t:.8g}", k] + [f"{c:.8g}" for c in p.points[k]]
@@ -155,11 +170,11 @@ class ProbeSet:
             with open(folder / f"{p.spec.name}_mean.csv", "w", newline="") as fh:
                 w = csv.writer(fh)
                 head = ["point"] + list(axes) + [f"mean_u_{a}" for a in axes] + ["mean_rho"] \
-                    + [f"rms_u_{a}" for a in axes] + ["uv"] + (["air_concentration"] if "C" in m else []) \
+                    + [f"rms_u_{a}" for a in axes] + ["uv", "sigma_wall"] + (["air_concentration"] if "C" in m else []) \
                     + ["samples"]
                 w.writerow(head)
                 for k in range(len(p.points)):
-                    row = [k] + list(p.points[k]) + list(m["u"][k]) + [m["rho"][k]] + list(m["rms"][k]) + [m["uv"][k]]
+                    row = [k] + list(p.points[k]) + list(m["u"][k]) + [m["rho"][k]] + list(m["rms"][k]) + [m["uv"][k], m["sigma_wall"][k]]
                     if "C" in m:
                         row.append(m["C"][k])
                     w.writerow([row[0]] + [f"{c:.8g}" for c in row[1:]] + [p.count])

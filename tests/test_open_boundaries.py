@@ -196,3 +196,29 @@ def test_probe_reads_a_linear_velocity_field(ti64):
     u = p.samples[0][:, 0]
     np.testing.assert_allclose(u, G * p.points[:, 1], atol=0.01 * G * 0.8)
     assert np.all(np.abs(p.samples[0][:, 1]) < 1e-12)
+
+
+def test_probe_air_concentration_is_zero_in_water_next_to_a_wall(ti64):
+    """Water at rest on a floor, air as a phase but none seeded: points whose kernel support
+    reaches into the floor's wall layers read C = 0 (the density is divided by the non-wall
+    part of the support), and a point above the water reads as air (density 0)."""
+    scene = scene_from_dict({
+        "dim": 2, "domain": {"min": [0, 0], "max": [1, 0.6], "periodic": [{"axis": "x"}]},
+        "gravity": [0, -9.81],
+        "phases": [{"name": "water", "rho0": 1000.0, "mu": 1e-3}, {"name": "air", "rho0": 1.0, "mu": 1.8e-5}],
+        "solids": [{"type": "box", "name": "floor", "min": [0, -0.1], "size": [1, 0.1]}],
+        "fluids": [{"phase": "water", "min": [0, 0], "size": [1, 0.3]}],
+        "probes": [{"name": "line", "line": [[0.5, 0.005], [0.5, 0.1]], "n": [20]},
+                   {"name": "dry", "points": [[0.5, 0.5]]}],
+        "numerics": {"dx": 0.02, "t_end": 1.0, "precision": "f64"},
+    })
+    sim = Simulation(scene)
+    sim.probes.sample(sim)
+    line, dry = sim.probes.probes
+    m = line.means()
+    assert m["sigma_wall"][0] > 0.3  # the first point is 0.25 dx above the floor
+    assert m["sigma_wall"][-1] == 0.0
+    # partition of unity at h/dx = 1.3 to 0.5 %, the wall lattice's share likewise
+    np.testing.assert_allclose(m["C"], 0.0, atol=0.01)
+    # empty space has density 0: C = rho_w / (rho_w - rho_a), a shade above 1
+    assert dry.means()["C"][0] == pytest.approx(1000.0 / 999.0, rel=1e-12)
