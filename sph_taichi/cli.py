@@ -96,7 +96,8 @@ def cmd_run(argv: list[str]) -> int:
     out = Path(args.out) if args.out else Path("runs") / Path(args.config).stem
     from .runtime import init_taichi
 
-    rt = init_taichi(scene.runtime.arch, params.precision, scene.runtime.threads, scene.runtime.offline_cache)
+    rt = init_taichi(scene.runtime.arch, params.precision, scene.runtime.threads, scene.runtime.offline_cache,
+                     fast_math=scene.runtime.fast_math)
     from .output.run_folder import RunFolder
     from .simulation import Simulation
 

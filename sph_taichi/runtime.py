@@ -15,8 +15,12 @@ def _arch_name(arch) -> str:
 
 
 def init_taichi(arch: str = "cpu", precision: str = "f32", threads: int | None = None,
-                offline_cache: bool = True, debug: bool = False) -> dict:
-    """Initialise Taichi once per (arch, precision, threads); return what is running.
+                offline_cache: bool = True, debug: bool = False, fast_math: bool = True) -> dict:
+    """Initialise Taichi once per (arch, precision, threads, fast_math); return what is running.
+
+    ``fast_math`` lets the compiler reorder floating-point operations. Off, every kernel keeps
+    the IEEE order of its source, so two builds that differ only in compiled-out code give
+    bit-identical results (with it on they agree to round-off only).
 
     ``gpu`` picks the best available GPU backend and falls back to the CPU with a warning.
     Re-initialising with other settings resets Taichi (fields and kernels are lost), so a
@@ -24,11 +28,11 @@ def init_taichi(arch: str = "cpu", precision: str = "f32", threads: int | None =
     """
     global _current
     want = {"arch": arch, "precision": precision, "threads": threads, "offline_cache": offline_cache,
-            "debug": debug}
+            "debug": debug, "fast_math": fast_math}
     if _current is not None and _current["requested"] == want:
         return _current
     fp = ti.f32 if precision == "f32" else ti.f64
-    kwargs = dict(default_fp=fp, offline_cache=offline_cache, debug=debug,
+    kwargs = dict(default_fp=fp, offline_cache=offline_cache, debug=debug, fast_math=fast_math,
                   random_seed=0)
     if threads:
         kwargs["cpu_max_num_threads"] = int(threads)
@@ -45,7 +49,7 @@ def init_taichi(arch: str = "cpu", precision: str = "f32", threads: int | None =
 
 
 def ensure_taichi(arch: str = "cpu", precision: str = "f32", threads: int | None = None,
-                  offline_cache: bool = True) -> dict:
+                  offline_cache: bool = True, fast_math: bool = True) -> dict:
     """Start Taichi if it is not running, or restart it if its precision differs from
     ``precision`` (fields are typed by it). A running backend and thread count are kept."""
     if _current is not None and _current["precision"] == precision:
@@ -53,4 +57,5 @@ def ensure_taichi(arch: str = "cpu", precision: str = "f32", threads: int | None
     if _current is not None:
         req = _current["requested"]
         arch, threads, offline_cache = req["arch"], req["threads"], req["offline_cache"]
-    return init_taichi(arch, precision, threads, offline_cache)
+        fast_math = req["fast_math"]
+    return init_taichi(arch, precision, threads, offline_cache, fast_math=fast_math)

@@ -27,7 +27,8 @@ class Simulation:
         self.stages = stages_of(scene)
         self.stage_index = 0
         self.params = params or derive(scene, self.stages[0][1])
-        ensure_taichi(scene.runtime.arch, self.params.precision, scene.runtime.threads, scene.runtime.offline_cache)
+        ensure_taichi(scene.runtime.arch, self.params.precision, scene.runtime.threads, scene.runtime.offline_cache,
+                      fast_math=scene.runtime.fast_math)
         self.particles = particles if particles is not None else build_particles(scene, self.params)
         self.masses = np.array([p.mass for p in self.params.phases])
         n_ph = len(self.params.phases)

@@ -16,8 +16,13 @@ from conftest import CONFIGS
 def test_single_phase_results_do_not_depend_on_the_two_phase_code(ti32):
     """The dam break with one phase compiles none of the two-phase code; the same scene with
     an unused second phase in the table compiles all of it (per-phase walls, phase lookups).
-    With no air particle present the two give bit-identical particles."""
-    base = ["numerics.dx=0.0146", "numerics.t_end=0.04"]
+    With no air particle present the two give bit-identical particles when the compiler keeps
+    the floating-point order of the source (runtime.fast_math = false; with fast math the two
+    kernels may be reassociated differently, and they agreed to a few ulps in one particle)."""
+    from sph_taichi.runtime import init_taichi
+
+    init_taichi("cpu", "f32", fast_math=False)
+    base = ["numerics.dx=0.0146", "numerics.t_end=0.04", "runtime.fast_math=false"]
     one = load_scene(CONFIGS / "dam_break.yaml", base)
     two = load_scene(CONFIGS / "dam_break.yaml",
                      base + ["phases.1={name: air, rho0: 1.0, mu: 1.8e-5}"])
