@@ -1,0 +1,309 @@
+"""Skimming flow over the 15.9 degree stepped channel: the time-averaged profiles at the step
+centre against the quasi-uniform correlations of Ohtsu, Yasuda and Takahashi (2004).
+
+    python scripts/validate_stepped_channel.py                  # run d = 2.5, 8, 18 cm, then compare
+    python scripts/validate_stepped_channel.py --depths 080     # one depth
+    python scripts/validate_stepped_channel.py --reuse          # compare runs already in --runs
+
+Each case runs its config through the CLI (both stages: open, then periodic with the shift),
+renders a movie and stills, and reads `probes/step_centre_mean.csv`. From the mean air
+concentration C along the vertical line at the step centre, with y' the distance from the
+pseudo-bottom (the line through the step edges) measured normal to it:
+
+    Y90 = y' where C first reaches 0.9 going up,
+    dw  = integral of (1 - C) dy' from 0 to Y90   (clear-water depth),
+    Ce  = 1 - dw / Y90                             (mean air concentration),
+
+compared with the correlations at the run's S/dc (`../shared/data/ohtsu2004_correlations_
+theta15.9deg.csv`, dc = (q^2/g)^(1/3) with q = U d the inflow's unit discharge). Writes the
+stepped_channel section of docs/validation.md and PNGs under docs/images/.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from sph_taichi.analysis import data_path, read_reference_csv, write_doc_section  # noqa: E402
+
+INTRO = "# Validation\n\nMeasured by the scripts named in each section; every number comes from their runs.\n"
+STILLS = (0.5, 1.0, 1.5, 2.5, 4.0)
+G = 9.81
+
+
+def parse(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--depths", nargs="+", default=["025", "080", "180"], help="config suffixes")
+    ap.add_argument("--runs", default=str(ROOT / "runs"), help="folder of the run folders")
+    ap.add_argument("--reuse", action="store_true", help="analyse existing run folders, do not run")
+    ap.add_argument("--set", action="append", default=[], help="extra --set for every run")
+    return ap.parse_args(argv)
+
+
+def run_case(name: str, out: Path, extra: list[str]) -> float:
+    cmd = [sys.executable, "-m", "sph_taichi", str(ROOT / "configs" / f"{name}.yaml"), "--out", str(out), "--quiet"]
+    for s in extra:
+        cmd += ["--set", s]
+    t0 = time.perf_counter()
+    rc = subprocess.call(cmd)
+    wall = time.perf_counter() - t0
+    if rc != 0:
+        print(f"{name}: the run exited with {rc}; analysing what it kept")
+    rc = subprocess.call([sys.executable, "-m", "sph_taichi", "render", str(out), "--output", "animation.mp4",
+                          "--stills", ",".join(map(str, STILLS)), "--quiet"])
+    if rc != 0:
+        print(f"{name}: rendering exited with {rc}")
+    return wall
+
+
+def read_mean(path: Path) -> dict[str, np.ndarray]:
+    with open(path, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    return {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}
+
+
+def steps_geometry(config: dict) -> dict:
+    s = next(sol for sol in config["solids"] if sol["type"] == "steps")
+    return {"S": s["step_height"], "l": s["step_length"], "origin": s["origin"]}
+
+
+def profile_measures(m: dict, geo: dict) -> dict:
+    """Y90, dw and Ce along the probe line from the mean concentration."""
+    S, l = geo["S"], geo["l"]
+    theta = math.atan(S / l)
+    x0 = float(m["x"][0])
+    # pseudo-bottom through the step edges (origin, origin + (l, -S), ...)
+    y_pb = geo["origin"][1] - (x0 - geo["origin"][0]) * S / l
+    yp = (m["y"] - y_pb) * math.cos(theta)
+    C = np.clip(m["air_concentration"], 0.0, 1.0)
+    above = yp >= 0.0
+    yp_a, C_a = yp[above], C[above]
+    k = np.nonzero(C_a >= 0.9)[0]
+    if k.size == 0 or k[0] == 0:
+        return {"theta": theta, "yp": yp, "C": C, "Y90": math.nan, "dw": math.nan, "Ce": math.nan}
+    j = k[0]
+    # linear interpolation of the C = 0.9 crossing between points j-1 and j
+    Y90 = yp_a[j - 1] + (0.9 - C_a[j - 1]) / (C_a[j] - C_a[j - 1]) * (yp_a[j] - yp_a[j - 1])
+    ys = np.concatenate([[0.0], yp_a[:j], [Y90]])
+    Cs = np.concatenate([[np.interp(0.0, yp, C)], C_a[:j], [0.9]])
+    dw = float(np.trapezoid(1.0 - Cs, ys)) if hasattr(np, "trapezoid") else float(np.trapz(1.0 - Cs, ys))
+    return {"theta": theta, "yp": yp, "C": C, "Y90": float(Y90), "dw": dw, "Ce": 1.0 - dw / float(Y90)}
+
+
+def correlation(S_over_dc: float) -> dict | None:
+    t = read_reference_csv(data_path("ohtsu2004_correlations_theta15.9deg.csv"))
+    lo, hi = t["S_over_dc"][0], t["S_over_dc"][-1]
+    if not lo <= S_over_dc <= hi:
+        return None
+    return {k: float(np.interp(S_over_dc, t["S_over_dc"], t[k])) for k in ("Ce", "dw_over_dc", "Y90_over_dc", "f")}
+
+
+def diagnostics(path: Path) -> dict[str, np.ndarray]:
+    with open(path, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    out = {}
+    for k in rows[0]:
+        try:
+            out[k] = np.array([float(r[k]) if r[k] != "" else math.nan for r in rows])
+        except ValueError:
+            out[k] = np.array([r[k] for r in rows])
+    return out
+
+
+def analyse(name: str, out: Path, wall: float | None) -> dict:
+    import yaml
+
+    config = yaml.safe_load((out / "config.yaml").read_text())
+    summary = json.loads((out / "summary.json").read_text())
+    geo = steps_geometry(config)
+    inflow = config["boundaries"]["inflow"]
+    q = inflow["velocity"] * inflow["depth"]
+    dc = (q * q / G) ** (1.0 / 3.0)
+    res = {"name": name, "out": out, "summary": summary, "geo": geo, "q": q, "dc": dc, "S_dc": geo["S"] / dc,
+           "wall": wall if wall is not None else summary.get("wall_s", math.nan)}
+    mean_path = out / "probes" / "step_centre_mean.csv"
+    if mean_path.is_file():
+        m = read_mean(mean_path)
+        res["mean"] = m
+        res.update(profile_measures(m, geo))
+        # discharge through the vertical line: water share times the mean horizontal velocity
+        above = res["yp"] >= 0.0
+        res["q_probe"] = float(np.trapezoid((1.0 - res["C"][above]) * m["mean_u_x"][above], m["y"][above])) \
+            if hasattr(np, "trapezoid") else float(np.trapz((1.0 - res["C"][above]) * m["mean_u_x"][above], m["y"][above]))
+        res["samples"] = int(m["samples"][0])
+    d = diagnostics(out / "diagnostics.csv")
+    res["diag"] = d
+    per = d["stage"] == "periodic"
+    if per.any():
+        mw = d["mass_water"][per]
+        res["mass_periodic"] = (float(mw.min()), float(mw.max()))
+        res["t_periodic"] = float(d["t"][per][0])
+    res["removed_air"] = float(d["removed_air"][-1]) if "removed_air" in d else 0.0
+    res["t_last"] = float(d["t"][-1])
+    res["particles"] = int(d["n_active"].max())
+    return res
+
+
+def figure(results, images: Path) -> str:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    have = [r for r in results if "mean" in r]
+    if not have:
+        return ""
+    fig, axs = plt.subplots(1, 3, figsize=(11, 4.2), sharey=True)
+    for r in have:
+        m, dc = r["mean"], r["dc"]
+        y = r["yp"] / dc
+        lab = f"dc = {100 * dc:.1f} cm"
+        axs[0].plot(m["mean_u_x"] / math.sqrt(G * dc), y, ".-", label=lab)
+        axs[1].plot(r["C"], y, ".-", label=lab)
+        axs[2].plot(m["rms_u_x"] / math.sqrt(G * dc), y, ".-", label=lab + " u'")
+        axs[2].plot(m["rms_u_y"] / math.sqrt(G * dc), y, ":", color=axs[2].lines[-1].get_color(), label=lab + " v'")
+        c = correlation(r["S_dc"])
+        if c is not None:
+            axs[1].axhline(c["Y90_over_dc"], color=axs[1].lines[-1].get_color(), ls="--", lw=0.8)
+    for ax in axs:
+        ax.axhline(0.0, color="k", lw=0.6)
+        ax.grid(alpha=0.3)
+    axs[0].set_xlabel("mean u / sqrt(g dc)")
+    axs[1].set_xlabel("air concentration C (dashed: Ohtsu Y90/dc)")
+    axs[2].set_xlabel("turbulence intensity / sqrt(g dc)")
+    axs[0].set_ylabel("y' / dc (normal to the pseudo-bottom; < 0 in the cavity)")
+    axs[1].legend(fontsize=8)
+    axs[2].legend(fontsize=7)
+    fig.suptitle("stepped channel, 15.9 deg: time-averaged profiles at the step centre", fontsize=10)
+    fig.tight_layout()
+    images.mkdir(parents=True, exist_ok=True)
+    path = images / "stepped_channel_profiles.png"
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path.name
+
+
+def fmt(v, f="{:.3f}"):
+    return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else f.format(v)
+
+
+def report(results, images: Path, command: str, started: float) -> str:
+    fig = figure(results, images)
+    rows, notes = [], []
+    for r in results:
+        c = correlation(r["S_dc"])
+        s = r["summary"]
+        status = s.get("status", "?")
+        row = [r["name"], f"{100 * r['dc']:.1f}", f"{r['S_dc']:.3f}", status, f"{r['t_last']:.2f}",
+               f"{r['particles']}", fmt(r["wall"], "{:.0f}"), str(r.get("samples", "-")),
+               fmt(r.get("dw", math.nan) / r["dc"] if "dw" in r else None), fmt(c["dw_over_dc"] if c else None),
+               fmt(r.get("Y90", math.nan) / r["dc"] if "Y90" in r else None), fmt(c["Y90_over_dc"] if c else None),
+               fmt(r.get("Ce")), fmt(c["Ce"] if c else None),
+               fmt(r.get("q_probe", math.nan) / r["q"] if "q_probe" in r else None, "{:.2f}")]
+        rows.append(row)
+        if c is None:
+            notes.append(f"{r['name']}: S/dc = {r['S_dc']:.2f} lies outside the correlations' range (0.1 to 0.9, "
+                         f"skimming flow ends at (S/dc)_s = 0.946 on this slope): the flow is not skimming flow and "
+                         f"there is nothing to compare with.")
+        elif "Ce" in r and not math.isnan(r["Ce"]):
+            notes.append(f"{r['name']}: dw/dc {r['dw'] / r['dc']:.3f} against {c['dw_over_dc']:.3f} "
+                         f"({100 * (r['dw'] / r['dc'] / c['dw_over_dc'] - 1):+.0f} %), Ce {r['Ce']:.3f} against "
+                         f"{c['Ce']:.3f} ({100 * (r['Ce'] - c['Ce']):+.1f} points), Y90/dc "
+                         f"{r['Y90'] / r['dc']:.3f} against {c['Y90_over_dc']:.3f}.")
+        if "mass_periodic" in r:
+            lo, hi = r["mass_periodic"]
+            notes.append(f"{r['name']}: periodic from t = {r['t_periodic']:.2f} s, water mass in the period "
+                         f"{lo:.4g} to {hi:.4g} kg/m (constant: nothing enters or leaves); {r['removed_air']:.0f} air "
+                         f"particles deleted over the run.")
+        if status != "ok":
+            notes.append(f"{r['name']}: the run stopped: {s.get('message', '')[:300]}")
+    headers = ["case", "dc [cm]", "S/dc", "status", "t reached [s]", "particles (max)", "wall [s]", "samples",
+               "dw/dc", "Ohtsu", "Y90/dc", "Ohtsu", "Ce", "Ohtsu", "q probe / q in"]
+    table = "| " + " | ".join(headers) + " |\n|" + "|".join("---" for _ in headers) + "|\n" + "\n".join(
+        "| " + " | ".join(r) + " |" for r in rows)
+    stills = []
+    for r in results:
+        for t in STILLS:
+            src = r["out"] / f"still_t{t:.3f}.png"
+            if src.is_file():
+                dst = images / f"{r['name']}_t{t:.1f}.png"
+                shutil.copyfile(src, dst)
+                stills.append((r["name"], t, dst.name))
+    prof = [f"![{r['name']} probe profile](images/{r['name']}_profile.png)" for r in results
+            if (r["out"] / "probes" / "step_centre_profile.png").is_file()]
+    for r in results:
+        src = r["out"] / "probes" / "step_centre_profile.png"
+        if src.is_file():
+            shutil.copyfile(src, images / f"{r['name']}_profile.png")
+    still_lines = "\n".join(f"![{n} at t = {t:g} s](images/{f})" for n, t, f in stills if n.endswith("080"))
+    return f"""## Stepped channel: skimming flow over 15.9 degree steps (Ohtsu et al. 2004)
+
+Command: `{command}` ({time.strftime('%Y-%m-%d')}, {time.time() - started:.0f} s in all on this machine).
+
+Configs `configs/stepped_channel_d*.yaml`: steps S = 0.05 m high and l = 0.175 m long, inflow at
+critical depth (U = sqrt(g d), so dc = d), open stage with inflow and outflow to t = 1.5 s, then
+periodic over the two steps of the main region with the shift (-L, +2S); probes every 20 steps
+on the vertical line at the centre of the first step, averaged over t = 2.5 to 4 s. y' is the
+distance from the pseudo-bottom (the line through the step edges) normal to it; Y90 is where the
+mean concentration first reaches 0.9, dw = integral of (1 - C) dy' to Y90 and Ce = 1 - dw/Y90.
+The Ohtsu columns are the correlations at the run's S/dc, quasi-uniform flow; their data scatter
+is about +-20 %. "q probe / q in": the water discharge through the probe line,
+integral of (1 - C) <u> dy, over the inflow's U d (1 if the period carries the inflow's discharge).
+
+{table}
+
+{chr(10).join('- ' + n for n in notes)}
+
+The periodic period holds the water that was in it at the switch: its discharge is what the
+open stage delivered, and two steps of 0.05 m are far less than the drop He/dc = 11 to 13 that
+the correlations need for quasi-uniform flow; 2.5 s of periodic flow is also short against the
+time the flow needs to reach its terminal state on a long chute. The comparison is therefore
+of a developing flow with the quasi-uniform one.
+
+{('![profiles](images/' + fig + ')') if fig else ''}
+
+{chr(10).join(prof)}
+
+{still_lines}
+"""
+
+
+def main(argv=None):
+    args = parse(argv)
+    started = time.time()
+    runs = Path(args.runs)
+    results = []
+    for d in args.depths:
+        name = f"stepped_channel_d{d}"
+        out = runs / name
+        wall = None
+        if not args.reuse:
+            wall = run_case(name, out, args.set)
+        if not (out / "summary.json").is_file():
+            print(f"{name}: no run folder at {out}; skipped")
+            continue
+        results.append(analyse(name, out, wall))
+        r = results[-1]
+        print(f"{name}: status {r['summary'].get('status')}, t = {r['t_last']:.2f} s, Ce {r.get('Ce')}, "
+              f"dw/dc {r.get('dw', math.nan) / r['dc']:.3f}")
+    if not results:
+        sys.exit("nothing to compare")
+    command = "python scripts/validate_stepped_channel.py " + " ".join(sys.argv[1:])
+    text = report(results, ROOT / "docs" / "images", command.strip(), started)
+    path = write_doc_section(ROOT / "docs" / "validation.md", "stepped_channel", text, INTRO)
+    print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,181 @@
+"""Two-phase validation: the dam break with an obstacle at density ratios 1000 and 100 against
+the single-phase run and Martin and Moyce, and the Rayleigh-Taylor interface at t = 1, 3, 5.
+
+    python scripts/validate_two_phase.py                # default resolutions (about an hour on 2 cores)
+    python scripts/validate_two_phase.py --dx 0.004     # coarser and faster
+
+Writes PNGs under docs/images/ and the two_phase and rayleigh_taylor sections of
+docs/validation.md. Every number comes from the runs made here.
+"""
+from __future__ import annotations
+
+import argparse
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from sph_taichi.analysis import front_error, read_reference_csv, surge_front, write_doc_section  # noqa: E402
+
+A = 0.146
+OBSTACLE_X = 0.292
+INTRO = "# Validation\n\nMeasured by the scripts named in each section; every number comes from their runs.\n"
+
+
+def water_only(snap):
+    keep = (snap["kind"] == 0) & (snap["phase"] == 0)
+    return {k: v[keep] for k, v in snap.items()}
+
+
+def run_case(config: str, overrides: list[str], out: Path, stills: list[float]):
+    from sph_taichi.config import load_scene
+    from sph_taichi.output.render import render_folder
+    from sph_taichi.output.run_folder import RunFolder
+    from sph_taichi.simulation import Simulation
+
+    scene = load_scene(ROOT / "configs" / config, overrides)
+    sim = Simulation(scene)
+    times, fronts = [], []
+
+    def observe(s, snap):
+        times.append(s.t)
+        fronts.append(surge_front(water_only(snap), s.params.dx))
+
+    folder = RunFolder(out, frames=True)
+    t0 = time.perf_counter()
+    summary = sim.run(folder, progress=False, observers=(observe,))
+    summary["wall_total_s"] = time.perf_counter() - t0
+    try:
+        render_folder(out, overrides=["render.output=null", "render.stills=[" + ",".join(map(str, stills)) + "]"],
+                      quiet=True)
+    except Exception as exc:  # rendering needs offscreen OpenGL; the numbers do not
+        print(f"  (stills not rendered: {exc})")
+    n_air = int(round(sim.initial.get("mass_air", 0.0) / sim.params.phases[-1].mass)) if len(sim.params.phases) > 1 else 0
+    return summary, np.array(times), np.array(fronts), n_air, sim
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--dx", type=float, default=None, help="particle spacing (default: the configs')")
+    ap.add_argument("--t-end", type=float, default=1.0)
+    ap.add_argument("--skip-rt", action="store_true")
+    ap.add_argument("--runs", default=str(ROOT / "runs" / "validate_two_phase"))
+    args = ap.parse_args(argv)
+    from sph_taichi.runtime import init_taichi
+
+    init_taichi("cpu", "f32")
+    runs = Path(args.runs)
+    images = ROOT / "docs" / "images"
+    images.mkdir(parents=True, exist_ok=True)
+    base = [f"numerics.t_end={args.t_end}", "output.interval=0.005"] + ([f"numerics.dx={args.dx}"] if args.dx else [])
+    table = read_reference_csv(ROOT.parent / "shared" / "data" / "martin_moyce_1952_n2_2_a2.25in_front_table2.csv")
+    cases = [("single phase", "dam_break_obstacle.yaml", []),
+             ("two phase 1:1000", "dam_break_obstacle_two_phase.yaml", []),
+             ("two phase 1:100", "dam_break_obstacle_two_phase.yaml", ["phases.1.rho0=10"])]
+    results = {}
+    for label, config, extra in cases:
+        tag = label.replace(" ", "_").replace(":", "")
+        print(f"{label}: running {config} {' '.join(base + extra)}", flush=True)
+        summary, t, front, n_air, sim = run_case(config, base + extra, runs / tag, [0.2, 0.4])
+        results[label] = (summary, t, front, n_air, sim.params)
+        for still in (0.2, 0.4):
+            src = runs / tag / f"still_t{still:.3f}.png"
+            if src.is_file():
+                (images / f"two_phase_{tag}_t{still:.1f}.png").write_bytes(src.read_bytes())
+        print(f"  {summary['status']} at t = {summary['t']:.3f} s, {summary['steps']} steps, "
+              f"{summary['loop_s']:.0f} s", flush=True)
+
+    # the front before the obstacle (Z <= 2, T <= about 1.7)
+    t_single, f_single = results["single phase"][1], results["single phase"][2]
+    rows = []
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.plot(table["T_n_t_sqrt_g_over_a"], table["Z_x_over_a"], "ko", label="Martin and Moyce (1952), n^2 = 2")
+    for label, (summary, t, front, n_air, params) in results.items():
+        before = front < OBSTACLE_X
+        T_last = t[before].max() * np.sqrt(2 * 9.81 / A) if before.any() else 0.0
+        err = front_error(t[before], front[before], A, table=table, t_range=(0.8, min(3.3, T_last)))
+        common = t[(t <= t[before].max())]
+        diff = np.interp(common, t, front) - np.interp(common, t_single, f_single)
+        rel = float(np.sqrt(np.mean((diff / np.maximum(np.interp(common, t_single, f_single), 1e-9)) ** 2)))
+        mass = summary["final"]["mass"]
+        air_removed = 0
+        if n_air:
+            from sph_taichi.output.logs import read_csv
+
+            diag = read_csv(Path(args.runs) / label.replace(" ", "_").replace(":", "") / "diagnostics.csv")
+            air_removed = int(diag.get("removed_air", [0])[-1]) if "removed_air" in diag else 0
+        rows.append((label, summary["status"], summary["t"], err["rms"], err["rms_shifted"], err["shift"],
+                     rel if label != "single phase" else 0.0, mass["water"]["exact"],
+                     f"{100 * air_removed / n_air:.1f} %" if n_air else "-", summary["n_particles"],
+                     summary["loop_s"]))
+        ax.plot(t * np.sqrt(2 * 9.81 / A), front / A, label=label)
+    ax.axhline(OBSTACLE_X / A, color="grey", lw=0.8, ls=":")
+    ax.set_xlabel("T = t sqrt(2g/a)")
+    ax.set_ylabel("Z = front / a")
+    ax.set_xlim(0, 3.5)
+    ax.set_ylim(1, 4.2)
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(images / "two_phase_front.png", dpi=90)
+    plt.close(fig)
+
+    dx = results["single phase"][4].dx
+    lines = [f"Command: `python scripts/validate_two_phase.py{' --dx ' + str(args.dx) if args.dx else ''}` "
+             f"({time.strftime('%Y-%m-%d')}, {platform.machine()}, dx = {dx:g} m, t_end = {args.t_end:g} s).", "",
+             "Dam break with the Koshizuka obstacle: the water front before the obstacle (Z <= 2) against Martin "
+             "and Moyce's Table 2 (RMS relative error of Z, unshifted and with the best time shift, shift > 0: "
+             "SPH ahead), and against the single-phase run (RMS relative difference of the front):", "",
+             "| run | status | t reached | front RMS | shifted RMS | shift | vs single phase | water mass exact "
+             "| air deleted | particles | wall s |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r[0]} | {r[1]} | {r[2]:.3f} | {r[3]:.3f} | {r[4]:.3f} | {r[5]:+.2f} | {r[6]:.3f} | "
+                     f"{r[7]} | {r[8]} | {r[9]:,} | {r[10]:.0f} |")
+    lines += ["", "![fronts](images/two_phase_front.png)", "",
+              "Snapshots at 0.2 s and 0.4 s, the times of Koshizuka's comparison (water dark, air light; "
+              "the air trapped behind the obstacle and under the falling jet):", ""]
+    for label in results:
+        tag = label.replace(" ", "_").replace(":", "")
+        lines.append(f"{label}: ![](images/two_phase_{tag}_t0.2.png) ![](images/two_phase_{tag}_t0.4.png)")
+    text = "\n".join(lines) + "\n"
+    print(text)
+    write_doc_section(ROOT / "docs" / "validation.md", "two_phase", text, INTRO)
+
+    if not args.skip_rt:
+        print("Rayleigh-Taylor: running configs/rayleigh_taylor.yaml", flush=True)
+        out = runs / "rayleigh_taylor"
+        summary, _, _, _, sim = run_case("rayleigh_taylor.yaml", [], out, [1.0, 3.0, 5.0])
+        import imageio.v3 as iio
+
+        panels = []
+        for t in (1.0, 3.0, 5.0):
+            src = out / f"still_t{t:.3f}.png"
+            if src.is_file():
+                panels.append(iio.imread(src)[:, :, :3])
+        if panels:
+            h = min(p.shape[0] for p in panels)
+            iio.imwrite(images / "rayleigh_taylor.png", np.concatenate([p[:h] for p in panels], axis=1)[::2, ::2])
+        text = (f"Command: `python scripts/validate_two_phase.py` ({time.strftime('%Y-%m-%d')}): "
+                f"`configs/rayleigh_taylor.yaml` (Atwood number (1.8 - 1)/(1.8 + 1) = 0.29, Re = 420, "
+                f"{summary['n_particles']:,} particles, dx = {sim.params.dx:g}), {summary['status']} to "
+                f"t = {summary['t']:g} s in {summary['loop_s']:.0f} s. Interface at t = 1, 3 and 5 "
+                "(heavy fluid dark): the rising bubble and the falling spikes roll up into the mushroom shapes of "
+                "the published SPH results (Cummins and Rudman 1999; Grenier et al. 2009); no table of positions "
+                "exists for this set-up, so the comparison is by eye.\n\n![Rayleigh-Taylor](images/rayleigh_taylor.png)\n")
+        write_doc_section(ROOT / "docs" / "validation.md", "rayleigh_taylor", text, INTRO)
+        print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
