@@ -82,3 +82,5 @@ numerics:
   t_end: 4.0
 output:
   interval: 0.02
+render:                       # animation.mp4 and stills at the end of the run
+  stills: [0.5, 1.5, 4.0]

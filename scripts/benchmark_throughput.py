@@ -3,6 +3,7 @@ included, times steps over wall seconds), compile time, memory per particle, and
 per simulated second of the default scene.
 
     python scripts/benchmark_throughput.py                  # ~20k, ~80k, ~300k particles, f32 and f64
+    python scripts/benchmark_throughput.py --sizes 10000,20000,80000,300000,1000000   # and the N scaling
     python scripts/benchmark_throughput.py --sizes 20000 --precisions f32 --steps 100
 
 Each case runs in its own process (a fresh Taichi and a clean memory count). Prints a table,
@@ -128,6 +129,21 @@ def run_child(extra: list[str]) -> dict:
     raise RuntimeError(f"benchmark child failed:\n{proc.stdout}\n{proc.stderr}")
 
 
+def scaling(results: list[dict]) -> dict:
+    """Least-squares exponent b of wall seconds per step ~ N^b, per precision (three sizes or more)."""
+    import numpy as np
+
+    out = {}
+    for prec in dict.fromkeys(r["precision"] for r in results):
+        rs = [r for r in results if r["precision"] == prec]
+        if len(rs) >= 3:
+            n = np.array([r["particles"] for r in rs], float)
+            cost = n / np.array([r["rate_median"] for r in rs])
+            b = float(np.polyfit(np.log(n), np.log(cost), 1)[0])
+            out[prec] = (b, int(n.min()), int(n.max()))
+    return out
+
+
 def table(results: list[dict], tts: dict | None) -> str:
     lines = ["| particles | precision | particle-steps/s (median, best) | compile + set-up | neighbours | "
              "field bytes/particle | RSS increment/particle |", "|---|---|---|---|---|---|---|"]
@@ -136,6 +152,11 @@ def table(results: list[dict], tts: dict | None) -> str:
                      f"| {r['setup_s']:.1f} s | {r['neighbours_mean']:.1f} | {r['field_bytes_per_particle']} B "
                      f"| {r['bytes_per_particle_rss']:.0f} B |")
     text = "\n".join(lines) + "\n"
+    fits = scaling(results)
+    if fits:
+        text += ("\nCost of a step against the particle count N, fitted as wall seconds per step ~ N^b over "
+                 + "; ".join(f"{prec}: b = {b:.3f} (N = {lo:,} to {hi:,})" for prec, (b, lo, hi) in fits.items())
+                 + " (b = 1: linear).\n")
     if tts:
         text += (f"\nDefault dam break (`configs/dam_break.yaml`, {tts['particles']:,} particles, f32): "
                  f"{tts['wall_s_per_simulated_s']:.0f} wall seconds per simulated second "
@@ -179,6 +200,7 @@ def main(argv=None) -> int:
                                                                           if args.threads else []))
     machine = f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
     out = {"date": time.strftime("%Y-%m-%d %H:%M"), "machine": machine, "results": results, "default": tts,
+           "scaling_exponent": {k: v[0] for k, v in scaling(results).items()},
            "command": "python scripts/benchmark_throughput.py " + " ".join(argv or sys.argv[1:])}
     (ROOT / "docs").mkdir(exist_ok=True)
     (ROOT / "docs" / "benchmark_throughput.json").write_text(json.dumps(out, indent=2) + "\n")

@@ -1,8 +1,13 @@
 """Stability map of the two-phase formulations: formulation x density ratio x CFL x
 resolution, on the two-layer tank at rest and the two-phase dam break with an obstacle.
 
-    python scripts/stress_two_phase.py            # the full map (about an hour on 2 cores)
+    python scripts/stress_two_phase.py            # the map (about 40 minutes on 2 cores)
+    python scripts/stress_two_phase.py --fine-cfl 0.1 0.2 0.3 0.4   # every CFL at both resolutions (hours)
     python scripts/stress_two_phase.py --quick    # a few minutes: two ratios, one CFL, coarse
+
+Every formulation x density ratio x CFL runs at the coarse resolution; the fine one (dx/2)
+runs at the CFL values of --fine-cfl (default: 0.2, the shipped configs' value) for the
+formulations of --fine-forms (default: paper, volume and the two Hu-Adams forms; "all" for all).
 
 Writes docs/stability_two_phase.csv, docs/images/stability_map.png and the two-phase section
 of docs/stability.md. Every number comes from the runs made here.
@@ -107,7 +112,10 @@ def run_case(case: dict) -> dict:
     return rec
 
 
-def cases(quick: bool) -> list[dict]:
+FINE_FORMS = ("paper", "volume", "hu_adams+light", "hu_adams+light+delta")
+
+
+def cases(quick: bool, fine_cfls=(0.2,), fine_forms=FINE_FORMS) -> list[dict]:
     forms = ["paper", "volume", "hu_adams+light+delta"] if quick else list(FORMS)
     ratios = (1, 1000) if quick else RATIOS
     cfls = (0.2,) if quick else CFLS
@@ -118,6 +126,8 @@ def cases(quick: bool) -> list[dict]:
             for ratio in ratios:
                 for cfl in cfls:
                     for dx in dxs:
+                        if dx != dxs[0] and (cfl not in fine_cfls or form not in fine_forms):
+                            continue
                         out.append({"scene": scene, "form": form, "ratio": ratio, "cfl": cfl, "dx": dx})
     return out
 
@@ -145,13 +155,16 @@ def make_figure(rows, path: Path):
     for i, scene in enumerate(scenes):
         for j, form in enumerate(forms):
             ax = axes[i, j]
-            grid = np.full((len(cfls), len(ratios)), np.nan)
+            good = np.zeros((len(cfls), len(ratios)))
+            made = np.zeros((len(cfls), len(ratios)))
             for r in rows:
                 if r["scene"] == scene and r["form"] == form:
                     a, b = cfls.index(r["cfl"]), ratios.index(r["ratio"])
-                    grid[a, b] = np.nansum([grid[a, b], 1.0 if stable(r) else 0.0])
-            n_res = len({r["dx"] for r in rows if r["scene"] == scene})
-            ax.imshow(grid / n_res, origin="lower", cmap="RdYlGn", vmin=0, vmax=1, aspect="auto")
+                    made[a, b] += 1
+                    good[a, b] += 1.0 if stable(r) else 0.0
+            with np.errstate(invalid="ignore"):
+                share = np.where(made > 0, good / np.maximum(made, 1), np.nan)
+            ax.imshow(share, origin="lower", cmap="RdYlGn", vmin=0, vmax=1, aspect="auto")
             ax.set_xticks(range(len(ratios)), [str(x) for x in ratios], fontsize=7)
             ax.set_yticks(range(len(cfls)), [str(x) for x in cfls], fontsize=7)
             if i == 0:
@@ -160,7 +173,8 @@ def make_figure(rows, path: Path):
                 ax.set_ylabel(f"{scene}\nCFL", fontsize=8)
             if i == len(scenes) - 1:
                 ax.set_xlabel("density ratio", fontsize=7)
-    fig.suptitle("fraction of resolutions that ran to the end (green) or stopped unstable (red)", fontsize=9)
+    fig.suptitle("share of the runs made (both resolutions where made) that ran to the end (green) or stopped "
+                 "unstable (red)", fontsize=9)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=90)
@@ -208,8 +222,46 @@ def report(rows, quick: bool, elapsed: float, cmd: str) -> str:
             fail = f"t = {bad[0]['t_reached']:.3g} s: {bad[0]['reason'][:60]}" if bad else ""
             lost = f"{100 * max(r['air_removed'] / max(r['n_air'], 1) for r in ok):.1f} %" if ok else "-"
             lines.append(f"| {form} | {ratio} | {len(ok)}/{len(sel)} | {lost} | {fail} |")
-    lines += ["", "![stability map](images/stability_map.png)", "", "Raw data: `docs/stability_two_phase.csv`."]
+    lines += ["", verdict(rows, forms, ratios), "",
+              "![stability map](images/stability_map.png)", "", "Raw data: `docs/stability_two_phase.csv`."]
     return "\n".join(lines) + "\n"
+
+
+DEFAULT_FORM = "hu_adams+light+delta"  # what the two-phase configs ship with
+
+
+def verdict(rows, forms, ratios) -> str:
+    """Which formulation the two-phase configs use, and the numbers behind the choice."""
+    top = max(ratios)
+    parts = []
+    for form in forms:
+        sel = [r for r in rows if r["form"] == form and r["ratio"] == top]
+        if not sel:
+            continue
+        ok = [r for r in sel if stable(r)]
+        two = [r for r in ok if r["scene"] == "two_layer"]
+        wall = sum(r["wall_s"] for r in sel) / len(sel)
+        parts.append((len(ok) / len(sel), form, len(ok), len(sel), wall,
+                      max((r["spread_dx"] for r in two), default=math.nan),
+                      max((r["speed_c0"] for r in two), default=math.nan)))
+    parts.sort(key=lambda p: (-p[0], p[4]))
+    listing = "; ".join(f"{f}: {k}/{n} stable" + (f", spread {sp:.2f} dx, speed {v:.1e} c0" if k and not math.isnan(sp)
+                                                   else "") + f", {w:.0f} s a run"
+                        for _, f, k, n, w, sp, v in parts)
+    best = [p for p in parts if p[0] == parts[0][0]]
+    chosen = next((p for p in parts if p[1] == DEFAULT_FORM), None)
+    text = (f"At 1:{top:g}, per formulation (runs that reached the end out of those made, worst two-layer spread "
+            f"and speed over them, mean wall time): {listing}. ")
+    if chosen is not None:
+        on_top = chosen in best
+        text += (f"The two-phase configs use {DEFAULT_FORM} (`numerics.momentum: hu_adams`, "
+                 f"`mass_modification: light`, `density_diffusion: 0.1`): "
+                 + ("it is among the formulations with the highest share of stable runs at this ratio"
+                    if on_top else f"it is not the most stable here ({best[0][1]} is), which the configs should "
+                    f"be changed to follow")
+                 + ". The paper's form (Eq. 6 with Eq. 8) stays the solver default for one phase and the ratio "
+                   "the paper reached; the table above shows the ratios at which it holds.")
+    return text
 
 
 def main(argv=None) -> int:
@@ -217,6 +269,10 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--fresh", action="store_true", help="ignore the results of an interrupted run")
+    ap.add_argument("--fine-cfl", type=float, nargs="+", default=[0.2],
+                    help="CFL values also run at the fine resolution (default 0.2)")
+    ap.add_argument("--fine-forms", nargs="+", default=list(FINE_FORMS),
+                    help="formulations also run at the fine resolution ('all': every one)")
     args = ap.parse_args(argv)
     suffix = "_quick" if args.quick else ""
     docs = ROOT / "docs"
@@ -232,7 +288,8 @@ def main(argv=None) -> int:
                 for k in ("mixed", "air_removed", "n_air", "steps", "particles"):
                     r[k] = int(float(r[k])) if r.get(k) not in (None, "") else 0
                 done[key(r)] = r
-    todo = [c for c in cases(args.quick) if key(c) not in done]
+    fine_forms = tuple(FORMS) if args.fine_forms == ["all"] else tuple(args.fine_forms)
+    todo = [c for c in cases(args.quick, tuple(args.fine_cfl), fine_forms) if key(c) not in done]
     print(f"{len(todo)} runs to make on {args.jobs} worker(s), {len(done)} kept from {partial.name}", flush=True)
     t0 = time.perf_counter()
     rows = list(done.values())
@@ -258,7 +315,9 @@ def main(argv=None) -> int:
         for r in rows:
             w.writerow({k: (f"{v:.6g}" if isinstance(v, float) and math.isfinite(v) else v) for k, v in r.items()})
     make_figure(rows, docs / "images" / f"stability_map{suffix}.png")
-    cmd = "python scripts/stress_two_phase.py" + (" --quick" if args.quick else "")
+    cmd = "python scripts/stress_two_phase.py" + (" --quick" if args.quick else "") + (
+        "" if args.quick or args.fine_cfl == [0.2] else " --fine-cfl " + " ".join(map(str, args.fine_cfl))) + (
+        "" if args.quick or args.fine_forms == list(FINE_FORMS) else " --fine-forms " + " ".join(args.fine_forms))
     text = report(rows, args.quick, elapsed, cmd)
     if args.quick:
         text = text.replace("images/stability_map.png", "images/stability_map_quick.png").replace(

@@ -131,7 +131,7 @@ def analyse(name: str, out: Path, wall: float | None) -> dict:
     q = inflow["velocity"] * inflow["depth"]
     dc = (q * q / G) ** (1.0 / 3.0)
     res = {"name": name, "out": out, "summary": summary, "geo": geo, "q": q, "dc": dc, "S_dc": geo["S"] / dc,
-           "wall": wall if wall is not None else summary.get("wall_s", math.nan)}
+           "wall": wall if wall is not None else summary.get("setup_s", 0.0) + summary.get("loop_s", math.nan)}
     mean_path = out / "probes" / "step_centre_mean.csv"
     if mean_path.is_file():
         m = read_mean(mean_path)
@@ -142,6 +142,7 @@ def analyse(name: str, out: Path, wall: float | None) -> dict:
         res["q_probe"] = float(np.trapezoid((1.0 - res["C"][above]) * m["mean_u_x"][above], m["y"][above])) \
             if hasattr(np, "trapezoid") else float(np.trapz((1.0 - res["C"][above]) * m["mean_u_x"][above], m["y"][above]))
         res["samples"] = int(m["samples"][0])
+        res["dc_probe"] = (res["q_probe"] ** 2 / G) ** (1.0 / 3.0) if res["q_probe"] > 0 else math.nan
     d = diagnostics(out / "diagnostics.csv")
     res["diag"] = d
     per = d["stage"] == "periodic"
@@ -150,6 +151,9 @@ def analyse(name: str, out: Path, wall: float | None) -> dict:
         res["mass_periodic"] = (float(mw.min()), float(mw.max()))
         res["t_periodic"] = float(d["t"][per][0])
     res["removed_air"] = float(d["removed_air"][-1]) if "removed_air" in d else 0.0
+    window = config["probes"][0].get("average") or [d["t"][0], d["t"][-1]]
+    res["ke_window"] = [float(np.interp(t, d["t"], d["kinetic_energy"])) for t in window]
+    res["window"] = window
     res["t_last"] = float(d["t"][-1])
     res["particles"] = int(d["n_active"].max())
     return res
@@ -194,6 +198,10 @@ def figure(results, images: Path) -> str:
     return path.name
 
 
+def geo_S(r) -> float:
+    return r["geo"]["S"]
+
+
 def fmt(v, f="{:.3f}"):
     return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else f.format(v)
 
@@ -221,6 +229,18 @@ def report(results, images: Path, command: str, started: float) -> str:
                          f"({100 * (r['dw'] / r['dc'] / c['dw_over_dc'] - 1):+.0f} %), Ce {r['Ce']:.3f} against "
                          f"{c['Ce']:.3f} ({100 * (r['Ce'] - c['Ce']):+.1f} points), Y90/dc "
                          f"{r['Y90'] / r['dc']:.3f} against {c['Y90_over_dc']:.3f}.")
+        if "dc_probe" in r and not math.isnan(r["dc_probe"]) and "dw" in r and not math.isnan(r["dw"]):
+            cp = correlation(geo_S(r) / r["dc_probe"])
+            notes.append(f"{r['name']}: with dc from the discharge through the probe line instead "
+                         f"(dc = {100 * r['dc_probe']:.1f} cm, S/dc = {geo_S(r) / r['dc_probe']:.3f}): dw/dc "
+                         f"{r['dw'] / r['dc_probe']:.3f}, Y90/dc {r['Y90'] / r['dc_probe']:.3f}"
+                         + (f" against {cp['dw_over_dc']:.3f} and {cp['Y90_over_dc']:.3f}" if cp else
+                            " (S/dc outside the correlations' range)") + ".")
+        if "ke_window" in r:
+            k0, k1 = r["ke_window"]
+            notes.append(f"{r['name']}: kinetic energy {k0:.1f} J/m at t = {r['window'][0]:g} s and {k1:.1f} J/m at "
+                         f"t = {r['window'][1]:g} s: the averages are taken over a flow that is "
+                         + ("still accelerating." if k1 > 1.1 * k0 else "about steady."))
         if "mass_periodic" in r:
             lo, hi = r["mass_periodic"]
             notes.append(f"{r['name']}: periodic from t = {r['t_periodic']:.2f} s, water mass in the period "

@@ -94,14 +94,17 @@ def test_render_command_writes_gif_and_stills(tiny_run):
 
 
 def test_unstable_run_still_renders_the_frames_it_kept(tmp_path):
-    """The blow-up of test_cli: exit 3 stays, and the movie shows the frames before it."""
+    """The blow-up of test_cli: exit 3 stays, and the movie shows the frames before it; of the
+    stills asked for, the one the frames reach is written and the later one is left out."""
     out = tmp_path / "run"
     code, _, stderr = run_cli(CONFIGS / "dam_break.yaml", "--out", out, "--quiet", "--set", "numerics.c0=0.3",
                               "--set", "numerics.dx=0.01", "--set", "output.interval=0.01",
-                              "--set", "render={output: movie.gif, size: [160, 120]}")
+                              "--set", "render={output: movie.gif, size: [160, 120], stills: [0.0, 9.0]}")
     assert code == 3, stderr
     frames = read_gif(out / "movie.gif")
     assert len(frames) == len(read_pvd(out / "series.pvd")) and frames.shape[1:3] == (120, 160)
+    assert (out / "still_t0.000.png").is_file()
+    assert not list(out.glob("still_t9*")) and "no frame near t = 9 s" in stderr and "left out" in stderr
 
 
 # --------------------------------------------------------------------------- known layouts

@@ -524,7 +524,9 @@ def _time_digits(times: np.ndarray) -> int:
     return int(min(6, max(3, math.ceil(-math.log10(float(steps.min())) + 1e-9))))
 
 
-def _nearest_frames(run: Run, opts: Render, label: str) -> list[tuple[float, int]]:
+def _nearest_frames(run: Run, opts: Render, label: str, skip_missing: bool = False) -> list[tuple[float, int]]:
+    """(time, frame index) of each still; a time with no frame near it is an error, or, with
+    ``skip_missing`` (a run that ended early renders what it has), left out with a note."""
     times = np.array([t for t, _ in run.frames])
     steps = np.diff(times)
     tol = 0.5 * float(np.median(steps)) if steps.size else 0.0
@@ -532,8 +534,12 @@ def _nearest_frames(run: Run, opts: Render, label: str) -> list[tuple[float, int
     for t in opts.stills:
         i = int(np.argmin(np.abs(times - t)))
         if abs(times[i] - t) > tol + 1e-9 * (1.0 + abs(t)):
-            problems.append(f"{label}: no frame near t = {t:g} s; the frames span {times[0]:g} to {times[-1]:g} s "
-                            f"(got {t:g})")
+            problem = (f"{label}: no frame near t = {t:g} s; the frames span {times[0]:g} to {times[-1]:g} s "
+                       f"(got {t:g})")
+            if skip_missing:
+                print(f"{problem}: still left out", file=sys.stderr)
+                continue
+            problems.append(problem)
         out.append((t, i))
     if problems:
         raise ConfigError(problems)
@@ -541,9 +547,10 @@ def _nearest_frames(run: Run, opts: Render, label: str) -> list[tuple[float, int
 
 
 def render_folder(folder, flags: dict | None = None, overrides: list[str] | None = None,
-                  quiet: bool = False) -> list[Path]:
+                  quiet: bool = False, skip_missing: bool = False) -> list[Path]:
     """Render a run folder's movie and stills; the files written. ConfigError for bad input,
-    RenderError where this machine cannot render."""
+    RenderError where this machine cannot render; ``skip_missing`` leaves out stills at times
+    the frames do not reach instead of failing."""
     from tqdm import tqdm
 
     from .vtk import read_frame
@@ -554,7 +561,7 @@ def render_folder(folder, flags: dict | None = None, overrides: list[str] | None
     arrays = set(first) - {"points"}
     opts = resolve_options(run, flags, overrides, arrays)
     stills = _nearest_frames(run, opts, FLAGS["stills"] if "stills" in (flags or {}) else
-                             f"{run.config_file}: render.stills")
+                             f"{run.config_file}: render.stills", skip_missing)
     ensure_offscreen_gl()
     clim = colour_range(run, opts, quiet) if opts.field != "phase" else None
     digits = _time_digits(np.array([t for t, _ in run.frames]))
@@ -614,7 +621,7 @@ def render_after_run(folder, quiet: bool) -> int:
     """The end of a run with a render section: 0, or 1 with the problems printed (the run's
     results are untouched either way)."""
     try:
-        render_folder(folder, quiet=quiet)
+        render_folder(folder, quiet=quiet, skip_missing=True)
     except (ConfigError, RenderError) as exc:
         for line in exc.problems:
             print(line, file=sys.stderr)
