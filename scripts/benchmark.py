@@ -1,0 +1,647 @@
+"""Accuracy against cost: a matrix of validation cases x resolutions x numerical options, each
+run in a fresh process, with its wall time, steps, particle-steps per second, peak memory and
+its error against the case's reference.
+
+    python scripts/benchmark.py --quick                 # a few minutes: coarse, few options, short runs
+    python scripts/benchmark.py                         # the full matrix (see below for its cost)
+    python scripts/benchmark.py --cases dam_break poiseuille --jobs 1 --out /tmp/bench
+
+Cases and their errors (the reference tables are in ../shared/data):
+
+- hydrostatic: configs/hydrostatic.yaml; largest deviation of the row-averaged pressure from
+  rho0 g (H - y) at t_end, over rho0 g H (as scripts/validate_hydrostatic.py).
+- poiseuille: configs/poiseuille.yaml; largest deviation of the row-averaged velocity from the
+  start-up series solution (analysis.poiseuille_series) at t_end, over its peak.
+- taylor_green: doubly periodic unit box, Re = 100, U = 1, rho0 = 1, c0 = 10 (no config file;
+  built here with scene_from_dict); RMS relative error of E/E0 against exp(2 b t) at the times
+  of taylor_green_Re100_decay.csv up to t_end. Options include numerics.background_pressure.
+- dam_break: configs/dam_break.yaml; RMS relative error of the surge front Z = x/a against
+  Martin and Moyce's Table 2 with the best time shift in [-0.5, 0.5] (error) and unshifted
+  (error_alt), as analysis.front_error.
+- two_layer: configs/two_layer.yaml (density ratio 1000, at rest); largest interface spread
+  max - min of analysis.interface_heights over the run, in metres (flat is exact).
+
+Options axes: numerics.momentum, numerics.kernel, numerics.precision and runtime.arch (cpu, and
+gpu when Taichi finds one). The full matrix is the Cartesian product of the resolutions and
+these axes for every case. The quick mode runs two coarse resolutions with the options as
+shipped, and at the coarser one each other option value alone.
+
+Cost of the full matrix: 624 runs (two_layer 72, taylor_green 192, the others 120 each, on
+the CPU only) of up to ~10^8 particle-steps. At the rates measured by --quick on this
+2-core machine (0.3 to 0.6 million particle-steps/s with 1 thread busy, about 4 s of start-up
+per run) expect roughly 10 to 15 hours with --jobs 1 on an idle machine; use --cases to split
+it. Outputs go to docs/ (or --out): benchmarks.csv and .json, images/benchmark_<case>_pareto.png
+and _convergence.png and the `full` section of benchmarks.md; --quick writes
+benchmarks_quick.csv/.json, images/benchmark_quick_<case>_*.png and the `quick` section.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import datetime
+import itertools
+import json
+import math
+import multiprocessing as mp
+import os
+import platform
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "scripts"))
+
+CONFIGS = ROOT / "configs"
+A_DAM = 0.146  # column width of configs/dam_break.yaml
+L_POIS, NU_POIS, F_POIS = 1.0e-3, 1.0e-6, 2.0e-4
+MOMENTA = ("paper", "textbook", "volume", "hu_adams")
+KERNELS = ("cubic_spline", "wendland_c2")
+PRECISIONS = ("f32", "f64")
+
+# resolution: the number that sets dx (res_kind says which), the shipped value first in "ship"
+CASES = {
+    "hydrostatic": {
+        "res_kind": "dx [m]", "full": (0.05, 0.025, 0.0125), "quick": (0.1, 0.05), "ship": 0.025,
+        "t_end": 5.0, "t_end_quick": 1.5, "momenta": MOMENTA, "quick_momenta": ("hu_adams",),
+        "error": "max |p - rho0 g (H - y)| / (rho0 g H) at t_end", "error_alt": "mean of the same",
+    },
+    "poiseuille": {
+        "res_kind": "L/dx", "full": (10, 20, 40, 80), "quick": (10, 20), "ship": 40,
+        "t_end": 0.5, "t_end_quick": 0.2, "momenta": MOMENTA, "quick_momenta": ("textbook",),
+        "error": "max |u - u_series| / max u_series at t_end (tau = nu t / L^2)",
+        "error_alt": "mean |u - u_series| / max u_series",
+    },
+    "taylor_green": {
+        "res_kind": "L/dx", "full": (25, 50, 100), "quick": (16, 24), "ship": 50,
+        "t_end": 1.0, "t_end_quick": 0.4, "momenta": MOMENTA, "quick_momenta": ("volume",),
+        "error": "RMS of (E/E0 - exp(2bt)) / exp(2bt) at the table times <= t_end",
+        "error_alt": "measured decay rate / exact decay rate - 1 (fit of log E/E0)",
+    },
+    "dam_break": {
+        "res_kind": "a/dx", "full": (10, 20, 40, 73), "quick": (8, 12), "ship": 73,
+        "t_end": 0.3, "t_end_quick": 0.3, "momenta": MOMENTA, "quick_momenta": ("hu_adams",),
+        "error": "RMS relative error of Z = x/a, best shift in T (Martin and Moyce, Table 2)",
+        "error_alt": "the same unshifted",
+    },
+    "two_layer": {
+        "res_kind": "dx [m]", "full": (0.02, 0.01, 0.005), "quick": (0.04, 0.02), "ship": 0.005,
+        "t_end": 1.0, "t_end_quick": 0.3, "momenta": ("hu_adams", "volume", "paper"), "quick_momenta": ("volume",),
+        "error": "max over time of (max - min) interface height [m]", "error_alt": "the same in dx",
+    },
+}
+SHIPPED_MOMENTUM = {"hydrostatic": "paper", "poiseuille": "paper", "taylor_green": "paper",
+                    "dam_break": "paper", "two_layer": "hu_adams"}
+TG = {"U": 1.0, "L": 1.0, "rho0": 1.0, "Re": 100.0}
+
+COLUMNS = ["case", "res", "dx", "momentum", "kernel", "precision", "arch", "background_pressure", "default",
+           "status", "t_end", "t_reached", "particles", "steps", "loop_s", "setup_s", "process_s",
+           "particle_steps_per_s", "steady_particle_steps_per_s", "peak_rss_mb", "error", "error_alt", "note",
+           "message"]
+
+
+# ---------------------------------------------------------------------------- runs (in a worker)
+def common_overrides(spec: dict) -> list[str]:
+    return [f"numerics.dx={spec['dx']!r}", f"numerics.t_end={spec['t_end']!r}",
+            f"numerics.momentum={spec['momentum']}", f"numerics.kernel={spec['kernel']}",
+            f"numerics.precision={spec['precision']}", f"runtime.arch={spec['arch']}", "runtime.threads=1",
+            "output.frames=false"]
+
+
+class Clock:
+    """Observer that keeps the wall time and step of each output, for the steady-state rate."""
+
+    def __init__(self):
+        self.marks = []
+
+    def __call__(self, sim, snap):
+        self.marks.append((time.perf_counter(), sim.steps, len(snap["x"])))
+
+    def steady_rate(self) -> float:
+        # from the first output after t = 0 (kernels loaded or compiled) to the last
+        if len(self.marks) < 3:
+            return math.nan
+        (t1, s1, n1), (t2, s2, _) = self.marks[1], self.marks[-1]
+        return n1 * (s2 - s1) / (t2 - t1) if t2 > t1 else math.nan
+
+
+def run_hydrostatic(spec, clock):
+    from sph_taichi.analysis import row_profile
+    from sph_taichi.config import load_scene
+    from sph_taichi.simulation import Simulation
+
+    ov = common_overrides(spec) + [f"output.interval={spec['t_end'] / 5!r}"]
+    scene = load_scene(CONFIGS / "hydrostatic.yaml", ov)
+    H, floor = scene.fluids[0].size[1], scene.fluids[0].min[1]
+    g, rho0 = float(np.linalg.norm(scene.gravity)), scene.phases[0].rho0
+    last = {}
+
+    def observe(sim, snap):
+        fluid = snap["kind"] == 0
+        y, p = row_profile(snap["x"][fluid, 1].astype(np.float64), snap["p"][fluid].astype(np.float64),
+                           sim.params.dx, origin=floor)
+        err = np.abs(p - rho0 * g * (floor + H - y)) / (rho0 * g * H)
+        last.update(max=float(err.max()), mean=float(err.mean()))
+
+    sim = Simulation(scene)
+    summary = sim.run(progress=False, observers=(clock, observe))
+    return sim, summary, last.get("max", math.nan), last.get("mean", math.nan), ""
+
+
+def run_poiseuille(spec, clock):
+    from sph_taichi.analysis import poiseuille_series, row_profile
+    from sph_taichi.config import load_scene
+    from sph_taichi.simulation import Simulation
+
+    dx = spec["dx"]
+    length = 10 * dx  # at least 3 link cells of 2h along the periodic axis
+    ov = common_overrides(spec) + [f"domain.max.0={length!r}", f"solids.0.size.0={length!r}",
+                                   f"fluids.0.size.0={length!r}", f"output.interval={spec['t_end'] / 5!r}"]
+    scene = load_scene(CONFIGS / "poiseuille.yaml", ov)
+    vref = F_POIS * L_POIS**2 / (8 * NU_POIS)
+    t_scale = L_POIS**2 / NU_POIS
+    last = {}
+
+    def observe(sim, snap):
+        fluid = snap["kind"] == 0
+        y, u = row_profile(snap["x"][fluid, 1].astype(np.float64), snap["v"][fluid, 0].astype(np.float64) / vref,
+                           sim.params.dx)
+        tau = sim.t / t_scale
+        if tau <= 0:
+            return
+        exact = poiseuille_series(y / L_POIS, tau)
+        peak = float(poiseuille_series(np.linspace(0, 1, 201), tau).max())
+        last.update(max=float(np.abs(u - exact).max() / peak), mean=float(np.abs(u - exact).mean() / peak),
+                    tau=tau)
+
+    sim = Simulation(scene)
+    summary = sim.run(progress=False, observers=(clock, observe))
+    return sim, summary, last.get("max", math.nan), last.get("mean", math.nan), f"tau = {last.get('tau', 0):.3g}"
+
+
+def taylor_green_scene(spec):
+    from sph_taichi.config import scene_from_dict
+
+    nu = TG["U"] * TG["L"] / TG["Re"]
+    return scene_from_dict({
+        "name": "taylor_green", "dim": 2,
+        "domain": {"min": [0, 0], "max": [TG["L"], TG["L"]], "periodic": [{"axis": "x"}, {"axis": "y"}]},
+        "gravity": [0, 0], "phases": [{"name": "fluid", "rho0": TG["rho0"], "mu": nu * TG["rho0"]}],
+        "fluids": [{"phase": "fluid", "min": [0, 0], "size": [TG["L"], TG["L"]], "pressure": "zero"}],
+        "numerics": {"dx": spec["dx"], "t_end": spec["t_end"], "u_ref": TG["U"], "c0_factor": 10.0,
+                     "artificial_viscosity": 0.0, "momentum": spec["momentum"], "kernel": spec["kernel"],
+                     "precision": spec["precision"], "background_pressure": spec["background_pressure"]},
+        "output": {"interval": 0.1, "frames": False},
+        "runtime": {"arch": spec["arch"], "threads": 1},
+    })
+
+
+def run_taylor_green(spec, clock):
+    from sph_taichi.analysis import data_path, read_reference_csv
+    from sph_taichi.params import derive
+    from sph_taichi.physics.eos import tait_density_np
+    from sph_taichi.scene.build import build_particles
+    from sph_taichi.simulation import Simulation
+
+    scene = taylor_green_scene(spec)
+    params = derive(scene)
+    particles = build_particles(scene, params)
+    x, y = particles.x[:, 0], particles.x[:, 1]
+    k = 2 * math.pi / TG["L"]
+    U = TG["U"]
+    particles.v[:, 0] = -U * np.cos(k * x) * np.sin(k * y)
+    particles.v[:, 1] = U * np.sin(k * x) * np.cos(k * y)
+    p = -0.25 * TG["rho0"] * U**2 * (np.cos(2 * k * x) + np.cos(2 * k * y))
+    ph = params.phases[0]
+    particles.rho[:] = tait_density_np(p, ph.rho0, ph.B, ph.gamma)
+    ref = read_reference_csv(data_path("taylor_green_Re100_decay.csv"))
+    series = []
+
+    def observe(sim, snap):
+        v = snap["v"].astype(np.float64)
+        series.append((sim.t, float(0.5 * ph.mass * np.sum(v * v))))
+
+    sim = Simulation(scene, params, particles)
+    summary = sim.run(progress=False, observers=(clock, observe))
+    t = np.array([s[0] for s in series])
+    E = np.array([s[1] for s in series])
+    sel = (ref["t"] > 0) & (ref["t"] <= t[-1] + 1e-9)
+    if len(t) < 2 or not sel.any() or summary["status"] != "ok":
+        return sim, summary, math.nan, math.nan, ""
+    ratio = np.interp(ref["t"][sel], t, E / E[0])
+    exact = ref["KE_over_KE0"][sel]
+    rel = (ratio - exact) / exact
+    b = -8 * math.pi**2 / TG["Re"]
+    fit = np.polyfit(ref["t"][sel], np.log(ratio), 1)[0] / 2 if sel.sum() > 1 else math.nan
+    note = f"E/E0 at t = {ref['t'][sel][-1]:.2g}: {ratio[-1]:.4f} (exact {exact[-1]:.4f}); max rel {np.abs(rel).max():.3g}"
+    return sim, summary, float(np.sqrt(np.mean(rel**2))), float(fit / b - 1), note
+
+
+def run_dam_break(spec, clock):
+    from sph_taichi.analysis import front_error, surge_front
+    from sph_taichi.config import load_scene
+    from sph_taichi.simulation import Simulation
+
+    scene = load_scene(CONFIGS / "dam_break.yaml", common_overrides(spec) + ["output.interval=0.005"])
+    times, fronts = [], []
+
+    def observe(sim, snap):
+        times.append(sim.t)
+        fronts.append(surge_front(snap, sim.params.dx))
+
+    sim = Simulation(scene)
+    summary = sim.run(progress=False, observers=(clock, observe))
+    if summary["status"] != "ok" or len(times) < 3:
+        return sim, summary, math.nan, math.nan, ""
+    T_last = times[-1] * math.sqrt(2 * 9.81 / A_DAM)
+    res = front_error(times, fronts, A_DAM, t_range=(0.8, min(3.3, T_last)), max_shift=0.5)
+    return sim, summary, res["rms_shifted"], res["rms"], f"best shift {res['shift']:+.3f} in T"
+
+
+def run_two_layer(spec, clock):
+    from sph_taichi.analysis import interface_heights
+    from sph_taichi.config import load_scene
+    from sph_taichi.simulation import Simulation
+
+    scene = load_scene(CONFIGS / "two_layer.yaml", common_overrides(spec) + ["output.interval=0.05"])
+    spread = [0.0]
+
+    def observe(sim, snap):
+        _, tops = interface_heights(snap, sim.params.dx, heavy=0, x_range=(0.0, 0.4))
+        if tops.size:
+            spread.append(float(tops.max() - tops.min()))
+
+    sim = Simulation(scene)
+    summary = sim.run(progress=False, observers=(clock, observe))
+    worst = max(spread)
+    return sim, summary, worst, worst / spec["dx"], ""
+
+
+RUNNERS = {"hydrostatic": run_hydrostatic, "poiseuille": run_poiseuille, "taylor_green": run_taylor_green,
+           "dam_break": run_dam_break, "two_layer": run_two_layer}
+
+
+def run_one(spec: dict) -> dict:
+    """One run, in its own process: its cost, its error and its peak memory."""
+    import sph_taichi  # noqa: F401  (quiet Taichi start-up)
+
+    t0 = time.perf_counter()
+    rec = dict(spec)
+    clock = Clock()
+    try:
+        sim, summary, err, err_alt, note = RUNNERS[spec["case"]](spec, clock)
+    except Exception as exc:  # noqa: BLE001  (a failed set-up is a result too)
+        rec.update(status="error", message=f"{type(exc).__name__}: {exc}"[:300], error=math.nan,
+                   error_alt=math.nan, process_s=time.perf_counter() - t0,
+                   peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
+        return rec
+    ok = summary["status"] == "ok"
+    rec.update(status=summary["status"], message=summary.get("message", "")[:300], t_reached=summary["t"],
+               particles=summary["n_particles"], steps=summary["steps"], loop_s=summary["loop_s"],
+               setup_s=summary["setup_s"], particle_steps_per_s=summary["particle_steps_per_s"],
+               steady_particle_steps_per_s=clock.steady_rate(),
+               error=err if ok else math.nan, error_alt=err_alt if ok else math.nan, note=note,
+               process_s=time.perf_counter() - t0,
+               peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
+    rec["arch"] = spec["arch"] if spec["arch"] == "cpu" else f"{spec['arch']} ({_running_arch()})"
+    del sim
+    return rec
+
+
+def _running_arch() -> str:
+    from sph_taichi.runtime import _current
+
+    return _current["arch"] if _current else "?"
+
+
+# ---------------------------------------------------------------------------- the plan
+def dx_of(case: str, res: float) -> float:
+    if case == "poiseuille":
+        return L_POIS / res
+    if case == "taylor_green":
+        return TG["L"] / res
+    if case == "dam_break":
+        return A_DAM / res
+    return float(res)
+
+
+def background_for(case: str, which: str) -> float:
+    """Taylor-Green: 0, or B = rho0 c0^2 / gamma (Tait pressure then never below zero)."""
+    if case != "taylor_green" or which == "0":
+        return 0.0
+    c0 = 10.0 * TG["U"]
+    return TG["rho0"] * c0**2 / 7.0
+
+
+def make_spec(case, res, t_end, momentum, kernel, precision, arch, pb="0") -> dict:
+    default = (momentum == SHIPPED_MOMENTUM[case] and kernel == "cubic_spline" and precision == "f32"
+               and arch == "cpu" and pb == "0")
+    return {"case": case, "res": res, "dx": dx_of(case, res), "t_end": t_end, "momentum": momentum,
+            "kernel": kernel, "precision": precision, "arch": arch,
+            "background_pressure": background_for(case, pb), "default": default}
+
+
+def plan(cases, quick: bool, arches) -> list[dict]:
+    out = []
+    for case in cases:
+        spec = CASES[case]
+        ship_m = SHIPPED_MOMENTUM[case]
+        pbs = ("0", "B") if case == "taylor_green" else ("0",)
+        if quick:
+            t_end = spec["t_end_quick"]
+            coarse = spec["quick"][0]
+            for res in spec["quick"]:
+                out.append(make_spec(case, res, t_end, ship_m, "cubic_spline", "f32", "cpu"))
+            for m in spec["quick_momenta"]:
+                out.append(make_spec(case, coarse, t_end, m, "cubic_spline", "f32", "cpu"))
+            out.append(make_spec(case, coarse, t_end, ship_m, "wendland_c2", "f32", "cpu"))
+            out.append(make_spec(case, coarse, t_end, ship_m, "cubic_spline", "f64", "cpu"))
+            for pb in pbs[1:]:
+                out.append(make_spec(case, coarse, t_end, ship_m, "cubic_spline", "f32", "cpu", pb))
+            for arch in arches[1:]:
+                out.append(make_spec(case, coarse, t_end, ship_m, "cubic_spline", "f32", arch))
+        else:
+            for res, m, k, prec, arch, pb in itertools.product(spec["full"], spec["momenta"], KERNELS, PRECISIONS,
+                                                               arches, pbs):
+                out.append(make_spec(case, res, spec["t_end"], m, k, prec, arch, pb))
+    return out
+
+
+def gpu_available() -> bool:
+    """Whether Taichi starts a GPU backend here (asked in a separate process)."""
+    code = ("import os; os.environ['TI_LOG_LEVEL']='error'; os.environ['ENABLE_TAICHI_HEADER_PRINT']='False'; import taichi as ti; ti.init(arch=ti.gpu); "
+            "print(str(ti.lang.impl.current_cfg().arch).split('.')[-1])")
+    try:
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=False)
+    except (OSError, subprocess.TimeoutExpired):
+        return False
+    lines = out.stdout.strip().splitlines()
+    return bool(lines) and lines[-1] not in ("x64", "arm64")
+
+
+# ---------------------------------------------------------------------------- analysis
+def label(r: dict) -> str:
+    parts = [r["momentum"], "wendland" if r["kernel"] == "wendland_c2" else "cubic", r["precision"]]
+    if r["arch"] != "cpu":
+        parts.append(r["arch"].split()[0])
+    if r.get("background_pressure"):
+        parts.append(f"pb={r['background_pressure']:.3g}")
+    return "/".join(parts)
+
+
+def usable(r: dict) -> bool:
+    return r.get("status") == "ok" and isinstance(r.get("error"), float) and math.isfinite(r["error"]) \
+        and r["error"] > 0
+
+
+def pareto(rows: list[dict]) -> list[dict]:
+    """Runs not beaten by another in both loop wall time and error (equal counts as not beaten)."""
+    pts = [r for r in rows if usable(r)]
+    front = []
+    for r in pts:
+        beaten = any(o is not r and o["loop_s"] <= r["loop_s"] and o["error"] <= r["error"]
+                     and (o["loop_s"] < r["loop_s"] or o["error"] < r["error"]) for o in pts)
+        if not beaten:
+            front.append(r)
+    return sorted(front, key=lambda r: r["loop_s"])
+
+
+def observed_order(rows: list[dict]) -> float:
+    """Slope of log(error) against log(dx) over the usable runs (nan for fewer than 2 spacings)."""
+    pts = sorted({(r["dx"], r["error"]) for r in rows if usable(r)})
+    if len({p[0] for p in pts}) < 2:
+        return math.nan
+    x, y = np.log([p[0] for p in pts]), np.log([p[1] for p in pts])
+    return float(np.polyfit(x, y, 1)[0])
+
+
+def fmt(v, f=".3g") -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "-"
+    return format(v, f)
+
+
+def figures(case: str, rows: list[dict], images: Path, prefix: str) -> dict:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    images.mkdir(parents=True, exist_ok=True)
+    spec = CASES[case]
+    labels = list(dict.fromkeys(label(r) for r in rows))
+    colours = {lab: plt.cm.tab10(i % 10) for i, lab in enumerate(labels)}
+    res_values = sorted({r["res"] for r in rows}, key=lambda v: dx_of(case, v), reverse=True)
+    markers = dict(zip(res_values, "osD^v<>p*h"))
+    out = {}
+
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for r in rows:
+        if usable(r):
+            ax.scatter(r["loop_s"], r["error"], color=colours[label(r)], marker=markers[r["res"]], s=36, zorder=3)
+            if r["default"]:
+                ax.scatter(r["loop_s"], r["error"], facecolors="none", edgecolors="k", s=160, zorder=4)
+    front = pareto(rows)
+    if front:
+        ax.step([r["loop_s"] for r in front], [r["error"] for r in front], where="post", color="k", lw=1,
+                label="Pareto front", zorder=2)
+    for lab in labels:
+        ax.scatter([], [], color=colours[lab], marker="o", label=lab)
+    for res in res_values:
+        ax.scatter([], [], color="grey", marker=markers[res], label=f"{spec['res_kind']} = {res:g}")
+    ax.scatter([], [], facecolors="none", edgecolors="k", s=160, label="shipped options")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("loop wall time [s]")
+    ax.set_ylabel("error")
+    ax.set_title(f"{case}: {spec['error']}", fontsize=8)
+    ax.legend(fontsize=6, loc="best")
+    ax.grid(True, which="both", alpha=0.3)
+    name = f"benchmark_{prefix}{case}_pareto.png"
+    fig.savefig(images / name, dpi=100, bbox_inches="tight")
+    plt.close(fig)
+    out["pareto"] = name
+
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    for lab in labels:
+        sel = sorted([r for r in rows if label(r) == lab and usable(r)], key=lambda r: r["dx"])
+        if not sel:
+            continue
+        p = observed_order(sel)
+        ax.plot([r["dx"] for r in sel], [r["error"] for r in sel], "o-", color=colours[lab],
+                label=f"{lab} (order {fmt(p, '.2f')})")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("dx [m]")
+    ax.set_ylabel("error")
+    ax.set_title(f"{case}: error against dx, fitted observed order", fontsize=8)
+    ax.legend(fontsize=6)
+    ax.grid(True, which="both", alpha=0.3)
+    name = f"benchmark_{prefix}{case}_convergence.png"
+    fig.savefig(images / name, dpi=100, bbox_inches="tight")
+    plt.close(fig)
+    out["convergence"] = name
+    return out
+
+
+def default_verdict(case: str, rows: list[dict]) -> str:
+    front = pareto(rows)
+    defaults = [r for r in rows if r["default"]]
+    if not defaults:
+        return "No run with the shipped options."
+    lines = []
+    for d in sorted(defaults, key=lambda r: r["dx"], reverse=True):
+        where = f"{CASES[case]['res_kind']} = {d['res']:g}"
+        if not usable(d):
+            lines.append(f"shipped options at {where}: {d['status']} ({d.get('message', '')[:80]}), not on the front")
+            continue
+        if any(d is f for f in front):
+            lines.append(f"shipped options at {where} (error {fmt(d['error'])}, {d['loop_s']:.2f} s): on the front")
+            continue
+        better = [o for o in rows if usable(o) and o["loop_s"] <= d["loop_s"] and o["error"] <= d["error"]
+                  and o is not d]
+        best = min(better, key=lambda o: o["error"])
+        lines.append(f"shipped options at {where} (error {fmt(d['error'])}, {d['loop_s']:.2f} s): dominated, e.g. "
+                     f"by {label(best)} at {CASES[case]['res_kind']} = {best['res']:g} (error {fmt(best['error'])}, "
+                     f"{best['loop_s']:.2f} s)")
+    return "; ".join(lines) + "."
+
+
+def machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    import taichi as ti
+
+    return (f"{cpu}, {os.cpu_count()} cores visible, {platform.system()} {platform.release()}, Python "
+            f"{platform.python_version()}, Taichi {'.'.join(map(str, ti.__version__))}")
+
+
+def report(rows, cases, quick, meta, links, doc_dir: Path, csv_name: str) -> str:
+    from _common import markdown_table
+
+    mode = "quick" if quick else "full"
+    lines = [f"## Benchmarks ({mode})", "",
+             (f"Produced by `{meta['command']}` on {meta['date']} ({meta['elapsed_s'] / 60:.1f} min in all, "
+             f"{len(rows)} runs, {meta['jobs']} at a time, one Taichi CPU thread per run)."),
+             (f"Machine: {meta['machine']}; load average {meta['load_start']:.2f} at the start and "
+             f"{meta['load_end']:.2f} at the end"
+             + (" (other work was running: wall times are indicative)." if max(meta["load_start"], meta["load_end"])
+                > 0.5 else ".")),
+             f"Backends: {', '.join(meta['arches'])}.", "",
+             "Every run is a fresh process. `loop` is the wall time of the time loop (it includes loading the "
+             "compiled kernels from Taichi's offline cache, about 1 s, or compiling them when the cache is "
+             "cold); `steady` is the particle-steps per second from the first output after t = 0 to the "
+             "end; memory is the process's peak resident set (ru_maxrss). `shipped` marks the options as the "
+             "config ships them (formulation, cubic spline, f32, CPU)"
+             + (" at the quick resolutions, not the config's dx." if quick else "; at the config's dx it is "
+                "the default run."), ""]
+    if quick:
+        lines += [("Quick mode: coarse resolutions and short end times, so the errors are those of "
+                  "under-resolved runs and say little about the shipped resolution."), ""]
+    for case in cases:
+        sel = [r for r in rows if r["case"] == case]
+        if not sel:
+            continue
+        spec = CASES[case]
+        t_end = sel[0]["t_end"]
+        lines += [f"### {case}", "", f"Error: {spec['error']}; error_alt: {spec['error_alt']}. t_end = {t_end:g} s.",
+                  ""]
+        headers = [spec["res_kind"], "options", "shipped", "status", "particles", "steps", "loop [s]",
+                   "steady [M p-steps/s]", "peak RSS [MB]", "error", "error_alt", "note"]
+        body = []
+        for r in sorted(sel, key=lambda r: (-r["dx"], label(r))):
+            body.append([f"{r['res']:g}", label(r), "yes" if r["default"] else "", r["status"],
+                         str(r.get("particles", "-")), str(r.get("steps", "-")), fmt(r.get("loop_s"), ".2f"),
+                         fmt(r.get("steady_particle_steps_per_s", math.nan) / 1e6, ".2f"),
+                         fmt(r.get("peak_rss_mb"), ".0f"), fmt(r["error"]), fmt(r["error_alt"]),
+                         (r.get("note") or r.get("message", ""))[:90]])
+        lines += [markdown_table(headers, body), ""]
+        orders = []
+        for lab in dict.fromkeys(label(r) for r in sel):
+            p = observed_order([r for r in sel if label(r) == lab])
+            if math.isfinite(p):
+                orders.append(f"{lab} {p:.2f}")
+        lines += [f"Observed order (slope of log error against log dx): {', '.join(orders) or 'needs 2 spacings'}.",
+                  "", "Pareto front (loop time, error): "
+                  + (", ".join(f"{label(r)} at {r['res']:g}" for r in pareto(sel)) or "none") + ".",
+                  "", f"Shipped options: {default_verdict(case, sel)}", ""]
+        if case in links:
+            lines += [f"![{case} Pareto](images/{links[case]['pareto']})",
+                      f"![{case} convergence](images/{links[case]['convergence']})", ""]
+    lines.append(f"Raw data: `{csv_name}` and the matching `.json`.")
+    return "\n".join(lines) + "\n"
+
+
+# ---------------------------------------------------------------------------- main
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true", help="coarse, few options, short runs (a few minutes)")
+    ap.add_argument("--cases", nargs="+", choices=list(CASES), default=list(CASES))
+    ap.add_argument("--jobs", type=int, default=1, help="runs at a time (default 1: timings want an idle machine)")
+    ap.add_argument("--out", type=Path, default=ROOT / "docs",
+                    help="folder for the CSV, JSON, benchmarks.md and images/ (default: docs/)")
+    ap.add_argument("--limit", type=int, default=None, help="run only the first N runs of the plan (smoke tests)")
+    ap.add_argument("--no-gpu", action="store_true", help="do not look for a GPU backend")
+    args = ap.parse_args(argv)
+    import sph_taichi  # noqa: F401  (quiet Taichi start-up in this process too)
+
+    started = time.perf_counter()
+    load_start = os.getloadavg()[0]
+    arches = ["cpu"] + ([] if args.no_gpu or not gpu_available() else ["gpu"])
+    todo = plan(args.cases, args.quick, arches)
+    if args.limit:
+        todo = todo[: args.limit]
+    print(f"{len(todo)} runs, {args.jobs} at a time, backends {arches}", flush=True)
+    rows = []
+    with mp.get_context("spawn").Pool(args.jobs, maxtasksperchild=1) as pool:
+        for k, rec in enumerate(pool.imap(run_one, todo), 1):
+            rows.append(rec)
+            print(f"[{k}/{len(todo)}] {rec['case']:12s} {rec['res']:<7g} {label(rec):28s} {rec['status']:8s} "
+                  f"loop {fmt(rec.get('loop_s'), '.2f')} s, error {fmt(rec['error'])} "
+                  f"({rec['process_s']:.1f} s in all)", flush=True)
+    meta = {"command": " ".join(["python", "scripts/benchmark.py", *sys.argv[1:]]) if argv is None
+            else " ".join(["python", "scripts/benchmark.py", *argv]),
+            "date": datetime.date.today().isoformat(), "machine": machine(), "jobs": args.jobs,
+            "arches": arches, "load_start": load_start, "load_end": os.getloadavg()[0],
+            "elapsed_s": time.perf_counter() - started, "quick": args.quick}
+    out = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    stem = "benchmarks_quick" if args.quick else "benchmarks"
+    with open(out / f"{stem}.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=COLUMNS, extrasaction="ignore")
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
+    clean = [{k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in r.items()} for r in rows]
+    (out / f"{stem}.json").write_text(json.dumps({"meta": meta, "runs": clean}, indent=1))
+    links = {}
+    for case in args.cases:
+        sel = [r for r in rows if r["case"] == case]
+        if sel:
+            links[case] = figures(case, sel, out / "images", "quick_" if args.quick else "")
+    text = report(rows, args.cases, args.quick, meta, links, out, f"{stem}.csv")
+    from sph_taichi.analysis import write_doc_section
+
+    path = write_doc_section(out / "benchmarks.md", "quick" if args.quick else "full", text,
+                             intro="# Benchmarks\n\nAccuracy against cost, measured by `scripts/benchmark.py`; each "
+                                   "section is replaced when the script runs again in that mode.\n\n")
+    print(text)
+    print(f"wrote {out / (stem + '.csv')}, {path} ({meta['elapsed_s'] / 60:.1f} min)", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,61 @@
+"""The benchmark and stress scripts run end to end at their smallest size and write their
+tables (CSV with the documented columns and finite numbers) into the folder given by --out."""
+import csv
+import math
+import subprocess
+import sys
+
+from conftest import ROOT
+
+
+def run_script(*args, timeout=240):
+    proc = subprocess.run([sys.executable, *map(str, args)], capture_output=True, text=True, cwd=ROOT, check=False,
+                          timeout=timeout)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    return proc.stdout
+
+
+def read_rows(path):
+    with open(path, newline="") as fh:
+        reader = csv.DictReader(fh)
+        return reader.fieldnames, list(reader)
+
+
+def finite(row, names):
+    for name in names:
+        value = float(row[name])
+        assert math.isfinite(value), f"{name} = {row[name]}"
+
+
+def test_benchmark_quick_smallest_case_writes_into_out(tmp_path):
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import benchmark
+
+    docs_before = sorted(p.name for p in (ROOT / "docs").iterdir())
+    run_script("scripts/benchmark.py", "--quick", "--cases", "hydrostatic", "--limit", "1", "--no-gpu",
+               "--out", tmp_path)
+    header, rows = read_rows(tmp_path / "benchmarks_quick.csv")
+    assert header == benchmark.COLUMNS
+    assert len(rows) == 1 and rows[0]["status"] == "ok" and rows[0]["default"] == "True"
+    finite(rows[0], ["dx", "t_reached", "particles", "steps", "loop_s", "particle_steps_per_s", "peak_rss_mb",
+                     "error", "error_alt"])
+    assert float(rows[0]["error"]) < 0.1  # pressure within 10 % of rho0 g H even at dx = 0.1
+    text = (tmp_path / "benchmarks.md").read_text()
+    assert "<!-- quick:begin -->" in text and "python scripts/benchmark.py --quick" in text
+    assert (tmp_path / "images" / "benchmark_quick_hydrostatic_pareto.png").is_file()
+    assert (tmp_path / "images" / "benchmark_quick_hydrostatic_convergence.png").is_file()
+    assert sorted(p.name for p in (ROOT / "docs").iterdir()) == docs_before
+
+
+def test_stress_quick_smallest_run_writes_into_out(tmp_path):
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import stress
+
+    run_script("scripts/stress.py", "--quick", "--limit", "1", "--t-end", "0.2", "--dx", "0.04", "--out", tmp_path)
+    header, rows = read_rows(tmp_path / "stress_quick.csv")
+    assert header == stress.COLUMNS
+    assert len(rows) == 1 and rows[0]["status"] == "ok"
+    finite(rows[0], ["t_reached", "steps", "loop_s", "mass_drift", "energy_drift_ew", "amplitude_ratio",
+                     "roughness_dx", "max_speed_c0", "peak_rss_mb"])
+    assert float(rows[0]["mass_drift"]) == 0.0
+    assert "<!-- stress_quick:begin -->" in (tmp_path / "stability.md").read_text()
