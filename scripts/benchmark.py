@@ -26,11 +26,13 @@ gpu when Taichi finds one). The full matrix is the Cartesian product of the reso
 these axes for every case. The quick mode runs two coarse resolutions with the options as
 shipped, and at the coarser one each other option value alone.
 
-Cost of the full matrix: 624 runs (two_layer 72, taylor_green 192, the others 120 each, on
-the CPU only) of up to ~10^8 particle-steps. At the rates measured by --quick on this
-2-core machine (0.3 to 0.6 million particle-steps/s with 1 thread busy, about 4 s of start-up
-per run) expect roughly 10 to 15 hours with --jobs 1 on an idle machine; use --cases to split
-it. Outputs go to docs/ (or --out): benchmarks.csv and .json, images/benchmark_<case>_pareto.png
+Cost of the full matrix: 308 runs on the CPU (hydrostatic 48, poiseuille 64, taylor_green 96,
+dam_break 64, two_layer 36), the largest of ~10^8 particle-steps. Scaling the --quick runs of
+2026-12-13 on this 2-core machine (1.2 to 1.7 million particle-steps/s with one thread at the
+finer quick sizes, ~3 to 4 s of process start and kernel loading per run, warm offline cache)
+gives about 4 hours with --jobs 1 on an idle machine (dam break 1.6 h, hydrostatic 1 h, the
+rest 0.4 to 0.6 h each); treat it as 3 to 6 hours, and use --cases to split it.
+Outputs go to docs/ (or --out): benchmarks.csv and .json, images/benchmark_<case>_pareto.png
 and _convergence.png and the `full` section of benchmarks.md; --quick writes
 benchmarks_quick.csv/.json, images/benchmark_quick_<case>_*.png and the `quick` section.
 """
@@ -101,7 +103,8 @@ SHIPPED_MOMENTUM = {"hydrostatic": "paper", "poiseuille": "paper", "taylor_green
 TG = {"U": 1.0, "L": 1.0, "rho0": 1.0, "Re": 100.0}
 
 COLUMNS = ["case", "res", "dx", "momentum", "kernel", "precision", "arch", "background_pressure", "default",
-           "status", "t_end", "t_reached", "particles", "steps", "loop_s", "setup_s", "process_s",
+           "status", "t_end", "t_reached", "particles", "steps", "loop_s", "warmup_s", "run_s", "setup_s",
+           "process_s",
            "particle_steps_per_s", "steady_particle_steps_per_s", "peak_rss_mb", "error", "error_alt", "note",
            "message"]
 
@@ -129,6 +132,15 @@ class Clock:
             return math.nan
         (t1, s1, n1), (t2, s2, _) = self.marks[1], self.marks[-1]
         return n1 * (s2 - s1) / (t2 - t1) if t2 > t1 else math.nan
+
+    def warmup_s(self) -> float:
+        """Time of the first output interval beyond what its steps take at the steady rate:
+        kernel compilation (cold offline cache) or loading (warm cache) on the first calls."""
+        if len(self.marks) < 3:
+            return 0.0
+        (t0, s0, _), (t1, s1, _), (t2, s2, _) = self.marks[0], self.marks[1], self.marks[-1]
+        per_step = (t2 - t1) / (s2 - s1) if s2 > s1 else 0.0
+        return max(0.0, (t1 - t0) - (s1 - s0) * per_step)
 
 
 def run_hydrostatic(spec, clock):
@@ -305,6 +317,7 @@ def run_one(spec: dict) -> dict:
     rec.update(status=summary["status"], message=summary.get("message", "")[:300], t_reached=summary["t"],
                particles=summary["n_particles"], steps=summary["steps"], loop_s=summary["loop_s"],
                setup_s=summary["setup_s"], particle_steps_per_s=summary["particle_steps_per_s"],
+               warmup_s=clock.warmup_s(), run_s=summary["loop_s"] - clock.warmup_s(),
                steady_particle_steps_per_s=clock.steady_rate(),
                error=err if ok else math.nan, error_alt=err_alt if ok else math.nan, note=note,
                process_s=time.perf_counter() - t0,
@@ -395,21 +408,30 @@ def label(r: dict) -> str:
     return "/".join(parts)
 
 
+TIME = "run_s"  # the cost axis: loop wall time less the first calls' compile or load
+
+
 def usable(r: dict) -> bool:
     return r.get("status") == "ok" and isinstance(r.get("error"), float) and math.isfinite(r["error"]) \
         and r["error"] > 0
 
 
 def pareto(rows: list[dict]) -> list[dict]:
-    """Runs not beaten by another in both loop wall time and error (equal counts as not beaten)."""
+    """Runs not beaten by another in both run time (TIME) and error. Differences within TIE
+    (relative) count as equal: timings on a shared machine scatter by several per cent."""
     pts = [r for r in rows if usable(r)]
-    front = []
-    for r in pts:
-        beaten = any(o is not r and o["loop_s"] <= r["loop_s"] and o["error"] <= r["error"]
-                     and (o["loop_s"] < r["loop_s"] or o["error"] < r["error"]) for o in pts)
-        if not beaten:
-            front.append(r)
-    return sorted(front, key=lambda r: r["loop_s"])
+    return sorted([r for r in pts if not any(beats(o, r) for o in pts)], key=lambda r: r[TIME])
+
+
+TIE = 0.1
+
+
+def beats(o: dict, r: dict) -> bool:
+    """o is no worse than r in time and error (within TIE) and clearly better in one of them."""
+    if o is r:
+        return False
+    no_worse = o[TIME] <= r[TIME] * (1 + TIE) and o["error"] <= r["error"] * (1 + TIE)
+    return no_worse and (o[TIME] < r[TIME] * (1 - TIE) or o["error"] < r["error"] * (1 - TIE))
 
 
 def observed_order(rows: list[dict]) -> float:
@@ -444,12 +466,12 @@ def figures(case: str, rows: list[dict], images: Path, prefix: str) -> dict:
     fig, ax = plt.subplots(figsize=(7, 4.5))
     for r in rows:
         if usable(r):
-            ax.scatter(r["loop_s"], r["error"], color=colours[label(r)], marker=markers[r["res"]], s=36, zorder=3)
+            ax.scatter(r[TIME], r["error"], color=colours[label(r)], marker=markers[r["res"]], s=36, zorder=3)
             if r["default"]:
-                ax.scatter(r["loop_s"], r["error"], facecolors="none", edgecolors="k", s=160, zorder=4)
+                ax.scatter(r[TIME], r["error"], facecolors="none", edgecolors="k", s=160, zorder=4)
     front = pareto(rows)
     if front:
-        ax.step([r["loop_s"] for r in front], [r["error"] for r in front], where="post", color="k", lw=1,
+        ax.step([r[TIME] for r in front], [r["error"] for r in front], where="post", color="k", lw=1,
                 label="Pareto front", zorder=2)
     for lab in labels:
         ax.scatter([], [], color=colours[lab], marker="o", label=lab)
@@ -458,7 +480,7 @@ def figures(case: str, rows: list[dict], images: Path, prefix: str) -> dict:
     ax.scatter([], [], facecolors="none", edgecolors="k", s=160, label="shipped options")
     ax.set_xscale("log")
     ax.set_yscale("log")
-    ax.set_xlabel("loop wall time [s]")
+    ax.set_xlabel("run time [s] (loop wall time less kernel compile/load)")
     ax.set_ylabel("error")
     ax.set_title(f"{case}: {spec['error']}", fontsize=8)
     ax.legend(fontsize=6, loc="best")
@@ -502,15 +524,35 @@ def default_verdict(case: str, rows: list[dict]) -> str:
             lines.append(f"shipped options at {where}: {d['status']} ({d.get('message', '')[:80]}), not on the front")
             continue
         if any(d is f for f in front):
-            lines.append(f"shipped options at {where} (error {fmt(d['error'])}, {d['loop_s']:.2f} s): on the front")
+            lines.append(f"shipped options at {where} (error {fmt(d['error'])}, {d[TIME]:.2f} s): on the front")
             continue
-        better = [o for o in rows if usable(o) and o["loop_s"] <= d["loop_s"] and o["error"] <= d["error"]
-                  and o is not d]
+        better = [o for o in rows if usable(o) and beats(o, d)]
         best = min(better, key=lambda o: o["error"])
-        lines.append(f"shipped options at {where} (error {fmt(d['error'])}, {d['loop_s']:.2f} s): dominated, e.g. "
+        lines.append(f"shipped options at {where} (error {fmt(d['error'])}, {d[TIME]:.2f} s): dominated, e.g. "
                      f"by {label(best)} at {CASES[case]['res_kind']} = {best['res']:g} (error {fmt(best['error'])}, "
-                     f"{best['loop_s']:.2f} s)")
+                     f"{best[TIME]:.2f} s)")
     return "; ".join(lines) + "."
+
+
+def background_comparison(rows: list[dict]) -> str:
+    """Taylor-Green: the error with numerics.background_pressure against the same run without."""
+    pairs = []
+    for r in rows:
+        if r["background_pressure"] > 0:
+            twin = next((o for o in rows if o["background_pressure"] == 0 and o["dx"] == r["dx"]
+                         and o["momentum"] == r["momentum"] and o["kernel"] == r["kernel"]
+                         and o["precision"] == r["precision"] and o["arch"] == r["arch"]), None)
+            if twin is not None:
+                pairs.append(f"{label(twin)} at L/dx = {r['res']:g}: {fmt(r['error'])} with p_b = "
+                             f"{r['background_pressure']:.3g} Pa against {fmt(twin['error'])} without")
+    text = ("Background pressure (numerics.background_pressure = rho0 c0^2 / gamma, so that the Tait pressure "
+            "stays positive): " + ("; ".join(pairs) if pairs else "no run with one") + ".")
+    errs = [r["error"] for r in rows if usable(r)]
+    if errs and min(errs) > 0.2:
+        text += (f" Every run is off by more than 20 % (smallest RMS error {min(errs):.2f}): the kinetic energy "
+                 "decays much faster than exp(2bt), so these settings do not reproduce the Taylor-Green decay, "
+                 "with or without the background pressure.")
+    return text
 
 
 def machine() -> str:
@@ -541,16 +583,20 @@ def report(rows, cases, quick, meta, links, doc_dir: Path, csv_name: str) -> str
              + (" (other work was running: wall times are indicative)." if max(meta["load_start"], meta["load_end"])
                 > 0.5 else ".")),
              f"Backends: {', '.join(meta['arches'])}.", "",
-             "Every run is a fresh process. `loop` is the wall time of the time loop (it includes loading the "
-             "compiled kernels from Taichi's offline cache, about 1 s, or compiling them when the cache is "
-             "cold); `steady` is the particle-steps per second from the first output after t = 0 to the "
+             "Every run is a fresh process. `loop` is the wall time of the time loop; it includes loading the "
+             "compiled kernels from Taichi's offline cache (about 1 s) or compiling them when the cache is "
+             "cold, and `run` is `loop` less that first-call time, estimated as the time of the first output "
+             "interval beyond what its steps take at the rate of the rest of the run; the Pareto fronts use "
+             f"`run`, with differences under {100 * TIE:.0f} % in time or error counted as ties. `steady` is the particle-steps per second from the first output after t = 0 to the "
              "end; memory is the process's peak resident set (ru_maxrss). `shipped` marks the options as the "
              "config ships them (formulation, cubic spline, f32, CPU)"
              + (" at the quick resolutions, not the config's dx." if quick else "; at the config's dx it is "
                 "the default run."), ""]
     if quick:
         lines += [("Quick mode: coarse resolutions and short end times, so the errors are those of "
-                  "under-resolved runs and say little about the shipped resolution."), ""]
+                  "under-resolved runs and say little about the shipped resolution. Most runs take well under a "
+                  "second after the kernels load, so time differences between options of equal error (f32 "
+                  "against f64 here) are mostly noise, and so are the Pareto verdicts that rest on them."), ""]
     for case in cases:
         sel = [r for r in rows if r["case"] == case]
         if not sel:
@@ -559,13 +605,14 @@ def report(rows, cases, quick, meta, links, doc_dir: Path, csv_name: str) -> str
         t_end = sel[0]["t_end"]
         lines += [f"### {case}", "", f"Error: {spec['error']}; error_alt: {spec['error_alt']}. t_end = {t_end:g} s.",
                   ""]
-        headers = [spec["res_kind"], "options", "shipped", "status", "particles", "steps", "loop [s]",
+        headers = [spec["res_kind"], "options", "shipped", "status", "particles", "steps", "loop [s]", "run [s]",
                    "steady [M p-steps/s]", "peak RSS [MB]", "error", "error_alt", "note"]
         body = []
         for r in sorted(sel, key=lambda r: (-r["dx"], label(r))):
             body.append([f"{r['res']:g}", label(r), "yes" if r["default"] else "", r["status"],
-                         str(r.get("particles", "-")), str(r.get("steps", "-")), fmt(r.get("loop_s"), ".2f"),
-                         fmt(r.get("steady_particle_steps_per_s", math.nan) / 1e6, ".2f"),
+                         str(r.get("particles", "-")), str(r.get("steps", "-")),
+                         fmt(r.get("loop_s"), ".2f"), fmt(r.get("run_s"), ".2f"),
+                         fmt((r.get("steady_particle_steps_per_s") or math.nan) / 1e6, ".2f"),
                          fmt(r.get("peak_rss_mb"), ".0f"), fmt(r["error"]), fmt(r["error_alt"]),
                          (r.get("note") or r.get("message", ""))[:90]])
         lines += [markdown_table(headers, body), ""]
@@ -575,9 +622,11 @@ def report(rows, cases, quick, meta, links, doc_dir: Path, csv_name: str) -> str
             if math.isfinite(p):
                 orders.append(f"{lab} {p:.2f}")
         lines += [f"Observed order (slope of log error against log dx): {', '.join(orders) or 'needs 2 spacings'}.",
-                  "", "Pareto front (loop time, error): "
+                  "", "Pareto front (run time, error): "
                   + (", ".join(f"{label(r)} at {r['res']:g}" for r in pareto(sel)) or "none") + ".",
                   "", f"Shipped options: {default_verdict(case, sel)}", ""]
+        if case == "taylor_green":
+            lines += [background_comparison(sel), ""]
         if case in links:
             lines += [f"![{case} Pareto](images/{links[case]['pareto']})",
                       f"![{case} convergence](images/{links[case]['convergence']})", ""]
@@ -595,7 +644,11 @@ def main(argv=None) -> int:
                     help="folder for the CSV, JSON, benchmarks.md and images/ (default: docs/)")
     ap.add_argument("--limit", type=int, default=None, help="run only the first N runs of the plan (smoke tests)")
     ap.add_argument("--no-gpu", action="store_true", help="do not look for a GPU backend")
+    ap.add_argument("--report-only", action="store_true",
+                    help="rewrite the figures and the doc section from the JSON of an earlier run in --out")
     args = ap.parse_args(argv)
+    if args.report_only:
+        return write_outputs(args, *load_runs(args))
     import sph_taichi  # noqa: F401  (quiet Taichi start-up in this process too)
 
     started = time.perf_counter()
@@ -617,16 +670,24 @@ def main(argv=None) -> int:
             "date": datetime.date.today().isoformat(), "machine": machine(), "jobs": args.jobs,
             "arches": arches, "load_start": load_start, "load_end": os.getloadavg()[0],
             "elapsed_s": time.perf_counter() - started, "quick": args.quick}
+    return write_outputs(args, rows, meta, write_data=True)
+
+
+def load_runs(args):
+    stem = "benchmarks_quick" if args.quick else "benchmarks"
+    data = json.loads((args.out / f"{stem}.json").read_text())
+    rows = [{k: (math.nan if v is None and k in ("error", "error_alt") else v) for k, v in r.items()}
+            for r in data["runs"]]
+    args.cases = [c for c in CASES if any(r["case"] == c for r in rows)]
+    return rows, data["meta"]
+
+
+def write_outputs(args, rows, meta, write_data=False) -> int:
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
     stem = "benchmarks_quick" if args.quick else "benchmarks"
-    with open(out / f"{stem}.csv", "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=COLUMNS, extrasaction="ignore")
-        w.writeheader()
-        for r in rows:
-            w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
-    clean = [{k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in r.items()} for r in rows]
-    (out / f"{stem}.json").write_text(json.dumps({"meta": meta, "runs": clean}, indent=1))
+    if write_data:
+        write_tables(out, stem, rows, meta)
     links = {}
     for case in args.cases:
         sel = [r for r in rows if r["case"] == case]
@@ -639,8 +700,18 @@ def main(argv=None) -> int:
                              intro="# Benchmarks\n\nAccuracy against cost, measured by `scripts/benchmark.py`; each "
                                    "section is replaced when the script runs again in that mode.\n\n")
     print(text)
-    print(f"wrote {out / (stem + '.csv')}, {path} ({meta['elapsed_s'] / 60:.1f} min)", flush=True)
+    print(f"wrote {path} ({meta['elapsed_s'] / 60:.1f} min of runs)", flush=True)
     return 0
+
+
+def write_tables(out: Path, stem: str, rows: list[dict], meta: dict) -> None:
+    with open(out / f"{stem}.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=COLUMNS, extrasaction="ignore")
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
+    clean = [{k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in r.items()} for r in rows]
+    (out / f"{stem}.json").write_text(json.dumps({"meta": meta, "runs": clean}, indent=1))
 
 
 if __name__ == "__main__":
