@@ -49,3 +49,5 @@ numerics:
   t_end: 1.0
 output:
   interval: 0.02
+render:                       # animation.mp4 and the stills of Koshizuka's comparison
+  stills: [0.2, 0.4]

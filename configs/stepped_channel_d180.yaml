@@ -7,7 +7,7 @@
 # dc = d and S/dc = 0.278: skimming flow of Ohtsu et al.'s type B. Both s and l are whole
 # numbers of dx, as the shifted period needs.
 #
-# Stage 1 (open): a column of water at rest on the top step, fed by an inflow region,
+# Stage 1 (open): a column of water on the top step, fed by an inflow region,
 # flows over the steps into an outflow region. Stage 2 (periodic): the two steps in the
 # main region form a period with a vertical shift of two step heights, as in the paper.
 # Air is computed only near the water: in the step cavities, around the column and above
@@ -39,9 +39,14 @@ solids:
     upstream: 0.45
     downstream: 0.3
 fluids:
-  - phase: water              # the column at rest on the top step
+  # The column on the top step moves with the inflow from the start. At rest (as in the paper
+  # and the 2.5 and 8 cm configs) the impulsive start of the inflow against it sends a pressure
+  # wave of about rho c0 U = 47 kPa, 27 times the hydrostatic pressure on the floor, that drove
+  # a water particle through the top step at t = 0.036 s.
+  - phase: water
     min: [-0.35, 0.0]
     size: [0.35, 0.18]
+    velocity: [1.3288, 0.0]
 air:
   phase: air
   band_h: 5

@@ -85,7 +85,8 @@ def run_columns(summary: dict) -> list[str]:
 RUN_HEADERS = ["particles", "steps", "wall [s]", "particle-steps/s"]
 
 
-def machine() -> str:
+def cpu_name() -> str:
+    """The processor's model name (from /proc/cpuinfo where there is one)."""
     cpu = platform.processor() or platform.machine()
     try:
         with open("/proc/cpuinfo") as fh:
@@ -95,6 +96,11 @@ def machine() -> str:
                     break
     except OSError:
         pass
+    return cpu
+
+
+def machine() -> str:
+    cpu = cpu_name()
     import taichi as ti
 
     from sph_taichi.runtime import _current

@@ -556,15 +556,9 @@ def background_comparison(rows: list[dict]) -> str:
 
 
 def machine() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
+    from _common import cpu_name
+
+    cpu = cpu_name()
     import taichi as ti
 
     return (f"{cpu}, {os.cpu_count()} cores visible, {platform.system()} {platform.release()}, Python "

@@ -46,7 +46,10 @@ def run_case(config: str, overrides: list[str], out: Path, stills: list[float]):
         times.append(s.t)
         fronts.append(surge_front(water_only(snap), s.params.dx))
 
+    from sph_taichi.config.loader import scene_to_dict
+
     folder = RunFolder(out, frames=True)
+    folder.write_config(scene_to_dict(scene))  # the renderer reads the scene from it
     t0 = time.perf_counter()
     summary = sim.run(folder, progress=False, observers=(observe,))
     summary["wall_total_s"] = time.perf_counter() - t0

@@ -1,0 +1,144 @@
+"""What each optional term costs: the dam break's throughput with one switch on at a time,
+against the shipped scene, side by side in one run.
+
+    python scripts/benchmark_switches.py                 # ~20k particles, 5 repeats of 100 steps
+    python scripts/benchmark_switches.py --dx 0.004 --steps 50
+
+Every optional term is a compile-time switch: off, its code and fields are not compiled in,
+so a scene that does not use it runs the shipped kernel. The "shipped (again)" row repeats the
+shipped scene in a fresh process to show the run-to-run noise that a "zero cost" is measured
+against. Each variant runs in its own process (fresh Taichi, clean memory count). Writes the
+`switches` section of docs/benchmarks.md and docs/benchmark_switches.json. Run it on an idle
+machine: the numbers are wall-clock.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from sph_taichi.analysis import write_doc_section  # noqa: E402
+
+PROBE = "probes=[{name: line, line: [[0.3, 0.005], [0.3, 0.2]], n: [40], every: 1}]"
+VARIANTS = [
+    ("shipped", "configs/dam_break.yaml as shipped (artificial viscosity 0.02, no SGS, one phase)", []),
+    ("shipped (again)", "the same, a second process: the noise level", []),
+    ("no artificial viscosity", "numerics.artificial_viscosity=0 (the term compiled out)",
+     ["numerics.artificial_viscosity=0"]),
+    ("SGS on", "Smagorinsky sub-grid viscosity (numerics.sgs.enabled=true)", ["numerics.sgs.enabled=true"]),
+    ("density diffusion", "delta-SPH, numerics.density_diffusion=0.1", ["numerics.density_diffusion=0.1"]),
+    ("second phase (unused)", "an air phase in the table, no air particle: two-phase walls and lookups compiled in",
+     ["phases.1={name: air, rho0: 1.0, mu: 1.8e-5}"]),
+    ("probe line, every step", "40 probe points sampled every step", [PROBE]),
+    ("f64", "numerics.precision=f64", ["numerics.precision=f64"]),
+]
+
+
+def one(dx: float, extra: list[str], steps: int, repeats: int) -> dict:
+    """Runs inside a child process."""
+    import numpy as np
+
+    import sph_taichi  # noqa: F401
+    from sph_taichi.config import load_scene
+    from sph_taichi.simulation import Simulation
+
+    scene = load_scene(ROOT / "configs" / "dam_break.yaml", [f"numerics.dx={dx}", "output.frames=false", *extra])
+    t0 = time.perf_counter()
+    sim = Simulation(scene)
+    setup = time.perf_counter() - t0
+    solver = sim.solver
+    n = solver.state.n_active
+    probes = sim.probes if sim.probes is not None and sim.probes.probes else None
+
+    def advance():
+        dt, _ = solver.next_dt()
+        solver.step(dt)
+        if probes is not None:
+            probes.after_step(sim)
+
+    for _ in range(10):
+        advance()
+    rates = []
+    for _ in range(repeats):
+        t1 = time.perf_counter()
+        for _ in range(steps):
+            advance()
+        rates.append(n * steps / (time.perf_counter() - t1))
+    return {"particles": n, "setup_s": setup, "rates": rates, "rate_median": float(np.median(rates)),
+            "field_bytes_per_particle": solver.state.nbytes_per_particle()}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--dx", type=float, default=0.002, help="particle spacing (default 0.002: ~21k particles)")
+    ap.add_argument("--steps", type=int, default=100)
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--out", default=str(ROOT / "docs"), help="folder of benchmarks.md and the JSON")
+    ap.add_argument("--child", help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.child is not None:
+        extra = json.loads(args.child)
+        print("RESULT " + json.dumps(one(args.dx, extra, args.steps, args.repeats)))
+        return 0
+    started = time.time()
+    results = []
+    for name, what, extra in VARIANTS:
+        cmd = [sys.executable, __file__, "--child", json.dumps(extra), "--dx", str(args.dx),
+               "--steps", str(args.steps), "--repeats", str(args.repeats)]
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        line = next((s for s in proc.stdout.splitlines() if s.startswith("RESULT ")), None)
+        if line is None:
+            print(f"{name}: failed\n{proc.stderr[-2000:]}", file=sys.stderr)
+            results.append({"name": name, "what": what, "error": proc.stderr[-300:]})
+            continue
+        r = json.loads(line[7:])
+        r.update(name=name, what=what, overrides=extra)
+        results.append(r)
+        print(f"{name:28s} {r['rate_median'] / 1e6:6.2f} M particle-steps/s ({r['particles']} particles, "
+              f"{r['field_bytes_per_particle']} B/particle)", flush=True)
+    base = [r["rate_median"] for r in results if r["name"].startswith("shipped") and "rate_median" in r]
+    ref = base[0] if base else float("nan")
+    noise = abs(base[1] / base[0] - 1.0) if len(base) > 1 else float("nan")
+    rows = ["| variant | what | particle-steps/s | time per step vs shipped | field bytes/particle |",
+            "|---|---|---|---|---|"]
+    for r in results:
+        if "rate_median" not in r:
+            rows.append(f"| {r['name']} | {r['what']} | failed | - | - |")
+            continue
+        rel = ref / r["rate_median"] - 1.0
+        rows.append(f"| {r['name']} | {r['what']} | {r['rate_median'] / 1e6:.2f} M | {100 * rel:+.1f} % | "
+                    f"{r['field_bytes_per_particle']} B |")
+    machine = f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    text = f"""## What each switch costs (dam break, one switch at a time)
+
+Command: `python scripts/benchmark_switches.py {' '.join(argv if argv is not None else sys.argv[1:])}`
+({time.strftime('%Y-%m-%d')}, {machine}, load average {load:.1f} at the end, {time.time() - started:.0f} s
+in all). `configs/dam_break.yaml` at dx = {args.dx:g} m, median of {args.repeats} repeats of
+{args.steps} steps after 10 warm-up steps, f32 unless stated, all cores; particle-steps count every
+particle, walls included. "Time per step vs shipped" is the extra cost of the variant; the two
+"shipped" rows differ only by run-to-run noise ({100 * noise:.1f} % here), which is the resolution of
+a "zero cost when off": a switch that is off compiles the shipped kernel itself.
+
+{chr(10).join(rows)}
+"""
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "benchmark_switches.json").write_text(json.dumps({"date": time.strftime("%Y-%m-%d %H:%M"),
+                                                             "machine": machine, "results": results}, indent=2))
+    write_doc_section(out / "benchmarks.md", "switches", text,
+                      "# Benchmarks\n\nAccuracy against cost, measured by the scripts named in each section.\n")
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
