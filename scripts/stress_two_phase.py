@@ -1,7 +1,7 @@
 """Stability map of the two-phase formulations: formulation x density ratio x CFL x
 resolution, on the two-layer tank at rest and the two-phase dam break with an obstacle.
 
-    python scripts/stress_two_phase.py            # the map (about 40 minutes on 2 cores)
+    python scripts/stress_two_phase.py            # the map (about 30 minutes on 2 cores)
     python scripts/stress_two_phase.py --fine-cfl 0.1 0.2 0.3 0.4   # every CFL at both resolutions (hours)
     python scripts/stress_two_phase.py --quick    # a few minutes: two ratios, one CFL, coarse
 
@@ -43,8 +43,10 @@ FORMS = {
                              "density_diffusion": 0.1},
 }
 SCENES = {
-    "two_layer": {"config": "configs/two_layer.yaml", "t_end": 1.0, "dx": (0.02, 0.01)},
-    "dam_break": {"config": "configs/dam_break_obstacle_two_phase.yaml", "t_end": 0.6, "dx": (0.0146, 0.0073)},
+    # end times: the failures of the quick map came within 0.33 s; the dam break's surge has hit
+    # the obstacle and the far wall by 0.4 s (the 2 s two-layer run is validate_two_layer.py's)
+    "two_layer": {"config": "configs/two_layer.yaml", "t_end": 0.5, "dx": (0.02, 0.01)},
+    "dam_break": {"config": "configs/dam_break_obstacle_two_phase.yaml", "t_end": 0.4, "dx": (0.0146, 0.0073)},
 }
 # ratio 1 is the same fluid in both phases: an unstable run there is not a two-phase effect
 RATIOS = (1, 10, 100, 1000)
@@ -196,7 +198,8 @@ def report(rows, quick: bool, elapsed: float, cmd: str) -> str:
             sel = [r for r in rows if r["form"] == form and r["ratio"] == ratio]
             cells.append(f"{sum(stable(r) for r in sel)}/{len(sel)}")
         lines.append(f"| {form} | " + " | ".join(cells) + " |")
-    lines += ["", "Two-layer tank at rest, worst over the runs that reached the end: interface spread "
+    lines += ["", f"Two-layer tank at rest (to t = {SCENES['two_layer']['t_end']:g} s), worst over the runs that reached "
+              "the end: interface spread "
               "(in dx, bins of 2 dx), largest speed / c0, particles across the interface:", "",
               "| formulation | ratio | stable | spread/dx | max speed/c0 | mixed | first failure |",
               "|---|---|---|---|---|---|---|"]
@@ -210,7 +213,8 @@ def report(rows, quick: bool, elapsed: float, cmd: str) -> str:
             speed = f"{max(r['speed_c0'] for r in ok):.2e}" if ok else "-"
             mixed = f"{max(r['mixed'] for r in ok)}" if ok else "-"
             lines.append(f"| {form} | {ratio} | {len(ok)}/{len(sel)} | {spread} | {speed} | {mixed} | {fail} |")
-    lines += ["", "Two-phase dam break with obstacle (t = 0.6 s, past the impact on the far wall): runs that "
+    lines += ["", f"Two-phase dam break with obstacle (to t = {SCENES['dam_break']['t_end']:g} s, past the impact on the "
+              "far wall): runs that "
               "reached the end and the share of air particles deleted after leaving the domain "
               "(`numerics.guard.remove_escaped: [air]`; water is never deleted, its mass stays exact):", "",
               "| formulation | ratio | stable | air deleted (worst) | first failure |", "|---|---|---|---|---|"]
