@@ -240,7 +240,8 @@ def report(results, images: Path, command: str, started: float) -> str:
             k0, k1 = r["ke_window"]
             notes.append(f"{r['name']}: kinetic energy {k0:.1f} J/m at t = {r['window'][0]:g} s and {k1:.1f} J/m at "
                          f"t = {r['window'][1]:g} s: the averages are taken over a flow that is "
-                         + ("still accelerating." if k1 > 1.1 * k0 else "about steady."))
+                         + ("still accelerating, so the turbulence intensities include the growth of the mean "
+                            "over the window." if k1 > 1.1 * k0 else "about steady."))
         if "mass_periodic" in r:
             lo, hi = r["mass_periodic"]
             notes.append(f"{r['name']}: periodic from t = {r['t_periodic']:.2f} s, water mass in the period "
