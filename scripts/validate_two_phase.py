@@ -84,9 +84,9 @@ def main(argv=None) -> int:
     for label, config, extra in cases:
         tag = label.replace(" ", "_").replace(":", "")
         print(f"{label}: running {config} {' '.join(base + extra)}", flush=True)
-        summary, t, front, n_air, sim = run_case(config, base + extra, runs / tag, [0.2, 0.4])
+        summary, t, front, n_air, sim = run_case(config, base + extra, runs / tag, [0.2, 0.4, 0.6])
         results[label] = (summary, t, front, n_air, sim.params)
-        for still in (0.2, 0.4):
+        for still in (0.2, 0.4, 0.6):
             src = runs / tag / f"still_t{still:.3f}.png"
             if src.is_file():
                 (images / f"two_phase_{tag}_t{still:.1f}.png").write_bytes(src.read_bytes())
@@ -145,11 +145,12 @@ def main(argv=None) -> int:
         lines.append(f"| {r[0]} | {r[1]} | {r[2]:.3f} | {r[3]:.3f} | {r[4]:.3f} | {r[5]:+.2f} | {r[6]:.3f} | "
                      f"{r[7]} | {r[8]} | {r[9]:,} | {r[10]:.0f} |")
     lines += ["", "![fronts](images/two_phase_front.png)", "",
-              "Snapshots at 0.2 s and 0.4 s, the times of Koshizuka's comparison (water dark, air light; "
-              "the air trapped behind the obstacle and under the falling jet):", ""]
+              "Snapshots at 0.2 s and 0.4 s, the times of Koshizuka's comparison, and at 0.6 s (water dark, air "
+              "light; the air trapped behind the obstacle and under the falling jet):", ""]
     for label in results:
         tag = label.replace(" ", "_").replace(":", "")
-        lines.append(f"{label}: ![](images/two_phase_{tag}_t0.2.png) ![](images/two_phase_{tag}_t0.4.png)")
+        lines.append(f"{label}: ![](images/two_phase_{tag}_t0.2.png) ![](images/two_phase_{tag}_t0.4.png) "
+                     f"![](images/two_phase_{tag}_t0.6.png)")
     text = "\n".join(lines) + "\n"
     print(text)
     write_doc_section(ROOT / "docs" / "validation.md", "two_phase", text, INTRO)
