@@ -60,7 +60,7 @@ def overrides_for(scene: str, form: dict, ratio: float, cfl: float, dx: float) -
            f"numerics.momentum={form['momentum']}", f"numerics.continuity={form['continuity']}",
            f"numerics.mass_modification={form['mass_modification']}",
            f"numerics.density_diffusion={form.get('density_diffusion', 0.0)}",
-           "output.frames=false", "output.interval=0.05", "runtime.threads=1"]
+           "output.frames=false", "output.interval=0.05", "runtime.threads=1", "render=null"]
     return out
 
 

@@ -62,12 +62,38 @@ def run_case(config: str, overrides: list[str], out: Path, stills: list[float]):
     return summary, np.array(times), np.array(fronts), n_air, sim
 
 
+def reuse_case(config: str, overrides: list[str], out: Path):
+    """The numbers of run_case from a run folder it wrote (frames and diagnostics), no simulation."""
+    from sph_taichi.config import load_scene
+    from sph_taichi.output.logs import read_csv
+    from sph_taichi.output.vtk import read_frame, read_pvd
+    from sph_taichi.params import derive
+
+    params = derive(load_scene(ROOT / "configs" / config, overrides))
+    times, fronts, n_air = [], [], 0
+    for k, (t, path) in enumerate(read_pvd(out / "series.pvd")):
+        frame = read_frame(path)
+        snap = {"x": frame["points"][:, :2], "kind": frame["kind"], "phase": frame["phase"]}
+        if k == 0:
+            n_air = int(np.sum((snap["kind"] == 0) & (snap["phase"] == 1)))
+        times.append(t)
+        fronts.append(surge_front(water_only(snap), params.dx))
+    diag = read_csv(out / "diagnostics.csv")
+    status = "unstable" if (out / "unstable.vtp").is_file() else "ok"
+    water = [float(m) for m in diag["mass_water"]]
+    summary = {"status": status, "t": float(diag["t"][-1]), "steps": int(float(diag["step"][-1])),
+               "loop_s": float(diag["wall_s"][-1]), "n_particles": int(max(float(n) for n in diag["n_active"])),
+               "final": {"mass": {"water": {"exact": max(water) == min(water)}}}}
+    return summary, np.array(times), np.array(fronts), n_air, params
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dx", type=float, default=None, help="particle spacing (default: the configs')")
     ap.add_argument("--t-end", type=float, default=1.0)
     ap.add_argument("--skip-rt", action="store_true")
     ap.add_argument("--runs", default=str(ROOT / "runs" / "validate_two_phase"))
+    ap.add_argument("--reuse", action="store_true", help="measure the run folders already in --runs, run nothing")
     args = ap.parse_args(argv)
     from sph_taichi.runtime import init_taichi
 
@@ -84,8 +110,12 @@ def main(argv=None) -> int:
     for label, config, extra in cases:
         tag = label.replace(" ", "_").replace(":", "")
         print(f"{label}: running {config} {' '.join(base + extra)}", flush=True)
-        summary, t, front, n_air, sim = run_case(config, base + extra, runs / tag, [0.2, 0.4, 0.6])
-        results[label] = (summary, t, front, n_air, sim.params)
+        if args.reuse:
+            summary, t, front, n_air, params = reuse_case(config, base + extra, runs / tag)
+        else:
+            summary, t, front, n_air, sim = run_case(config, base + extra, runs / tag, [0.2, 0.4, 0.6])
+            params = sim.params
+        results[label] = (summary, t, front, n_air, params)
         for still in (0.2, 0.4, 0.6):
             src = runs / tag / f"still_t{still:.3f}.png"
             if src.is_file():
@@ -104,7 +134,9 @@ def main(argv=None) -> int:
     fig, ax = plt.subplots(figsize=(6, 4))
     ax.plot(table["T_n_t_sqrt_g_over_a"], table["Z_x_over_a"], "ko", label="Martin and Moyce (1952), n^2 = 2")
     for label, (summary, t, front, n_air, params) in results.items():
-        before = front < OBSTACLE_X
+        # until the front reaches the obstacle's face (within 2 dx): after that it stands there
+        hit = np.nonzero(front >= OBSTACLE_X - 2 * params.dx)[0]
+        before = t < t[hit[0]] if hit.size else np.ones_like(t, bool)
         T_last = t[before].max() * np.sqrt(2 * 9.81 / A) if before.any() else 0.0
         err = front_error(t[before], front[before], A, table=table, t_range=(0.8, min(3.3, T_last)))
         common = t[(t <= t[before].max())]
@@ -173,7 +205,7 @@ def main(argv=None) -> int:
                 f"`configs/rayleigh_taylor.yaml` (Atwood number (1.8 - 1)/(1.8 + 1) = 0.29, Re = 420, "
                 f"{summary['n_particles']:,} particles, dx = {sim.params.dx:g}), {summary['status']} to "
                 f"t = {summary['t']:g} s in {summary['loop_s']:.0f} s. Interface at t = 1, 3 and 5 "
-                "(heavy fluid dark): the rising bubble and the falling spikes roll up into the mushroom shapes of "
+                "(heavy fluid blue, light fluid red): the rising bubble and the falling spikes roll up into the mushroom shapes of "
                 "the published SPH results (Cummins and Rudman 1999; Grenier et al. 2009); no table of positions "
                 "exists for this set-up, so the comparison is by eye.\n\n![Rayleigh-Taylor](images/rayleigh_taylor.png)\n")
         write_doc_section(ROOT / "docs" / "validation.md", "rayleigh_taylor", text, INTRO)
