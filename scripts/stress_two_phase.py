@@ -190,7 +190,7 @@ def report(rows, quick: bool, elapsed: float, cmd: str) -> str:
              f"{mp.cpu_count()} cores, {platform.processor() or platform.machine()}, {time.strftime('%Y-%m-%d')}).",
              "", "Runs that reached the end out of those made, per formulation and density ratio "
              "(all CFL values and resolutions):", "",
-             "| formulation | " + " | ".join(f"1:{r}" for r in ratios) + " |",
+             "| formulation | " + " | ".join(f"1:{r:g}" for r in ratios) + " |",
              "|---|" + "---|" * len(ratios)]
     for form in forms:
         cells = []
@@ -212,7 +212,7 @@ def report(rows, quick: bool, elapsed: float, cmd: str) -> str:
             spread = f"{max(r['spread_dx'] for r in ok):.2f}" if ok else "-"
             speed = f"{max(r['speed_c0'] for r in ok):.2e}" if ok else "-"
             mixed = f"{max(r['mixed'] for r in ok)}" if ok else "-"
-            lines.append(f"| {form} | {ratio} | {len(ok)}/{len(sel)} | {spread} | {speed} | {mixed} | {fail} |")
+            lines.append(f"| {form} | {ratio:g} | {len(ok)}/{len(sel)} | {spread} | {speed} | {mixed} | {fail} |")
     lines += ["", f"Two-phase dam break with obstacle (to t = {SCENES['dam_break']['t_end']:g} s, past the impact on the "
               "far wall): runs that "
               "reached the end and the share of air particles deleted after leaving the domain "
@@ -225,7 +225,7 @@ def report(rows, quick: bool, elapsed: float, cmd: str) -> str:
             bad = sorted([r for r in sel if not stable(r)], key=lambda r: r.get("t_reached", 0))
             fail = f"t = {bad[0]['t_reached']:.3g} s: {bad[0]['reason'][:60]}" if bad else ""
             lost = f"{100 * max(r['air_removed'] / max(r['n_air'], 1) for r in ok):.1f} %" if ok else "-"
-            lines.append(f"| {form} | {ratio} | {len(ok)}/{len(sel)} | {lost} | {fail} |")
+            lines.append(f"| {form} | {ratio:g} | {len(ok)}/{len(sel)} | {lost} | {fail} |")
     lines += ["", verdict(rows, forms, ratios), "",
               "![stability map](images/stability_map.png)", "", "Raw data: `docs/stability_two_phase.csv`."]
     return "\n".join(lines) + "\n"
@@ -275,6 +275,8 @@ def main(argv=None) -> int:
     ap.add_argument("--fresh", action="store_true", help="ignore the results of an interrupted run")
     ap.add_argument("--fine-cfl", type=float, nargs="+", default=[0.2],
                     help="CFL values also run at the fine resolution (default 0.2)")
+    ap.add_argument("--report-only", action="store_true",
+                    help="write the report from the runs of an interrupted map, run nothing more")
     ap.add_argument("--fine-forms", nargs="+", default=list(FINE_FORMS),
                     help="formulations also run at the fine resolution ('all': every one)")
     args = ap.parse_args(argv)
@@ -293,7 +295,8 @@ def main(argv=None) -> int:
                     r[k] = int(float(r[k])) if r.get(k) not in (None, "") else 0
                 done[key(r)] = r
     fine_forms = tuple(FORMS) if args.fine_forms == ["all"] else tuple(args.fine_forms)
-    todo = [c for c in cases(args.quick, tuple(args.fine_cfl), fine_forms) if key(c) not in done]
+    planned = cases(args.quick, tuple(args.fine_cfl), fine_forms)
+    todo = [] if args.report_only else [c for c in planned if key(c) not in done]
     print(f"{len(todo)} runs to make on {args.jobs} worker(s), {len(done)} kept from {partial.name}", flush=True)
     t0 = time.perf_counter()
     rows = list(done.values())
@@ -323,13 +326,21 @@ def main(argv=None) -> int:
         "" if args.quick or args.fine_cfl == [0.2] else " --fine-cfl " + " ".join(map(str, args.fine_cfl))) + (
         "" if args.quick or args.fine_forms == list(FINE_FORMS) else " --fine-forms " + " ".join(args.fine_forms))
     text = report(rows, args.quick, elapsed, cmd)
+    if args.report_only and len(done) < len(planned):
+        missing = sorted({(c["scene"], c["dx"]) for c in planned if key(c) not in done})
+        text = (f"**Interrupted map: {len(done)} of the {len(planned)} planned runs were made** (missing: "
+                + ", ".join(f"{sc} at dx = {dx:g}" for sc, dx in missing[:6]) + ("..." if len(missing) > 6 else "")
+                + "); the tables below hold those made.\n\n" + text)
     if args.quick:
         text = text.replace("images/stability_map.png", "images/stability_map_quick.png").replace(
             "stability_two_phase.csv", "stability_two_phase_quick.csv")
     print(text)
     write_doc_section(docs / "stability.md", "two_phase_quick" if args.quick else "two_phase", text,
                       "# Stability\n\nMeasured by the scripts named in each section.\n")
-    partial.unlink()
+    if args.report_only and len(done) < len(planned):
+        print(f"report of {len(done)} of the {len(planned)} planned runs; {partial.name} kept")
+    else:
+        partial.unlink()
     return 0
 
 
