@@ -29,7 +29,7 @@ sys.path.insert(0, str(ROOT))
 A = 0.146  # column width of configs/dam_break.yaml
 PEERS = ("On this machine the C++ code DualSPHysics (CPU, 2 threads, 2D dam break, ~21k particles, ~25 "
          "neighbours, one force evaluation per step) reaches about 2.1 million particle-steps/s and PySPH about "
-         "2.0 million (figures given with the task; neither was run here).")
+         "2.0 million (reference figures for this machine; neither code was run for this table).")
 
 
 def dx_for(n_target: int) -> float:

@@ -166,7 +166,8 @@ def main(argv=None) -> int:
     plt.close(fig)
 
     dx = results["single phase"][4].dx
-    lines = [f"Command: `python scripts/validate_two_phase.py{' --dx ' + str(args.dx) if args.dx else ''}` "
+    lines = ["## Two-phase dam break with obstacle (Koshizuka and Oka), 1000:1 and 100:1", "",
+             f"Command: `python scripts/validate_two_phase.py{' --dx ' + str(args.dx) if args.dx else ''}` "
              f"({time.strftime('%Y-%m-%d')}, {platform.machine()}, dx = {dx:g} m, t_end = {args.t_end:g} s).", "",
              "Dam break with the Koshizuka obstacle: the water front before the obstacle (Z <= 2) against Martin "
              "and Moyce's Table 2 (RMS relative error of Z, unshifted and with the best time shift, shift > 0: "
@@ -177,8 +178,8 @@ def main(argv=None) -> int:
         lines.append(f"| {r[0]} | {r[1]} | {r[2]:.3f} | {r[3]:.3f} | {r[4]:.3f} | {r[5]:+.2f} | {r[6]:.3f} | "
                      f"{r[7]} | {r[8]} | {r[9]:,} | {r[10]:.0f} |")
     lines += ["", "![fronts](images/two_phase_front.png)", "",
-              "Snapshots at 0.2 s and 0.4 s, the times of Koshizuka's comparison, and at 0.6 s (water dark, air "
-              "light; the air trapped behind the obstacle and under the falling jet):", ""]
+              "Snapshots at 0.2 s and 0.4 s, the times of Koshizuka's comparison, and at 0.6 s (water blue, air "
+              "light blue and smaller; the air trapped behind the obstacle and under the falling jet):", ""]
     for label in results:
         tag = label.replace(" ", "_").replace(":", "")
         lines.append(f"{label}: ![](images/two_phase_{tag}_t0.2.png) ![](images/two_phase_{tag}_t0.4.png) "
@@ -201,7 +202,7 @@ def main(argv=None) -> int:
         if panels:
             h = min(p.shape[0] for p in panels)
             iio.imwrite(images / "rayleigh_taylor.png", np.concatenate([p[:h] for p in panels], axis=1)[::2, ::2])
-        text = (f"Command: `python scripts/validate_two_phase.py` ({time.strftime('%Y-%m-%d')}): "
+        text = (f"## Rayleigh-Taylor instability\n\nCommand: `python scripts/validate_two_phase.py` ({time.strftime('%Y-%m-%d')}): "
                 f"`configs/rayleigh_taylor.yaml` (Atwood number (1.8 - 1)/(1.8 + 1) = 0.29, Re = 420, "
                 f"{summary['n_particles']:,} particles, dx = {sim.params.dx:g}), {summary['status']} to "
                 f"t = {summary['t']:g} s in {summary['loop_s']:.0f} s. Interface at t = 1, 3 and 5 "
