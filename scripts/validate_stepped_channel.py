@@ -80,11 +80,11 @@ def steps_geometry(config: dict) -> dict:
 
 def profile_measures(m: dict, geo: dict) -> dict:
     """Y90, dw and Ce along the probe line from the mean concentration."""
-    S, l = geo["S"], geo["l"]
-    theta = math.atan(S / l)
+    S, tread = geo["S"], geo["l"]
+    theta = math.atan(S / tread)
     x0 = float(m["x"][0])
     # pseudo-bottom through the step edges (origin, origin + (l, -S), ...)
-    y_pb = geo["origin"][1] - (x0 - geo["origin"][0]) * S / l
+    y_pb = geo["origin"][1] - (x0 - geo["origin"][0]) * S / tread
     yp = (m["y"] - y_pb) * math.cos(theta)
     C = np.clip(m["air_concentration"], 0.0, 1.0)
     above = yp >= 0.0

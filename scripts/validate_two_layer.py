@@ -84,21 +84,31 @@ def main(argv=None) -> int:
     masses = summary["final"]["mass"]
     exact = ", ".join(f"{k} {'exact' if v['exact'] else 'changed'}" for k, v in masses.items())
     late = a[:, 0] >= 0.5
+
+    def worst(col, fmt, scale=1.0, of=None):
+        """The largest value of a column over the run and after t = 0.5 s, formatted."""
+        v = np.abs(a[:, col] - of) if of is not None else a[:, col]
+        tail = format(v[late].max() / scale, fmt) if late.any() else "-"
+        return f"{format(v.max() / scale, fmt)} | {tail}"
+
+    cmd = "python scripts/validate_two_layer.py" + (f" --dx {args.dx}" if args.dx else "") + (
+        "" if args.t_end == 2.0 else f" --t-end {args.t_end}")
     text = f"""## Two-layer tank at rest, 1000:1
 
-Command: `python scripts/validate_two_layer.py{' --dx ' + str(args.dx) if args.dx else ''}{'' if args.t_end == 2.0 else ' --t-end ' + str(args.t_end)}` ({time.strftime('%Y-%m-%d')}).
+Command: `{cmd}` ({time.strftime('%Y-%m-%d')}).
 `configs/two_layer.yaml` (water 0.2 m under air 0.2 m in a 0.4 m tank, dx = {dx:g} m,
 {summary['n_particles']:,} particles, hu_adams momentum with the light mass modification and
-density diffusion 0.1), {summary['status']} to t = {summary['t']:g} s in {wall:.0f} s ({summary['steps']} steps).
-Interface height: the highest water particle in bins of 2 dx, plus dx/2 for its extent.
+density diffusion 0.1), {summary['status']} to t = {summary['t']:g} s in {wall:.0f} s
+({summary['steps']} steps). Interface height: the highest water particle in bins of 2 dx, plus
+dx/2 for its extent.
 
 | quantity | over the run | after t = 0.5 s | bound |
 |---|---|---|---|
-| interface spread / dx | {a[:, 1].max():.2f} | {a[late, 1].max() if late.any() else float('nan'):.2f} | 0.5 |
-| mean interface height - 0.2 m, in dx | {np.abs(a[:, 2] - 0.2).max() / dx:.2f} | {np.abs(a[late, 2] - 0.2).max() / dx if late.any() else float('nan'):.2f} | |
-| largest water speed / c0 | {a[:, 3].max():.2e} | {a[late, 3].max() if late.any() else float('nan'):.2e} | 1e-2 |
-| largest air speed / c0 | {a[:, 4].max():.2e} | {a[late, 4].max() if late.any() else float('nan'):.2e} | 1e-2 |
-| particles across the interface (by more than dx) | {int(a[:, 5].max())} | {int(a[late, 5].max()) if late.any() else 0} | 0 |
+| interface spread / dx | {worst(1, '.2f')} | 0.5 |
+| mean interface height - 0.2 m, in dx | {worst(2, '.2f', dx, 0.2)} | |
+| largest water speed / c0 | {worst(3, '.2e')} | 1e-2 |
+| largest air speed / c0 | {worst(4, '.2e')} | 1e-2 |
+| particles across the interface (by more than dx) | {worst(5, '.0f')} | 0 |
 
 Phase masses at the end: {exact}. c0 = {c0:.3g} m/s.
 

@@ -3,7 +3,6 @@ The full-resolution comparisons are scripts/validate_*.py (docs/validation.md)."
 import math
 
 import numpy as np
-import pytest
 
 from sph_taichi.analysis import front_error, read_reference_csv, row_profile, surge_front
 from sph_taichi.config import load_scene
