@@ -97,8 +97,14 @@ def profile_measures(m: dict, geo: dict) -> dict:
     Y90 = yp_a[j - 1] + (0.9 - C_a[j - 1]) / (C_a[j] - C_a[j - 1]) * (yp_a[j] - yp_a[j - 1])
     ys = np.concatenate([[0.0], yp_a[:j], [Y90]])
     Cs = np.concatenate([[np.interp(0.0, yp, C)], C_a[:j], [0.9]])
-    dw = float(np.trapezoid(1.0 - Cs, ys)) if hasattr(np, "trapezoid") else float(np.trapz(1.0 - Cs, ys))
+    dw = integrate(1.0 - Cs, ys)
     return {"theta": theta, "yp": yp, "C": C, "Y90": float(Y90), "dw": dw, "Ce": 1.0 - dw / float(Y90)}
+
+
+def integrate(y, x) -> float:
+    """Trapezoidal integral (numpy 2 renamed trapz to trapezoid)."""
+    rule = getattr(np, "trapezoid", None) or np.trapz
+    return float(rule(y, x))
 
 
 def correlation(S_over_dc: float) -> dict | None:
@@ -139,8 +145,7 @@ def analyse(name: str, out: Path, wall: float | None) -> dict:
         res.update(profile_measures(m, geo))
         # discharge through the vertical line: water share times the mean horizontal velocity
         above = res["yp"] >= 0.0
-        res["q_probe"] = float(np.trapezoid((1.0 - res["C"][above]) * m["mean_u_x"][above], m["y"][above])) \
-            if hasattr(np, "trapezoid") else float(np.trapz((1.0 - res["C"][above]) * m["mean_u_x"][above], m["y"][above]))
+        res["q_probe"] = integrate((1.0 - res["C"][above]) * m["mean_u_x"][above], m["y"][above])
         res["samples"] = int(m["samples"][0])
         res["dc_probe"] = (res["q_probe"] ** 2 / G) ** (1.0 / 3.0) if res["q_probe"] > 0 else math.nan
     d = diagnostics(out / "diagnostics.csv")
