@@ -42,6 +42,10 @@ numerics:
   momentum: hu_adams
   mass_modification: light
   density_diffusion: 0.1
+  # a thin water film climbing the obstacle's face is pressed into its top corner by the air
+  # (at 100:1); the wall pressure does not stop it, and the particle leaves the wall again with
+  # half its density. The short-range wall force keeps it out (docs/validation.md).
+  wall_repulsion: 0.5
   guard:
     # air squeezed between the water and a wall can be driven through the wall layer; such
     # particles are deleted and counted (removed_air in diagnostics.csv), water never is

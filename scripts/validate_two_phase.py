@@ -94,6 +94,8 @@ def main(argv=None) -> int:
     ap.add_argument("--skip-rt", action="store_true")
     ap.add_argument("--runs", default=str(ROOT / "runs" / "validate_two_phase"))
     ap.add_argument("--reuse", action="store_true", help="measure the run folders already in --runs, run nothing")
+    ap.add_argument("--reuse-case", action="append", default=[], metavar="LABEL",
+                    help="measure this case (e.g. 'single phase') from its folder in --runs and run the others")
     args = ap.parse_args(argv)
     from sph_taichi.runtime import init_taichi
 
@@ -110,7 +112,7 @@ def main(argv=None) -> int:
     for label, config, extra in cases:
         tag = label.replace(" ", "_").replace(":", "")
         print(f"{label}: running {config} {' '.join(base + extra)}", flush=True)
-        if args.reuse:
+        if args.reuse or label in args.reuse_case:
             summary, t, front, n_air, params = reuse_case(config, base + extra, runs / tag)
         else:
             summary, t, front, n_air, sim = run_case(config, base + extra, runs / tag, [0.2, 0.4, 0.6])
@@ -143,15 +145,18 @@ def main(argv=None) -> int:
         diff = np.interp(common, t, front) - np.interp(common, t_single, f_single)
         rel = float(np.sqrt(np.mean((diff / np.maximum(np.interp(common, t_single, f_single), 1e-9)) ** 2)))
         mass = summary["final"]["mass"]
-        air_removed = 0
+        air_removed, air_change = 0, 0.0
         if n_air:
             from sph_taichi.output.logs import read_csv
 
             diag = read_csv(Path(args.runs) / label.replace(" ", "_").replace(":", "") / "diagnostics.csv")
             air_removed = int(diag.get("removed_air", [0])[-1]) if "removed_air" in diag else 0
+            air_mass = [float(m) for m in diag["mass_air"]]
+            air_change = (air_mass[-1] - air_mass[0]) / air_mass[0]
         rows.append((label, summary["status"], summary["t"], err["rms"], err["rms_shifted"], err["shift"],
                      rel if label != "single phase" else 0.0, mass["water"]["exact"],
-                     f"{100 * air_removed / n_air:.1f} %" if n_air else "-", summary["n_particles"],
+                     f"{100 * air_removed / n_air:.1f} % ({100 * air_change:+.1f} % of the air mass)" if n_air else "-",
+                     summary["n_particles"],
                      summary["loop_s"]))
         ax.plot(t * np.sqrt(2 * 9.81 / A), front / A, label=label)
     ax.axhline(OBSTACLE_X / A, color="grey", lw=0.8, ls=":")

@@ -72,6 +72,7 @@ class Params:
     inflow: dict | None = None     # region box, depth, rows (see scene.regions)
     outflow: dict | None = None
     capacity: int | None = None
+    wall_repulsion: float = 0.0    # reach of the short-range wall force in dx (0: off)
 
     @property
     def dt_initial(self) -> float:
@@ -204,7 +205,7 @@ def derive(scene: Scene, stage: str | None = None) -> Params:
         dt_acoustic=lim["acoustic"], dt_force=lim["force"], dt_viscous=lim["viscous"],
         t_end=num.t_end, output_interval=interval, precision=num.precision,
         domain_lo=tuple(lo), domain_hi=tuple(hi), periodic=periodic,
-        stage=stage, inflow=inflow, outflow=outflow, capacity=num.capacity,
+        stage=stage, inflow=inflow, outflow=outflow, capacity=num.capacity, wall_repulsion=num.wall_repulsion,
         density_band=band, domain_margin=num.guard.domain_margin_h * h,
         remove_escaped=tuple(sorted({[p.name for p in scene.phases].index(n) for n in num.guard.remove_escaped})),
     )

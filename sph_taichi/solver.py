@@ -100,6 +100,7 @@ class Solver:
         self.row_cursor = ti.field(real, shape=self.n_rows)
         self.out_extrapolate = self.has_outflow and params.outflow["velocity"] == "extrapolate"
         self.dd = params.density_diffusion > 0.0
+        self.wall_rep = params.wall_repulsion > 0.0 and bool(np.any(particles.kind == WALL))
         self.gamma7 = all(p.gamma == 7.0 for p in params.phases)
         self.eos_p, self.eos_rho = make_eos(self.gamma7)
         self.has_walls = bool(np.any(particles.kind == WALL))
@@ -125,7 +126,7 @@ class Solver:
              "c_mu": real, "eta2h2": real, "cs_dx2": real, "gravity": vec, "lo": vec, "hi": vec,
              "p_b": real, "dt": real, "skin": real, "c0": real,
              "alpha_c0_h": real, "delta_c0_h": real, "inv_c02": real, "dx": real,
-             "in_x0": real, "in_x1": real, "out_x0": real, "out_x1": real},
+             "in_x0": real, "in_x1": real, "out_x0": real, "out_x1": real, "rep2": real, "rep_D": real},
             shape=())
         self.ph = ti.Struct.field(
             {"rho0": real, "mass": real, "B": real, "gamma": real, "inv_gamma": real, "mu": real,
@@ -171,6 +172,8 @@ class Solver:
         m.delta_c0_h = P.density_diffusion * P.c0 * P.h
         m.inv_c02 = 1.0 / P.c0**2
         m.dx = P.dx
+        m.rep2 = (P.wall_repulsion * P.dx) ** 2
+        m.rep_D = (0.1 * P.c0) ** 2
         if P.inflow is not None:
             m.in_x0, m.in_x1 = P.inflow["lo"][0], P.inflow["hi"][0]
         if P.outflow is not None:
@@ -259,7 +262,7 @@ class Solver:
                          alpha_g=P.alpha * P.inv_h, half_dt=0.5 * P.dt, volume=P.volume, h=P.h,
                          eta2h2=P.eta2h2, c_mu=P.c_mu, alpha_c0_h=P.alpha_c0_h, delta_c0_h=P.delta_c0_h,
                          hydro=self.ph[k].rho0 * P.inv_c02 * P.gravity, wall_fraction=0.0,
-                         p_floor=P.p_b)
+                         p_floor=P.p_b, rep2=P.rep2, rep_D=P.rep_D)
 
     @ti.func
     def _neighbour(self, acc: ti.template(), j):
@@ -499,6 +502,11 @@ class Solver:
                     p_a = ti.max(p_a, acc.p_floor)
                     p_b = ti.max(p_b, acc.p_floor)
             acc.a += self.pressure_term(acc.m, m_b, acc.rho, rho_b, p_a, p_b, gradW)
+            if ti.static(self.wall_rep):
+                if wall and r2 < acc.rep2:
+                    # Monaghan (1994) boundary force, (p1, p2) = (4, 2): zero at r0, repulsive inside
+                    q2 = acc.rep2 / r2
+                    acc.a += (acc.rep_D * (q2 * q2 - q2) / r2) * r
             if visc:
                 v_v = s.v[j]
                 if ti.static(self.has_walls):

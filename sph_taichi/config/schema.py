@@ -235,6 +235,14 @@ class Numerics(Strict):
         0.0, ge=0, le=1.0,
         description="delta-SPH coefficient delta (Molteni and Colagrossi 2009, hydrostatic part removed as in "
         "Fourtakas et al. 2019), between fluid particles of the same phase (compiled out at 0).")
+    wall_repulsion: float = Field(
+        0.0, ge=0, le=1.0,
+        description="Reach r0 of a short-range wall force, in units of dx (0: off, compiled out). A fluid "
+        "particle closer than r0 to a wall particle is pushed away with the Lennard-Jones-type force of "
+        "Monaghan (1994), a = D ((r0/r)^4 - (r0/r)^2) r/r^2 with D = (0.1 c0)^2. A particle on the lattice is "
+        "dx from the nearest wall particle, so a reach of 0.5 acts only on a particle that has gone halfway "
+        "into the wall layer (a thin film pressed into a convex corner, which the wall pressure alone does "
+        "not stop).")
     c0: Optional[float] = Field(None, gt=0, description="[m/s] Sound speed; null derives c0_factor * u_ref.")
     c0_factor: float = Field(10.0, gt=0, description="c0 = c0_factor * u_ref when c0 is null.")
     u_ref: Optional[float] = Field(
