@@ -146,6 +146,10 @@ def cmd_run(argv: list[str]) -> int:
     _say(args.quiet, f"done: t = {summary['t']:.4g} s in {summary['steps']} steps, {summary['loop_s']:.1f} s "
                      f"({summary['particle_steps_per_s'] / 1e6:.2f} M particle-steps/s, "
                      f"{summary['wall_s_per_simulated_s']:.1f} s per simulated s); results in {out}")
+    for name, why in summary.get("removed", {}).items():
+        if sum(why.values()):
+            _say(args.quiet, f"  deleted {sum(why.values())} {name} particles (guard.remove_escaped): "
+                             + ", ".join(f"{k} {v}" for k, v in why.items()))
     if render:
         from .output.render import render_after_run
 

@@ -13,7 +13,7 @@ from .output.run_folder import RunFolder
 from .output.vtk import frame_arrays
 from .params import Params, derive, stages_of
 from .scene.build import ParticleSet, build_particles
-from .solver import CapacityExceeded, Solver, Unstable
+from .solver import REMOVAL_REASONS, CapacityExceeded, Solver, Unstable
 from .state import FLUID, WALL
 
 Observer = Callable[["Simulation", dict], None]
@@ -33,7 +33,8 @@ class Simulation:
         self.masses = np.array([p.mass for p in self.params.phases])
         n_ph = len(self.params.phases)
         # counters of earlier stages (the solver's own restart at each stage)
-        self._carried = {"removed": np.zeros(n_ph, int), "inflow": np.zeros(n_ph, int),
+        self._carried = {"removed": np.zeros(n_ph, int), "removed_why": np.zeros((n_ph, len(REMOVAL_REASONS)), int),
+                         "inflow": np.zeros(n_ph, int),
                          "outflow": np.zeros(n_ph, int)}
         self.open_regions = any(m == "open" for _, m in self.stages) and (
             scene.boundaries.inflow is not None or scene.boundaries.outflow is not None)
@@ -71,6 +72,7 @@ class Simulation:
     def counters(self) -> dict[str, np.ndarray]:
         s = self.solver
         return {"removed": self._carried["removed"] + s.removed.to_numpy(),
+                "removed_why": self._carried["removed_why"] + s.removed_why.to_numpy(),
                 "inflow": self._carried["inflow"] + s.inflow_count.to_numpy(),
                 "outflow": self._carried["outflow"] + s.outflow_count.to_numpy()}
 
@@ -260,6 +262,10 @@ class Simulation:
             c = self.counters()
             out["flux"] = {ph.name: {"in": int(c["inflow"][k]) * ph.mass, "out": int(c["outflow"][k]) * ph.mass}
                            for k, ph in enumerate(self.params.phases)}
+        if self.params.remove_escaped:
+            why = self.counters()["removed_why"]
+            out["removed"] = {self.params.phases[k].name: dict(zip(REMOVAL_REASONS, map(int, why[k])))
+                              for k in self.params.remove_escaped}
         if info is not None:
             out["unstable"] = info
         return out

@@ -42,6 +42,7 @@ from .state import FLUID, INFLOW, NO_SLIP, OUTFLOW, REMOVED, WALL, ParticleState
 BIG = 1e30
 NONE = 2147483647
 SKIN = 0.1  # extra cell width, in h, for the midpoint pairs of the continuity walk
+REMOVAL_REASONS = ("wall", "domain", "density", "speed")  # why a light particle was deleted
 WALL_FRACTION_ESCAPED = 0.75  # sum of V W over wall neighbours: ~0.5 at a wall surface, ~1 inside
 
 
@@ -85,6 +86,9 @@ class Solver:
         self.mass_mod = params.mass_modification if self.n_phases > 1 else "none"
         self.remove_escaped = tuple(params.remove_escaped)
         self.removed = ti.field(ti.i32, shape=self.n_phases)
+        # the same deletions by reason (REMOVAL_REASONS): driven into a wall layer, out of the domain,
+        # out of the density band, faster than c0 (or non-finite)
+        self.removed_why = ti.field(ti.i32, shape=(self.n_phases, len(REMOVAL_REASONS)))
         # boundary regions (open stage): compile-time presence, run-time numbers
         self.has_inflow = params.inflow is not None
         self.has_outflow = params.outflow is not None
@@ -542,6 +546,7 @@ class Solver:
                             if acc.k == kk:
                                 s.kind[i] = ti.cast(REMOVED, ti.u8)
                                 ti.atomic_add(self.removed[kk], 1)
+                                ti.atomic_add(self.removed_why[kk, 0], 1)
 
     @ti.func
     def _kick(self, advance):
@@ -572,10 +577,16 @@ class Solver:
                     # density band, or outran the sound speed (outside what a weakly compressible
                     # model describes) is deleted and counted instead of stopping the run
                     if not (inside and in_band and ok and v2 < P.c0 * P.c0):
+                        why = 3
+                        if not inside:
+                            why = 1
+                        elif not in_band:
+                            why = 2
                         for kk in ti.static(self.remove_escaped):
                             if k == kk:
                                 s.kind[i] = ti.cast(REMOVED, ti.u8)
                                 ti.atomic_add(self.removed[kk], 1)
+                                ti.atomic_add(self.removed_why[kk, why], 1)
                 ok = ok and inside and in_band
                 if s.kind[i] == REMOVED:
                     ok = True

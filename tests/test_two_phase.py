@@ -126,3 +126,33 @@ def test_each_formulation_compiles_and_steps(ti32, form):
     summary = sim.run(progress=False)
     assert summary["status"] == "ok" and summary["steps"] == 5
     assert np.isfinite(summary["final"]["max_speed"])
+
+
+def test_deleted_light_particles_are_counted_by_reason(ti32):
+    """Air particles faster than c0, deep in the lid's wall layer and beyond the domain's margin are
+    deleted and counted as `speed`, `wall` and `domain`; the water is untouched."""
+    from sph_taichi.params import derive
+    from sph_taichi.state import FLUID
+
+    scene = scene_from_dict({
+        "dim": 2, "domain": {"min": [0, 0], "max": [0.2, 0.2]}, "gravity": [0, -9.81],
+        "phases": [{"name": "water", "rho0": 1000.0, "mu": 1e-3}, {"name": "air", "rho0": 1.0, "mu": 1.8e-5}],
+        "solids": [{"type": "tank", "min": [0, 0], "size": [0.2, 0.2]}],
+        "fluids": [{"phase": "water", "min": [0, 0], "size": [0.2, 0.1]},
+                   {"phase": "air", "min": [0, 0.1], "size": [0.2, 0.1]}],
+        "numerics": {"dx": 0.01, "t_end": 1.0, "u_ref": 1.4, "max_steps": 2, "momentum": "hu_adams",
+                     "mass_modification": "light", "guard": {"remove_escaped": ["air"]}},
+    })
+    params = derive(scene)
+    particles = build_particles(scene, params)
+    air = np.flatnonzero((particles.kind == FLUID) & (particles.phase == 1))
+    top = air[np.argsort(particles.x[air, 1])][-5:]       # the top row, under the lid
+    particles.v[top[0]] = [0.0, -2.0 * params.c0]           # faster than sound, downwards
+    particles.x[top[1]] = [particles.x[top[1], 0], 0.2 + 1.0 * params.dx]  # inside the lid's wall layer
+    particles.x[top[2]] = [particles.x[top[2], 0], 0.2 + 5.0 * params.dx]  # beyond the walls and the margin of h
+    sim = Simulation(scene, params, particles)
+    summary = sim.run(progress=False)
+    assert summary["status"] == "ok"
+    assert summary["removed"] == {"air": {"wall": 1, "domain": 1, "density": 0, "speed": 1}}
+    assert summary["final"]["mass"]["water"]["exact"]
+    assert summary["final"]["mass"]["air"]["final"] == pytest.approx((air.size - 3) * params.phases[1].mass)
