@@ -73,6 +73,7 @@ class Params:
     outflow: dict | None = None
     capacity: int | None = None
     wall_repulsion: float = 0.0    # reach of the short-range wall force in dx (0: off)
+    air_refill: dict | None = None  # {"every": N steps, "phase": index, "lo": [...], "hi": [...]} or None
 
     @property
     def dt_initial(self) -> float:
@@ -175,6 +176,10 @@ def derive(scene: Scene, stage: str | None = None) -> Params:
         periodic[a] = tuple(float(s) for s in (item.shift or [0.0] * dim))
     interval = scene.output.interval if scene.output.interval is not None else num.t_end / 50.0
     lo, hi = list(map(float, scene.domain.min)), list(map(float, scene.domain.max))
+    air_refill = None
+    if scene.air is not None and scene.air.refill_every is not None:
+        air_refill = {"every": int(scene.air.refill_every), "phase": [p.name for p in scene.phases].index(scene.air.phase),
+                      "lo": list(lo), "hi": list(hi)}  # the main region only: the regions set their own particles
     inflow = outflow = None
     b = scene.boundaries
     if stage == "open" and b.inflow is not None:
@@ -206,6 +211,7 @@ def derive(scene: Scene, stage: str | None = None) -> Params:
         t_end=num.t_end, output_interval=interval, precision=num.precision,
         domain_lo=tuple(lo), domain_hi=tuple(hi), periodic=periodic,
         stage=stage, inflow=inflow, outflow=outflow, capacity=num.capacity, wall_repulsion=num.wall_repulsion,
+        air_refill=air_refill,
         density_band=band, domain_margin=num.guard.domain_margin_h * h,
         remove_escaped=tuple(sorted({[p.name for p in scene.phases].index(n) for n in num.guard.remove_escaped})),
     )

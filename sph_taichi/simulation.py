@@ -34,7 +34,7 @@ class Simulation:
         n_ph = len(self.params.phases)
         # counters of earlier stages (the solver's own restart at each stage)
         self._carried = {"removed": np.zeros(n_ph, int), "removed_why": np.zeros((n_ph, len(REMOVAL_REASONS)), int),
-                         "inflow": np.zeros(n_ph, int),
+                         "inflow": np.zeros(n_ph, int), "added": 0,
                          "outflow": np.zeros(n_ph, int)}
         self.open_regions = any(m == "open" for _, m in self.stages) and (
             scene.boundaries.inflow is not None or scene.boundaries.outflow is not None)
@@ -73,6 +73,7 @@ class Simulation:
         s = self.solver
         return {"removed": self._carried["removed"] + s.removed.to_numpy(),
                 "removed_why": self._carried["removed_why"] + s.removed_why.to_numpy(),
+                "added": self._carried["added"] + s.added,
                 "inflow": self._carried["inflow"] + s.inflow_count.to_numpy(),
                 "outflow": self._carried["outflow"] + s.outflow_count.to_numpy()}
 
@@ -88,6 +89,8 @@ class Simulation:
             row[f"mass_{ph.name}"] = int(np.sum(fluid & (snap["phase"] == k))) * ph.mass
             if k in self.params.remove_escaped:
                 row[f"removed_{ph.name}"] = int(c["removed"][k])
+            if self.params.air_refill is not None and k == self.params.air_refill["phase"]:
+                row[f"added_{ph.name}"] = int(c["added"])
             if self.open_regions:
                 row[f"inflow_{ph.name}"] = int(c["inflow"][k]) * ph.mass
                 row[f"outflow_{ph.name}"] = int(c["outflow"][k]) * ph.mass

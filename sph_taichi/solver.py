@@ -74,6 +74,10 @@ class Solver:
         if params.inflow is not None:  # room to fill the whole domain and the regions
             box = np.array(params.domain_hi) - np.array(params.domain_lo)
             need = max(n, int(1.1 * np.prod(box) / params.volume) + n)
+        self.refill = params.air_refill is not None and len(params.phases) > 1
+        if self.refill:  # room for air on every free node of the main region
+            box = np.array(params.air_refill["hi"]) - np.array(params.air_refill["lo"])
+            need = max(need, int(1.1 * np.prod(box) / params.volume) + n)
         self.capacity = capacity or params.capacity or capacity_bucket(need)
         if self.capacity < n:
             raise CapacityExceeded(f"numerics.capacity = {self.capacity} is below the {n} particles of the scene")
@@ -89,6 +93,12 @@ class Solver:
         # the same deletions by reason (REMOVAL_REASONS): driven into a wall layer, out of the domain,
         # out of the density band, faster than c0 (or non-finite)
         self.removed_why = ti.field(ti.i32, shape=(self.n_phases, len(REMOVAL_REASONS)))
+        self.added = 0  # air particles put on free nodes (air.refill_every)
+        if self.refill:
+            R = params.air_refill
+            self.node_shape = tuple(max(int(round((R["hi"][a] - R["lo"][a]) / params.dx)), 1) for a in range(dim))
+            self.node_lo = tuple(float(v) for v in R["lo"])
+            self.refill_phase = int(R["phase"])
         # boundary regions (open stage): compile-time presence, run-time numbers
         self.has_inflow = params.inflow is not None
         self.has_outflow = params.outflow is not None
@@ -648,6 +658,66 @@ class Solver:
                         s.id[slot] = ti.atomic_add(self.next_id[None], 1)
             self.row_cursor[r] = c
 
+    # ------------------------------------------------------------------ air refill
+    @ti.func
+    def _refill_task(self, i, j, r, acc: ti.template()):
+        s = self.state
+        kind = s.kind[j]
+        if kind != REMOVED:
+            r2 = r.dot(r)
+            acc.dmin2 = ti.min(acc.dmin2, r2)
+            if r2 < acc.support2 and kind != WALL:
+                w = acc.alpha * self.kernel.f(ti.sqrt(r2) * acc.inv_h)
+                acc.sw += w
+                acc.sp += s.p[j] * w
+                acc.sv += s.v[j] * w
+                if self.phase_of(j) != self.refill_phase:
+                    acc.water += 1
+
+    @ti.kernel
+    def _refill(self) -> ti.i32:
+        """A new air particle on every free node (no particle closer than 0.9 dx) with water in its
+        support: velocity and pressure are the Shepard averages of its fluid neighbours, density
+        from the air's Tait law. One serial pass over the nodes, so slots, ids and the order of the
+        arrays are the same in every run."""
+        s = self.state
+        P = self.prm[None]
+        k = ti.static(self.refill_phase)
+        added = 0
+        full = False
+        ti.loop_config(serialize=True)
+        for I in ti.grouped(ti.ndrange(*self.node_shape)):
+            q = ti.Vector.zero(self.real, self.dim)
+            for d in ti.static(range(self.dim)):
+                q[d] = self.node_lo[d] + (ti.cast(I[d], self.real) + 0.5) * P.dx
+            acc = ti.Struct(dmin2=BIG, water=0, sw=0.0, sp=0.0, sv=ti.Vector.zero(self.real, self.dim),
+                            support2=P.support2, alpha=P.alpha, inv_h=P.inv_h)
+            self.cells.for_each_neighbor(-1, q, s.x, self._refill_task, acc)
+            if acc.water > 0 and acc.sw > 0.0 and acc.dmin2 >= (0.9 * P.dx) ** 2 and not full:
+                slot = s.n[None]
+                if slot < self.capacity:
+                    s.n[None] = slot + 1
+                    s.x[slot] = q
+                    s.v[slot] = acc.sv / acc.sw
+                    s.a[slot] = ti.Vector.zero(self.real, self.dim)
+                    p = acc.sp / acc.sw
+                    s.rho[slot] = self.eos_rho(p, self.ph[k].rho0, self.ph[k].B, self.ph[k].inv_gamma, P.p_b)
+                    s.p[slot] = p
+                    s.drho[slot] = 0.0
+                    if ti.static(self.sgs):
+                        s.mu_t[slot] = 0.0
+                    s.phase[slot] = ti.cast(k, ti.u8)
+                    s.kind[slot] = ti.cast(FLUID, ti.u8)
+                    s.slip[slot] = ti.cast(0, ti.u8)
+                    s.id[slot] = self.next_id[None]
+                    self.next_id[None] += 1
+                    added += 1
+                else:
+                    full = True  # out of room: report and stop
+        if full:
+            added = -1 - added
+        return added
+
     # ------------------------------------------------------------------ schedule
     @ti.kernel
     def _step(self, dt: float) -> ti.types.vector(5, ti.f32):
@@ -706,6 +776,13 @@ class Solver:
         self.steps += 1
         if bad < NONE - 1000:
             raise Unstable(*self._describe_bad(bad))
+        if self.refill and self.steps % self.params.air_refill["every"] == 0:
+            added = int(self._refill())
+            if added < 0:
+                raise CapacityExceeded(
+                    f"at t = {self.t:.6g} s the air refill needed more particles than the capacity of "
+                    f"{self.capacity}; set numerics.capacity larger (now {self.capacity})")
+            self.added += added
         if st[4] > 0:
             raise CapacityExceeded(
                 f"at t = {self.t:.6g} s the inflow needed {int(st[4])} particles beyond the capacity of "

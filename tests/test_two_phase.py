@@ -156,3 +156,74 @@ def test_deleted_light_particles_are_counted_by_reason(ti32):
     assert summary["removed"] == {"air": {"wall": 1, "domain": 1, "density": 0, "speed": 1}}
     assert summary["final"]["mass"]["water"]["exact"]
     assert summary["final"]["mass"]["air"]["final"] == pytest.approx((air.size - 3) * params.phases[1].mass)
+
+
+def refill_tank(every):
+    return scene_from_dict({
+        "dim": 2, "domain": {"min": [0, 0], "max": [0.2, 0.2]}, "gravity": [0, -9.81],
+        "phases": [{"name": "water", "rho0": 1000.0, "mu": 1e-3}, {"name": "air", "rho0": 1.0, "mu": 1.8e-5}],
+        "solids": [{"type": "tank", "min": [0, 0], "size": [0.2, 0.2]}],
+        "fluids": [{"phase": "water", "min": [0, 0], "size": [0.2, 0.1]}],
+        "air": {"phase": "air", "band_h": 1.0, "refill_every": every},
+        "numerics": {"dx": 0.01, "t_end": 1.0, "u_ref": 1.4, "max_steps": 2, "momentum": "hu_adams",
+                     "mass_modification": "light", "density_diffusion": 0.1, "guard": {"remove_escaped": ["air"]}},
+    })
+
+
+def test_air_refill_fills_voids_and_the_band_and_nothing_else(ti32):
+    """A 3 x 3 hole in the water and a band one h thick: the refill puts air on the hole's nodes and
+    on the free nodes within 2h of the water, at least 0.9 dx from every particle, with new unique
+    ids, compact arrays, and counts that match the diagnostics; a second run repeats it exactly."""
+    from scipy.spatial import cKDTree
+
+    def run():
+        scene = refill_tank(1)
+        params = derive(scene)
+        particles = build_particles(scene, params)
+        water = (particles.kind == FLUID) & (particles.phase == 0)
+        hole = water & (np.abs(particles.x[:, 0] - 0.105) < 0.016) & (np.abs(particles.x[:, 1] - 0.055) < 0.016)
+        assert hole.sum() == 9
+        keep = ~hole
+        from sph_taichi.scene.build import ParticleSet
+
+        particles = ParticleSet(**{k: getattr(particles, k)[keep] for k in
+                                   ("x", "v", "rho", "phase", "kind", "slip", "id")})
+        n_air0 = int(np.sum((particles.kind == FLUID) & (particles.phase == 1)))
+        sim = Simulation(scene, params, particles)
+        before = sim.snapshot()
+        sim.solver.step(sim.solver.next_dt()[0])
+        return sim, before, n_air0
+
+    sim, before, n_air0 = run()
+    snap = sim.snapshot()
+    dx, h = sim.params.dx, sim.params.h
+    assert sim.solver.state.n_active == len(snap["x"])  # compact: the active range holds them all
+    assert len(np.unique(snap["id"])) == len(snap["id"])
+    new = ~np.isin(snap["id"], before["id"])
+    assert new.sum() == sim.solver.added == sim.counters()["added"] > 0
+    assert np.all(snap["phase"][new] == 1) and np.all(snap["kind"][new] == FLUID)
+    assert snap["id"][new].min() > before["id"].max()
+    # the hole is filled: its 9 nodes carry air now
+    xn = snap["x"][new]
+    in_hole = (np.abs(xn[:, 0] - 0.105) < 0.016) & (np.abs(xn[:, 1] - 0.055) < 0.016)
+    assert in_hole.sum() == 9
+    # every new particle had water within 2h and no particle closer than 0.9 dx when it was placed
+    old = cKDTree(before["x"])
+    assert old.query(xn)[0].min() >= 0.9 * dx * (1 - 1e-5)
+    water = cKDTree(before["x"][(before["kind"] == FLUID) & (before["phase"] == 0)])
+    assert water.query(xn)[0].max() < 2 * h
+    # nothing on top of a wall or outside the tank
+    assert np.all((xn > 0) & (xn < 0.2))
+    assert len(np.unique(np.round(xn / dx, 3), axis=0)) == len(xn)
+    # determinism: the same particles in the same order
+    sim2, _, _ = run()
+    snap2 = sim2.snapshot()
+    assert np.array_equal(snap["id"], snap2["id"]) and np.array_equal(snap["x"], snap2["x"])
+
+
+def test_air_refill_is_counted_in_the_diagnostics_and_off_by_default(ti32):
+    sim = Simulation(refill_tank(1))
+    summary = sim.run(progress=False)
+    row = sim.diagnostics(sim.snapshot(), 0.0)
+    assert summary["status"] == "ok" and row["added_air"] == sim.counters()["added"] > 0
+    assert "added_air" not in Simulation(refill_tank(None)).diagnostics(sim.snapshot(), 0.0)

@@ -183,6 +183,12 @@ class Air(Strict):
                                     "of band_h, band_m).")
     boxes: list[AirBox] = Field(default_factory=list, description="Further regions seeded with air, e.g. "
                                 "the tank floor.")
+    refill_every: Optional[int] = Field(
+        None, ge=1, description="Every N steps, put a new air particle (at rest relative to its neighbours, "
+        "at their pressure) on each lattice node of the domain that has water within 2h and no particle, "
+        "wall or fluid, closer than 0.9 dx: the band then follows the water surface as it moves, and voids "
+        "opening in the water fill with air instead of staying empty. Adds air mass (counted as "
+        "added_<air> in diagnostics.csv). Null: the air placed at the start is all there is.")
 
 
 # --------------------------------------------------------------------------- numerics
