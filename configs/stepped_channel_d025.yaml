@@ -28,7 +28,7 @@ phases:
     rho0: 1000.0
     mu: 1.0e-3
   - name: air
-    rho0: 1.0
+    rho0: 10.0                # density ratio 100, the paper's for this flow (section 4)
     mu: 1.8e-5
     density_band: [0.2, 5.0]
 solids:
@@ -47,6 +47,9 @@ fluids:
 air:
   phase: air
   band_h: 5
+  # air follows the water surface: new air on free nodes next to the water every 20 steps,
+  # so the cavities and the voids that open in the water hold air, not empty space
+  refill_every: 20
   boxes:                      # the cavities below the line of the step edges
     - {name: cavity 1, min: [0.0, -0.05], size: [0.175, 0.05]}
     - {name: cavity 2, min: [0.175, -0.1], size: [0.175, 0.05]}
@@ -77,6 +80,7 @@ numerics:
   momentum: hu_adams
   mass_modification: light
   density_diffusion: 0.1
+  wall_repulsion: 0.5         # keeps water pressed by the air out of the treads (docs/validation.md)
   guard:
     remove_escaped: [air]
   t_end: 4.0

@@ -53,7 +53,17 @@ def dx_for(n_target: int) -> float:
 
 
 def rss_mb() -> float:
+    """Peak resident set size of this process so far [MiB]."""
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def rss_now_mb() -> float:
+    """Current resident set size [MiB] (Linux; the peak elsewhere)."""
+    try:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+    except OSError:
+        return rss_mb()
 
 
 def one_case(dx: float, precision: str, steps: int, repeats: int, threads: int | None) -> dict:
@@ -68,6 +78,7 @@ def one_case(dx: float, precision: str, steps: int, repeats: int, threads: int |
     rt = init_taichi("cpu", precision, threads)
     scene = load_scene(ROOT / "configs" / "dam_break.yaml", [f"numerics.dx={dx}", f"numerics.precision={precision}"])
     base = rss_mb()
+    base_now = rss_now_mb()
     t0 = time.perf_counter()
     sim = Simulation(scene)
     setup = time.perf_counter() - t0
@@ -83,19 +94,23 @@ def one_case(dx: float, precision: str, steps: int, repeats: int, threads: int |
             dt, _ = solver.next_dt()
             solver.step(dt)
         rates.append(n * steps / (time.perf_counter() - t1))
+    # memory is read before the neighbour count below, whose Python lists would dominate it
+    peak = rss_mb()
+    running = rss_now_mb() - base_now
     snap = sim.snapshot()
     from scipy.spatial import cKDTree
 
     fluid = snap["kind"] == 0
     tree = cKDTree(snap["x"])
-    counts = np.array([len(c) - 1 for c in tree.query_ball_point(snap["x"][fluid], 2 * sim.params.h * (1 - 1e-9))])
-    peak = rss_mb()
+    counts = tree.query_ball_point(snap["x"][fluid], 2 * sim.params.h * (1 - 1e-9), return_length=True) - 1
     return {"dx": dx, "precision": precision, "particles": n, "capacity": solver.capacity,
             "setup_s": setup, "rates": rates, "rate_median": float(np.median(rates)), "rate_best": max(rates),
             "neighbours_mean": float(counts.mean()), "h_over_dx": sim.params.h / sim.params.dx,
             "field_bytes_per_particle": solver.state.nbytes_per_particle(),
             "rss_peak_mb": peak, "rss_increment_mb": peak - base,
-            "bytes_per_particle_rss": (peak - base) * 1024 * 1024 / n, "threads": rt["threads"]}
+            "bytes_per_particle_rss": (peak - base) * 1024 * 1024 / n,
+            "rss_running_mb": running, "bytes_per_particle_running": running * 2**20 / n,
+            "threads": rt["threads"]}
 
 
 def default_time_to_solution(t_sim: float, threads: int | None) -> dict:
@@ -144,19 +159,43 @@ def scaling(results: list[dict]) -> dict:
     return out
 
 
+def marginal_memory(results: list[dict]) -> dict:
+    """Bytes per particle as the slope of the running RSS increment against N, per precision (two
+    sizes or more): the constant part (Taichi's runtime and compiled kernels) drops out."""
+    import numpy as np
+
+    out = {}
+    for prec in dict.fromkeys(r["precision"] for r in results):
+        rs = [r for r in results if r["precision"] == prec and "rss_running_mb" in r]
+        if len(rs) >= 2:
+            n = np.array([r["particles"] for r in rs], float)
+            mem = np.array([r["rss_running_mb"] for r in rs]) * 2**20
+            slope, const = np.polyfit(n, mem, 1)
+            out[prec] = (float(slope), float(const) / 2**20)
+    return out
+
+
 def table(results: list[dict], tts: dict | None) -> str:
     lines = ["| particles | precision | particle-steps/s (median, best) | compile + set-up | neighbours | "
-             "field bytes/particle | RSS increment/particle |", "|---|---|---|---|---|---|---|"]
+             "field bytes/particle | peak RSS increment/particle | running RSS increment/particle |",
+             "|---|---|---|---|---|---|---|---|"]
     for r in results:
         lines.append(f"| {r['particles']:,} | {r['precision']} | {r['rate_median'] / 1e6:.2f} M, {r['rate_best'] / 1e6:.2f} M "
                      f"| {r['setup_s']:.1f} s | {r['neighbours_mean']:.1f} | {r['field_bytes_per_particle']} B "
-                     f"| {r['bytes_per_particle_rss']:.0f} B |")
+                     f"| {r['bytes_per_particle_rss']:.0f} B "
+                     f"| {r.get('bytes_per_particle_running', float('nan')):.0f} B |")
     text = "\n".join(lines) + "\n"
     fits = scaling(results)
     if fits:
         text += ("\nCost of a step against the particle count N, fitted as wall seconds per step ~ N^b over "
                  + "; ".join(f"{prec}: b = {b:.3f} (N = {lo:,} to {hi:,})" for prec, (b, lo, hi) in fits.items())
                  + " (b = 1: linear).\n")
+    mem = marginal_memory(results)
+    if mem:
+        text += ("\nMemory per particle as the slope of the running RSS increment (after set-up and the timed "
+                 "steps) against N: " + "; ".join(f"{prec}: {b:.0f} B/particle, plus a constant {c:.0f} MiB"
+                                                   for prec, (b, c) in mem.items())
+                 + ". The peak column also counts the set-up's temporary arrays (scene build in float64).\n")
     if tts:
         text += (f"\nDefault dam break (`configs/dam_break.yaml`, {tts['particles']:,} particles, f32): "
                  f"{tts['wall_s_per_simulated_s']:.0f} wall seconds per simulated second "
@@ -201,6 +240,7 @@ def main(argv=None) -> int:
     machine = f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
     out = {"date": time.strftime("%Y-%m-%d %H:%M"), "machine": machine, "results": results, "default": tts,
            "scaling_exponent": {k: v[0] for k, v in scaling(results).items()},
+           "marginal_bytes_per_particle": {k: v[0] for k, v in marginal_memory(results).items()},
            "command": "python scripts/benchmark_throughput.py " + " ".join(argv or sys.argv[1:])}
     (ROOT / "docs").mkdir(exist_ok=True)
     (ROOT / "docs" / "benchmark_throughput.json").write_text(json.dumps(out, indent=2) + "\n")

@@ -48,6 +48,9 @@ def parse(argv=None):
     ap.add_argument("--runs", default=str(ROOT / "runs"), help="folder of the run folders")
     ap.add_argument("--reuse", action="store_true", help="analyse existing run folders, do not run")
     ap.add_argument("--set", action="append", default=[], help="extra --set for every run")
+    ap.add_argument("--also", action="append", default=[], metavar="LABEL=FOLDER",
+                    help="analyse a further run folder (e.g. a variant made with --set) and report it under "
+                    "LABEL (a name usable in file names)")
     return ap.parse_args(argv)
 
 
@@ -115,6 +118,32 @@ def correlation(S_over_dc: float) -> dict | None:
     return {k: float(np.interp(S_over_dc, t["S_over_dc"], t[k])) for k in ("Ce", "dw_over_dc", "Y90_over_dc", "f")}
 
 
+def cavity_air(out: Path, geo: dict, n_cavities: int = 2) -> dict[str, np.ndarray]:
+    """Air share of the fluid volume (V = m / rho) in the step cavities of the main region, frame by
+    frame: cavity k is the triangle between riser k, its tread and the pseudo-bottom through the step
+    edges, (x0 + k l, y0 - k S), (x0 + k l, y0 - (k + 1) S), (x0 + (k + 1) l, y0 - (k + 1) S)."""
+    from sph_taichi.output.vtk import read_frame, read_pvd
+
+    S, tread = geo["S"], geo["l"]
+    x0, y0 = geo["origin"]
+    times, share = [], []
+    for t, path in read_pvd(out / "series.pvd"):
+        f = read_frame(path)
+        x, y = f["points"][:, 0], f["points"][:, 1]
+        fluid = f["kind"] == 0
+        k = np.floor((x - x0) / tread)
+        inside = fluid & (k >= 0) & (k < n_cavities)
+        y_pb = y0 - (x - x0) * S / tread             # the pseudo-bottom
+        y_tread = y0 - (k + 1) * S
+        inside &= (y < y_pb) & (y >= y_tread)
+        vol = f["mass"] / f["density"]
+        v_all = float(vol[inside].sum())
+        v_air = float(vol[inside & (f["phase"] == 1)].sum())
+        times.append(t)
+        share.append(v_air / v_all if v_all > 0 else math.nan)
+    return {"t": np.array(times), "air": np.array(share)}
+
+
 def diagnostics(path: Path) -> dict[str, np.ndarray]:
     with open(path, newline="") as fh:
         rows = list(csv.DictReader(fh))
@@ -156,6 +185,15 @@ def analyse(name: str, out: Path, wall: float | None) -> dict:
         res["mass_periodic"] = (float(mw.min()), float(mw.max()))
         res["t_periodic"] = float(d["t"][per][0])
     res["removed_air"] = float(d["removed_air"][-1]) if "removed_air" in d else 0.0
+    res["added_air"] = float(d["added_air"][-1]) if "added_air" in d else None
+    if (out / "series.pvd").is_file():
+        cav = cavity_air(out, geo)
+        res["cavity"] = cav
+        window_ = config["probes"][0].get("average") or [cav["t"][0], cav["t"][-1]]
+        sel = (cav["t"] >= window_[0]) & (cav["t"] <= window_[1])
+        res["cavity_air_window"] = float(np.nanmean(cav["air"][sel])) if sel.any() else math.nan
+        res["cavity_air_at"] = {tt: float(np.interp(tt, cav["t"], cav["air"])) for tt in (0.5, 1.0, 1.5)
+                                if cav["t"][0] <= tt <= cav["t"][-1]}
     window = config["probes"][0].get("average") or [d["t"][0], d["t"][-1]]
     res["ke_window"] = [float(np.interp(t, d["t"], d["kinetic_energy"])) for t in window]
     res["window"] = window
@@ -251,7 +289,13 @@ def report(results, images: Path, command: str, started: float) -> str:
             lo, hi = r["mass_periodic"]
             notes.append(f"{r['name']}: periodic from t = {r['t_periodic']:.2f} s, water mass in the period "
                          f"{lo:.4g} to {hi:.4g} kg/m (constant: nothing enters or leaves); {r['removed_air']:.0f} air "
-                         f"particles deleted over the run.")
+                         f"particles deleted over the run"
+                         + (f", {r['added_air']:.0f} added by the refill." if r.get("added_air") is not None else "."))
+        if "cavity_air_window" in r:
+            at = ", ".join(f"{100 * v:.0f} % at t = {tt:g} s" for tt, v in r["cavity_air_at"].items())
+            notes.append(f"{r['name']}: air share of the fluid volume in the two step cavities of the main region "
+                         f"(below the pseudo-bottom): {at}; {100 * r['cavity_air_window']:.1f} % on average over "
+                         f"t = {r['window'][0]:g} to {r['window'][1]:g} s.")
         if status != "ok":
             notes.append(f"{r['name']}: the run stopped: {s.get('message', '')[:300]}")
     headers = ["case", "dc [cm]", "S/dc", "status", "t reached [s]", "particles (max)", "wall [s]", "samples",
@@ -272,7 +316,7 @@ def report(results, images: Path, command: str, started: float) -> str:
         src = r["out"] / "probes" / "step_centre_profile.png"
         if src.is_file():
             shutil.copyfile(src, images / f"{r['name']}_profile.png")
-    still_lines = "\n".join(f"![{n} at t = {t:g} s](images/{f})" for n, t, f in stills if n.endswith("080"))
+    still_lines = "\n".join(f"![{n} at t = {t:g} s](images/{f})" for n, t, f in stills if "080" in n)
     return f"""## Stepped channel: skimming flow over 15.9 degree steps (Ohtsu et al. 2004)
 
 Command: `{command}` ({time.strftime('%Y-%m-%d')}, {time.time() - started:.0f} s in all on this machine).
@@ -290,6 +334,15 @@ integral of (1 - C) <u> dy, over the inflow's U d (1 if the period carries the i
 {table}
 
 {chr(10).join('- ' + n for n in notes)}
+
+Trapped air: the measure is the air share of the fluid volume below the pseudo-bottom (the
+step cavities; notes above). The runs start with air-filled cavities. The shipped configs run at
+the paper's density ratio, 100, with the air refilled on free nodes next to the water every 20
+steps (`air.refill_every`) and the short-range wall force (`numerics.wall_repulsion`). Variants
+named `_norefill_1000` and `_norefill_100`, where listed, are the d = 8 cm run without the
+refill at 1000:1 and at 100:1 (made with the earlier configs): there the water fills the
+cavities during the open stage and the voids that open in the water stay empty, since no air
+particle is left to fill them.
 
 The periodic period holds the water that was in it at the switch: its discharge is what the
 open stage delivered, and two steps of 0.05 m are far less than the drop He/dc = 11 to 13 that
@@ -323,6 +376,12 @@ def main(argv=None):
         r = results[-1]
         print(f"{name}: status {r['summary'].get('status')}, t = {r['t_last']:.2f} s, Ce {r.get('Ce')}, "
               f"dw/dc {r.get('dw', math.nan) / r['dc']:.3f}")
+    for item in args.also:
+        label, _, folder = item.partition("=")
+        if not (Path(folder) / "summary.json").is_file():
+            print(f"{label}: no run folder at {folder}; skipped")
+            continue
+        results.append(analyse(label, Path(folder), None))
     if not results:
         sys.exit("nothing to compare")
     command = "python scripts/validate_stepped_channel.py " + " ".join(sys.argv[1:])

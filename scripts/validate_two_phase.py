@@ -53,6 +53,7 @@ def run_case(config: str, overrides: list[str], out: Path, stills: list[float]):
     t0 = time.perf_counter()
     summary = sim.run(folder, progress=False, observers=(observe,))
     summary["wall_total_s"] = time.perf_counter() - t0
+    folder.write_summary(summary)  # what a CLI run keeps: the deletions by reason among it
     try:
         render_folder(out, overrides=["render.output=null", "render.stills=[" + ",".join(map(str, stills)) + "]"],
                       quiet=True)
@@ -128,6 +129,7 @@ def main(argv=None) -> int:
     # the front before the obstacle (Z <= 2, T <= about 1.7)
     t_single, f_single = results["single phase"][1], results["single phase"][2]
     rows = []
+    reasons = {}
     import matplotlib
 
     matplotlib.use("Agg")
@@ -151,6 +153,13 @@ def main(argv=None) -> int:
 
             diag = read_csv(Path(args.runs) / label.replace(" ", "_").replace(":", "") / "diagnostics.csv")
             air_removed = int(diag.get("removed_air", [0])[-1]) if "removed_air" in diag else 0
+            kept = Path(args.runs) / label.replace(" ", "_").replace(":", "") / "summary.json"
+            if kept.is_file():
+                import json
+
+                why = json.loads(kept.read_text()).get("removed", {}).get("air")
+                if why:
+                    reasons[label] = why
             air_mass = [float(m) for m in diag["mass_air"]]
             air_change = (air_mass[-1] - air_mass[0]) / air_mass[0]
         rows.append((label, summary["status"], summary["t"], err["rms"], err["rms_shifted"], err["shift"],
@@ -182,6 +191,11 @@ def main(argv=None) -> int:
     for r in rows:
         lines.append(f"| {r[0]} | {r[1]} | {r[2]:.3f} | {r[3]:.3f} | {r[4]:.3f} | {r[5]:+.2f} | {r[6]:.3f} | "
                      f"{r[7]} | {r[8]} | {r[9]:,} | {r[10]:.0f} |")
+    if reasons:
+        lines += ["", "Air particles deleted (`guard.remove_escaped`), by reason: " + "; ".join(
+            f"{label}: " + ", ".join(f"{k} {v}" for k, v in why.items()) for label, why in reasons.items())
+            + " (wall: driven into a wall layer, domain: left the tank, density: out of the air's density band, "
+            "speed: faster than c0)."]
     lines += ["", "![fronts](images/two_phase_front.png)", "",
               "Snapshots at 0.2 s and 0.4 s, the times of Koshizuka's comparison, and at 0.6 s (water blue, air "
               "light blue and smaller; the air trapped behind the obstacle and under the falling jet):", ""]

@@ -178,7 +178,8 @@ def derive(scene: Scene, stage: str | None = None) -> Params:
     lo, hi = list(map(float, scene.domain.min)), list(map(float, scene.domain.max))
     air_refill = None
     if scene.air is not None and scene.air.refill_every is not None:
-        air_refill = {"every": int(scene.air.refill_every), "phase": [p.name for p in scene.phases].index(scene.air.phase),
+        names = [p.name for p in scene.phases]
+        air_refill = {"every": int(scene.air.refill_every), "phase": names.index(scene.air.phase),
                       "lo": list(lo), "hi": list(hi)}  # the main region only: the regions set their own particles
     inflow = outflow = None
     b = scene.boundaries

@@ -686,10 +686,10 @@ class Solver:
         added = 0
         full = False
         ti.loop_config(serialize=True)
-        for I in ti.grouped(ti.ndrange(*self.node_shape)):
+        for node in ti.grouped(ti.ndrange(*self.node_shape)):
             q = ti.Vector.zero(self.real, self.dim)
             for d in ti.static(range(self.dim)):
-                q[d] = self.node_lo[d] + (ti.cast(I[d], self.real) + 0.5) * P.dx
+                q[d] = self.node_lo[d] + (ti.cast(node[d], self.real) + 0.5) * P.dx
             acc = ti.Struct(dmin2=BIG, water=0, sw=0.0, sp=0.0, sv=ti.Vector.zero(self.real, self.dim),
                             support2=P.support2, alpha=P.alpha, inv_h=P.inv_h)
             self.cells.for_each_neighbor(-1, q, s.x, self._refill_task, acc)
