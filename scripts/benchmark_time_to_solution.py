@@ -39,7 +39,7 @@ VARIANTS = [
 INTRO = "# Benchmarks\n\nMeasured by the scripts named in each section.\n"
 
 
-def one(overrides: list[str], t_end: float, table) -> dict:
+def one(overrides: list[str], t_end: float, table) -> dict | None:
     from sph_taichi.config import load_scene
     from sph_taichi.simulation import Simulation
 
@@ -53,6 +53,8 @@ def one(overrides: list[str], t_end: float, table) -> dict:
         fronts.append(surge_front(snap, s.params.dx))
 
     summary = sim.run(progress=False, observers=(observe,))
+    if table is None:  # the warm-up
+        return None
     t = np.array(times)
     T_last = t[-1] * math.sqrt(2 * 9.81 / A)
     err = front_error(t, np.array(fronts), A, table=table, t_range=(0.8, min(3.3, T_last)))
@@ -75,7 +77,7 @@ def main(argv=None) -> int:
     rt = init_taichi("cpu", "f32", args.threads)
     table = read_reference_csv(data_path("martin_moyce_1952_n2_2_a2.25in_front_table2.csv"))
     extra = [f"numerics.dx={args.dx}"] if args.dx else []
-    one(extra + ["numerics.t_end=0.001"], 0.001, table)  # warm-up: compile the kernels
+    one(extra, 0.001, None)  # warm-up: compile the kernels
     rows = []
     for label, overrides in VARIANTS:
         r = one(extra + overrides, args.t_end, table)

@@ -24,6 +24,7 @@ import argparse
 import csv
 import json
 import math
+import shlex
 import shutil
 import subprocess
 import sys
@@ -48,6 +49,8 @@ def parse(argv=None):
     ap.add_argument("--runs", default=str(ROOT / "runs"), help="folder of the run folders")
     ap.add_argument("--reuse", action="store_true", help="analyse existing run folders, do not run")
     ap.add_argument("--set", action="append", default=[], help="extra --set for every run")
+    ap.add_argument("--remark", default="", help="a sentence for the report about how the runs were made "
+                    "(e.g. what else the machine ran)")
     ap.add_argument("--also", action="append", default=[], metavar="LABEL=FOLDER",
                     help="analyse a further run folder (e.g. a variant made with --set) and report it under "
                     "LABEL (a name usable in file names)")
@@ -184,6 +187,8 @@ def analyse(name: str, out: Path, wall: float | None) -> dict:
         mw = d["mass_water"][per]
         res["mass_periodic"] = (float(mw.min()), float(mw.max()))
         res["t_periodic"] = float(d["t"][per][0])
+        if "mass_air" in d:
+            res["air_periodic"] = (float(d["mass_air"][per][0]), float(d["mass_air"][per][-1]))
     res["removed_air"] = float(d["removed_air"][-1]) if "removed_air" in d else 0.0
     res["added_air"] = float(d["added_air"][-1]) if "added_air" in d else None
     if (out / "series.pvd").is_file():
@@ -290,7 +295,9 @@ def report(results, images: Path, command: str, started: float) -> str:
             notes.append(f"{r['name']}: periodic from t = {r['t_periodic']:.2f} s, water mass in the period "
                          f"{lo:.4g} to {hi:.4g} kg/m (constant: nothing enters or leaves); {r['removed_air']:.0f} air "
                          f"particles deleted over the run"
-                         + (f", {r['added_air']:.0f} added by the refill." if r.get("added_air") is not None else "."))
+                         + (f", {r['added_air']:.0f} added by the refill" if r.get("added_air") is not None else "")
+                         + (f"; air mass in the period {r['air_periodic'][0]:.3g} kg/m at the switch and "
+                            f"{r['air_periodic'][1]:.3g} kg/m at the end." if "air_periodic" in r else "."))
         if "cavity_air_window" in r:
             at = ", ".join(f"{100 * v:.0f} % at t = {tt:g} s" for tt, v in r["cavity_air_at"].items())
             notes.append(f"{r['name']}: air share of the fluid volume in the two step cavities of the main region "
@@ -342,7 +349,9 @@ steps (`air.refill_every`) and the short-range wall force (`numerics.wall_repuls
 named `_norefill_1000` and `_norefill_100`, where listed, are the d = 8 cm run without the
 refill at 1000:1 and at 100:1 (made with the earlier configs): there the water fills the
 cavities during the open stage and the voids that open in the water stay empty, since no air
-particle is left to fill them.
+particle is left to fill them. The refilled air also gathers above the water: nothing removes
+air that has drifted away from it, so the air mass in the period grows over the periodic stage
+(notes above) and, with it, the cost of a step.
 
 The periodic period holds the water that was in it at the switch: its discharge is what the
 open stage delivered, and two steps of 0.05 m are far less than the drop He/dc = 11 to 13 that
@@ -384,8 +393,11 @@ def main(argv=None):
         results.append(analyse(label, Path(folder), None))
     if not results:
         sys.exit("nothing to compare")
-    command = "python scripts/validate_stepped_channel.py " + " ".join(sys.argv[1:])
+    command = "python scripts/validate_stepped_channel.py " + shlex.join(sys.argv[1:])
     text = report(results, ROOT / "docs" / "images", command.strip(), started)
+    if args.remark:
+        head, rest = text.split("\n\n", 2)[0:2], text.split("\n\n", 2)[2]
+        text = "\n\n".join(head) + "\n\n" + args.remark.strip() + "\n\n" + rest
     path = write_doc_section(ROOT / "docs" / "validation.md", "stepped_channel", text, INTRO)
     print(f"wrote {path}")
 
