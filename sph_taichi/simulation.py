@@ -33,9 +33,8 @@ class Simulation:
         self.masses = np.array([p.mass for p in self.params.phases])
         n_ph = len(self.params.phases)
         # counters of earlier stages (the solver's own restart at each stage)
-        self._carried = {"removed": np.zeros(n_ph, int), "removed_why": np.zeros((n_ph, len(REMOVAL_REASONS)), int),
-                         "inflow": np.zeros(n_ph, int), "added": 0,
-                         "outflow": np.zeros(n_ph, int)}
+        self._carried = {"removed_why": np.zeros((n_ph, len(REMOVAL_REASONS)), int), "added": 0,
+                         "inflow": np.zeros(n_ph, int), "outflow": np.zeros(n_ph, int)}
         self.open_regions = any(m == "open" for _, m in self.stages) and (
             scene.boundaries.inflow is not None or scene.boundaries.outflow is not None)
         t0 = time.perf_counter()
@@ -71,8 +70,8 @@ class Simulation:
 
     def counters(self) -> dict[str, np.ndarray]:
         s = self.solver
-        return {"removed": self._carried["removed"] + s.removed.to_numpy(),
-                "removed_why": self._carried["removed_why"] + s.removed_why.to_numpy(),
+        why = self._carried["removed_why"] + s.removed_why.to_numpy()
+        return {"removed": why.sum(axis=1), "removed_why": why,
                 "added": self._carried["added"] + s.added,
                 "inflow": self._carried["inflow"] + s.inflow_count.to_numpy(),
                 "outflow": self._carried["outflow"] + s.outflow_count.to_numpy()}

@@ -43,6 +43,7 @@ BIG = 1e30
 NONE = 2147483647
 SKIN = 0.1  # extra cell width, in h, for the midpoint pairs of the continuity walk
 REMOVAL_REASONS = ("wall", "domain", "density", "speed")  # why a light particle was deleted
+WHY_WALL, WHY_DOMAIN, WHY_DENSITY, WHY_SPEED = range(len(REMOVAL_REASONS))
 WALL_FRACTION_ESCAPED = 0.75  # sum of V W over wall neighbours: ~0.5 at a wall surface, ~1 inside
 
 
@@ -70,14 +71,16 @@ class Solver:
         self.real = real = real_type(params.precision)
         self.n_phases = len(params.phases)
         n = len(particles)
+
+        def room(lo, hi) -> int:  # the particles already there and a full lattice of the box
+            return int(1.1 * np.prod(np.array(hi) - np.array(lo)) / params.volume) + n
+
         need = n
         if params.inflow is not None:  # room to fill the whole domain and the regions
-            box = np.array(params.domain_hi) - np.array(params.domain_lo)
-            need = max(n, int(1.1 * np.prod(box) / params.volume) + n)
+            need = max(need, room(params.domain_lo, params.domain_hi))
         self.refill = params.air_refill is not None and len(params.phases) > 1
         if self.refill:  # room for air on every free node of the main region
-            box = np.array(params.air_refill["hi"]) - np.array(params.air_refill["lo"])
-            need = max(need, int(1.1 * np.prod(box) / params.volume) + n)
+            need = max(need, room(params.air_refill["lo"], params.air_refill["hi"]))
         self.capacity = capacity or params.capacity or capacity_bucket(need)
         if self.capacity < n:
             raise CapacityExceeded(f"numerics.capacity = {self.capacity} is below the {n} particles of the scene")
@@ -89,9 +92,8 @@ class Solver:
         self.av = params.artificial_viscosity > 0.0
         self.mass_mod = params.mass_modification if self.n_phases > 1 else "none"
         self.remove_escaped = tuple(params.remove_escaped)
-        self.removed = ti.field(ti.i32, shape=self.n_phases)
-        # the same deletions by reason (REMOVAL_REASONS): driven into a wall layer, out of the domain,
-        # out of the density band, faster than c0 (or non-finite)
+        # deleted light particles per phase and reason (REMOVAL_REASONS): driven into a wall layer,
+        # out of the domain, out of the density band, faster than c0 (or non-finite)
         self.removed_why = ti.field(ti.i32, shape=(self.n_phases, len(REMOVAL_REASONS)))
         self.added = 0  # air particles put on free nodes (air.refill_every)
         if self.refill:
@@ -114,10 +116,10 @@ class Solver:
         self.row_cursor = ti.field(real, shape=self.n_rows)
         self.out_extrapolate = self.has_outflow and params.outflow["velocity"] == "extrapolate"
         self.dd = params.density_diffusion > 0.0
-        self.wall_rep = params.wall_repulsion > 0.0 and bool(np.any(particles.kind == WALL))
         self.gamma7 = all(p.gamma == 7.0 for p in params.phases)
         self.eos_p, self.eos_rho = make_eos(self.gamma7)
         self.has_walls = bool(np.any(particles.kind == WALL))
+        self.wall_rep = params.wall_repulsion > 0.0 and self.has_walls
         self.periodic_axes = tuple(sorted(params.periodic))
         periodic = tuple(a in params.periodic for a in range(dim))
         shifted = any(any(s != 0.0 for s in params.periodic[a]) for a in params.periodic)
@@ -555,8 +557,7 @@ class Solver:
                         for kk in ti.static(self.remove_escaped):
                             if acc.k == kk:
                                 s.kind[i] = ti.cast(REMOVED, ti.u8)
-                                ti.atomic_add(self.removed[kk], 1)
-                                ti.atomic_add(self.removed_why[kk, 0], 1)
+                                ti.atomic_add(self.removed_why[kk, WHY_WALL], 1)
 
     @ti.func
     def _kick(self, advance):
@@ -587,15 +588,14 @@ class Solver:
                     # density band, or outran the sound speed (outside what a weakly compressible
                     # model describes) is deleted and counted instead of stopping the run
                     if not (inside and in_band and ok and v2 < P.c0 * P.c0):
-                        why = 3
+                        why = WHY_SPEED
                         if not inside:
-                            why = 1
+                            why = WHY_DOMAIN
                         elif not in_band:
-                            why = 2
+                            why = WHY_DENSITY
                         for kk in ti.static(self.remove_escaped):
                             if k == kk:
                                 s.kind[i] = ti.cast(REMOVED, ti.u8)
-                                ti.atomic_add(self.removed[kk], 1)
                                 ti.atomic_add(self.removed_why[kk, why], 1)
                 ok = ok and inside and in_band
                 if s.kind[i] == REMOVED:

@@ -110,19 +110,28 @@ FORMS = [
 ]
 
 
+WATER_LAYER = {"phase": "water", "min": [0, 0], "size": [0.2, 0.1]}
+AIR_LAYER = {"phase": "air", "min": [0, 0.1], "size": [0.2, 0.1]}
+
+
+def small_tank(air_rho0: float, air_mu: float, numerics: dict, fluids=(WATER_LAYER, AIR_LAYER), air=None):
+    """A closed 0.2 m x 0.2 m tank half full of water, with air as a block over it or as an air band."""
+    scene = {
+        "dim": 2, "domain": {"min": [0, 0], "max": [0.2, 0.2]}, "gravity": [0, -9.81],
+        "phases": [{"name": "water", "rho0": 1000.0, "mu": 1e-3}, {"name": "air", "rho0": air_rho0, "mu": air_mu}],
+        "solids": [{"type": "tank", "min": [0, 0], "size": [0.2, 0.2]}],
+        "fluids": list(fluids), "numerics": numerics,
+    }
+    if air is not None:
+        scene["air"] = air
+    return scene_from_dict(scene)
+
+
 @pytest.mark.parametrize("form", FORMS, ids=lambda f: ",".join(f"{k}={v}" for k, v in f.items()))
 def test_each_formulation_compiles_and_steps(ti32, form):
     """A small two-phase tank (ratio 10, so that every form survives a few steps)."""
     numerics = {"dx": 0.02, "t_end": 1.0, "u_ref": 1.4, "max_steps": 5, **form}
-    scene = scene_from_dict({
-        "dim": 2, "domain": {"min": [0, 0], "max": [0.2, 0.2]}, "gravity": [0, -9.81],
-        "phases": [{"name": "water", "rho0": 1000.0, "mu": 1e-3}, {"name": "air", "rho0": 100.0, "mu": 1e-4}],
-        "solids": [{"type": "tank", "min": [0, 0], "size": [0.2, 0.2]}],
-        "fluids": [{"phase": "water", "min": [0, 0], "size": [0.2, 0.1]},
-                   {"phase": "air", "min": [0, 0.1], "size": [0.2, 0.1]}],
-        "numerics": numerics,
-    })
-    sim = Simulation(scene)
+    sim = Simulation(small_tank(100.0, 1e-4, numerics))
     summary = sim.run(progress=False)
     assert summary["status"] == "ok" and summary["steps"] == 5
     assert np.isfinite(summary["final"]["max_speed"])
@@ -134,15 +143,8 @@ def test_deleted_light_particles_are_counted_by_reason(ti32):
     from sph_taichi.params import derive
     from sph_taichi.state import FLUID
 
-    scene = scene_from_dict({
-        "dim": 2, "domain": {"min": [0, 0], "max": [0.2, 0.2]}, "gravity": [0, -9.81],
-        "phases": [{"name": "water", "rho0": 1000.0, "mu": 1e-3}, {"name": "air", "rho0": 1.0, "mu": 1.8e-5}],
-        "solids": [{"type": "tank", "min": [0, 0], "size": [0.2, 0.2]}],
-        "fluids": [{"phase": "water", "min": [0, 0], "size": [0.2, 0.1]},
-                   {"phase": "air", "min": [0, 0.1], "size": [0.2, 0.1]}],
-        "numerics": {"dx": 0.01, "t_end": 1.0, "u_ref": 1.4, "max_steps": 2, "momentum": "hu_adams",
-                     "mass_modification": "light", "guard": {"remove_escaped": ["air"]}},
-    })
+    scene = small_tank(1.0, 1.8e-5, {"dx": 0.01, "t_end": 1.0, "u_ref": 1.4, "max_steps": 2, "momentum": "hu_adams",
+                                      "mass_modification": "light", "guard": {"remove_escaped": ["air"]}})
     params = derive(scene)
     particles = build_particles(scene, params)
     air = np.flatnonzero((particles.kind == FLUID) & (particles.phase == 1))
@@ -159,15 +161,10 @@ def test_deleted_light_particles_are_counted_by_reason(ti32):
 
 
 def refill_tank(every):
-    return scene_from_dict({
-        "dim": 2, "domain": {"min": [0, 0], "max": [0.2, 0.2]}, "gravity": [0, -9.81],
-        "phases": [{"name": "water", "rho0": 1000.0, "mu": 1e-3}, {"name": "air", "rho0": 1.0, "mu": 1.8e-5}],
-        "solids": [{"type": "tank", "min": [0, 0], "size": [0.2, 0.2]}],
-        "fluids": [{"phase": "water", "min": [0, 0], "size": [0.2, 0.1]}],
-        "air": {"phase": "air", "band_h": 1.0, "refill_every": every},
-        "numerics": {"dx": 0.01, "t_end": 1.0, "u_ref": 1.4, "max_steps": 2, "momentum": "hu_adams",
-                     "mass_modification": "light", "density_diffusion": 0.1, "guard": {"remove_escaped": ["air"]}},
-    })
+    return small_tank(1.0, 1.8e-5, {"dx": 0.01, "t_end": 1.0, "u_ref": 1.4, "max_steps": 2, "momentum": "hu_adams",
+                                     "mass_modification": "light", "density_diffusion": 0.1,
+                                     "guard": {"remove_escaped": ["air"]}},
+                      fluids=(WATER_LAYER,), air={"phase": "air", "band_h": 1.0, "refill_every": every})
 
 
 def test_air_refill_fills_voids_and_the_band_and_nothing_else(ti32):
