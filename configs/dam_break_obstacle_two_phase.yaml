@@ -15,8 +15,9 @@ phases:
   - name: air
     rho0: 1.0
     mu: 1.8e-5
-    # with one sound speed, air under a water column compresses far more than real air
-    density_band: [0.2, 5.0]
+    # with one sound speed, air under a water column compresses far more than real air, and
+    # at 1000:1 the air blown up the far wall by the run-up briefly expands to about 0.2 rho0
+    density_band: [0.05, 5.0]
 solids:
   - type: tank
     name: tank
@@ -42,14 +43,12 @@ numerics:
   momentum: hu_adams
   mass_modification: light
   density_diffusion: 0.1
-  # a thin water film climbing the obstacle's face is pressed into its top corner by the air
-  # (at 100:1); the wall pressure does not stop it, and the particle leaves the wall again with
-  # half its density. The short-range wall force keeps it out (docs/validation.md).
-  wall_repulsion: 0.5
-  guard:
-    # air squeezed between the water and a wall can be driven through the wall layer; such
-    # particles are deleted and counted (removed_air in diagnostics.csv), water never is
-    remove_escaped: [air]
+  # Light air pushed by the water can be driven through the wall layers, which no wall
+  # pressure stops; a thin water film can be pressed into the obstacle's top corner. Every
+  # fluid particle keeps a quarter of a spacing from the solid surfaces (inelastic contact;
+  # counted as wall_contacts in summary.json), so no particle is ever deleted and both
+  # masses stay exactly constant (docs/validation.md).
+  wall_clearance: 0.25
   t_end: 1.0
 output:
   interval: 0.02

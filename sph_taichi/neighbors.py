@@ -146,7 +146,8 @@ class LinkCells:
     # ------------------------------------------------------------------ binning
     def register(self, pairs: list[tuple[object, object]]) -> None:
         """Fields that the reorder permutes into cell order, each with a scratch field of the
-        same shape and type (compile-time: set once, before the first bin)."""
+        same shape and type, which fields of one type may share (compile-time: set once,
+        before the first bin)."""
         self.pairs = list(pairs)
 
     @ti.func
@@ -201,12 +202,10 @@ class LinkCells:
                     self.order[m + 1] = self.order[m]
                     m -= 1
                 self.order[m + 1] = key
-        for k in range(n[None]):
-            src = self.order[k]
-            for pair in ti.static(self.pairs):
-                pair[1][k] = pair[0][src]
-        for k in range(n[None]):
-            for pair in ti.static(self.pairs):
+        for pair in ti.static(self.pairs):  # fields of one type share their scratch: one at a time
+            for k in range(n[None]):
+                pair[1][k] = pair[0][self.order[k]]
+            for k in range(n[None]):
                 pair[0][k] = pair[1][k]
         n[None] = self.cell_start[total]  # removed particles are now past the end
 

@@ -59,3 +59,18 @@ def ensure_taichi(arch: str = "cpu", precision: str = "f32", threads: int | None
         arch, threads, offline_cache = req["arch"], req["threads"], req["offline_cache"]
         fast_math = req["fast_math"]
     return init_taichi(arch, precision, threads, offline_cache, fast_math=fast_math)
+
+
+def release_free_memory(collect: bool = True) -> None:
+    """Hand the heap memory that was freed (the scene build's float64 arrays, the
+    full-capacity copies that load the fields or take a frame) back to the operating system,
+    so that the resident size of a long run is what it holds. glibc only; a no-op elsewhere."""
+    import ctypes
+    import gc
+
+    if collect:
+        gc.collect()
+    try:
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+    except (OSError, AttributeError):
+        pass

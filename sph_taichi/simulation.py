@@ -12,7 +12,8 @@ from .config.schema import Scene
 from .output.run_folder import RunFolder
 from .output.vtk import frame_arrays
 from .params import Params, derive, stages_of
-from .scene.build import ParticleSet, build_particles
+from .scene.build import ParticleSet, build_particles, solids_of, surface_frame
+from .runtime import release_free_memory
 from .solver import REMOVAL_REASONS, CapacityExceeded, Solver, Unstable
 from .state import FLUID, WALL
 
@@ -29,16 +30,19 @@ class Simulation:
         self.params = params or derive(scene, self.stages[0][1])
         ensure_taichi(scene.runtime.arch, self.params.precision, scene.runtime.threads, scene.runtime.offline_cache,
                       fast_math=scene.runtime.fast_math)
-        self.particles = particles if particles is not None else build_particles(scene, self.params)
+        particles = particles if particles is not None else build_particles(scene, self.params)
+        self.n_initial = len(particles)
         self.masses = np.array([p.mass for p in self.params.phases])
         n_ph = len(self.params.phases)
         # counters of earlier stages (the solver's own restart at each stage)
         self._carried = {"removed_why": np.zeros((n_ph, len(REMOVAL_REASONS)), int), "added": 0,
+                         "contacts": np.zeros(n_ph, int),
                          "inflow": np.zeros(n_ph, int), "outflow": np.zeros(n_ph, int)}
         self.open_regions = any(m == "open" for _, m in self.stages) and (
             scene.boundaries.inflow is not None or scene.boundaries.outflow is not None)
         t0 = time.perf_counter()
-        self.solver = Solver(self.params, self.particles)
+        self.solver = Solver(self.params, particles)
+        del particles  # the fields hold the particles now; the float64 set-up copy goes
         self.solver.initialise()
         self.setup_s = time.perf_counter() - t0
         self.limit_counts = {"acoustic": 0, "force": 0, "viscous": 0, "skin": 0}
@@ -51,6 +55,7 @@ class Simulation:
 
             self.probes = ProbeSet(scene.probes, self)
         self.initial = self.diagnostics(self.snapshot(), 0.0)
+        release_free_memory()
 
     # ------------------------------------------------------------------ state
     @property
@@ -73,6 +78,7 @@ class Simulation:
         why = self._carried["removed_why"] + s.removed_why.to_numpy()
         return {"removed": why.sum(axis=1), "removed_why": why,
                 "added": self._carried["added"] + s.added,
+                "contacts": self._carried["contacts"] + s.contacts.to_numpy(),
                 "inflow": self._carried["inflow"] + s.inflow_count.to_numpy(),
                 "outflow": self._carried["outflow"] + s.outflow_count.to_numpy()}
 
@@ -90,6 +96,8 @@ class Simulation:
                 row[f"removed_{ph.name}"] = int(c["removed"][k])
             if self.params.air_refill is not None and k == self.params.air_refill["phase"]:
                 row[f"added_{ph.name}"] = int(c["added"])
+            if self.params.wall_clearance > 0.0:
+                row[f"contacts_{ph.name}"] = int(c["contacts"][k])
             if self.open_regions:
                 row[f"inflow_{ph.name}"] = int(c["inflow"][k]) * ph.mass
                 row[f"outflow_{ph.name}"] = int(c["outflow"][k]) * ph.mass
@@ -125,14 +133,23 @@ class Simulation:
         n_before = int(np.sum(snap["kind"] == FLUID))
         particles = ParticleSet(x=x[keep], v=snap["v"][keep], rho=snap["rho"][keep], phase=snap["phase"][keep],
                                 kind=snap["kind"][keep], slip=snap["slip"][keep], id=snap["id"][keep])
+        if params.wall_clearance > 0.0:
+            wall = particles.kind == WALL
+            sd, normal = surface_frame(solids_of(self.scene, params), particles.x[wall], params.dx)
+            particles.wall_sdf = np.zeros(len(particles.x))
+            particles.wall_normal = np.zeros_like(particles.x)
+            particles.wall_sdf[wall], particles.wall_normal[wall] = sd, normal
         solver = Solver(params, particles)
         solver.t, solver.steps = old.t, old.steps
         solver.next_id[None] = int(old.next_id[None])
         solver.initialise()
+        dropped = int(len(snap["x"]) - int(keep.sum()))
         self.solver, self.params = solver, params
+        del old, snap
+        release_free_memory()
         self.events.append({"t": self.t, "step": self.steps, "stage": mode,
                             "fluid_particles": int(np.sum(particles.kind == FLUID)),
-                            "dropped_region_particles": int(len(snap["x"]) - int(keep.sum())),
+                            "dropped_region_particles": dropped,
                             "fluid_before": n_before})
 
     # ------------------------------------------------------------------ loop
@@ -168,6 +185,8 @@ class Simulation:
                     folder.frames.put(out_index, self.t, points, data)
             for obs in observers:
                 obs(self, snap)
+            del snap
+            release_free_memory(collect=False)  # the frame's copies, so the run's resident size stays flat
             out_index += 1
             blocked_s += time.perf_counter() - tb
             return row
@@ -268,6 +287,9 @@ class Simulation:
             why = self.counters()["removed_why"]
             out["removed"] = {self.params.phases[k].name: dict(zip(REMOVAL_REASONS, map(int, why[k])))
                               for k in self.params.remove_escaped}
+        if self.params.wall_clearance > 0.0:
+            c = self.counters()
+            out["wall_contacts"] = {ph.name: int(c["contacts"][k]) for k, ph in enumerate(self.params.phases)}
         if info is not None:
             out["unstable"] = info
         return out

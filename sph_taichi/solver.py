@@ -120,11 +120,13 @@ class Solver:
         self.eos_p, self.eos_rho = make_eos(self.gamma7)
         self.has_walls = bool(np.any(particles.kind == WALL))
         self.wall_rep = params.wall_repulsion > 0.0 and self.has_walls
+        self.clear = params.wall_clearance > 0.0 and self.has_walls
+        self.contacts = ti.field(ti.i32, shape=self.n_phases)  # moves back to the wall clearance
         self.periodic_axes = tuple(sorted(params.periodic))
         periodic = tuple(a in params.periodic for a in range(dim))
         shifted = any(any(s != 0.0 for s in params.periodic[a]) for a in params.periodic)
 
-        self.state = ParticleState(dim, self.capacity, real, self.n_phases, sgs=self.sgs)
+        self.state = ParticleState(dim, self.capacity, real, self.n_phases, sgs=self.sgs, clearance=self.clear)
         lo = np.minimum(particles.x.min(axis=0), params.domain_lo) if n else np.array(params.domain_lo)
         hi = np.maximum(particles.x.max(axis=0), params.domain_hi) if n else np.array(params.domain_hi)
         self.cell_min = params.support + SKIN * params.h
@@ -142,11 +144,11 @@ class Solver:
              "c_mu": real, "eta2h2": real, "cs_dx2": real, "gravity": vec, "lo": vec, "hi": vec,
              "p_b": real, "dt": real, "skin": real, "c0": real,
              "alpha_c0_h": real, "delta_c0_h": real, "inv_c02": real, "dx": real,
-             "in_x0": real, "in_x1": real, "out_x0": real, "out_x1": real, "rep2": real, "rep_D": real},
+             "in_x0": real, "in_x1": real, "out_x0": real, "out_x1": real, "rep2": real, "clear": real},
             shape=())
         self.ph = ti.Struct.field(
             {"rho0": real, "mass": real, "B": real, "gamma": real, "inv_gamma": real, "mu": real,
-             "band_lo": real, "band_hi": real},
+             "band_lo": real, "band_hi": real, "rep_D": real},
             shape=self.n_phases)
         self._set_params()
         self.state.load(particles.arrays())
@@ -189,7 +191,7 @@ class Solver:
         m.inv_c02 = 1.0 / P.c0**2
         m.dx = P.dx
         m.rep2 = (P.wall_repulsion * P.dx) ** 2
-        m.rep_D = (0.1 * P.c0) ** 2
+        m.clear = P.wall_clearance * P.dx
         if P.inflow is not None:
             m.in_x0, m.in_x1 = P.inflow["lo"][0], P.inflow["hi"][0]
         if P.outflow is not None:
@@ -199,6 +201,11 @@ class Solver:
             e = self.ph[k]
             e.rho0, e.mass, e.B, e.gamma, e.inv_gamma, e.mu = ph.rho0, ph.mass, ph.B, ph.gamma, 1.0 / ph.gamma, ph.mu
             e.band_lo, e.band_hi = ph.density_band
+            # the wall force's D: one acceleration scale for all phases, or one pressure scale
+            scale = 1.0
+            if P.wall_repulsion_scaling == "pressure":
+                scale = max(q.rho0 for q in P.phases) / ph.rho0
+            e.rep_D = (0.1 * P.c0) ** 2 * scale
             self.ph[k] = e
 
     def state_dtype(self):
@@ -274,11 +281,13 @@ class Solver:
         return ti.Struct(k=k, rho=s.rho[i], p=s.p[i], v=s.v[i], mu=mu, m=self.ph[k].mass,
                          drho=0.0, a=zero, gv=ti.Matrix.zero(self.real, self.dim, self.dim),
                          # run-time constants, read once per particle rather than per pair
-                         support2=P.support2, reach2=(ti.sqrt(P.support2) + P.skin) ** 2, inv_h=P.inv_h,
+                         support2=P.support2, inv_h=P.inv_h,
                          alpha_g=P.alpha * P.inv_h, half_dt=0.5 * P.dt, volume=P.volume, h=P.h,
                          eta2h2=P.eta2h2, c_mu=P.c_mu, alpha_c0_h=P.alpha_c0_h, delta_c0_h=P.delta_c0_h,
                          hydro=self.ph[k].rho0 * P.inv_c02 * P.gravity, wall_fraction=0.0,
-                         p_floor=P.p_b, rep2=P.rep2, rep_D=P.rep_D)
+                         p_floor=P.p_b, rep2=P.rep2, rep_D=self.ph[k].rep_D,
+                         # wall clearance: distance to the solid's surface and the normal there
+                         sd=BIG, nrm=zero, half_dx=0.5 * P.dx)
 
     @ti.func
     def _neighbour(self, acc: ti.template(), j):
@@ -352,16 +361,16 @@ class Solver:
     @ti.func
     def _continuity_task(self, i, j, r, acc: ti.template()):
         s = self.state
-        if r.dot(r) < acc.reach2:
-            v_b = s.v[j]  # zero for (static) walls
-            rm = r - acc.half_dt * (acc.v - v_b)  # the pair at the midpoint x^{n+1/2}
-            r2 = rm.dot(rm)
-            if r2 < acc.support2 and r2 > 0.0:
-                self._continuity_pair(acc, j, v_b, rm, r2)
+        # one test per candidate, at the midpoint (a pre-test at x^{n+1} would be a second
+        # unpredictable branch; the skin makes the two tests select the same pairs anyway)
+        v_b = s.v[j]  # zero for (static) walls
+        rm = r - acc.half_dt * (acc.v - v_b)  # the pair at the midpoint x^{n+1/2}
+        r2 = rm.dot(rm)
+        if r2 < acc.support2 and r2 > 0.0:
+            self._continuity_pair(acc, j, v_b, rm, r2)
 
     @ti.func
     def _continuity_pair(self, acc: ti.template(), j, v_b, rm, r2):
-        s = self.state
         m_b, rho_b, p_b, mu_b, wall, visc = self._neighbour(acc, j)
         gradW = self.grad_w(acc, rm, r2)
         m_c = m_b
@@ -523,6 +532,9 @@ class Solver:
                     # Monaghan (1994) boundary force, (p1, p2) = (4, 2): zero at r0, repulsive inside
                     q2 = acc.rep2 / r2
                     acc.a += (acc.rep_D * (q2 * q2 - q2) / r2) * r
+            if ti.static(self.clear):
+                if wall:
+                    self._clearance_pair(acc, j, r)
             if visc:
                 v_v = s.v[j]
                 if ti.static(self.has_walls):
@@ -541,6 +553,26 @@ class Solver:
                     acc.wall_fraction += acc.volume * acc.alpha_g * self.kernel.f(ti.sqrt(r2) * acc.inv_h) * acc.h
 
     @ti.func
+    def _clearance_pair(self, acc: ti.template(), j, r):
+        """The solid as the union of its wall particles' lattice cells (squares of side dx): the
+        distance of particle a to the surface is the least distance to one of those cells, and
+        the normal points from that cell's nearest point to a. Inside a cell (a has got into the
+        wall layer), the wall particle's own depth and surface normal say where the surface is."""
+        s = self.state
+        q = ti.abs(r) - acc.half_dx
+        out = ti.max(q, 0.0)
+        d_out = out.norm()
+        d = d_out + ti.min(q.max(), 0.0)
+        if d < acc.sd:
+            if d_out > 0.0:
+                acc.sd = d
+                for a in ti.static(range(self.dim)):
+                    acc.nrm[a] = ti.math.sign(r[a]) * out[a] / d_out
+            else:
+                acc.nrm = s.wall_n[j]
+                acc.sd = ti.min(s.wall_sd[j] + r.dot(acc.nrm), d)
+
+    @ti.func
     def _momentum(self):
         s = self.state
         g = self.prm[None].gravity
@@ -550,6 +582,9 @@ class Solver:
                 acc = self._own(i)
                 self.cells.for_each_neighbor(i, s.x[i], s.x, self._momentum_task, acc)
                 s.a[i] = acc.a + g
+                if ti.static(self.clear):
+                    s.wall_sd[i] = acc.sd
+                    s.wall_n[i] = acc.nrm
                 if ti.static(len(self.remove_escaped) > 0 and self.has_walls):
                     # a light particle driven into a wall layer (most of its support is wall) has
                     # escaped the fluid: it is deleted and counted, as if it had left the domain
@@ -573,6 +608,16 @@ class Solver:
                 k = self.phase_of(i)
                 if advance:
                     s.v[i] += 0.5 * P.dt * s.a[i]
+                if ti.static(self.clear):
+                    # inelastic contact: back to the clearance along the normal, no velocity into the wall
+                    sd = s.wall_sd[i]
+                    if sd < P.clear and s.kind[i] == FLUID:
+                        nrm = s.wall_n[i]
+                        s.x[i] = self.wrap(s.x[i] + (P.clear - sd) * nrm)
+                        vn = s.v[i].dot(nrm)
+                        if vn < 0.0:
+                            s.v[i] -= vn * nrm
+                        ti.atomic_add(self.contacts[k], 1)
                 xi = s.x[i]
                 rho = s.rho[i]
                 v2 = s.v[i].dot(s.v[i])

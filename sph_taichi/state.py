@@ -18,12 +18,19 @@ NO_SLIP, FREE_SLIP = 0, 1
 
 
 def capacity_bucket(n: int, minimum: int = 1024) -> int:
-    """Round a size up to the next of 1024 * 2^(k/2): few distinct shapes, so compiled
-    kernels are shared (through the offline cache) by scenes of similar size."""
+    """Round a size up to the next of 1024 * 2^(k/4): few distinct shapes, so compiled
+    kernels are shared (through the offline cache) by scenes of similar size, and at most
+    19 % of the storage unused."""
     n = max(int(n), minimum)
-    k = math.ceil(2.0 * math.log2(n / minimum) - 1e-9)
-    size = minimum * 2.0 ** (k / 2.0)
+    k = math.ceil(4.0 * math.log2(n / minimum) - 1e-9)
+    size = minimum * 2.0 ** (k / 4.0)
     return int(math.ceil(size / 256.0) * 256)
+
+
+def _signature(field):
+    if isinstance(field, ti.MatrixField):
+        return ("matrix" if field.ndim == 2 else "vector", field.n, field.m, field.dtype)
+    return ("scalar", field.dtype)
 
 
 def _twin(field, capacity):
@@ -49,7 +56,8 @@ class ParticleState:
              (only with more than one phase)
     """
 
-    def __init__(self, dim: int, capacity: int, real, n_phases: int, *, sgs: bool = False):
+    def __init__(self, dim: int, capacity: int, real, n_phases: int, *, sgs: bool = False,
+                 clearance: bool = False):
         self.dim = dim
         self.capacity = capacity
         self.real = real
@@ -69,6 +77,10 @@ class ParticleState:
         self.rho_w = ti.Vector.field(n_phases, real, shape=capacity) if multi else None
         self.p_w = ti.Vector.field(n_phases, real, shape=capacity) if multi else None
         self.v_ghost_k = ti.Matrix.field(n_phases, dim, real, shape=capacity) if multi else None
+        # wall clearance: a wall particle's signed distance to the surface and the outward normal;
+        # for a fluid particle, between the momentum walk and the kick, its own estimates of both
+        self.wall_sd = sca() if clearance else None
+        self.wall_n = vec() if clearance else None
         # fields that persist across the reorder, each with a scratch twin; the continuity walk
         # runs before the wall pass, so the wall values it reads must move with their particles
         persistent = [self.x, self.v, self.a, self.rho, self.phase, self.kind, self.slip, self.id]
@@ -76,7 +88,18 @@ class ParticleState:
             persistent.append(self.v_ghost)
         if multi:
             persistent += [self.rho_w, self.v_ghost_k] if sgs else [self.rho_w]
-        self._reorder = [(f, _twin(f, capacity)) for f in persistent]
+        if clearance:
+            persistent += [self.wall_sd, self.wall_n]
+        # one scratch field per field type, shared by every field of that type: the reorder
+        # permutes the fields one after another through it
+        scratch = {}
+        self._reorder = []
+        for f in persistent:
+            key = _signature(f)
+            if key not in scratch:
+                scratch[key] = _twin(f, capacity)
+            self._reorder.append((f, scratch[key]))
+        self._scratch = list(scratch.values())
 
     def reorder_pairs(self):
         """(field, scratch) pairs that the link cells permute into cell order."""
@@ -90,7 +113,7 @@ class ParticleState:
         """Bytes of field storage per unit of capacity, scratch twins included."""
         sizes = {ti.f32: 4, ti.f64: 8, ti.i32: 4, ti.u8: 1}
         fields = [f for f in vars(self).values() if isinstance(f, (ti.Field, ti.MatrixField))]
-        fields += [twin for _, twin in self._reorder]
+        fields += self._scratch
         total = 0
         for f in fields:
             if f.shape != (self.capacity,):
@@ -129,6 +152,11 @@ class ParticleState:
             put(self.rho_w, np.zeros((n, self.n_phases)), real_np, (self.n_phases,))
             put(self.p_w, np.zeros((n, self.n_phases)), real_np, (self.n_phases,))
             put(self.v_ghost_k, np.zeros((n, self.n_phases, self.dim)), real_np, (self.n_phases, self.dim))
+        if self.wall_sd is not None:
+            if "wall_sdf" not in arrays:
+                raise ValueError("wall clearance is on but the particle set carries no wall surface frame")
+            put(self.wall_sd, arrays["wall_sdf"], real_np)
+            put(self.wall_n, arrays["wall_normal"], real_np, (self.dim,))
         self.n[None] = n
 
     def snapshot(self, names=("x", "v", "rho", "p", "phase", "kind", "id")) -> dict[str, np.ndarray]:

@@ -59,3 +59,16 @@ def test_stress_quick_smallest_run_writes_into_out(tmp_path):
                      "roughness_dx", "max_speed_c0", "peak_rss_mb"])
     assert float(rows[0]["mass_drift"]) == 0.0
     assert "<!-- stress_quick:begin -->" in (tmp_path / "stability.md").read_text()
+
+
+def test_profile_step_times_the_three_states_and_leaves_docs_alone():
+    before = (ROOT / "docs" / "benchmarks.md").read_text()
+    out = run_script("scripts/profile_step.py", "--steps", "3", "--t-late", "0.001", "--no-doc")
+    rows = [line for line in out.splitlines() if line.startswith("| ") and " s | " in line]
+    assert [r.split(" | ")[0] for r in rows] == ["| on the lattice (first steps)", "| jittered by up to 0.25 dx",
+                                                 "| developed (after t = 0.001 s)"]
+    for r in rows:
+        cells = r.strip("| ").split(" | ")
+        ms, walk1, walk2 = float(cells[2]), float(cells[3].split()[0]), float(cells[4].split()[0])
+        assert 0 < walk2 <= walk1 < ms
+    assert (ROOT / "docs" / "benchmarks.md").read_text() == before

@@ -106,13 +106,16 @@ def test_steady_channel_mass_and_fluxes(ti32):
 
 
 def tilted_channel(extra=()):
-    """The stepped channel's main region alone, periodic with its shift, water only."""
+    """The stepped channel's main region alone, periodic with its shift, water only. At this coarse
+    spacing, without the wall clearance, a splash left the domain at t = 0.28 s after changes that
+    only alter rounding (the run had passed before them); with it (60 contacts in this run) it
+    does not. The walls are not what this scene tests."""
     return load_scene(CONFIGS / "stepped_channel_d080.yaml", [
         "boundaries={}", "air=null", "probes=[]", "phases=[{name: water, rho0: 1000.0, mu: 1.0e-3}]",
         "numerics.guard.remove_escaped=[]",
         "fluids=[{phase: water, min: [0.0, -0.1], size: [0.35, 0.12]}]", "numerics.dx=0.0125",
         "numerics.t_end=0.3", "numerics.momentum=paper", "numerics.mass_modification=none",
-        "numerics.density_diffusion=0.0", *extra])
+        "numerics.density_diffusion=0.0", "numerics.wall_clearance=0.25", *extra])
 
 
 def test_tilted_periodic_channel_conserves_mass_exactly(ti32):

@@ -224,3 +224,28 @@ def test_air_refill_is_counted_in_the_diagnostics_and_off_by_default(ti32):
     row = sim.diagnostics(sim.snapshot(), 0.0)
     assert summary["status"] == "ok" and row["added_air"] == sim.counters()["added"] > 0
     assert "added_air" not in Simulation(refill_tank(None)).diagnostics(sim.snapshot(), 0.0)
+
+
+def test_obstacle_scene_keeps_every_particle_with_the_wall_clearance(ti32):
+    """The shipped two-phase obstacle scene, coarse (dx = 14.6 mm), to t = 0.6 s (the collapse, the
+    impact on the obstacle and the far wall): without the clearance air is driven through the
+    walls and leaves the tank; with it nothing is deleted, the contacts are counted, and both
+    masses are exactly those of the start."""
+    def run(clearance):
+        scene = load_scene(CONFIGS / "dam_break_obstacle_two_phase.yaml",
+                           ["numerics.dx=0.0146", "numerics.t_end=0.6", "output.interval=0.1",
+                            f"numerics.wall_clearance={clearance}"])
+        assert not scene.numerics.guard.remove_escaped
+        sim = Simulation(scene)
+        return sim, sim.solver.state.n_active, sim.run(progress=False)
+
+    shipped = load_scene(CONFIGS / "dam_break_obstacle_two_phase.yaml").numerics.wall_clearance
+    assert shipped > 0
+    _, _, without = run(0.0)
+    assert without["status"] == "unstable" and "left the domain" in without["unstable"]["reason"]
+    sim, n0, summary = run(shipped)
+    assert summary["status"] == "ok" and summary["t"] == pytest.approx(0.6)
+    assert "removed" not in summary
+    assert sim.solver.state.n_active == n0
+    assert summary["final"]["mass"]["water"]["exact"] and summary["final"]["mass"]["air"]["exact"]
+    assert summary["wall_contacts"]["air"] > 0

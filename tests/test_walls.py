@@ -89,3 +89,165 @@ def test_wall_force_pushes_a_particle_out_of_the_wall_layer(ti64):
 
     assert highest(0.5) > 0.5 * dx  # back at (or above) the first fluid row
     assert highest(0.0) < 0.0       # still inside the wall's face
+
+
+# ---------------------------------------------------------------- wall clearance
+
+def clearance_tank(clearance: float, water=((0.07, 0.0), (0.01, 0.01)), gravity=(0.0, -9.81), phases=None):
+    return scene_from_dict({
+        "dim": 2, "domain": {"min": [0, 0], "max": [0.16, 0.16]}, "gravity": list(gravity),
+        "phases": phases or [{"name": "water", "rho0": 1000.0, "mu": 1e-3}],
+        "solids": [{"type": "tank", "min": [0, 0], "size": [0.16, 0.16]},
+                   {"type": "box", "min": [0.10, 0.0], "size": [0.04, 0.04]}],
+        "fluids": [{"phase": "water", "min": list(water[0]), "size": list(water[1])}],
+        "numerics": {"dx": 0.01, "t_end": 1.0, "u_ref": 1.0, "precision": "f64", "artificial_viscosity": 0.0,
+                     "wall_clearance": clearance},
+    })
+
+
+def test_wall_particles_know_their_depth_and_the_surface_normal():
+    from sph_taichi.scene.build import solids_of, surface_frame
+
+    scene = clearance_tank(0.25)
+    params = derive(scene)
+    p = build_particles(scene, params)
+    wall = p.kind == WALL
+    x, sd, n = p.x[wall], p.wall_sdf[wall], p.wall_normal[wall]
+    dx = params.dx
+    np.testing.assert_allclose(np.linalg.norm(n, axis=1), 1.0)
+    assert np.all(sd < 0) and np.isclose(sd.max(), -0.5 * dx)
+    # the floor's first row, away from the corners and the box: depth dx/2, normal straight up
+    row = (np.abs(x[:, 1] + 0.5 * dx) < 1e-9) & (x[:, 0] > 0.02) & (x[:, 0] < 0.09)
+    assert row.sum() == 7
+    np.testing.assert_allclose(sd[row], -0.5 * dx)
+    np.testing.assert_allclose(n[row], [[0.0, 1.0]] * 7, atol=1e-9)
+    # the box's top row: normal up; its left column: normal to -x; the top left corner: the bisector
+    top = (np.abs(x[:, 1] - 0.035) < 1e-9) & (x[:, 0] > 0.11) & (x[:, 0] < 0.13)
+    np.testing.assert_allclose(n[top], [[0.0, 1.0]] * top.sum(), atol=1e-9)
+    assert top.sum() == 2
+    corner = np.flatnonzero(np.all(np.abs(x - [0.105, 0.035]) < 1e-9, axis=1))
+    assert corner.size == 1
+    np.testing.assert_allclose(n[corner[0]], [-np.sqrt(0.5), np.sqrt(0.5)], atol=1e-6)
+    # the tank's floor-wall corner, outside the inner box in both axes: the distance to the corner
+    c = np.flatnonzero(np.all(np.abs(x - [-0.005, -0.005]) < 1e-9, axis=1))
+    np.testing.assert_allclose(sd[c], -np.sqrt(0.5) * dx)
+    # the stepped chute: distance to the profile, not to the polygon's underside
+    stepped = scene_from_dict({
+        "dim": 2, "domain": {"min": [-0.2, -0.3], "max": [0.4, 0.1]}, "gravity": [0.0, -9.81],
+        "phases": [{"name": "water", "rho0": 1000.0, "mu": 1e-3}],
+        "solids": [{"type": "steps", "origin": [0.0, 0.0], "step_height": 0.05, "step_length": 0.1,
+                    "count": 2, "upstream": 0.1, "downstream": 0.1}],
+        "fluids": [{"phase": "water", "min": [-0.1, 0.0], "size": [0.05, 0.05]}],
+        "numerics": {"dx": 0.01, "t_end": 1.0, "u_ref": 1.0, "wall_clearance": 0.25},
+    })
+    sp = derive(stepped)
+    ps = build_particles(stepped, sp)
+    sw = ps.kind == WALL
+    assert ps.wall_sdf[sw].min() > -sp.wall_thickness - 0.5 * sp.dx
+    sd2, n2 = surface_frame(solids_of(stepped, sp), ps.x[sw], sp.dx)
+    np.testing.assert_array_equal(sd2, ps.wall_sdf[sw])
+
+
+def drop(clearance: float, y0: float, v0: float, steps: int = 1):
+    """One water particle above the floor at (0.075, y0) moving down at v0."""
+    scene = clearance_tank(clearance)
+    params = derive(scene)
+    particles = build_particles(scene, params)
+    i = np.flatnonzero(particles.kind == FLUID)
+    assert i.size == 1
+    particles.x[i[0]] = [0.075, y0]
+    particles.v[i[0]] = [0.0, v0]
+    sim = Simulation(scene, params, particles)
+    lowest = np.inf
+    for _ in range(steps):
+        dt, _ = sim.solver.next_dt()
+        sim.solver.step(dt)
+        snap = sim.snapshot()
+        k = np.flatnonzero(snap["kind"] == FLUID)[0]
+        lowest = min(lowest, snap["x"][k][1])
+    return snap["x"][k], snap["v"][k], sim.counters()["contacts"], params
+
+
+def test_clearance_moves_a_particle_back_to_d_min_and_stops_it_going_in(ti64):
+    dx = 0.01
+    # moving down 0.26 dx above the floor's surface (y = 0): after one step it would be below 0.25 dx
+    x_on, v_on, contacts, params = drop(0.25, 0.26 * dx, -1.0)
+    x_off, v_off, _, _ = drop(0.0, 0.26 * dx, -1.0)
+    assert x_off[1] < 0.25 * dx and v_off[1] < 0.0  # without it the particle goes on into the wall
+    # with it: exactly at the clearance (the nearest wall particle's plane is the floor), at rest normal to it
+    np.testing.assert_allclose(x_on[1], 0.25 * dx, rtol=1e-9)
+    assert v_on[1] == 0.0
+    np.testing.assert_allclose(x_on[0], x_off[0])  # the tangential motion is left alone
+    assert contacts.tolist() == [1]
+
+
+def test_clearance_takes_a_particle_out_of_the_wall_layer(ti64):
+    dx = 0.01
+    x, v, contacts, _ = drop(0.25, -0.3 * dx, 0.0, steps=20)  # inside the first wall row
+    assert x[1] >= 0.25 * dx - 1e-12
+    assert contacts[0] >= 1
+
+
+def test_clearance_leaves_a_tank_at_rest_untouched(ti64):
+    """Particles on the lattice sit 0.5 dx from the walls: with the clearance on, a tank at rest
+    runs bit-identically to the one without it, and no contact is counted."""
+    def run(clearance):
+        scene = clearance_tank(clearance, water=((0.0, 0.0), (0.10, 0.06)))
+        sim = Simulation(scene)
+        for _ in range(30):
+            dt, _ = sim.solver.next_dt()
+            sim.solver.step(dt)
+        return sim.snapshot(), sim.counters()["contacts"]
+
+    on, contacts = run(0.25)
+    off, _ = run(0.0)
+    assert contacts.tolist() == [0]
+    for name in ("x", "v", "rho", "p"):
+        np.testing.assert_array_equal(on[name], off[name])
+
+
+def test_wall_force_pressure_scaling_gives_each_phase_the_same_force_per_volume(ti64):
+    phases = [{"name": "water", "rho0": 1000.0, "mu": 1e-3}, {"name": "air", "rho0": 1.0, "mu": 1.8e-5}]
+    out = {}
+    for scaling in ("acceleration", "pressure"):
+        scene = scene_from_dict({
+            "dim": 2, "domain": {"min": [0, 0], "max": [0.16, 0.16]}, "gravity": [0.0, -9.81], "phases": phases,
+            "solids": [{"type": "tank", "min": [0, 0], "size": [0.16, 0.16]}],
+            "fluids": [{"phase": "water", "min": [0, 0], "size": [0.08, 0.04]},
+                       {"phase": "air", "min": [0.08, 0], "size": [0.08, 0.04]}],
+            "numerics": {"dx": 0.01, "t_end": 1.0, "u_ref": 1.0, "precision": "f64", "wall_repulsion": 0.5,
+                         "wall_repulsion_scaling": scaling},
+        })
+        sim = Simulation(scene)
+        out[scaling] = (sim.solver.ph.rep_D.to_numpy(), sim.params.c0)
+    D, c0 = out["acceleration"]
+    np.testing.assert_allclose(D, [(0.1 * c0) ** 2] * 2)
+    Dp, _ = out["pressure"]
+    np.testing.assert_allclose(Dp, [(0.1 * c0) ** 2, 1000.0 * (0.1 * c0) ** 2])
+
+
+def test_clearance_survives_the_stage_switch(ti32):
+    """The stepped channel switches from inflow/outflow to periodic: the new stage's solver gets
+    the surface frame of its own walls."""
+    from sph_taichi.config import load_scene
+    from sph_taichi.scene.build import solids_of, surface_frame
+
+    from conftest import CONFIGS
+
+    scene = load_scene(CONFIGS / "stepped_channel_d080.yaml", [
+        "numerics.dx=0.0125", "numerics.t_end=0.06", "boundaries.stages.1.t=0.03", "probes=[]", "air.band_h=2",
+        "numerics.wall_clearance=0.25"])
+    sim = Simulation(scene)
+    summary = sim.run(progress=False)
+    assert summary["status"] == "ok"
+    assert [e["stage"] for e in summary["stages"]] == ["periodic"]
+    st = sim.solver.state
+    n = st.n_active
+    wall = st.kind.to_numpy()[:n] == WALL
+    x = st.x.to_numpy()[:n][wall].astype(np.float64)
+    sd = st.wall_sd.to_numpy()[:n][wall]
+    normal = st.wall_n.to_numpy()[:n][wall]
+    sd_ref, n_ref = surface_frame(solids_of(scene, sim.params), x, sim.params.dx)
+    np.testing.assert_allclose(sd, sd_ref, atol=1e-4 * sim.params.dx)
+    np.testing.assert_allclose(normal, n_ref, atol=1e-4)
+    assert np.all(sd < 0)

@@ -143,8 +143,6 @@ def format_validation_error(source: str, exc: ValidationError) -> list[str]:
 
 def load_scene(path: str | Path, overrides: list[str] | None = None, *, check_geometry: bool = True) -> Scene:
     """Read, override and validate a scene; raise ConfigError listing every problem."""
-    from .validate import validate_scene
-
     source = str(path)
     data = read_yaml(path)
     for text in overrides or []:

@@ -249,6 +249,21 @@ class Numerics(Strict):
         "dx from the nearest wall particle, so a reach of 0.5 acts only on a particle that has gone halfway "
         "into the wall layer (a thin film pressed into a convex corner, which the wall pressure alone does "
         "not stop).")
+    wall_clearance: float = Field(
+        0.0, ge=0, le=0.5,
+        description="Least distance d_min, in units of dx, that a fluid particle keeps from a solid surface (0: off, "
+        "compiled out). The solid is taken as the union of its wall particles' lattice cells; a fluid particle "
+        "closer than d_min to the nearest cell after a step (or inside one, where the wall particle's depth and "
+        "surface normal place the surface) is moved back to d_min along the normal and loses its velocity "
+        "component into the wall (an inelastic contact). Particles on the lattice sit 0.5 dx from the surface. "
+        "Contacts are counted (wall_contacts in summary.json, contacts_<phase> in diagnostics.csv). Mass is "
+        "untouched: this keeps a light phase, which the wall pressure cannot hold against the heavy one, out of "
+        "the wall layers without deleting it.")
+    wall_repulsion_scaling: Literal["acceleration", "pressure"] = Field(
+        "acceleration", description="How D of the wall force depends on the phase: acceleration (the same D "
+        "for every phase), or pressure (D_k = (0.1 c0)^2 rho0_max / rho0_k: the same force per unit volume, "
+        "so a light phase pushed by the heavy one's pressure is held off the wall as firmly as the heavy "
+        "phase; the same as acceleration in a single-phase scene).")
     c0: Optional[float] = Field(None, gt=0, description="[m/s] Sound speed; null derives c0_factor * u_ref.")
     c0_factor: float = Field(10.0, gt=0, description="c0 = c0_factor * u_ref when c0 is null.")
     u_ref: Optional[float] = Field(

@@ -25,31 +25,22 @@ class CubicSpline:
         """Normalisation for h = 1 (Eq. 12 shape)."""
         return {1: 1.0, 2: 15.0 / (7.0 * math.pi), 3: 3.0 / (2.0 * math.pi)}[dim]
 
+    # Without branches: (1 - q)_+ and (2 - q)_+ give the same numbers bit for bit as the
+    # piecewise form (the missing terms are exact zeros), and whether q < 1 is random for a
+    # disordered particle cloud, which a branch would mispredict about every other pair.
     @staticmethod
     @ti.func
     def f(q):
-        out = 0.0
-        if q < 1.0:
-            a = 2.0 - q
-            b = 1.0 - q
-            out = (a * a * a - 4.0 * b * b * b) / 6.0
-        elif q < 2.0:
-            a = 2.0 - q
-            out = a * a * a / 6.0
-        return out
+        a = ti.max(2.0 - q, 0.0)
+        b = ti.max(1.0 - q, 0.0)
+        return (a * a * a - 4.0 * b * b * b) / 6.0
 
     @staticmethod
     @ti.func
     def df(q):
-        out = 0.0
-        if q < 1.0:
-            a = 2.0 - q
-            b = 1.0 - q
-            out = 0.5 * (4.0 * b * b - a * a)
-        elif q < 2.0:
-            a = 2.0 - q
-            out = -0.5 * a * a
-        return out
+        a = ti.max(2.0 - q, 0.0)
+        b = ti.max(1.0 - q, 0.0)
+        return 0.5 * (4.0 * b * b - a * a)
 
     @staticmethod
     def f_np(q):

@@ -88,12 +88,11 @@ def artificial_viscosity_monaghan(m_b, rho_a, rho_b, v_ab, r_ab, r2, alpha_c0_h,
     """Monaghan (1992) artificial viscosity, -m_b Pi_ab grad_a W_ab with
     Pi_ab = -alpha c0 h (v_ab . r_ab) / (rho_ab (r^2 + 0.01 h^2)), rho_ab = (rho_a + rho_b)/2,
     for approaching pairs (v_ab . r_ab < 0) only."""
-    out = gradW * 0.0
-    vr = v_ab.dot(r_ab)
-    if vr < 0.0:
-        pi_ab = -alpha_c0_h * vr / (0.5 * (rho_a + rho_b) * (r2 + eta2h2))
-        out = -m_b * pi_ab * gradW
-    return out
+    # min(vr, 0) rather than a branch: whether a pair approaches is random in a disordered
+    # cloud, and a mispredicted branch costs more than the few operations it would skip
+    vr = ti.min(v_ab.dot(r_ab), 0.0)
+    pi_ab = -alpha_c0_h * vr / (0.5 * (rho_a + rho_b) * (r2 + eta2h2))
+    return -m_b * pi_ab * gradW
 
 
 # ---------------------------------------------------------------- density diffusion

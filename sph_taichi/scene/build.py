@@ -27,10 +27,17 @@ class ParticleSet:
     slip: np.ndarray
     id: np.ndarray
     inflow_rows: dict | None = None  # per lattice row of the inflow region: y, u, rho, phase, cursor
+    # per particle, for wall particles: signed distance to the solid surface (negative inside)
+    # and the unit outward normal there (zeros for fluid); used by numerics.wall_clearance
+    wall_sdf: np.ndarray | None = None
+    wall_normal: np.ndarray | None = None
 
     def arrays(self) -> dict[str, np.ndarray]:
-        return dict(x=self.x, v=self.v, rho=self.rho, phase=self.phase, kind=self.kind, slip=self.slip,
-                    id=self.id)
+        out = dict(x=self.x, v=self.v, rho=self.rho, phase=self.phase, kind=self.kind, slip=self.slip,
+                   id=self.id)
+        if self.wall_sdf is not None:
+            out["wall_sdf"], out["wall_normal"] = self.wall_sdf, self.wall_normal
+        return out
 
     def __len__(self) -> int:
         return len(self.x)
@@ -53,6 +60,38 @@ def min_solid_distance(solids, points: np.ndarray) -> np.ndarray:
     for s in solids:
         d = np.minimum(d, s.sdf(points))
     return d
+
+
+def surface_frame(solids, points: np.ndarray, dx: float) -> tuple[np.ndarray, np.ndarray]:
+    """Signed distance of each point to the wetted surface of the solids (negative inside) and
+    the unit normal of that distance field (pointing out of the solid), by central differences.
+    Where two faces are equally near (a corner), the normal is their bisector."""
+    def field(p):
+        d = np.full(len(p), np.inf)
+        for s in solids:
+            d = np.minimum(d, s.surface_sdf(p))
+        return d
+
+    sd = field(points)
+    dim = points.shape[1]
+    grad = np.zeros_like(points, dtype=float)
+    eps = 1e-3 * dx
+    for a in range(dim):
+        e = np.zeros(dim)
+        e[a] = eps
+        grad[:, a] = (field(points + e) - field(points - e)) / (2 * eps)
+    norm = np.linalg.norm(grad, axis=1)
+    tie = norm < 1e-6  # midway between two opposite faces: either will do, take the forward one
+    if np.any(tie):
+        for a in range(dim):
+            e = np.zeros(dim)
+            e[a] = eps
+            grad[tie, a] = (field(points[tie] + e) - sd[tie]) / eps
+        norm = np.linalg.norm(grad, axis=1)
+    bad = norm < 1e-6
+    if np.any(bad):
+        raise ValueError(f"{int(bad.sum())} wall particles have no surface normal (first at {points[bad][0]})")
+    return sd, grad / norm[:, None]
 
 
 class Lattice:
@@ -170,7 +209,7 @@ def _air_points(scene: Scene, params: Params, solids, fluid_x: np.ndarray, fluid
 def inflow_region(scene: Scene, params: Params):
     """Lattice of the inflow region, its rows' phase and speed, and the region's particles."""
     reg = scene.boundaries.inflow
-    dx, dim = params.dx, scene.dim
+    dx = params.dx
     lo = np.asarray(reg.min, float)
     size = np.asarray(reg.size, float)
     xs = lattice_1d(lo[0], size[0], dx)
@@ -275,8 +314,13 @@ def build_particles(scene: Scene, params: Params) -> ParticleSet:
     phase = np.concatenate([phase_f, np.zeros(n_wall, np.int64)]).astype(np.uint8)
     kind = np.concatenate([kind_f, np.full(n_wall, WALL)]).astype(np.uint8)
     slip = np.concatenate([np.zeros(n_fluid, int)] + wall_slip).astype(np.uint8)
-    return ParticleSet(x=x, v=v, rho=rho, phase=phase, kind=kind, slip=slip, id=np.arange(n, dtype=np.int32),
-                       inflow_rows=rows)
+    out = ParticleSet(x=x, v=v, rho=rho, phase=phase, kind=kind, slip=slip, id=np.arange(n, dtype=np.int32),
+                      inflow_rows=rows)
+    if params.wall_clearance > 0.0 and n_wall:
+        sd, normal = surface_frame(solids, x[n_fluid:], dx)
+        out.wall_sdf = np.concatenate([np.zeros(n_fluid), sd])
+        out.wall_normal = np.concatenate([np.zeros((n_fluid, dim)), normal])
+    return out
 
 
 __all__ = ["ParticleSet", "build_particles", "box_sdf", "hydrostatic_pressure"]

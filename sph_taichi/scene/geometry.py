@@ -44,6 +44,10 @@ class Box:
     def sdf(self, points):
         return box_sdf(points, self.lo, self.hi)
 
+    def surface_sdf(self, points):
+        """Signed distance to the faces that fluid touches (here: all of them)."""
+        return self.sdf(points)
+
     def bbox(self, thickness: float):
         return self.lo, self.hi
 
@@ -84,6 +88,10 @@ class Tank:
     def sdf(self, points):
         olo, ohi = self.outer(self.thickness)
         return np.maximum(box_sdf(points, olo, ohi), -box_sdf(points, self.lo, self.hi))
+
+    def surface_sdf(self, points):
+        """Signed distance to the inner faces (the outer faces touch no fluid)."""
+        return -box_sdf(points, self.lo, self.hi)
 
     def bbox(self, thickness: float):
         return self.outer(thickness)
@@ -153,6 +161,9 @@ class Polygon:
             d = np.minimum(d, _point_segment_distance(points, self.v[i], self.v[(i + 1) % n]))
         return np.where(self.contains(points), -d, d)
 
+    def surface_sdf(self, points):
+        return self.sdf(points)
+
     def bbox(self, thickness: float):
         return self.v.min(axis=0), self.v.max(axis=0)
 
@@ -200,6 +211,13 @@ class Steps(Polygon):
         for a, b in zip(self.profile[:-1], self.profile[1:]):
             d = np.minimum(d, _point_segment_distance(pts, a, b))
         return pts[inside & (d < thickness + 1e-9 * dx)]
+
+    def surface_sdf(self, points):
+        """Signed distance to the chute's profile (the polygon's underside touches no fluid)."""
+        d = np.full(len(points), np.inf)
+        for a, b in zip(self.profile[:-1], self.profile[1:]):
+            d = np.minimum(d, _point_segment_distance(points, a, b))
+        return np.where(self.contains(points), -d, d)
 
 
 def step_length(spec) -> float:
