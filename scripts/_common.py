@@ -166,3 +166,18 @@ def publish(args, name: str, text: str, table: str):
         return
     path = write_doc_section(args.doc, name, text, intro=INTRO)
     print(f"updated {path} (section {name})", flush=True)
+
+
+def jitter_fluid(solver, amount: float, seed: int = 0) -> None:
+    """Move every fluid particle off its lattice by a uniform random offset of up to amount dx per
+    axis (fixed seed), then recompute the state the first kick needs: the same particles in the
+    state of a developed flow, for timing."""
+    import numpy as np
+
+    state = solver.state
+    x = state.x.to_numpy()
+    live = np.flatnonzero(state.kind.to_numpy()[: state.n_active] == 0)
+    rng = np.random.default_rng(seed)
+    x[live] += rng.uniform(-amount, amount, size=(live.size, x.shape[1])) * solver.params.dx
+    state.x.from_numpy(x)
+    solver.initialise()

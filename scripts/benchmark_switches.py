@@ -38,6 +38,9 @@ VARIANTS = [
     ("second phase (unused)", "an air phase in the table, no air particle: two-phase walls and lookups compiled in",
      ["phases.1={name: air, rho0: 1.0, mu: 1.8e-5}"]),
     ("probe line, every step", "40 probe points sampled every step", [PROBE]),
+    ("wall clearance", "numerics.wall_clearance=0.25 (surface frame per wall particle, contact test per fluid particle)",
+     ["numerics.wall_clearance=0.25"]),
+    ("wall force", "numerics.wall_repulsion=0.5 (Monaghan's short-range force)", ["numerics.wall_repulsion=0.5"]),
     ("f64", "numerics.precision=f64", ["numerics.precision=f64"]),
 ]
 

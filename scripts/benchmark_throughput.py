@@ -66,7 +66,7 @@ def rss_now_mb() -> float:
         return rss_mb()
 
 
-def one_case(dx: float, precision: str, steps: int, repeats: int, threads: int | None) -> dict:
+def one_case(dx: float, precision: str, steps: int, repeats: int, threads: int | None, jitter: float = 0.25) -> dict:
     """Runs inside a child process."""
     import numpy as np
 
@@ -82,22 +82,36 @@ def one_case(dx: float, precision: str, steps: int, repeats: int, threads: int |
     t0 = time.perf_counter()
     sim = Simulation(scene)
     setup = time.perf_counter() - t0
-    n = len(sim.particles)
+    n = sim.n_initial
     solver = sim.solver
-    for _ in range(10):
-        dt, _ = solver.next_dt()
-        solver.step(dt)
-    rates = []
-    for _ in range(repeats):
-        t1 = time.perf_counter()
-        for _ in range(steps):
+
+    def timed(warm: int) -> list[float]:
+        """Particle-steps per second of `repeats` blocks of `steps` steps, after `warm` steps."""
+        for _ in range(warm):
             dt, _ = solver.next_dt()
             solver.step(dt)
-        rates.append(n * steps / (time.perf_counter() - t1))
+        out = []
+        for _ in range(repeats):
+            t1 = time.perf_counter()
+            for _ in range(steps):
+                dt, _ = solver.next_dt()
+                solver.step(dt)
+            out.append(n * steps / (time.perf_counter() - t1))
+        return out
+
+    rates = timed(10)
     # memory is read before the neighbour count below, whose Python lists would dominate it
     peak = rss_mb()
     running = rss_now_mb() - base_now
     snap = sim.snapshot()
+    # the same particles moved off the lattice (uniform, +-jitter dx, fixed seed): in a developed
+    # flow whether a candidate is a neighbour is random, and the branch predictor no longer helps
+    jittered = []
+    if jitter > 0:
+        from _common import jitter_fluid
+
+        jitter_fluid(solver, jitter)
+        jittered = timed(5)
     from scipy.spatial import cKDTree
 
     fluid = snap["kind"] == 0
@@ -105,6 +119,8 @@ def one_case(dx: float, precision: str, steps: int, repeats: int, threads: int |
     counts = tree.query_ball_point(snap["x"][fluid], 2 * sim.params.h * (1 - 1e-9), return_length=True) - 1
     return {"dx": dx, "precision": precision, "particles": n, "capacity": solver.capacity,
             "setup_s": setup, "rates": rates, "rate_median": float(np.median(rates)), "rate_best": max(rates),
+            "rates_jittered": jittered, "jitter_dx": jitter,
+            "rate_jittered_median": float(np.median(jittered)) if jittered else None,
             "neighbours_mean": float(counts.mean()), "h_over_dx": sim.params.h / sim.params.dx,
             "field_bytes_per_particle": solver.state.nbytes_per_particle(),
             "rss_peak_mb": peak, "rss_increment_mb": peak - base,
@@ -129,7 +145,7 @@ def default_time_to_solution(t_sim: float, threads: int | None) -> dict:
 
 def child(args) -> int:
     if args.child == "case":
-        out = one_case(args.dx, args.precision, args.steps, args.repeats, args.threads)
+        out = one_case(args.dx, args.precision, args.steps, args.repeats, args.threads, args.jitter)
     else:
         out = default_time_to_solution(args.t_sim, args.threads)
     print("RESULT " + json.dumps(out))
@@ -176,11 +192,13 @@ def marginal_memory(results: list[dict]) -> dict:
 
 
 def table(results: list[dict], tts: dict | None) -> str:
-    lines = ["| particles | precision | particle-steps/s (median, best) | compile + set-up | neighbours | "
-             "field bytes/particle | peak RSS increment/particle | running RSS increment/particle |",
-             "|---|---|---|---|---|---|---|---|"]
+    lines = ["| particles | precision | particle-steps/s (median, best) | jittered lattice (median) | compile + set-up "
+             "| neighbours | field bytes/particle | peak RSS increment/particle | running RSS increment/particle |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for r in results:
+        jit = f"{r['rate_jittered_median'] / 1e6:.2f} M" if r.get("rate_jittered_median") else "-"
         lines.append(f"| {r['particles']:,} | {r['precision']} | {r['rate_median'] / 1e6:.2f} M, {r['rate_best'] / 1e6:.2f} M "
+                     f"| {jit} "
                      f"| {r['setup_s']:.1f} s | {r['neighbours_mean']:.1f} | {r['field_bytes_per_particle']} B "
                      f"| {r['bytes_per_particle_rss']:.0f} B "
                      f"| {r.get('bytes_per_particle_running', float('nan')):.0f} B |")
@@ -211,6 +229,8 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--threads", type=int, default=None)
     ap.add_argument("--tts", type=float, default=0.1, help="simulated seconds of the default dam break (0: skip)")
+    ap.add_argument("--jitter", type=float, default=0.25,
+                    help="also time the particles moved off the lattice by up to this many dx (0: skip)")
     ap.add_argument("--no-readme", action="store_true")
     ap.add_argument("--child", choices=["case", "tts"], help=argparse.SUPPRESS)
     ap.add_argument("--dx", type=float, help=argparse.SUPPRESS)
@@ -219,7 +239,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.child:
         return child(args)
-    common = ["--steps", str(args.steps), "--repeats", str(args.repeats)]
+    common = ["--steps", str(args.steps), "--repeats", str(args.repeats), "--jitter", str(args.jitter)]
     if args.threads:
         common += ["--threads", str(args.threads)]
     results = []
@@ -247,6 +267,9 @@ def main(argv=None) -> int:
     text = table(results, tts)
     text += (f"\nMeasured {out['date']} on {machine} (CPU backend, all cores) by `{out['command'].strip()}`; "
              f"h/dx = 1.3, cells 2h + 0.1h, one step = two neighbour walks (continuity, then momentum). "
+             f"The first rate is the dam break's first steps, particles still on their lattice; the jittered "
+             f"one moves every fluid particle by up to {args.jitter:g} dx first, as in a developed flow, where "
+             f"the neighbour tests no longer follow a pattern the processor can predict. "
              f"{PEERS}\n")
     print(text)
     if not args.no_readme:

@@ -86,6 +86,13 @@ def reuse_case(config: str, overrides: list[str], out: Path):
     summary = {"status": status, "t": float(diag["t"][-1]), "steps": int(float(diag["step"][-1])),
                "loop_s": float(diag["wall_s"][-1]), "n_particles": int(max(float(n) for n in diag["n_active"])),
                "final": {"mass": {"water": {"exact": max(water) == min(water)}}}}
+    kept = out / "summary.json"
+    if kept.is_file():
+        import json
+
+        contacts = json.loads(kept.read_text()).get("wall_contacts")
+        if contacts:
+            summary["wall_contacts"] = contacts
     return summary, np.array(times), np.array(fronts), n_air, params
 
 
@@ -96,10 +103,14 @@ def main(argv=None) -> int:
     ap.add_argument("--skip-rt", action="store_true")
     ap.add_argument("--runs", default=str(ROOT / "runs" / "validate_two_phase"))
     ap.add_argument("--reuse", action="store_true", help="measure the run folders already in --runs, run nothing")
+    ap.add_argument("--remark", default="", help="a sentence for the doc, e.g. how reused folders were made")
     ap.add_argument("--reuse-case", action="append", default=[], metavar="LABEL",
                     help="measure this case (e.g. 'single phase') from its folder in --runs and run the others")
     args = ap.parse_args(argv)
     argv_used = list(sys.argv[1:] if argv is None else argv)
+    if "--remark" in argv_used:  # the remark is printed as a sentence of its own
+        k = argv_used.index("--remark")
+        argv_used = argv_used[:k] + argv_used[k + 2:]
     from sph_taichi.runtime import init_taichi
 
     init_taichi("cpu", "f32")
@@ -132,6 +143,7 @@ def main(argv=None) -> int:
     t_single, f_single = results["single phase"][1], results["single phase"][2]
     rows = []
     reasons = {}
+    fastest = {}
     import matplotlib
 
     matplotlib.use("Agg")
@@ -163,6 +175,7 @@ def main(argv=None) -> int:
                 if why:
                     reasons[label] = why
             air_mass = [float(m) for m in diag["mass_air"]]
+            fastest[label] = (max(float(v) for v in diag["max_speed"]), params.c0)
             air_change = (air_mass[-1] - air_mass[0]) / air_mass[0]
         rows.append((label, summary["status"], summary["t"], err["rms"], err["rms_shifted"], err["shift"],
                      rel if label != "single phase" else 0.0, mass["water"]["exact"],
@@ -184,9 +197,10 @@ def main(argv=None) -> int:
     dx = results["single phase"][4].dx
     lines = ["## Two-phase dam break with obstacle (Koshizuka and Oka), 1000:1 and 100:1", "",
              f"Command: `{' '.join(['python', 'scripts/validate_two_phase.py'] + [shlex.quote(a) for a in argv_used])}` "
-             + ("(measuring the run folders an earlier run of this script left in its --runs folder) "
+             + ("(measuring the run folders in its --runs folder, no simulation) "
                 if args.reuse or args.reuse_case else "")
-             + f"({time.strftime('%Y-%m-%d')}, {platform.machine()}, dx = {dx:g} m, t_end = {args.t_end:g} s).", "",
+             + f"({time.strftime('%Y-%m-%d')}, {platform.machine()}, dx = {dx:g} m, t_end = {args.t_end:g} s)."
+             + (f" {args.remark}" if args.remark else ""), "",
              "Dam break with the Koshizuka obstacle: the water front before the obstacle (Z <= 2) against Martin "
              "and Moyce's Table 2 (RMS relative error of Z, unshifted and with the best time shift, shift > 0: "
              "SPH ahead), and against the single-phase run (RMS relative difference of the front):", "",
@@ -200,9 +214,19 @@ def main(argv=None) -> int:
             f"{label}: " + ", ".join(f"{k} {v}" for k, v in why.items()) for label, why in reasons.items())
             + " (wall: driven into a wall layer, domain: left the tank, density: out of the air's density band, "
             "speed: faster than c0)."]
-    lines += ["", "The obstacle scene sets `numerics.wall_repulsion: 0.5`. Without the wall force the 100:1 run "
-              "stopped at t = 0.679 s: a thin water film, pressed by the air into the obstacle's top corner, left the "
-              "wall again with half its density (0.499 rho0, below the water's band)."]
+    contacts = {label: r[0].get("wall_contacts") for label, r in results.items() if r[0].get("wall_contacts")}
+    lines += ["", "The obstacle scene sets `numerics.wall_clearance: 0.25` and deletes nothing: a fluid particle found "
+              "closer than a quarter spacing to a solid surface is moved back to it (inelastic contact), so air "
+              "pushed by the water cannot be driven through the wall layers. Particle-steps with a contact: "
+              + ("; ".join(f"{label}: " + ", ".join(f"{k} {v:,}" for k, v in c.items()) for label, c in contacts.items())
+                 if contacts else "not recorded")
+              + ". Before it, the scene deleted the air driven into the walls (`guard.remove_escaped: [air]`: "
+              "30.3 % of the air at 1000:1, 5.7 % at 100:1 to t = 1 s) and needed a short-range wall force to keep a "
+              "thin water film out of the obstacle's top corner at 100:1. "
+              + ("Fastest fluid particle over the frames (the air): " + "; ".join(
+                  f"{label}: {v:.1f} m/s ({v / c0:.1f} c0)" for label, (v, c0) in fastest.items()) + ". " if fastest else "")
+              + "`tests/test_two_phase.py` runs the scene coarse (dx = 14.6 mm) to 0.6 s: without the clearance "
+              "air leaves the tank through the walls and the run stops; with it every particle stays."]
     lines += ["", "![fronts](images/two_phase_front.png)", "",
               "Snapshots at 0.2 s and 0.4 s, the times of Koshizuka's comparison, and at 0.6 s (water blue, air "
               "light blue and smaller; the air trapped behind the obstacle and under the falling jet):", ""]

@@ -1,0 +1,120 @@
+"""Where the time of a step goes, and why a step costs more once the flow has developed.
+
+    python scripts/profile_step.py                    # default dam break, 1 thread
+    python scripts/profile_step.py --threads 2 --steps 100
+
+Times the step of configs/dam_break.yaml (Taichi's kernel profiler) in three states of the same
+particles: on their initial lattice (first steps), moved off it by a random jitter of up to
+--jitter dx (positions only; nothing else changes), and after the column has collapsed for
+--t-late seconds. The memory accesses are the same in all three (the particles are sorted by
+cell every step), so a difference between the first two is the cost of neighbour tests whose
+outcome no longer follows a pattern. The largest offloaded tasks of the step are the momentum and
+the continuity walks. Prints a table and writes it into docs/benchmarks.md (section profile).
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--steps", type=int, default=100)
+    ap.add_argument("--jitter", type=float, default=0.25)
+    ap.add_argument("--t-late", type=float, default=0.2)
+    ap.add_argument("--no-doc", action="store_true")
+    args = ap.parse_args(argv)
+    import taichi as ti
+
+    import sph_taichi  # noqa: F401
+    from _common import jitter_fluid
+    from sph_taichi.analysis import write_doc_section
+    from sph_taichi.config import load_scene
+    from sph_taichi.simulation import Simulation
+
+    init = ti.init
+
+    def profiled_init(*a, **k):  # the solver starts Taichi itself; the profiler rides along
+        k["kernel_profiler"] = True
+        return init(*a, **k)
+
+    ti.init = profiled_init
+
+    def fresh():
+        scene = load_scene(ROOT / "configs" / "dam_break.yaml", ["numerics.t_end=10", "output.interval=10",
+                                                                    f"runtime.threads={args.threads}"])
+        return Simulation(scene)
+
+    def measure(sim):
+        s = sim.solver
+        for _ in range(5):
+            dt, _ = s.next_dt()
+            s.step(dt)
+        ti.sync()
+        ti.profiler.clear_kernel_profiler_info()
+        t0 = time.perf_counter()
+        for _ in range(args.steps):
+            dt, _ = s.next_dt()
+            s.step(dt)
+        ti.sync()
+        ms = (time.perf_counter() - t0) / args.steps * 1e3
+        return ms, task_times(), s.t
+
+    def task_times():
+        """ms per step of each offloaded task, largest first (the profiler's own tally)."""
+        from taichi.profiler import kernel_profiler as kp
+
+        prof = kp.get_default_kernel_profiler()
+        prof._update_records()
+        prof._count_statistics()
+        return sorted((r.total_time / args.steps for r in prof._statistical_results.values()), reverse=True)
+
+    rows = []
+    sim = fresh()
+    n = sim.n_initial
+    ms, tasks, t = measure(sim)
+    rows.append(("on the lattice (first steps)", t, ms, tasks))
+    sim = fresh()
+    jitter_fluid(sim.solver, args.jitter)
+    ms, tasks, t = measure(sim)
+    rows.append((f"jittered by up to {args.jitter:g} dx", t, ms, tasks))
+    sim = fresh()
+    sim.run(progress=False, t_end=args.t_late)
+    ms, tasks, t = measure(sim)
+    rows.append((f"developed (after t = {args.t_late:g} s)", t, ms, tasks))
+
+    lines = ["## Where the time of a step goes", "",
+             f"Command: `python scripts/profile_step.py {' '.join(argv if argv is not None else sys.argv[1:])}`"
+             f" ({time.strftime('%Y-%m-%d %H:%M')}, {platform.machine()}, {os.cpu_count()} cores, "
+             f"{args.threads} thread(s); configs/dam_break.yaml, {n:,} particles, f32, {args.steps} steps per state). "
+             "The two largest offloaded tasks of a step are the momentum walk and the continuity walk.", "",
+             "| state | t | ms per step | largest task (momentum walk) | second (continuity walk) | rest |",
+             "|---|---|---|---|---|---|"]
+    for label, t, ms, tasks in rows:
+        a = tasks[0] if len(tasks) > 0 else float("nan")
+        b = tasks[1] if len(tasks) > 1 else float("nan")
+        lines.append(f"| {label} | {t:.4f} s | {ms:.2f} | {a:.2f} ms | {b:.2f} ms | {ms - a - b:.2f} ms |")
+    base, jit, late = rows[0][2], rows[1][2], rows[2][2]
+    lines += ["", f"A step costs {jit / base:.2f} times as much once the same particles are off their lattice, and "
+              f"{late / base:.2f} times after the collapse. Whether a candidate in the cells around a particle lies "
+              "within 2h (about a third do) follows a regular pattern on the lattice, which the processor's branch "
+              "predictor learns; off the lattice it is random, and every mispredicted test costs a pipeline flush. "
+              "The throughput benchmark therefore reports the jittered rate beside the lattice one."]
+    text = "\n".join(lines) + "\n"
+    print(text)
+    if not args.no_doc:
+        write_doc_section(ROOT / "docs" / "benchmarks.md", "profile", text, "# Benchmarks\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
