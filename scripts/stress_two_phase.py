@@ -215,8 +215,9 @@ def report(rows, quick: bool, elapsed: float, cmd: str) -> str:
             lines.append(f"| {form} | {ratio:g} | {len(ok)}/{len(sel)} | {spread} | {speed} | {mixed} | {fail} |")
     lines += ["", f"Two-phase dam break with obstacle (to t = {SCENES['dam_break']['t_end']:g} s, past the impact on the "
               "far wall): runs that "
-              "reached the end and the share of air particles deleted after leaving the domain "
-              "(`numerics.guard.remove_escaped: [air]`; water is never deleted, its mass stays exact):", "",
+              "reached the end and the share of air particles deleted (none: the shipped scene keeps "
+              "`numerics.wall_clearance: 0.25` and no `guard.remove_escaped`, so an air particle that leaves the "
+              "domain or its density band stops the run; both masses stay exact):", "",
               "| formulation | ratio | stable | air deleted (worst) | first failure |", "|---|---|---|---|---|"]
     for form in forms:
         for ratio in ratios:
@@ -226,7 +227,7 @@ def report(rows, quick: bool, elapsed: float, cmd: str) -> str:
             fail = f"t = {bad[0]['t_reached']:.3g} s: {bad[0]['reason'][:60]}" if bad else ""
             lost = f"{100 * max(r['air_removed'] / max(r['n_air'], 1) for r in ok):.1f} %" if ok else "-"
             lines.append(f"| {form} | {ratio:g} | {len(ok)}/{len(sel)} | {lost} | {fail} |")
-    lines += ["", verdict(rows, forms, ratios), "",
+    lines += ["", "The previous map (commit ef8b429) ran this scene with the air deleted instead (`guard.remove_escaped`), so there the paper's forms reached the end at 10:1 and 100:1 while deleting up to 43 % of the air; kept, that air stops them, and only the Hu-Adams and volume forms keep all of it to the end at every ratio.", "", verdict(rows, forms, ratios), "",
               "![stability map](images/stability_map.png)", "", "Raw data: `docs/stability_two_phase.csv`."]
     return "\n".join(lines) + "\n"
 
