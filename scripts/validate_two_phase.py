@@ -86,13 +86,6 @@ def reuse_case(config: str, overrides: list[str], out: Path):
     summary = {"status": status, "t": float(diag["t"][-1]), "steps": int(float(diag["step"][-1])),
                "loop_s": float(diag["wall_s"][-1]), "n_particles": int(max(float(n) for n in diag["n_active"])),
                "final": {"mass": {"water": {"exact": max(water) == min(water)}}}}
-    kept = out / "summary.json"
-    if kept.is_file():
-        import json
-
-        contacts = json.loads(kept.read_text()).get("wall_contacts")
-        if contacts:
-            summary["wall_contacts"] = contacts
     return summary, np.array(times), np.array(fronts), n_air, params
 
 
@@ -143,6 +136,7 @@ def main(argv=None) -> int:
     t_single, f_single = results["single phase"][1], results["single phase"][2]
     rows = []
     reasons = {}
+    contacts = {}  # wall contacts per phase, from the summary.json each run folder keeps
     fastest = {}
     import matplotlib
 
@@ -171,9 +165,11 @@ def main(argv=None) -> int:
             if kept.is_file():
                 import json
 
-                why = json.loads(kept.read_text()).get("removed", {}).get("air")
-                if why:
-                    reasons[label] = why
+                kept = json.loads(kept.read_text())
+                if kept.get("removed", {}).get("air"):
+                    reasons[label] = kept["removed"]["air"]
+                if kept.get("wall_contacts"):
+                    contacts[label] = kept["wall_contacts"]
             air_mass = [float(m) for m in diag["mass_air"]]
             fastest[label] = (max(float(v) for v in diag["max_speed"]), params.c0)
             air_change = (air_mass[-1] - air_mass[0]) / air_mass[0]
@@ -214,7 +210,6 @@ def main(argv=None) -> int:
             f"{label}: " + ", ".join(f"{k} {v}" for k, v in why.items()) for label, why in reasons.items())
             + " (wall: driven into a wall layer, domain: left the tank, density: out of the air's density band, "
             "speed: faster than c0)."]
-    contacts = {label: r[0].get("wall_contacts") for label, r in results.items() if r[0].get("wall_contacts")}
     lines += ["", "The obstacle scene sets `numerics.wall_clearance: 0.25` and deletes nothing: a fluid particle found "
               "closer than a quarter spacing to a solid surface is moved back to it (inelastic contact), so air "
               "pushed by the water cannot be driven through the wall layers. Particle-steps with a contact: "

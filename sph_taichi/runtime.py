@@ -61,16 +61,24 @@ def ensure_taichi(arch: str = "cpu", precision: str = "f32", threads: int | None
     return init_taichi(arch, precision, threads, offline_cache, fast_math=fast_math)
 
 
+_libc = None
+
+
 def release_free_memory(collect: bool = True) -> None:
     """Hand the heap memory that was freed (the scene build's float64 arrays, the
     full-capacity copies that load the fields or take a frame) back to the operating system,
     so that the resident size of a long run is what it holds. glibc only; a no-op elsewhere."""
-    import ctypes
+    global _libc
     import gc
 
     if collect:
         gc.collect()
-    try:
-        ctypes.CDLL("libc.so.6").malloc_trim(0)
-    except (OSError, AttributeError):
-        pass
+    if _libc is None:
+        import ctypes
+
+        try:
+            _libc = ctypes.CDLL("libc.so.6").malloc_trim
+        except (OSError, AttributeError):
+            _libc = False
+    if _libc:
+        _libc(0)

@@ -611,7 +611,7 @@ class Solver:
                 if ti.static(self.clear):
                     # inelastic contact: back to the clearance along the normal, no velocity into the wall
                     sd = s.wall_sd[i]
-                    if sd < P.clear and s.kind[i] == FLUID:
+                    if sd < P.clear:
                         nrm = s.wall_n[i]
                         s.x[i] = self.wrap(s.x[i] + (P.clear - sd) * nrm)
                         vn = s.v[i].dot(nrm)

@@ -94,6 +94,16 @@ def surface_frame(solids, points: np.ndarray, dx: float) -> tuple[np.ndarray, np
     return sd, grad / norm[:, None]
 
 
+def attach_surface_frame(particles: ParticleSet, solids, dx: float) -> None:
+    """Give the wall particles of a set their surface frame (numerics.wall_clearance); fluid rows
+    get zeros."""
+    wall = particles.kind == WALL
+    sd, normal = surface_frame(solids, np.asarray(particles.x[wall], float), dx)
+    particles.wall_sdf = np.zeros(len(particles.x))
+    particles.wall_normal = np.zeros((len(particles.x), particles.x.shape[1]))
+    particles.wall_sdf[wall], particles.wall_normal[wall] = sd, normal
+
+
 class Lattice:
     """Points placed so far, keyed by their cell on one reference lattice: a new point on the
     same lattice is a duplicate exactly when it lands on an occupied node."""
@@ -317,9 +327,7 @@ def build_particles(scene: Scene, params: Params) -> ParticleSet:
     out = ParticleSet(x=x, v=v, rho=rho, phase=phase, kind=kind, slip=slip, id=np.arange(n, dtype=np.int32),
                       inflow_rows=rows)
     if params.wall_clearance > 0.0 and n_wall:
-        sd, normal = surface_frame(solids, x[n_fluid:], dx)
-        out.wall_sdf = np.concatenate([np.zeros(n_fluid), sd])
-        out.wall_normal = np.concatenate([np.zeros((n_fluid, dim)), normal])
+        attach_surface_frame(out, solids, dx)
     return out
 
 
