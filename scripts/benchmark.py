@@ -31,7 +31,8 @@ dam_break 64, two_layer 36), the largest of ~10^8 particle-steps. Scaling the --
 2026-12-13 on this 2-core machine (1.2 to 1.7 million particle-steps/s with one thread at the
 finer quick sizes, ~3 to 4 s of process start and kernel loading per run, warm offline cache)
 gives about 4 hours with --jobs 1 on an idle machine (dam break 1.6 h, hydrostatic 1 h, the
-rest 0.4 to 0.6 h each); treat it as 3 to 6 hours, and use --cases to split it.
+rest 0.4 to 0.6 h each); treat it as 3 to 6 hours, and use --cases to split it, with
+--merge so that each part adds its cases to the tables of the others.
 Outputs go to docs/ (or --out): benchmarks.csv and .json, images/benchmark_<case>_pareto.png
 and _convergence.png and the `full` section of benchmarks.md; --quick writes
 benchmarks_quick.csv/.json, images/benchmark_quick_<case>_*.png and the `quick` section.
@@ -569,14 +570,18 @@ def report(rows, cases, quick, meta, links, doc_dir: Path, csv_name: str) -> str
     from _common import markdown_table
 
     mode = "quick" if quick else "full"
-    lines = [f"## Benchmarks ({mode})", "",
-             (f"Produced by `{meta['command']}` on {meta['date']} ({meta['elapsed_s'] / 60:.1f} min in all, "
-             f"{len(rows)} runs, {meta['jobs']} at a time, one Taichi CPU thread per run)."),
-             (f"Machine: {meta['machine']}; load average {meta['load_start']:.2f} at the start and "
-             f"{meta['load_end']:.2f} at the end"
-             + (" (other work was running: wall times are indicative)." if max(meta["load_start"], meta["load_end"])
-                > 0.5 else ".")),
-             f"Backends: {', '.join(meta['arches'])}.", "",
+    lines = [f"## Benchmarks ({mode})", ""]
+    batches = meta.get("batches", [meta])
+    for b in batches:
+        n_b = len(rows) if len(batches) == 1 else sum(r["case"] in b.get("cases", ()) for r in rows)
+        lines += [(f"Produced by `{b['command']}` on {b['date']} ({b['elapsed_s'] / 60:.1f} min in all, "
+                   f"{n_b} runs, {b['jobs']} at a time, one Taichi CPU thread per run)."),
+                  (f"Machine: {b['machine']}; load average {b['load_start']:.2f} at the start and "
+                   f"{b['load_end']:.2f} at the end"
+                   + (" (other work was running: wall times are indicative)." if max(b["load_start"], b["load_end"])
+                      > 0.5 else ".")),
+                  f"Backends: {', '.join(b['arches'])}.", ""]
+    lines += [
              "Every run is a fresh process. `loop` is the wall time of the time loop; it includes loading the "
              "compiled kernels from Taichi's offline cache (about 1 s) or compiling them when the cache is "
              "cold, and `run` is `loop` less that first-call time, estimated as the time of the first output "
@@ -638,6 +643,8 @@ def main(argv=None) -> int:
                     help="folder for the CSV, JSON, benchmarks.md and images/ (default: docs/)")
     ap.add_argument("--limit", type=int, default=None, help="run only the first N runs of the plan (smoke tests)")
     ap.add_argument("--no-gpu", action="store_true", help="do not look for a GPU backend")
+    ap.add_argument("--merge", action="store_true",
+                    help="keep the other cases' runs of the earlier JSON in --out (the matrix run case by case)")
     ap.add_argument("--report-only", action="store_true",
                     help="rewrite the figures and the doc section from the JSON of an earlier run in --out")
     args = ap.parse_args(argv)
@@ -663,8 +670,30 @@ def main(argv=None) -> int:
             else " ".join(["python", "scripts/benchmark.py", *argv]),
             "date": datetime.date.today().isoformat(), "machine": machine(), "jobs": args.jobs,
             "arches": arches, "load_start": load_start, "load_end": os.getloadavg()[0],
-            "elapsed_s": time.perf_counter() - started, "quick": args.quick}
+            "elapsed_s": time.perf_counter() - started, "quick": args.quick, "cases": list(args.cases)}
+    if args.merge:
+        rows, meta = merged(args, rows, meta)
     return write_outputs(args, rows, meta, write_data=True)
+
+
+def merged(args, rows, meta):
+    """The rows of this run and those of the other cases in the earlier JSON in --out (a matrix
+    run case by case); each batch keeps its own command, date and load."""
+    stem = "benchmarks_quick" if args.quick else "benchmarks"
+    path = args.out / f"{stem}.json"
+    if not path.exists():
+        return rows, meta
+    old = json.loads(path.read_text())
+    done = set(args.cases)
+    kept = [r for r in old["runs"] if r["case"] not in done]
+    kept = [{k: (math.nan if v is None and k in ("error", "error_alt") else v) for k, v in r.items()} for r in kept]
+    batches = []
+    for b in old["meta"].get("batches", [old["meta"]]):
+        cases = [c for c in b.get("cases", sorted({r["case"] for r in kept})) if c not in done]
+        if cases:
+            batches.append({**b, "cases": cases})
+    args.cases = [c for c in CASES if c in done or any(r["case"] == c for r in kept)]
+    return kept + rows, {"batches": batches + [meta]}
 
 
 def load_runs(args):
@@ -694,7 +723,8 @@ def write_outputs(args, rows, meta, write_data=False) -> int:
                              intro="# Benchmarks\n\nAccuracy against cost, measured by `scripts/benchmark.py`; each "
                                    "section is replaced when the script runs again in that mode.\n\n")
     print(text)
-    print(f"wrote {path} ({meta['elapsed_s'] / 60:.1f} min of runs)", flush=True)
+    minutes = sum(b["elapsed_s"] for b in meta.get("batches", [meta])) / 60
+    print(f"wrote {path} ({minutes:.1f} min of runs)", flush=True)
     return 0
 
 

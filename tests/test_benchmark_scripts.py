@@ -44,6 +44,14 @@ def test_benchmark_quick_smallest_case_writes_into_out(tmp_path):
     assert "<!-- quick:begin -->" in text and "python scripts/benchmark.py --quick" in text
     assert (tmp_path / "images" / "benchmark_quick_hydrostatic_pareto.png").is_file()
     assert (tmp_path / "images" / "benchmark_quick_hydrostatic_convergence.png").is_file()
+    # a second case added with --merge keeps the first one's runs and command
+    run_script("scripts/benchmark.py", "--quick", "--cases", "poiseuille", "--limit", "1", "--no-gpu",
+               "--out", tmp_path, "--merge")
+    _, rows = read_rows(tmp_path / "benchmarks_quick.csv")
+    assert sorted(r["case"] for r in rows) == ["hydrostatic", "poiseuille"]
+    text = (tmp_path / "benchmarks.md").read_text()
+    assert "### hydrostatic" in text and "### poiseuille" in text
+    assert text.count("Produced by") == 2 and "--cases poiseuille" in text
     assert sorted(p.name for p in (ROOT / "docs").iterdir()) == docs_before
 
 
