@@ -2,7 +2,7 @@
 neighbour walk every pair term uses.
 
 Cells are at least 2h wide (the kernel support), so the neighbours of a particle lie in
-the 3^d cells around its own. After ``bin_and_reorder`` particles of a cell are contiguous
+the 3^d cells around its own; or, with ``reach`` 2, at least h wide and the 5^d cells around. After ``bin_and_reorder`` particles of a cell are contiguous
 in memory, in a deterministic order (cell, then previous index), so repeated runs give
 bit-identical sums.
 
@@ -40,21 +40,23 @@ class GridSpec:
 
 
 def make_grid_spec(dim: int, support: float, lo, hi, periodic: dict[int, tuple[float, ...]],
-                   domain_lo, domain_hi) -> GridSpec:
-    """Cells of size >= ``support`` covering [lo, hi]; periodic axes span the domain exactly.
+                   domain_lo, domain_hi, reach: int = 1) -> GridSpec:
+    """Cells of size >= ``support`` / ``reach`` covering [lo, hi]; periodic axes span the domain
+    exactly.
 
     ``periodic`` maps axis -> shift vector. On a periodic axis the cell size is
-    L / floor(L / support), so whole cells tile the period; at least 3 cells are needed so
-    that the 3 cells around a particle are distinct.
+    L / floor(L reach / support), so whole cells tile the period; at least 2 reach + 1 cells are
+    needed so that the cells around a particle are distinct.
     """
+    support = support / reach
     origin, size, ncell, period, shift, per = [], [], [], [], [], []
     for a in range(dim):
         if a in periodic:
             length = float(domain_hi[a] - domain_lo[a])
             n = int(math.floor(length / support * (1 + 1e-12)))
-            if n < 3:
+            if n < 2 * reach + 1:
                 raise ValueError(f"periodic axis {a}: length {length:g} m holds {n} link cells of size "
-                                 f">= 2h = {support:g} m; at least 3 are needed")
+                                 f">= {support * reach:g} m / {reach}; at least {2 * reach + 1} are needed")
             origin.append(float(domain_lo[a]))
             size.append(length / n)
             ncell.append(n)
@@ -75,11 +77,15 @@ def make_grid_spec(dim: int, support: float, lo, hi, periodic: dict[int, tuple[f
 
 @ti.data_oriented
 class LinkCells:
-    """Cell lists over a fixed grid; ``cell_capacity`` >= the number of cells."""
+    """Cell lists over a fixed grid; ``cell_capacity`` >= the number of cells. A walk visits the
+    cells within ``reach`` cells of a particle's own (compile-time): 1 for cells as wide as the
+    support, 2 for cells half as wide, which visits fewer candidates (in 2D 25 h^2 of area for
+    36 h^2 with reach 1) in more, shorter rows."""
 
     def __init__(self, dim: int, capacity: int, cell_capacity: int, real, periodic: tuple[bool, ...],
-                 shifted: bool = False):
+                 shifted: bool = False, reach: int = 1):
         self.dim = dim
+        self.reach = int(reach)
         self.real = real
         self.periodic = tuple(bool(p) for p in periodic)
         self.shifted = bool(shifted)
@@ -89,7 +95,7 @@ class LinkCells:
         self.row_axis = free[0] if free else -1
         self.axis_order = ([self.row_axis] if free else []) + [a for a in range(dim) if a != self.row_axis]
         self.others = [a for a in range(dim) if a != self.row_axis]
-        self.stencil = [(-1, 2)] * len(self.others)
+        self.stencil = [(-self.reach, self.reach + 1)] * len(self.others)
         self.cell_capacity = cell_capacity
         self.nblocks_cap = (cell_capacity + SCAN_BLOCK - 1) // SCAN_BLOCK
         self.cell_count = ti.field(ti.i32, cell_capacity)
@@ -255,15 +261,15 @@ class LinkCells:
                         valid = False
             if valid:
                 if ti.static(R >= 0):
-                    # the row: three consecutive cells along the row axis, one particle range
+                    # the row: 2 reach + 1 consecutive cells along the row axis, one particle range
                     kr = ci[R]
                     if ti.static(self.shifted):
                         kr = ti.min(ti.max(ti.cast(ti.floor((q[R] - g.origin[R]) * g.inv_size[R]), ti.i32), 0),
                                     g.ncell[R] - 1)
                     lo_c = cc
-                    lo_c[R] = ti.max(kr - 1, 0)
+                    lo_c[R] = ti.max(kr - self.reach, 0)
                     hi_c = cc
-                    hi_c[R] = ti.min(kr + 1, g.ncell[R] - 1)
+                    hi_c[R] = ti.min(kr + self.reach, g.ncell[R] - 1)
                     for j in range(self.cell_start[self.flat(lo_c)], self.cell_start[self.flat(hi_c) + 1]):
                         task(i, j, q - x[j], acc)
                 else:

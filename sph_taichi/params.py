@@ -75,6 +75,8 @@ class Params:
     wall_repulsion: float = 0.0    # reach of the short-range wall force in dx (0: off)
     wall_clearance: float = 0.0    # least distance from a solid surface in dx (0: off)
     wall_repulsion_scaling: str = "acceleration"  # or "pressure": D scaled by rho0_max / rho0_k
+    link_cell_reach: int = 1       # link cells per support (1: 3^d cells walked, 2: 5^d)
+    link_cell_skin: float = 0.3    # extra link cell width in h
     air_refill: dict | None = None  # {"every": N steps, "phase": index, "lo": [...], "hi": [...]} or None
 
     @property
@@ -215,7 +217,7 @@ def derive(scene: Scene, stage: str | None = None) -> Params:
         domain_lo=tuple(lo), domain_hi=tuple(hi), periodic=periodic,
         stage=stage, inflow=inflow, outflow=outflow, capacity=num.capacity, wall_repulsion=num.wall_repulsion,
         wall_repulsion_scaling=num.wall_repulsion_scaling, wall_clearance=num.wall_clearance,
-        air_refill=air_refill,
+        air_refill=air_refill, link_cell_reach=num.link_cell_reach, link_cell_skin=num.link_cell_skin,
         density_band=band, domain_margin=num.guard.domain_margin_h * h,
         remove_escaped=tuple(sorted({[p.name for p in scene.phases].index(n) for n in num.guard.remove_escaped})),
     )

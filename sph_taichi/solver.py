@@ -18,8 +18,9 @@ Euler step (first order, stable for lambda dt < 2); predicting v^{n+1} for them 
 would be second order but unstable beyond lambda dt ~ 1.2, which the usual viscous limit
 dt <= 0.125 h^2/nu exceeds. (A single fused walk that takes the midpoint velocity
 and density from the previous step's derivatives is not: it amplifies acoustic modes,
-which is why continuity and momentum are two walks.) Cells are 2h + skin wide so that the
-list built at x^{n+1} also holds every midpoint pair; dt keeps dt |v|max below the skin.
+which is why continuity and momentum are two walks.) The cells walked around a particle span
+2h + skin on each side (numerics.link_cell_reach, link_cell_skin) so that the lists built at
+x^{n+1} also hold every midpoint pair; dt keeps dt |v|max below half the skin.
 
 Structure is compile-time (dimension, kernel, formulation, phase count, SGS, periodic axes);
 numbers (h, c0, gravity, the phase table, dt) are run-time fields, so a new dx or c0 does
@@ -41,7 +42,6 @@ from .state import FLUID, INFLOW, NO_SLIP, OUTFLOW, REMOVED, WALL, ParticleState
 
 BIG = 1e30
 NONE = 2147483647
-SKIN = 0.1  # extra cell width, in h, for the midpoint pairs of the continuity walk
 REMOVAL_REASONS = ("wall", "domain", "density", "speed")  # why a light particle was deleted
 WHY_WALL, WHY_DOMAIN, WHY_DENSITY, WHY_SPEED = range(len(REMOVAL_REASONS))
 WALL_FRACTION_ESCAPED = 0.75  # sum of V W over wall neighbours: ~0.5 at a wall surface, ~1 inside
@@ -129,12 +129,13 @@ class Solver:
         self.state = ParticleState(dim, self.capacity, real, self.n_phases, sgs=self.sgs, clearance=self.clear)
         lo = np.minimum(particles.x.min(axis=0), params.domain_lo) if n else np.array(params.domain_lo)
         hi = np.maximum(particles.x.max(axis=0), params.domain_hi) if n else np.array(params.domain_hi)
-        self.cell_min = params.support + SKIN * params.h
+        self.cell_min = params.support + params.link_cell_skin * params.h
+        reach = params.link_cell_reach
         self.grid_spec = make_grid_spec(dim, self.cell_min, lo, hi, params.periodic,
-                                        params.domain_lo, params.domain_hi)
-        self.skin = min(self.grid_spec.cell_size) - params.support
+                                        params.domain_lo, params.domain_hi, reach)
+        self.skin = reach * min(self.grid_spec.cell_size) - params.support
         self.cells = LinkCells(dim, self.capacity, capacity_bucket(self.grid_spec.total + 1), real, periodic,
-                               shifted)
+                               shifted, reach)
         self.cells.set_grid(self.grid_spec)
         self.cells.register(self.state.reorder_pairs())
 

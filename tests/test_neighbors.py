@@ -8,10 +8,10 @@ from sph_taichi.neighbors import LinkCells, make_grid_spec
 MAXN = 160
 
 
-def walk_neighbours(x: np.ndarray, radius: float, lo, hi, periodic: dict, cell_min=None):
+def walk_neighbours(x: np.ndarray, radius: float, lo, hi, periodic: dict, cell_min=None, reach=1):
     """Neighbour id sets from LinkCells.for_each_neighbor (after the reorder)."""
     n, dim = x.shape
-    spec = make_grid_spec(dim, cell_min or radius, x.min(0), x.max(0), periodic, lo, hi)
+    spec = make_grid_spec(dim, cell_min or radius, x.min(0), x.max(0), periodic, lo, hi, reach)
     xf = ti.Vector.field(dim, ti.f64, n)
     ids = ti.field(ti.i32, n)
     count = ti.field(ti.i32, ())
@@ -19,7 +19,7 @@ def walk_neighbours(x: np.ndarray, radius: float, lo, hi, periodic: dict, cell_m
     xf.from_numpy(x)
     ids.from_numpy(np.arange(n, dtype=np.int32))
     shifted = any(any(v != 0 for v in s) for s in periodic.values())
-    cells = LinkCells(dim, n, spec.total + 8, ti.f64, tuple(a in periodic for a in range(dim)), shifted)
+    cells = LinkCells(dim, n, spec.total + 8, ti.f64, tuple(a in periodic for a in range(dim)), shifted, reach)
     cells.set_grid(spec)
     cells.register([(xf, ti.Vector.field(dim, ti.f64, n)), (ids, ti.field(ti.i32, n))])
     cells.bin_and_reorder(xf, count)
@@ -80,8 +80,9 @@ CASES = {
 }
 
 
+@pytest.mark.parametrize("reach", [1, 2])
 @pytest.mark.parametrize("case", list(CASES))
-def test_random_points_2d(ti64, case):
+def test_random_points_2d(ti64, case, reach):
     rng = np.random.default_rng(7)
     lo, hi = np.array([0.0, 0.0]), np.array([1.0, 0.6])
     periodic = CASES[case]
@@ -91,13 +92,15 @@ def test_random_points_2d(ti64, case):
         x[:, 1] = 0.1 + 0.3 * rng.random(len(x)) - 0.137 * x[:, 0]
         lo, hi = np.array([0.0, -0.2]), np.array([1.0, 0.6])
     radius = 0.06
-    got, spec = walk_neighbours(x, radius, lo, hi, periodic)
+    got, spec = walk_neighbours(x, radius, lo, hi, periodic, reach=reach)
     want = brute_force(x, radius, lo, hi, periodic)
     assert got == want
+    assert all(w * reach >= radius for w in spec.cell_size) and all(w * reach < 1.5 * radius for w in spec.cell_size)
     assert np.mean([len(s) for s in want]) > 10
 
 
-def test_points_on_cell_faces(ti64):
+@pytest.mark.parametrize("reach", [1, 2])
+def test_points_on_cell_faces(ti64, reach):
     """A lattice whose rows and columns lie exactly on cell faces, and pairs exactly one
     cell apart: the strict r < 2h test and the cell index agree with brute force."""
     radius = 0.05
@@ -105,20 +108,24 @@ def test_points_on_cell_faces(ti64):
     x = np.stack([m.ravel() for m in np.meshgrid(g, g, indexing="ij")], axis=1)
     lo, hi = np.array([0.0, 0.0]), np.array([0.5 + radius / 2, 0.5 + radius / 2])
     for periodic in ({}, {0: (0.0, 0.0)}):
-        got, spec = walk_neighbours(x, radius, lo, hi, periodic)
+        got, spec = walk_neighbours(x, radius, lo, hi, periodic, reach=reach)
         assert got == brute_force(x, radius, lo, hi, periodic)
 
 
-def test_random_points_3d_with_periodic_z(ti64):
+@pytest.mark.parametrize("reach", [1, 2])
+def test_random_points_3d_with_periodic_z(ti64, reach):
     rng = np.random.default_rng(11)
     lo, hi = np.zeros(3), np.array([0.5, 0.4, 0.3])
     x = rng.random((1200, 3)) * hi
     radius = 0.07
     periodic = {2: (0.0, 0.0, 0.0)}
-    got, _ = walk_neighbours(x, radius, lo, hi, periodic)
+    got, _ = walk_neighbours(x, radius, lo, hi, periodic, reach=reach)
     assert got == brute_force(x, radius, lo, hi, periodic)
 
 
 def test_too_short_periodic_axis_is_refused():
     with pytest.raises(ValueError, match="at least 3"):
         make_grid_spec(2, 0.1, [0, 0], [0.25, 1], {0: (0.0, 0.0)}, [0, 0], [0.25, 1])
+    make_grid_spec(2, 0.1, [0, 0], [0.25, 1], {0: (0.0, 0.0)}, [0, 0], [0.25, 1], reach=2)  # 5 cells of 0.05
+    with pytest.raises(ValueError, match="at least 5"):
+        make_grid_spec(2, 0.1, [0, 0], [0.24, 1], {0: (0.0, 0.0)}, [0, 0], [0.24, 1], reach=2)

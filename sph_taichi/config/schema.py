@@ -264,6 +264,17 @@ class Numerics(Strict):
         "for every phase), or pressure (D_k = (0.1 c0)^2 rho0_max / rho0_k: the same force per unit volume, "
         "so a light phase pushed by the heavy one's pressure is held off the wall as firmly as the heavy "
         "phase; the same as acceleration in a single-phase scene).")
+    link_cell_reach: Literal[1, 2] = Field(
+        1, description="Link cells per kernel support along each axis (compile-time): 1 for cells at least "
+        "2h + skin wide and a walk over the 3^d cells around a particle, 2 for cells half that width and a walk "
+        "over 5^d cells, which visits fewer candidates (in 2D an area of 25 (h + skin/2)^2 instead of "
+        "9 (2h + skin)^2) in more, shorter rows; in the 2D dam break the two cost the same "
+        "(docs/benchmarks.md). The pairs found are the same; only the order of the sums differs.")
+    link_cell_skin: float = Field(
+        0.3, gt=0, le=1.0,
+        description="Extra link cell width, in h, beyond the support 2h. The continuity walk evaluates pairs at "
+        "the midpoint of the step in the cells of its end, so the step keeps dt |v|max below half the skin "
+        "(the 'skin' limit in summary.json); a wider skin allows longer steps for more candidates.")
     c0: Optional[float] = Field(None, gt=0, description="[m/s] Sound speed; null derives c0_factor * u_ref.")
     c0_factor: float = Field(10.0, gt=0, description="c0 = c0_factor * u_ref when c0 is null.")
     u_ref: Optional[float] = Field(
