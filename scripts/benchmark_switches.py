@@ -1,13 +1,17 @@
 """What each optional term costs: the dam break's throughput with one switch on at a time,
 against the shipped scene, side by side in one run.
 
-    python scripts/benchmark_switches.py                 # ~20k particles, 5 repeats of 100 steps
-    python scripts/benchmark_switches.py --dx 0.004 --steps 50
+    python scripts/benchmark_switches.py                 # ~14k particles, 3 rounds of 3 x 100 steps
+    python scripts/benchmark_switches.py --dx 0.004 --steps 50 --rounds 1
 
 Every optional term is a compile-time switch: off, its code and fields are not compiled in,
 so a scene that does not use it runs the shipped kernel. The "shipped (again)" row repeats the
 shipped scene in a fresh process to show the run-to-run noise that a "zero cost" is measured
-against. Each variant runs in its own process (fresh Taichi, clean memory count). Writes the
+against. Each variant runs in its own process (fresh Taichi, clean memory count), once per round,
+the variants taking turns, so that a machine whose speed drifts during the run slows every variant
+alike; a variant's rate is the median over all its rounds and repeats. The fluid is jittered off
+its lattice first (--jitter, in dx), as in a developed flow, where the neighbour tests no longer
+follow a pattern the processor predicts (see scripts/profile_step.py). Writes the
 `switches` section of docs/benchmarks.md and docs/benchmark_switches.json. Run it on an idle
 machine: the numbers are wall-clock.
 """
@@ -42,14 +46,19 @@ VARIANTS = [
      ["numerics.wall_clearance=0.25"]),
     ("wall force", "numerics.wall_repulsion=0.5 (Monaghan's short-range force)", ["numerics.wall_repulsion=0.5"]),
     ("f64", "numerics.precision=f64", ["numerics.precision=f64"]),
+    ("link cells 2h + 0.1h, 3x3", "numerics.link_cell_reach=1, link_cell_skin=0.1 (the cells before 2026-12-13)",
+     ["numerics.link_cell_reach=1", "numerics.link_cell_skin=0.1"]),
+    ("link cells h + 0.15h, 5x5", "numerics.link_cell_reach=2 (cells half as wide, the 5x5 cells around walked)",
+     ["numerics.link_cell_reach=2"]),
 ]
 
 
-def one(dx: float, extra: list[str], steps: int, repeats: int) -> dict:
+def one(dx: float, extra: list[str], steps: int, repeats: int, jitter: float) -> dict:
     """Runs inside a child process."""
     import numpy as np
 
     import sph_taichi  # noqa: F401
+    from _common import jitter_fluid
     from sph_taichi.config import load_scene
     from sph_taichi.simulation import Simulation
 
@@ -59,6 +68,8 @@ def one(dx: float, extra: list[str], steps: int, repeats: int) -> dict:
     setup = time.perf_counter() - t0
     solver = sim.solver
     n = solver.state.n_active
+    if jitter > 0:
+        jitter_fluid(solver, jitter)
     probes = sim.probes if sim.probes is not None and sim.probes.probes else None
 
     def advance():
@@ -81,32 +92,41 @@ def one(dx: float, extra: list[str], steps: int, repeats: int) -> dict:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--dx", type=float, default=0.002, help="particle spacing (default 0.002: ~21k particles)")
+    ap.add_argument("--dx", type=float, default=0.002, help="particle spacing (default 0.002: ~14k particles)")
     ap.add_argument("--steps", type=int, default=100)
-    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--repeats", type=int, default=3, help="timed blocks of --steps per process")
+    ap.add_argument("--rounds", type=int, default=3, help="processes per variant, the variants taking turns")
+    ap.add_argument("--jitter", type=float, default=0.25, help="random offset of the fluid, in dx (0: lattice)")
     ap.add_argument("--out", default=str(ROOT / "docs"), help="folder of benchmarks.md and the JSON")
     ap.add_argument("--child", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child is not None:
         extra = json.loads(args.child)
-        print("RESULT " + json.dumps(one(args.dx, extra, args.steps, args.repeats)))
+        print("RESULT " + json.dumps(one(args.dx, extra, args.steps, args.repeats, args.jitter)))
         return 0
+    import numpy as np
+
     started = time.time()
-    results = []
-    for name, what, extra in VARIANTS:
-        cmd = [sys.executable, __file__, "--child", json.dumps(extra), "--dx", str(args.dx),
-               "--steps", str(args.steps), "--repeats", str(args.repeats)]
-        proc = subprocess.run(cmd, capture_output=True, text=True)
-        line = next((s for s in proc.stdout.splitlines() if s.startswith("RESULT ")), None)
-        if line is None:
-            print(f"{name}: failed\n{proc.stderr[-2000:]}", file=sys.stderr)
-            results.append({"name": name, "what": what, "error": proc.stderr[-300:]})
-            continue
-        r = json.loads(line[7:])
-        r.update(name=name, what=what, overrides=extra)
-        results.append(r)
-        print(f"{name:28s} {r['rate_median'] / 1e6:6.2f} M particle-steps/s ({r['particles']} particles, "
-              f"{r['field_bytes_per_particle']} B/particle)", flush=True)
+    results = [{"name": name, "what": what, "overrides": extra, "rates": []} for name, what, extra in VARIANTS]
+    for k in range(args.rounds):
+        for r in results:
+            if "error" in r:
+                continue
+            cmd = [sys.executable, __file__, "--child", json.dumps(r["overrides"]), "--dx", str(args.dx),
+                   "--steps", str(args.steps), "--repeats", str(args.repeats), "--jitter", str(args.jitter)]
+            proc = subprocess.run(cmd, capture_output=True, text=True)
+            line = next((s for s in proc.stdout.splitlines() if s.startswith("RESULT ")), None)
+            if line is None:
+                print(f"{r['name']}: failed\n{proc.stderr[-2000:]}", file=sys.stderr)
+                r["error"] = proc.stderr[-300:]
+                continue
+            got = json.loads(line[7:])
+            r["rates"] += got.pop("rates")
+            r.update(got)
+            r["rate_median"] = float(np.median(r["rates"]))
+            print(f"round {k + 1}: {r['name']:28s} {got['rate_median'] / 1e6:6.2f} M particle-steps/s "
+                  f"({r['particles']} particles, {r['field_bytes_per_particle']} B/particle)", flush=True)
+    results = [({k: v for k, v in r.items() if k != "rate_median"} if "error" in r else r) for r in results]
     base = [r["rate_median"] for r in results if r["name"].startswith("shipped") and "rate_median" in r]
     ref = base[0] if base else float("nan")
     noise = abs(base[1] / base[0] - 1.0) if len(base) > 1 else float("nan")
@@ -125,7 +145,8 @@ def main(argv=None) -> int:
 
 Command: `python scripts/benchmark_switches.py {' '.join(argv if argv is not None else sys.argv[1:])}`
 ({time.strftime('%Y-%m-%d')}, {machine}, load average {load:.1f} at the end, {time.time() - started:.0f} s
-in all). `configs/dam_break.yaml` at dx = {args.dx:g} m, median of {args.repeats} repeats of
+in all). `configs/dam_break.yaml` at dx = {args.dx:g} m, the fluid jittered by up to {args.jitter:g} dx,
+median of {args.rounds} rounds (processes, the variants taking turns) x {args.repeats} repeats of
 {args.steps} steps after 10 warm-up steps, f32 unless stated, all cores; particle-steps count every
 particle, walls included. "Time per step vs shipped" is the extra cost of the variant; the two
 "shipped" rows differ only by run-to-run noise ({100 * noise:.1f} % here), which is the resolution of

@@ -71,7 +71,18 @@ def main(argv=None) -> int:
     ap.add_argument("--t-end", type=float, default=0.4)
     ap.add_argument("--threads", type=int, default=None)
     ap.add_argument("--no-doc", action="store_true", help="print only; leave docs/ alone")
+    ap.add_argument("--variant", action="append", default=None, metavar="LABEL=KEY=VALUE[,KEY=VALUE...]",
+                    help="run these settings instead of the default list (repeatable); the first is the "
+                         "baseline of the speed-up column, e.g. --variant 'cfl 0.5=numerics.cfl=0.5'")
     args = ap.parse_args(argv)
+    variants = VARIANTS
+    if args.variant:
+        variants = []
+        for v in args.variant:
+            label, _, rest = v.partition("=")
+            if not label:
+                ap.error(f"--variant {v!r}: give LABEL=KEY=VALUE[,KEY=VALUE...] (LABEL alone for the shipped settings)")
+            variants.append((label, [o for o in rest.split(",") if o]))
     from sph_taichi.runtime import init_taichi
 
     rt = init_taichi("cpu", "f32", args.threads)
@@ -79,7 +90,7 @@ def main(argv=None) -> int:
     extra = [f"numerics.dx={args.dx}"] if args.dx else []
     one(extra, 0.001, None)  # warm-up: compile the kernels
     rows = []
-    for label, overrides in VARIANTS:
+    for label, overrides in variants:
         r = one(extra + overrides, args.t_end, table)
         r["label"] = label
         rows.append(r)
