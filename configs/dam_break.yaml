@@ -22,6 +22,9 @@ fluids:
 numerics:
   dx: 0.002
   h_over_dx: 1.3
+  # acoustic step limit dt <= cfl h/(c0 + |v|max): 0.6 gives the front error of 0.2 in a third
+  # of the steps (docs/benchmarks.md, time to solution); runs to 1 s are stable at 0.8 as well
+  cfl: 0.6
   t_end: 1.0
 output:
   interval: 0.02
