@@ -3,6 +3,11 @@ the shipped settings and the variants that trade steps for accuracy (CFL number,
 
     python scripts/benchmark_time_to_solution.py             # shipped dx, to t = 0.4 s (~10 min on 2 cores)
     python scripts/benchmark_time_to_solution.py --dx 0.004 --t-end 0.3    # a quick look
+    python scripts/benchmark_time_to_solution.py --against /tmp/old-checkout   # and an older tree, side by side
+
+With --against, the CLI of that checkout (its own configs/dam_break.yaml) and of this tree run the
+default dam break to t_end one after the other, each in a fresh process, frames off; the table
+gets their wall seconds per simulated second (code and shipped settings of then against now).
 
 Each variant runs configs/dam_break.yaml to t_end with frames every 5 ms (not written to disk)
 and records wall seconds per simulated second (the whole run loop, the observer's front
@@ -30,11 +35,12 @@ from sph_taichi.analysis import data_path, front_error, read_reference_csv, surg
 
 A = 0.146
 VARIANTS = [
-    ("shipped (cfl 0.2, c0 = 10 u_ref)", []),
-    ("cfl 0.3", ["numerics.cfl=0.3"]),
+    ("settings before 2026-12-13 (cfl 0.2, cells 2h + 0.1h)", ["numerics.cfl=0.2", "numerics.link_cell_skin=0.1"]),
+    ("cfl 0.2", ["numerics.cfl=0.2"]),
     ("cfl 0.4", ["numerics.cfl=0.4"]),
-    ("cfl 0.4, cfl_force 0.4", ["numerics.cfl=0.4", "numerics.cfl_force=0.4"]),
-    ("c0 = 7 u_ref", ["numerics.c0_factor=7"]),
+    ("shipped (cfl 0.6, c0 = 10 u_ref)", []),
+    ("cfl 0.8", ["numerics.cfl=0.8"]),
+    ("cfl 0.6, c0 = 7 u_ref", ["numerics.c0_factor=7"]),
 ]
 INTRO = "# Benchmarks\n\nMeasured by the scripts named in each section.\n"
 
@@ -65,12 +71,42 @@ def one(overrides: list[str], t_end: float, table) -> dict | None:
             "shift": err["shift"]}
 
 
+def cli_side_by_side(old_tree: Path, t_end: float, threads, extra: list[str]) -> list[dict]:
+    """The default dam break through the CLI of an older checkout and of this tree."""
+    import subprocess
+    import tempfile
+
+    rows = []
+    for label, tree in (("before", old_tree.resolve()), ("now", ROOT)):
+        commit = subprocess.run(["git", "-C", str(tree), "rev-parse", "--short", "HEAD"], capture_output=True,
+                                text=True).stdout.strip() or "?"
+        with tempfile.TemporaryDirectory() as tmp:
+            cmd = [sys.executable, "-m", "sph_taichi", "configs/dam_break.yaml", "--out", f"{tmp}/run",
+                   "--set", f"numerics.t_end={t_end}", "--set", f"output.interval={t_end}",
+                   "--set", "output.frames=false", *[a for o in extra for a in ("--set", o)]]
+            if threads:
+                cmd += ["--set", f"runtime.threads={threads}"]
+            env = {**os.environ, "PYTHONPATH": str(tree)}
+            proc = subprocess.run(cmd, cwd=tree, env=env, capture_output=True, text=True)
+            try:
+                s = json.loads(Path(f"{tmp}/run/summary.json").read_text())
+            except OSError:
+                raise SystemExit(f"the CLI of {tree} failed (exit {proc.returncode}):\n{proc.stderr[-2000:]}")
+        rows.append({"label": label, "tree": str(tree), "commit": commit, "status": s["status"], "steps": s["steps"],
+                     "wall_s_per_simulated_s": s["wall_s_per_simulated_s"]})
+        print(f"CLI {label} ({commit}): {s['steps']} steps, {s['wall_s_per_simulated_s']:.0f} wall s per simulated s",
+              flush=True)
+    return rows
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dx", type=float, default=None, help="particle spacing (default: the config's 0.002)")
     ap.add_argument("--t-end", type=float, default=0.4)
     ap.add_argument("--threads", type=int, default=None)
     ap.add_argument("--no-doc", action="store_true", help="print only; leave docs/ alone")
+    ap.add_argument("--against", type=Path, default=None, metavar="TREE",
+                    help="also run the CLI of an older checkout and of this tree side by side")
     ap.add_argument("--variant", action="append", default=None, metavar="LABEL=KEY=VALUE[,KEY=VALUE...]",
                     help="run these settings instead of the default list (repeatable); the first is the "
                          "baseline of the speed-up column, e.g. --variant 'cfl 0.5=numerics.cfl=0.5'")
@@ -97,6 +133,7 @@ def main(argv=None) -> int:
         print(f"{label}: {r['status']}, {r['steps']} steps, {r['wall_s_per_simulated_s']:.0f} wall s per simulated s, "
               f"front RMS {100 * r['front_rms_shifted']:.2f} % shifted ({r['shift']:+.3f}), "
               f"{100 * r['front_rms']:.2f} % unshifted", flush=True)
+    cli_rows = cli_side_by_side(args.against, args.t_end, args.threads, extra) if args.against else []
     base = rows[0]
     lines = ["| settings | status | steps | wall s per simulated s | speed-up | front RMS, shifted | shift in T "
              "| front RMS, unshifted |", "|---|---|---|---|---|---|---|---|"]
@@ -104,6 +141,15 @@ def main(argv=None) -> int:
         lines.append(f"| {r['label']} | {r['status']} | {r['steps']} | {r['wall_s_per_simulated_s']:.0f} | "
                      f"{base['wall_s_per_simulated_s'] / r['wall_s_per_simulated_s']:.2f} x | "
                      f"{100 * r['front_rms_shifted']:.2f} % | {r['shift']:+.3f} | {100 * r['front_rms']:.2f} % |")
+    if cli_rows:
+        old, new = cli_rows
+        lines += ["", "The CLI, side by side (`python -m sph_taichi configs/dam_break.yaml --set numerics.t_end=... "
+                  "--set output.frames=false`, each tree with its own config, one after the other):", "",
+                  "| tree | commit | status | steps | wall s per simulated s | speed-up |", "|---|---|---|---|---|---|"]
+        for r in cli_rows:
+            lines.append(f"| {r['label']} | {r['commit']} | {r['status']} | {r['steps']} | "
+                         f"{r['wall_s_per_simulated_s']:.0f} | "
+                         f"{old['wall_s_per_simulated_s'] / r['wall_s_per_simulated_s']:.2f} x |")
     machine = (f"{platform.machine()}, {os.cpu_count()} cores, {rt['threads']} threads, "
                f"Python {platform.python_version()}")
     command = "python scripts/benchmark_time_to_solution.py " + " ".join(argv if argv is not None else sys.argv[1:])
@@ -115,7 +161,8 @@ def main(argv=None) -> int:
     print(text)
     if not args.no_doc:
         (ROOT / "docs" / "time_to_solution.json").write_text(json.dumps(
-            {"date": time.strftime("%Y-%m-%d %H:%M"), "machine": machine, "command": command.strip(), "rows": rows},
+            {"date": time.strftime("%Y-%m-%d %H:%M"), "machine": machine, "command": command.strip(), "rows": rows,
+             "cli": cli_rows},
             indent=2) + "\n")
         write_doc_section(ROOT / "docs" / "benchmarks.md", "time_to_solution", text, INTRO)
     return 0
