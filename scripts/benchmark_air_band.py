@@ -37,8 +37,9 @@ CONFIG = ROOT / "configs" / "dam_break_obstacle_two_phase.yaml"
 INTRO = "# Benchmarks\n\nMeasured by the scripts named in each section.\n"
 
 
-def scene_dict(dx: float, t_end: float, band, threads: int) -> dict:
-    """The config without its obstacle; band None: air on every free node of the tank."""
+def scene_dict(dx: float, t_end: float, band, threads: int, prune=None) -> dict:
+    """The config without its obstacle; band None: air on every free node of the tank; prune
+    (every, beyond_h): far air deleted."""
     from sph_taichi.config.loader import read_yaml
 
     data = copy.deepcopy(read_yaml(CONFIG))
@@ -53,6 +54,8 @@ def scene_dict(dx: float, t_end: float, band, threads: int) -> dict:
         data["air"]["boxes"] = [{"name": "tank", "min": list(lo), "size": [b - a for a, b in zip(lo, hi)]}]
     else:
         data["air"]["band_h"] = band
+    if prune is not None:
+        data["air"]["prune_every"], data["air"]["prune_beyond_h"] = prune
     return data
 
 
@@ -72,6 +75,7 @@ def run(data: dict) -> dict:
     n_air = int(round(sim.initial.get("mass_air", 0.0) / sim.params.phases[1].mass))
     return {"status": summary["status"], "t": summary["t"], "steps": summary["steps"],
             "particles": summary["n_particles"], "air": n_air, "loop_s": summary["loop_s"],
+            "pruned": int(summary.get("removed", {}).get("air", {}).get("far", 0)),
             "times": times, "fronts": fronts}
 
 
@@ -81,6 +85,8 @@ def main(argv=None) -> int:
     ap.add_argument("--t-end", type=float, default=0.3)
     ap.add_argument("--bands", type=float, nargs="+", default=[2, 4, 6, 12],
                     help="band thicknesses in h (the config ships 6)")
+    ap.add_argument("--prune", type=float, nargs=2, default=[20, 8], metavar=("EVERY", "BEYOND_H"),
+                    help="the pruned rows: air.prune_every and air.prune_beyond_h (default 20 steps, 8 h)")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--no-doc", action="store_true", help="print only; leave docs/ alone")
     args = ap.parse_args(argv)
@@ -91,10 +97,13 @@ def main(argv=None) -> int:
     started = time.time()
     # warm-up: compile the two-phase kernels once (the layouts share them)
     run(scene_dict(args.dx, 0.002, args.bands[0], args.threads))
-    cases = [("full tank", None)] + [(f"band {b:g} h", b) for b in args.bands]
+    prune = (int(args.prune[0]), args.prune[1])
+    pruned = f"far air pruned (beyond {prune[1]:g} h, every {prune[0]} steps)"
+    cases = ([("full tank", None, None), (f"full tank, {pruned}", None, prune)]
+             + [(f"band {b:g} h", b, None) for b in args.bands] + [(f"band 6 h, {pruned}", 6, prune)])
     rows = []
-    for label, band in cases:
-        r = run(scene_dict(args.dx, args.t_end, band, args.threads))
+    for label, band, pr in cases:
+        r = run(scene_dict(args.dx, args.t_end, band, args.threads, pr))
         t, f = np.array(r["times"]), np.array(r["fronts"])
         T_last = t[-1] * math.sqrt(2 * 9.81 / A)
         err = front_error(t, f, A, table=table, t_range=(0.8, min(3.3, T_last)))
@@ -106,15 +115,16 @@ def main(argv=None) -> int:
               "unshifted", flush=True)
     ref = rows[0]
     t_ref, f_ref = np.array(ref["times"]), np.array(ref["fronts"])
-    lines = ["| air | status | particles | of them air | steps | loop [s] | time vs full tank | front RMS, shifted "
-             "| shift in T | front RMS, unshifted | front vs full tank (RMS) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| air | status | particles at the end | air at the start | air pruned | steps | loop [s] | time vs full tank "
+             "| front RMS, shifted | shift in T | front RMS, unshifted | front vs full tank (RMS) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         t, f = np.array(r["times"]), np.array(r["fronts"])
         common = t_ref[(t_ref >= 0.8 / math.sqrt(2 * 9.81 / A)) & (t_ref <= min(t[-1], t_ref[-1]))]
         diff = (np.interp(common, t, f) - np.interp(common, t_ref, f_ref)) / np.interp(common, t_ref, f_ref)
         r["front_vs_full"] = float(np.sqrt(np.mean(diff**2))) if common.size else math.nan
-        lines.append(f"| {r['label']} | {r['status']} | {r['particles']:,} | {r['air']:,} | {r['steps']} | "
+        lines.append(f"| {r['label']} | {r['status']} | {r['particles']:,} | {r['air']:,} | {r['pruned']:,} | "
+                     f"{r['steps']} | "
                      f"{r['loop_s']:.1f} | {r['loop_s'] / ref['loop_s']:.2f} | {100 * r['front_rms_shifted']:.2f} % | "
                      f"{r['shift']:+.3f} | {100 * r['front_rms']:.2f} % | {100 * r['front_vs_full']:.2f} % |")
     machine = f"{platform.machine()}, {os.cpu_count()} cores, {args.threads} thread(s), Python {platform.python_version()}"

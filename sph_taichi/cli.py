@@ -148,7 +148,7 @@ def cmd_run(argv: list[str]) -> int:
                      f"{summary['wall_s_per_simulated_s']:.1f} s per simulated s); results in {out}")
     for name, why in summary.get("removed", {}).items():
         if sum(why.values()):
-            _say(args.quiet, f"  deleted {sum(why.values())} {name} particles (guard.remove_escaped): "
+            _say(args.quiet, f"  deleted {sum(why.values())} {name} particles (guard.remove_escaped, air.prune_every): "
                              + ", ".join(f"{k} {v}" for k, v in why.items()))
     if render:
         from .output.render import render_after_run

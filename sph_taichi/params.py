@@ -78,6 +78,7 @@ class Params:
     link_cell_reach: int = 1       # link cells per support (1: 3^d cells walked, 2: 5^d)
     link_cell_skin: float = 0.3    # extra link cell width in h
     air_refill: dict | None = None  # {"every": N steps, "phase": index, "lo": [...], "hi": [...]} or None
+    air_prune: dict | None = None   # {"every": N steps, "phase": index, "beyond": distance in m} or None
 
     @property
     def dt_initial(self) -> float:
@@ -185,6 +186,11 @@ def derive(scene: Scene, stage: str | None = None) -> Params:
         names = [p.name for p in scene.phases]
         air_refill = {"every": int(scene.air.refill_every), "phase": names.index(scene.air.phase),
                       "lo": list(lo), "hi": list(hi)}  # the main region only: the regions set their own particles
+    air_prune = None
+    if scene.air is not None and scene.air.prune_every is not None:
+        names = [p.name for p in scene.phases]
+        air_prune = {"every": int(scene.air.prune_every), "phase": names.index(scene.air.phase),
+                     "beyond": float(scene.air.prune_beyond_h) * h}
     inflow = outflow = None
     b = scene.boundaries
     if stage == "open" and b.inflow is not None:
@@ -217,7 +223,7 @@ def derive(scene: Scene, stage: str | None = None) -> Params:
         domain_lo=tuple(lo), domain_hi=tuple(hi), periodic=periodic,
         stage=stage, inflow=inflow, outflow=outflow, capacity=num.capacity, wall_repulsion=num.wall_repulsion,
         wall_repulsion_scaling=num.wall_repulsion_scaling, wall_clearance=num.wall_clearance,
-        air_refill=air_refill, link_cell_reach=num.link_cell_reach, link_cell_skin=num.link_cell_skin,
+        air_refill=air_refill, air_prune=air_prune, link_cell_reach=num.link_cell_reach, link_cell_skin=num.link_cell_skin,
         density_band=band, domain_margin=num.guard.domain_margin_h * h,
         remove_escaped=tuple(sorted({[p.name for p in scene.phases].index(n) for n in num.guard.remove_escaped})),
     )

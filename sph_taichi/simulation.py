@@ -73,6 +73,14 @@ class Simulation:
     def snapshot(self) -> dict:
         return self.solver.state.snapshot()
 
+    @property
+    def removing(self) -> tuple[int, ...]:
+        """Phases whose particles may be deleted: escaped light particles, pruned far air."""
+        ks = set(self.params.remove_escaped)
+        if self.params.air_prune is not None:
+            ks.add(self.params.air_prune["phase"])
+        return tuple(sorted(ks))
+
     def counters(self) -> dict[str, np.ndarray]:
         s = self.solver
         why = self._carried["removed_why"] + s.removed_why.to_numpy()
@@ -92,7 +100,7 @@ class Simulation:
         for k, ph in enumerate(self.params.phases):
             # each particle of a phase carries rho0 dx^d: the phase mass is count x mass
             row[f"mass_{ph.name}"] = int(np.sum(fluid & (snap["phase"] == k))) * ph.mass
-            if k in self.params.remove_escaped:
+            if k in self.removing:
                 row[f"removed_{ph.name}"] = int(c["removed"][k])
             if self.params.air_refill is not None and k == self.params.air_refill["phase"]:
                 row[f"added_{ph.name}"] = int(c["added"])
@@ -279,10 +287,10 @@ class Simulation:
             c = self.counters()
             out["flux"] = {ph.name: {"in": int(c["inflow"][k]) * ph.mass, "out": int(c["outflow"][k]) * ph.mass}
                            for k, ph in enumerate(self.params.phases)}
-        if self.params.remove_escaped:
+        if self.removing:
             why = self.counters()["removed_why"]
             out["removed"] = {self.params.phases[k].name: dict(zip(REMOVAL_REASONS, map(int, why[k])))
-                              for k in self.params.remove_escaped}
+                              for k in self.removing}
         if self.params.wall_clearance > 0.0:
             c = self.counters()
             out["wall_contacts"] = {ph.name: int(c["contacts"][k]) for k, ph in enumerate(self.params.phases)}

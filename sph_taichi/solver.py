@@ -42,8 +42,8 @@ from .state import FLUID, INFLOW, NO_SLIP, OUTFLOW, REMOVED, WALL, ParticleState
 
 BIG = 1e30
 NONE = 2147483647
-REMOVAL_REASONS = ("wall", "domain", "density", "speed")  # why a light particle was deleted
-WHY_WALL, WHY_DOMAIN, WHY_DENSITY, WHY_SPEED = range(len(REMOVAL_REASONS))
+REMOVAL_REASONS = ("wall", "domain", "density", "speed", "far")  # why a light particle was deleted
+WHY_WALL, WHY_DOMAIN, WHY_DENSITY, WHY_SPEED, WHY_FAR = range(len(REMOVAL_REASONS))
 WALL_FRACTION_ESCAPED = 0.75  # sum of V W over wall neighbours: ~0.5 at a wall surface, ~1 inside
 
 
@@ -101,6 +101,12 @@ class Solver:
             self.node_shape = tuple(max(int(round((R["hi"][a] - R["lo"][a]) / params.dx)), 1) for a in range(dim))
             self.node_lo = tuple(float(v) for v in R["lo"])
             self.refill_phase = int(R["phase"])
+        self.prune = params.air_prune is not None and len(params.phases) > 1
+        if self.prune:  # far air deleted (air.prune_every): cells that hold water, and the reach in cells
+            if any(any(v != 0.0 for v in params.periodic[a]) for a in params.periodic):
+                raise ValueError("air.prune_every does not work with a shifted periodic axis (the cell distance "
+                                 "to the water ignores the shift); leave it out of this scene")
+            self.prune_phase = int(params.air_prune["phase"])
         # boundary regions (open stage): compile-time presence, run-time numbers
         self.has_inflow = params.inflow is not None
         self.has_outflow = params.outflow is not None
@@ -138,6 +144,9 @@ class Solver:
                                shifted, reach)
         self.cells.set_grid(self.grid_spec)
         self.cells.register(self.state.reorder_pairs())
+        if self.prune:
+            self.wet = ti.field(ti.u8, shape=self.cells.cell_capacity)
+            self.prune_cells = int(math.ceil(params.air_prune["beyond"] / min(self.grid_spec.cell_size)))
 
         vec = ti.types.vector(dim, real)
         self.prm = ti.Struct.field(
@@ -764,6 +773,41 @@ class Solver:
             added = -1 - added
         return added
 
+    # ------------------------------------------------------------------ far air
+    @ti.kernel
+    def _prune(self) -> ti.i32:
+        """Delete the air particles with no water in the link cells within prune_cells of their own
+        (air.prune_every): mark the cells that hold water, then look around each air particle."""
+        s = self.state
+        g = self.cells.grid[None]
+        k_air = ti.static(self.prune_phase)
+        reach = ti.static(self.prune_cells)
+        for c in range(g.total):
+            self.wet[c] = ti.cast(0, ti.u8)
+        for i in range(s.n[None]):
+            if s.kind[i] == FLUID and self.phase_of(i) != k_air:
+                self.wet[self.cells.flat(self.cells.cell_coord(s.x[i]))] = ti.cast(1, ti.u8)
+        removed = 0
+        for i in range(s.n[None]):
+            if s.kind[i] == FLUID and self.phase_of(i) == k_air:
+                ci = self.cells.cell_coord(s.x[i])
+                near = False
+                for off in ti.grouped(ti.ndrange(*([(-reach, reach + 1)] * self.dim))):
+                    cc = ci + off
+                    inside = True
+                    for a in ti.static(range(self.dim)):
+                        if ti.static(self.cells.periodic[a]):
+                            cc[a] = (cc[a] + g.ncell[a]) % g.ncell[a]
+                        else:
+                            inside = inside and cc[a] >= 0 and cc[a] < g.ncell[a]
+                    if inside and not near:
+                        near = self.wet[self.cells.flat(cc)] != 0
+                if not near:
+                    s.kind[i] = ti.cast(REMOVED, ti.u8)
+                    ti.atomic_add(self.removed_why[k_air, WHY_FAR], 1)
+                    removed += 1
+        return removed
+
     # ------------------------------------------------------------------ schedule
     @ti.kernel
     def _step(self, dt: float) -> ti.types.vector(5, ti.f32):
@@ -829,6 +873,8 @@ class Solver:
                     f"at t = {self.t:.6g} s the air refill needed more particles than the capacity of "
                     f"{self.capacity}; set numerics.capacity larger (now {self.capacity})")
             self.added += added
+        if self.prune and self.steps % self.params.air_prune["every"] == 0:
+            self._prune()
         if st[4] > 0:
             raise CapacityExceeded(
                 f"at t = {self.t:.6g} s the inflow needed {int(st[4])} particles beyond the capacity of "

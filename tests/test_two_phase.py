@@ -155,7 +155,7 @@ def test_deleted_light_particles_are_counted_by_reason(ti32):
     sim = Simulation(scene, params, particles)
     summary = sim.run(progress=False)
     assert summary["status"] == "ok"
-    assert summary["removed"] == {"air": {"wall": 1, "domain": 1, "density": 0, "speed": 1}}
+    assert summary["removed"] == {"air": {"wall": 1, "domain": 1, "density": 0, "speed": 1, "far": 0}}
     assert summary["final"]["mass"]["water"]["exact"]
     assert summary["final"]["mass"]["air"]["final"] == pytest.approx((air.size - 3) * params.phases[1].mass)
 
@@ -224,6 +224,50 @@ def test_air_refill_is_counted_in_the_diagnostics_and_off_by_default(ti32):
     row = sim.diagnostics(sim.snapshot(), 0.0)
     assert summary["status"] == "ok" and row["added_air"] == sim.counters()["added"] > 0
     assert "added_air" not in Simulation(refill_tank(None)).diagnostics(sim.snapshot(), 0.0)
+
+
+def test_far_air_is_pruned_and_counted_and_air_near_water_is_kept(ti32):
+    """Water under a 0.1 m air layer, air.prune_every = 1 with prune_beyond_h = 2: after one step
+    no air particle within 2h of the water is gone, none is left beyond the cells' reach (two
+    cell diagonals), the deletions are counted as `far` in the summary and the diagnostics, and
+    the water is untouched."""
+    from scipy.spatial import cKDTree
+
+    numerics = {"dx": 0.01, "t_end": 1.0, "u_ref": 1.4, "max_steps": 1, "momentum": "hu_adams",
+                "mass_modification": "light"}
+    scene = small_tank(1.0, 1.8e-5, numerics, fluids=(WATER_LAYER,),
+                       air={"phase": "air", "band_h": 0, "boxes": [{"min": AIR_LAYER["min"], "size": AIR_LAYER["size"]}], "prune_every": 1,
+                            "prune_beyond_h": 2.0})
+    sim = Simulation(scene)
+    before = sim.snapshot()
+    summary = sim.run(progress=False)
+    after = sim.snapshot()
+    h = sim.params.h
+    air0 = (before["kind"] == FLUID) & (before["phase"] == 1)
+    water0 = (before["kind"] == FLUID) & (before["phase"] == 0)
+    dist = cKDTree(before["x"][water0]).query(before["x"][air0])[0]
+    kept = np.isin(before["id"][air0], after["id"])
+    assert kept.sum() > 0 and (~kept).sum() > 0
+    assert np.all(kept[dist < 2.0 * h])                      # nothing near the water is deleted
+    cell = min(sim.solver.grid_spec.cell_size)
+    assert dist[kept].max() < (sim.solver.prune_cells + 1) * cell * np.sqrt(2)  # nothing far is kept
+    removed = int((~kept).sum())
+    assert summary["removed"]["air"] == {"wall": 0, "domain": 0, "density": 0, "speed": 0, "far": removed}
+    assert sim.diagnostics(after, 0.0)["removed_air"] == removed
+    assert summary["final"]["mass"]["water"]["exact"]
+    assert summary["final"]["mass"]["air"]["final"] == pytest.approx((air0.sum() - removed) * sim.params.phases[1].mass)
+
+
+def test_far_air_pruning_is_refused_across_a_shifted_periodic_axis():
+    from sph_taichi.config.loader import ConfigError
+
+    data = {"dim": 2, "domain": {"min": [0, 0], "max": [0.4, 0.2], "periodic": [{"axis": "x", "shift": [0, -0.05]}]},
+            "gravity": [0, -9.81],
+            "phases": [{"name": "water", "rho0": 1000.0, "mu": 1e-3}, {"name": "air", "rho0": 1.0, "mu": 1.8e-5}],
+            "fluids": [WATER_LAYER], "air": {"phase": "air", "band_h": 2, "prune_every": 10},
+            "numerics": {"dx": 0.01, "t_end": 0.1, "u_ref": 1.0}}
+    with pytest.raises(ConfigError, match=r"air.prune_every: far air is not pruned across a shifted periodic axis"):
+        scene_from_dict(data)
 
 
 def test_obstacle_scene_keeps_every_particle_with_the_wall_clearance(ti32):

@@ -189,6 +189,14 @@ class Air(Strict):
         "wall or fluid, closer than 0.9 dx: the band then follows the water surface as it moves, and voids "
         "opening in the water fill with air instead of staying empty. Adds air mass (counted as "
         "added_<air> in diagnostics.csv). Null: the air placed at the start is all there is.")
+    prune_every: Optional[int] = Field(
+        None, ge=1, description="Every N steps, delete the air particles that have drifted far from any water: "
+        "those with no water in the link cells within prune_beyond_h h of their own cell (cells are about "
+        "2.3 h wide, so air up to a cell width farther may stay). Counted as removed_<air> (reason far) in "
+        "diagnostics.csv and summary.json; the air mass falls by what is deleted. Null: never.")
+    prune_beyond_h: float = Field(
+        8.0, gt=0, description="Distance from the water, in h, beyond which prune_every deletes air; "
+        "keep it above the size of the air pockets that water may trap, whose inside is that far from water.")
 
 
 # --------------------------------------------------------------------------- numerics

@@ -127,6 +127,12 @@ def _structure_problems(scene: Scene) -> list[str]:
         for i, b in enumerate(air.boxes):
             if any(v <= 0 for v in b.size):
                 out.append(f"air.boxes.{i}.size: every edge must be positive (got {b.size!r})")
+        if air.prune_every is not None:
+            for i, p in enumerate(scene.domain.periodic):
+                if p.shift is not None and any(v != 0 for v in p.shift):
+                    out.append(f"air.prune_every: far air is not pruned across a shifted periodic axis "
+                               f"(domain.periodic.{i}.shift = {p.shift!r}); leave prune_every out "
+                               f"(got {air.prune_every!r})")
     out += _region_problems(scene, names)
     for i, s in enumerate(scene.solids):
         if s.type == "steps":
