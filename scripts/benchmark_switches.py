@@ -1,19 +1,23 @@
 """What each optional term costs: the dam break's throughput with one switch on at a time,
 against the shipped scene, side by side in one run.
 
-    python scripts/benchmark_switches.py                 # ~14k particles, 3 rounds of 3 x 100 steps
-    python scripts/benchmark_switches.py --dx 0.004 --steps 50 --rounds 1
+    python scripts/benchmark_switches.py                 # ~14k particles, 15 blocks of 25 steps per variant
+    python scripts/benchmark_switches.py --dx 0.004 --steps 10 --rounds 3
 
 Every optional term is a compile-time switch: off, its code and fields are not compiled in,
-so a scene that does not use it runs the shipped kernel. The "shipped (again)" row repeats the
-shipped scene in a fresh process to show the run-to-run noise that a "zero cost" is measured
-against. Each variant runs in its own process (fresh Taichi, clean memory count), once per round,
-the variants taking turns, so that a machine whose speed drifts during the run slows every variant
-alike; a variant's rate is the median over all its rounds and repeats. The fluid is jittered off
-its lattice first (--jitter, in dx), as in a developed flow, where the neighbour tests no longer
-follow a pattern the processor predicts (see scripts/profile_step.py). Writes the
-`switches` section of docs/benchmarks.md and docs/benchmark_switches.json. Run it on an idle
-machine: the numbers are wall-clock.
+so a scene that does not use it runs the shipped kernel. The "shipped (again)" row is a second
+simulation of the shipped scene, to show the noise that a "zero cost" is measured against. All
+f32 variants are built in one process (each its own kernels and fields), then take turns, one
+block of steps each, so that a drift of the machine's speed (on this machine the same process
+ran anywhere between 1.2 and 2.7 M particle-steps/s from one start to the next) falls on all of
+them alike; a variant's rate is the median of its blocks. f64 needs its own process and is
+compared across processes. The fluid is jittered off its lattice first (--jitter, in dx), as in
+a developed flow, where the neighbour tests no longer follow a pattern the processor predicts
+(see scripts/profile_step.py); the variants then evolve differently (no artificial viscosity
+leaves the jitter's noise undamped, for one), and how disordered the particles are changes the
+cost of a step, so a row is the cost of the switch in that evolving flow, not of its
+arithmetic alone. Writes the `switches` section of docs/benchmarks.md and
+docs/benchmark_switches.json. Run it on an idle machine: the numbers are wall-clock.
 """
 from __future__ import annotations
 
@@ -34,7 +38,7 @@ from sph_taichi.analysis import write_doc_section  # noqa: E402
 PROBE = "probes=[{name: line, line: [[0.3, 0.005], [0.3, 0.2]], n: [40], every: 1}]"
 VARIANTS = [
     ("shipped", "configs/dam_break.yaml as shipped (artificial viscosity 0.02, no SGS, one phase)", []),
-    ("shipped (again)", "the same, a second process: the noise level", []),
+    ("shipped (again)", "the same scene, a second simulation: the noise level", []),
     ("no artificial viscosity", "numerics.artificial_viscosity=0 (the term compiled out)",
      ["numerics.artificial_viscosity=0"]),
     ("SGS on", "Smagorinsky sub-grid viscosity (numerics.sgs.enabled=true)", ["numerics.sgs.enabled=true"]),
@@ -53,8 +57,10 @@ VARIANTS = [
 ]
 
 
-def one(dx: float, extra: list[str], steps: int, repeats: int, jitter: float) -> dict:
-    """Runs inside a child process."""
+def one(dx: float, variants: list[list[str]], steps: int, rounds: int, jitter: float) -> list[dict]:
+    """Runs inside a child process: every variant's simulation is built (and compiled) first, then
+    the variants take turns, one block of ``steps`` steps each per round, so that a drift of the
+    machine's speed falls on all of them alike."""
     import numpy as np
 
     import sph_taichi  # noqa: F401
@@ -62,70 +68,72 @@ def one(dx: float, extra: list[str], steps: int, repeats: int, jitter: float) ->
     from sph_taichi.config import load_scene
     from sph_taichi.simulation import Simulation
 
-    scene = load_scene(ROOT / "configs" / "dam_break.yaml", [f"numerics.dx={dx}", "output.frames=false", *extra])
-    t0 = time.perf_counter()
-    sim = Simulation(scene)
-    setup = time.perf_counter() - t0
-    solver = sim.solver
-    n = solver.state.n_active
-    if jitter > 0:
-        jitter_fluid(solver, jitter)
-    probes = sim.probes if sim.probes is not None and sim.probes.probes else None
+    runs = []
+    for extra in variants:
+        scene = load_scene(ROOT / "configs" / "dam_break.yaml", [f"numerics.dx={dx}", "output.frames=false", *extra])
+        t0 = time.perf_counter()
+        sim = Simulation(scene)
+        setup = time.perf_counter() - t0
+        if jitter > 0:
+            jitter_fluid(sim.solver, jitter)
+        probes = sim.probes if sim.probes is not None and sim.probes.probes else None
+        runs.append({"sim": sim, "probes": probes, "setup_s": setup, "rates": []})
 
-    def advance():
+    def advance(run):
+        solver = run["sim"].solver
         dt, _ = solver.next_dt()
         solver.step(dt)
-        if probes is not None:
-            probes.after_step(sim)
+        if run["probes"] is not None:
+            run["probes"].after_step(run["sim"])
 
-    for _ in range(10):
-        advance()
-    rates = []
-    for _ in range(repeats):
-        t1 = time.perf_counter()
-        for _ in range(steps):
-            advance()
-        rates.append(n * steps / (time.perf_counter() - t1))
-    return {"particles": n, "setup_s": setup, "rates": rates, "rate_median": float(np.median(rates)),
-            "field_bytes_per_particle": solver.state.nbytes_per_particle()}
+    for run in runs:
+        for _ in range(10):
+            advance(run)
+    for _ in range(rounds):
+        for run in runs:
+            n = run["sim"].solver.state.n_active
+            t1 = time.perf_counter()
+            for _ in range(steps):
+                advance(run)
+            run["rates"].append(n * steps / (time.perf_counter() - t1))
+    return [{"particles": run["sim"].solver.state.n_active, "setup_s": run["setup_s"], "rates": run["rates"],
+             "rate_median": float(np.median(run["rates"])),
+             "field_bytes_per_particle": run["sim"].solver.state.nbytes_per_particle()} for run in runs]
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dx", type=float, default=0.002, help="particle spacing (default 0.002: ~14k particles)")
-    ap.add_argument("--steps", type=int, default=100)
-    ap.add_argument("--repeats", type=int, default=3, help="timed blocks of --steps per process")
-    ap.add_argument("--rounds", type=int, default=3, help="processes per variant, the variants taking turns")
+    ap.add_argument("--steps", type=int, default=25, help="steps per timed block")
+    ap.add_argument("--rounds", type=int, default=15, help="timed blocks per variant, the variants taking turns")
     ap.add_argument("--jitter", type=float, default=0.25, help="random offset of the fluid, in dx (0: lattice)")
     ap.add_argument("--out", default=str(ROOT / "docs"), help="folder of benchmarks.md and the JSON")
     ap.add_argument("--child", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child is not None:
-        extra = json.loads(args.child)
-        print("RESULT " + json.dumps(one(args.dx, extra, args.steps, args.repeats, args.jitter)))
+        variants = json.loads(args.child)
+        print("RESULT " + json.dumps(one(args.dx, variants, args.steps, args.rounds, args.jitter)))
         return 0
-    import numpy as np
-
     started = time.time()
-    results = [{"name": name, "what": what, "overrides": extra, "rates": []} for name, what, extra in VARIANTS]
-    for k in range(args.rounds):
-        for r in results:
-            if "error" in r:
-                continue
-            cmd = [sys.executable, __file__, "--child", json.dumps(r["overrides"]), "--dx", str(args.dx),
-                   "--steps", str(args.steps), "--repeats", str(args.repeats), "--jitter", str(args.jitter)]
-            proc = subprocess.run(cmd, capture_output=True, text=True)
-            line = next((s for s in proc.stdout.splitlines() if s.startswith("RESULT ")), None)
-            if line is None:
-                print(f"{r['name']}: failed\n{proc.stderr[-2000:]}", file=sys.stderr)
+    results = [{"name": name, "what": what, "overrides": extra} for name, what, extra in VARIANTS]
+    # one process per precision (Taichi's default float type is set once per process)
+    groups: dict[str, list[dict]] = {}
+    for r in results:
+        groups.setdefault("f64" if "numerics.precision=f64" in r["overrides"] else "f32", []).append(r)
+    for prec, members in groups.items():
+        cmd = [sys.executable, __file__, "--child", json.dumps([r["overrides"] for r in members]), "--dx", str(args.dx),
+               "--steps", str(args.steps), "--rounds", str(args.rounds), "--jitter", str(args.jitter)]
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        line = next((s for s in proc.stdout.splitlines() if s.startswith("RESULT ")), None)
+        if line is None:
+            print(f"{prec} variants: failed\n{proc.stderr[-2000:]}", file=sys.stderr)
+            for r in members:
                 r["error"] = proc.stderr[-300:]
-                continue
-            got = json.loads(line[7:])
-            r["rates"] += got.pop("rates")
-            r.update(got)
-            r["rate_median"] = float(np.median(r["rates"]))
-            print(f"round {k + 1}: {r['name']:28s} {got['rate_median'] / 1e6:6.2f} M particle-steps/s "
-                  f"({r['particles']} particles, {r['field_bytes_per_particle']} B/particle)", flush=True)
+            continue
+        for r, got in zip(members, json.loads(line[7:])):
+            r.update(got, process=prec)
+            print(f"{r['name']:28s} {r['rate_median'] / 1e6:6.2f} M particle-steps/s ({r['particles']} particles, "
+                  f"{r['field_bytes_per_particle']} B/particle)", flush=True)
     results = [({k: v for k, v in r.items() if k != "rate_median"} if "error" in r else r) for r in results]
     base = [r["rate_median"] for r in results if r["name"].startswith("shipped") and "rate_median" in r]
     ref = base[0] if base else float("nan")
@@ -146,9 +154,9 @@ def main(argv=None) -> int:
 Command: `python scripts/benchmark_switches.py {' '.join(argv if argv is not None else sys.argv[1:])}`
 ({time.strftime('%Y-%m-%d')}, {machine}, load average {load:.1f} at the end, {time.time() - started:.0f} s
 in all). `configs/dam_break.yaml` at dx = {args.dx:g} m, the fluid jittered by up to {args.jitter:g} dx,
-median of {args.rounds} rounds (processes, the variants taking turns) x {args.repeats} repeats of
-{args.steps} steps after 10 warm-up steps, f32 unless stated, all cores; particle-steps count every
-particle, walls included. "Time per step vs shipped" is the extra cost of the variant; the two
+median of {args.rounds} blocks of {args.steps} steps after 10 warm-up steps, the variants taking turns
+block by block in one process (f64 in a second one), f32 unless stated, all cores; particle-steps
+count every particle, walls included. "Time per step vs shipped" is the extra cost of the variant; the two
 "shipped" rows differ only by run-to-run noise ({100 * noise:.1f} % here), which is the resolution of
 a "zero cost when off": a switch that is off compiles the shipped kernel itself.
 

@@ -264,9 +264,12 @@ def main(argv=None) -> int:
            "command": "python scripts/benchmark_throughput.py " + " ".join(argv or sys.argv[1:])}
     (ROOT / "docs").mkdir(exist_ok=True)
     (ROOT / "docs" / "benchmark_throughput.json").write_text(json.dumps(out, indent=2) + "\n")
+    from sph_taichi.config.schema import Numerics
+
     text = table(results, tts)
     text += (f"\nMeasured {out['date']} on {machine} (CPU backend, all cores) by `{out['command'].strip()}`; "
-             f"h/dx = 1.3, cells 2h + 0.1h, one step = two neighbour walks (continuity, then momentum). "
+             f"h/dx = 1.3, cells 2h + {Numerics.model_fields['link_cell_skin'].default:g}h (the default), one step = "
+             f"two neighbour walks (continuity, then momentum). "
              f"The first rate is the dam break's first steps, particles still on their lattice; the jittered "
              f"one moves every fluid particle by up to {args.jitter:g} dx first, as in a developed flow, where "
              f"the neighbour tests no longer follow a pattern the processor can predict. "
