@@ -2,9 +2,9 @@
 neighbour walk every pair term uses.
 
 Cells are at least 2h wide (the kernel support), so the neighbours of a particle lie in
-the 3^d cells around its own; or, with ``reach`` 2, at least h wide and the 5^d cells around. After ``bin_and_reorder`` particles of a cell are contiguous
-in memory, in a deterministic order (cell, then previous index), so repeated runs give
-bit-identical sums.
+the 3^d cells around its own (or, with ``reach`` 2, at least h wide and the 5^d cells around).
+After ``bin_and_reorder`` particles of a cell are contiguous in memory, in a deterministic
+order (cell, then previous index), so repeated runs give bit-identical sums.
 
 Periodic axes wrap the cell index. A periodic axis may carry a shift s: a particle leaving
 through the max face re-enters at the min face moved by (-L e_axis + s). A pair across the

@@ -797,7 +797,7 @@ class Solver:
                     inside = True
                     for a in ti.static(range(self.dim)):
                         if ti.static(self.cells.periodic[a]):
-                            cc[a] = (cc[a] + g.ncell[a]) % g.ncell[a]
+                            cc[a] = cc[a] % g.ncell[a]  # Python's sign rule: never negative
                         else:
                             inside = inside and cc[a] >= 0 and cc[a] < g.ncell[a]
                     if inside and not near:

@@ -258,6 +258,29 @@ def test_far_air_is_pruned_and_counted_and_air_near_water_is_kept(ti32):
     assert summary["final"]["mass"]["air"]["final"] == pytest.approx((air0.sum() - removed) * sim.params.phases[1].mass)
 
 
+def test_far_air_pruning_sees_water_across_a_periodic_seam(ti32):
+    """Water next to the max face of a periodic axis: the air just across the seam (next to the
+    min face) is near it and stays; air in the middle of the period is far and goes."""
+    data = {"dim": 2, "domain": {"min": [0, 0], "max": [0.4, 0.1], "periodic": [{"axis": "x"}]},
+            "gravity": [0, 0],
+            "phases": [{"name": "water", "rho0": 1000.0, "mu": 1e-3}, {"name": "air", "rho0": 1.0, "mu": 1.8e-5}],
+            "fluids": [{"phase": "water", "min": [0.36, 0.0], "size": [0.04, 0.1]}],
+            "air": {"phase": "air", "band_h": 0, "prune_every": 1, "prune_beyond_h": 2.0,
+                    "boxes": [{"min": [0.0, 0.0], "size": [0.02, 0.1]}, {"min": [0.16, 0.0], "size": [0.06, 0.1]}]},
+            "numerics": {"dx": 0.01, "t_end": 1.0, "u_ref": 1.0, "max_steps": 1, "momentum": "hu_adams",
+                         "mass_modification": "light"}}
+    sim = Simulation(scene_from_dict(data))
+    before = sim.snapshot()
+    summary = sim.run(progress=False)
+    after = sim.snapshot()
+    air = (before["kind"] == FLUID) & (before["phase"] == 1)
+    x = before["x"][air, 0]
+    kept = np.isin(before["id"][air], after["id"])
+    assert np.all(kept[x < 0.02]) and np.any(x < 0.02)      # across the seam from the water
+    assert not np.any(kept[(x > 0.16) & (x < 0.22)])         # 0.14 m (> 10 h) from it either way
+    assert summary["removed"]["air"]["far"] == int((~kept).sum()) > 0
+
+
 def test_far_air_pruning_is_refused_across_a_shifted_periodic_axis():
     from sph_taichi.config.loader import ConfigError
 
