@@ -40,23 +40,28 @@ class GridSpec:
 
 
 def make_grid_spec(dim: int, support: float, lo, hi, periodic: dict[int, tuple[float, ...]],
-                   domain_lo, domain_hi, reach: int = 1) -> GridSpec:
+                   domain_lo, domain_hi, reach: int = 1, floor: float | None = None) -> GridSpec:
     """Cells of size >= ``support`` / ``reach`` covering [lo, hi]; periodic axes span the domain
     exactly.
 
     ``periodic`` maps axis -> shift vector. On a periodic axis the cell size is
     L / floor(L reach / support), so whole cells tile the period; at least 2 reach + 1 cells are
-    needed so that the cells around a particle are distinct.
+    needed so that the cells around a particle are distinct. Where the period is too short for
+    that many cells of the preferred size, ``floor`` (<= ``support``, the smallest acceptable
+    size times ``reach``) lets the cells shrink to exactly 2 reach + 1 over the period.
     """
+    floor = support if floor is None else min(floor, support)
     support = support / reach
     origin, size, ncell, period, shift, per = [], [], [], [], [], []
     for a in range(dim):
         if a in periodic:
             length = float(domain_hi[a] - domain_lo[a])
             n = int(math.floor(length / support * (1 + 1e-12)))
+            if n < 2 * reach + 1 and length / (2 * reach + 1) * reach >= floor * (1 - 1e-12):
+                n = 2 * reach + 1
             if n < 2 * reach + 1:
                 raise ValueError(f"periodic axis {a}: length {length:g} m holds {n} link cells of size "
-                                 f">= {support * reach:g} m / {reach}; at least {2 * reach + 1} are needed")
+                                 f">= {floor:g} m / {reach}; at least {2 * reach + 1} are needed")
             origin.append(float(domain_lo[a]))
             size.append(length / n)
             ncell.append(n)

@@ -40,6 +40,8 @@ from .physics.kernels import get_kernel
 from .scene.build import ParticleSet
 from .state import FLUID, INFLOW, NO_SLIP, OUTFLOW, REMOVED, WALL, ParticleState, capacity_bucket
 
+MIN_SKIN = 0.05  # [h] the thinnest skin a short periodic axis may shrink the link cells to
+
 BIG = 1e30
 NONE = 2147483647
 REMOVAL_REASONS = ("wall", "domain", "density", "speed", "far")  # why a light particle was deleted
@@ -137,8 +139,11 @@ class Solver:
         hi = np.maximum(particles.x.max(axis=0), params.domain_hi) if n else np.array(params.domain_hi)
         self.cell_min = params.support + params.link_cell_skin * params.h
         reach = params.link_cell_reach
+        # a period too short for 2 reach + 1 cells of the preferred width gets narrower cells and
+        # a thinner skin (so shorter steps), down to MIN_SKIN h
+        floor = params.support + min(MIN_SKIN, params.link_cell_skin) * params.h
         self.grid_spec = make_grid_spec(dim, self.cell_min, lo, hi, params.periodic,
-                                        params.domain_lo, params.domain_hi, reach)
+                                        params.domain_lo, params.domain_hi, reach, floor)
         self.skin = reach * min(self.grid_spec.cell_size) - params.support
         self.cells = LinkCells(dim, self.capacity, capacity_bucket(self.grid_spec.total + 1), real, periodic,
                                shifted, reach)

@@ -49,6 +49,7 @@ def test_benchmark_quick_smallest_case_writes_into_out(tmp_path):
                "--out", tmp_path, "--merge")
     _, rows = read_rows(tmp_path / "benchmarks_quick.csv")
     assert sorted(r["case"] for r in rows) == ["hydrostatic", "poiseuille"]
+    assert [r["status"] for r in rows] == ["ok", "ok"]
     text = (tmp_path / "benchmarks.md").read_text()
     assert "### hydrostatic" in text and "### poiseuille" in text
     assert text.count("Produced by") == 2 and "--cases poiseuille" in text

@@ -129,3 +129,12 @@ def test_too_short_periodic_axis_is_refused():
     make_grid_spec(2, 0.1, [0, 0], [0.25, 1], {0: (0.0, 0.0)}, [0, 0], [0.25, 1], reach=2)  # 5 cells of 0.05
     with pytest.raises(ValueError, match="at least 5"):
         make_grid_spec(2, 0.1, [0, 0], [0.24, 1], {0: (0.0, 0.0)}, [0, 0], [0.24, 1], reach=2)
+
+
+def test_short_periodic_axis_narrows_cells_down_to_the_floor():
+    # 0.28 holds 2 cells of the preferred 0.1; a floor of 0.09 lets 3 cells of 0.0933 tile it
+    spec = make_grid_spec(2, 0.1, [0, 0], [0.28, 1], {0: (0.0, 0.0)}, [0, 0], [0.28, 1], floor=0.09)
+    assert spec.ncell[0] == 3 and spec.cell_size[0] == pytest.approx(0.28 / 3)
+    assert spec.cell_size[1] == pytest.approx(0.1)  # the free axis keeps the preferred width
+    with pytest.raises(ValueError, match="at least 3"):
+        make_grid_spec(2, 0.1, [0, 0], [0.28, 1], {0: (0.0, 0.0)}, [0, 0], [0.28, 1], floor=0.095)

@@ -282,7 +282,8 @@ class Numerics(Strict):
         0.3, gt=0, le=1.0,
         description="Extra link cell width, in h, beyond the support 2h. The continuity walk evaluates pairs at "
         "the midpoint of the step in the cells of its end, so the step keeps dt |v|max below half the skin "
-        "(the 'skin' limit in summary.json); a wider skin allows longer steps for more candidates.")
+        "(the 'skin' limit in summary.json); a wider skin allows longer steps for more candidates. A periodic "
+        "axis too short for 3 cells of that width (5 with reach 2) gets narrower cells, down to a skin of 0.05 h.")
     c0: Optional[float] = Field(None, gt=0, description="[m/s] Sound speed; null derives c0_factor * u_ref.")
     c0_factor: float = Field(10.0, gt=0, description="c0 = c0_factor * u_ref when c0 is null.")
     u_ref: Optional[float] = Field(
