@@ -31,6 +31,8 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=100)
     ap.add_argument("--jitter", type=float, default=0.25)
     ap.add_argument("--t-late", type=float, default=0.2)
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="a config override, as the CLI's --set (repeatable)")
     ap.add_argument("--no-doc", action="store_true")
     args = ap.parse_args(argv)
     import taichi as ti
@@ -51,7 +53,7 @@ def main(argv=None) -> int:
 
     def fresh():
         scene = load_scene(ROOT / "configs" / "dam_break.yaml", ["numerics.t_end=10", "output.interval=10",
-                                                                    f"runtime.threads={args.threads}"])
+                                                                    f"runtime.threads={args.threads}", *args.set])
         return Simulation(scene)
 
     def measure(sim):
