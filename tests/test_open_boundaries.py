@@ -74,8 +74,10 @@ def test_capacity_overflow_stops_with_a_message(ti32):
 def test_steady_channel_mass_and_fluxes(ti32):
     """configs/channel_inflow_outflow.yaml at 10 particles over the depth: after 0.5 s of start-up
     the main region's water mass stays within 1 % and the mass fluxes in and out agree within 2 %;
-    the particle count in the 3 dx next to each region edge stays within three times the scatter
-    of the same count over the interior (and at least 5 %): no pile-up, no hole."""
+    the particle count in the 3 dx next to each region edge, relative to the interior's mean
+    count over 3 dx: no pile-up or hole that lasts (its mean over the frames within three times
+    the spread of the interior columns' own means, and at least 2 %) and none in any frame as
+    large as a whole lattice column (a third of the 3 dx)."""
     scene = load_scene(CONFIGS / "channel_inflow_outflow.yaml", ["numerics.dx=0.005", "numerics.t_end=1.5",
                                                                  "output.interval=0.05"])
     rows, columns = [], []
@@ -87,9 +89,7 @@ def test_steady_channel_mass_and_fluxes(ti32):
             w = 3 * sim.params.dx
             count = lambda x0: np.sum((x[:, 0] >= x0) & (x[:, 0] < x0 + w))  # noqa: E731
             interior = np.array([count(x0) for x0 in np.arange(0.2, 0.4, w)])
-            scatter = max(0.05, 3 * interior.std() / interior.mean())
-            columns.append((abs(count(0.0) / interior.mean() - 1) / scatter,
-                            abs(count(0.6 - w) / interior.mean() - 1) / scatter))
+            columns.append([count(0.0), count(0.6 - w), *interior] / interior.mean() - 1)
 
     summary = Simulation(scene).run(progress=False, observers=(observe,))
     assert summary["status"] == "ok"
@@ -101,8 +101,11 @@ def test_steady_channel_mass_and_fluxes(ti32):
     q_out = np.polyfit(t, [r["outflow_water"] for r in late], 1)[0]
     assert q_in == pytest.approx(1000 * 0.5 * 0.05, rel=1e-3)  # rho U A, to the lattice
     assert abs(q_out - q_in) / q_in < 0.02
-    edge = np.array(columns)
-    assert np.all(edge < 1.0), edge
+    dev = np.array(columns)  # frames x (inlet column, outlet column, interior columns)
+    lasting = dev.mean(axis=0)
+    bound = max(0.02, 3 * lasting[2:].std())
+    assert np.all(np.abs(lasting[:2]) < bound), (lasting[:2], bound)
+    assert np.abs(dev[:, :2]).max() < 1 / 3, dev[:, :2]
 
 
 def tilted_channel(extra=()):
