@@ -459,12 +459,12 @@ def figures(case: str, rows: list[dict], images: Path, prefix: str) -> dict:
     images.mkdir(parents=True, exist_ok=True)
     spec = CASES[case]
     labels = list(dict.fromkeys(label(r) for r in rows))
-    colours = {lab: plt.cm.tab10(i % 10) for i, lab in enumerate(labels)}
+    colours = {lab: plt.cm.tab20(i % 20) for i, lab in enumerate(labels)}
     res_values = sorted({r["res"] for r in rows}, key=lambda v: dx_of(case, v), reverse=True)
     markers = dict(zip(res_values, "osD^v<>p*h"))
     out = {}
 
-    fig, ax = plt.subplots(figsize=(7, 4.5))
+    fig, ax = plt.subplots(figsize=(9, 4.5))
     for r in rows:
         if usable(r):
             ax.scatter(r[TIME], r["error"], color=colours[label(r)], marker=markers[r["res"]], s=36, zorder=3)
@@ -484,7 +484,7 @@ def figures(case: str, rows: list[dict], images: Path, prefix: str) -> dict:
     ax.set_xlabel("run time [s] (loop wall time less kernel compile/load)")
     ax.set_ylabel("error")
     ax.set_title(f"{case}: {spec['error']}", fontsize=8)
-    ax.legend(fontsize=6, loc="best")
+    ax.legend(fontsize=6, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
     ax.grid(True, which="both", alpha=0.3)
     name = f"benchmark_{prefix}{case}_pareto.png"
     fig.savefig(images / name, dpi=100, bbox_inches="tight")
