@@ -27,12 +27,10 @@ these axes for every case. The quick mode runs two coarse resolutions with the o
 shipped, and at the coarser one each other option value alone.
 
 Cost of the full matrix: 308 runs on the CPU (hydrostatic 48, poiseuille 64, taylor_green 96,
-dam_break 64, two_layer 36), the largest of ~10^8 particle-steps. Scaling the --quick runs of
-2026-12-13 on this 2-core machine (1.2 to 1.7 million particle-steps/s with one thread at the
-finer quick sizes, ~3 to 4 s of process start and kernel loading per run, warm offline cache)
-gives about 4 hours with --jobs 1 on an idle machine (dam break 1.6 h, hydrostatic 1 h, the
-rest 0.4 to 0.6 h each); treat it as 3 to 6 hours, and use --cases to split it, with
---merge so that each part adds its cases to the tables of the others.
+dam_break 64, two_layer 36), the largest of ~10^8 particle-steps. Measured 2026-12-15 on this
+2-core machine: 144 min of runs in all (poiseuille, two_layer and taylor_green 74 min, hydrostatic
+46 min, dam_break 24 min), two batches at a time with --jobs 1 each. Use --cases to split it,
+with --merge so that each part adds its cases to the tables of the others.
 Outputs go to docs/ (or --out): benchmarks.csv and .json, images/benchmark_<case>_pareto.png
 and _convergence.png and the `full` section of benchmarks.md; --quick writes
 benchmarks_quick.csv/.json, images/benchmark_quick_<case>_*.png and the `quick` section.
