@@ -29,6 +29,15 @@ def ti64():
 
 
 @pytest.fixture
+def ti64_exact():
+    """Double precision with fast math off: kernels keep the IEEE order of their source, so two
+    builds that differ only in compiled-out code give bit-identical results."""
+    from sph_taichi.runtime import init_taichi
+
+    return init_taichi("cpu", "f64", fast_math=False)
+
+
+@pytest.fixture
 def ti32():
     from sph_taichi.runtime import init_taichi
 

@@ -89,7 +89,7 @@ def test_steady_channel_mass_and_fluxes(ti32):
             w = 3 * sim.params.dx
             count = lambda x0: np.sum((x[:, 0] >= x0) & (x[:, 0] < x0 + w))  # noqa: E731
             interior = np.array([count(x0) for x0 in np.arange(0.2, 0.4, w)])
-            columns.append([count(0.0), count(0.6 - w), *interior] / interior.mean() - 1)
+            columns.append(np.array([count(0.0), count(0.6 - w), *interior]) / interior.mean() - 1)
 
     summary = Simulation(scene).run(progress=False, observers=(observe,))
     assert summary["status"] == "ok"

@@ -188,13 +188,10 @@ def test_clearance_takes_a_particle_out_of_the_wall_layer(ti64):
     assert contacts[0] >= 1
 
 
-def test_clearance_leaves_a_tank_at_rest_untouched():
+def test_clearance_leaves_a_tank_at_rest_untouched(ti64_exact):
     """Particles on the lattice sit 0.5 dx from the walls: with the clearance on, a tank at rest
     runs bit-identically to the one without it, and no contact is counted. Fast math off: with
     it on, the two compiled step kernels may round a sum differently in its last bit."""
-    from sph_taichi.runtime import init_taichi
-
-    init_taichi("cpu", "f64", fast_math=False)
     def run(clearance):
         scene = clearance_tank(clearance, water=((0.0, 0.0), (0.10, 0.06)))
         sim = Simulation(scene)
