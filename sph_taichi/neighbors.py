@@ -88,8 +88,9 @@ class LinkCells:
     36 h^2 with reach 1) in more, shorter rows."""
 
     def __init__(self, dim: int, capacity: int, cell_capacity: int, real, periodic: tuple[bool, ...],
-                 shifted: bool = False, reach: int = 1):
+                 shifted: bool = False, reach: int = 1, serial: bool = False):
         self.dim = dim
+        self.serial = bool(serial)
         self.reach = int(reach)
         self.real = real
         self.periodic = tuple(bool(p) for p in periodic)
@@ -180,6 +181,7 @@ class LinkCells:
         total = self.grid[None].total
         bins = total + 1  # the cells and the bin of removed particles
         nblocks = (bins + SCAN_BLOCK - 1) // SCAN_BLOCK
+        ti.loop_config(serialize=self.serial)
         for b in range(nblocks):
             s = 0
             for k in range(b * SCAN_BLOCK, ti.min((b + 1) * SCAN_BLOCK, bins)):
@@ -192,17 +194,21 @@ class LinkCells:
                 self.block_sum[b] = run
                 run += s
             self.block_sum[nblocks] = run
+        ti.loop_config(serialize=self.serial)
         for b in range(nblocks):
             run = self.block_sum[b]
             for k in range(b * SCAN_BLOCK, ti.min((b + 1) * SCAN_BLOCK, bins)):
                 self.cell_start[k] = run
                 run += self.cell_count[k]
         self.cell_start[bins] = self.block_sum[nblocks]
+        ti.loop_config(serialize=self.serial)
         for i in range(n[None]):
             c = self.cell_of[i]
             old = ti.atomic_sub(self.cell_count[c], 1)
-            self.order[self.cell_start[c] + old - 1] = i
+            # ascending slots in visiting order: a serial pass leaves each cell sorted already
+            self.order[self.cell_start[c + 1] - old] = i
         # the order within a cell made deterministic: ascending previous index
+        ti.loop_config(serialize=self.serial)
         for c in range(total):
             lo = self.cell_start[c]
             hi = self.cell_start[c + 1]
@@ -214,8 +220,10 @@ class LinkCells:
                     m -= 1
                 self.order[m + 1] = key
         for pair in ti.static(self.pairs):  # fields of one type share their scratch: one at a time
+            ti.loop_config(serialize=self.serial)
             for k in range(n[None]):
                 pair[1][k] = pair[0][self.order[k]]
+            ti.loop_config(serialize=self.serial)
             for k in range(n[None]):
                 pair[0][k] = pair[1][k]
         n[None] = self.cell_start[total]  # removed particles are now past the end
@@ -223,6 +231,7 @@ class LinkCells:
     @ti.kernel
     def bin_and_reorder(self, x: ti.template(), n: ti.template()):
         """Bin particles by cell and permute the registered fields into cell order."""
+        ti.loop_config(serialize=self.serial)
         for i in range(n[None]):
             self.count(i, x[i])
         self.build(n)

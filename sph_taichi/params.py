@@ -78,6 +78,7 @@ class Params:
     wall_repulsion_scaling: str = "acceleration"  # or "pressure": D scaled by rho0_max / rho0_k
     link_cell_reach: int = 1       # link cells per support (1: 3^d cells walked, 2: 5^d)
     link_cell_skin: float = 0.3    # extra link cell width in h
+    light_passes: str = "auto"     # runtime.light_passes: serial, parallel or auto (Solver decides)
     air_refill: dict | None = None  # {"every": N steps, "phase": index, "lo": [...], "hi": [...]} or None
     air_prune: dict | None = None   # {"every": N steps, "phase": index, "beyond": distance in m} or None
 
@@ -225,6 +226,7 @@ def derive(scene: Scene, stage: str | None = None) -> Params:
         stage=stage, inflow=inflow, outflow=outflow, capacity=num.capacity, wall_repulsion=num.wall_repulsion,
         shifting=num.shifting, wall_repulsion_scaling=num.wall_repulsion_scaling, wall_clearance=num.wall_clearance,
         air_refill=air_refill, air_prune=air_prune, link_cell_reach=num.link_cell_reach, link_cell_skin=num.link_cell_skin,
+        light_passes=scene.runtime.light_passes,
         density_band=band, domain_margin=num.guard.domain_margin_h * h,
         remove_escaped=tuple(sorted({[p.name for p in scene.phases].index(n) for n in num.guard.remove_escaped})),
     )

@@ -63,6 +63,25 @@ class Unstable(RuntimeError):
         self.info = info
 
 
+# Break-even of the light passes (binning, reorder, equation of state, kicks), measured on the
+# default dam break with 2 threads (docs/benchmarks.md, "Light passes"): serial, they cost about
+# 26 ns per particle; in parallel, that work is shared among the threads, but each of the step's ~20
+# light tasks pays a thread-pool dispatch of 0.05-0.1 ms, about 1.4 ms in all. Serial wins while the
+# work the other threads would take off is below that: capacity x (1 - 1/threads) x 26 ns < 1.4 ms.
+SERIAL_LIGHT_WORK = 55_000
+
+
+def serial_light_passes(mode: str, capacity: int) -> bool:
+    """Whether the light per-particle passes run serially (``runtime.light_passes``)."""
+    if mode != "auto":
+        return mode == "serial"
+    cfg = ti.lang.impl.current_cfg()
+    if str(cfg.arch).split(".")[-1] not in ("x64", "arm64"):
+        return False  # a serial loop on a GPU is one GPU thread
+    threads = max(int(cfg.cpu_max_num_threads), 1)
+    return threads == 1 or capacity * (1.0 - 1.0 / threads) <= SERIAL_LIGHT_WORK
+
+
 def real_type(precision: str):
     return ti.f32 if precision == "f32" else ti.f64
 
@@ -137,6 +156,7 @@ class Solver:
         periodic = tuple(a in params.periodic for a in range(dim))
         shifted = any(any(s != 0.0 for s in params.periodic[a]) for a in params.periodic)
 
+        self.serial_light = serial_light_passes(params.light_passes, self.capacity)
         self.state = ParticleState(dim, self.capacity, real, self.n_phases, sgs=self.sgs, clearance=self.clear,
                                    shifting=self.shift)
         lo = np.minimum(particles.x.min(axis=0), params.domain_lo) if n else np.array(params.domain_lo)
@@ -150,7 +170,7 @@ class Solver:
                                         params.domain_lo, params.domain_hi, reach, floor)
         self.skin = reach * min(self.grid_spec.cell_size) - params.support
         self.cells = LinkCells(dim, self.capacity, capacity_bucket(self.grid_spec.total + 1), real, periodic,
-                               shifted, reach)
+                               shifted, reach, serial=self.serial_light)
         self.cells.set_grid(self.grid_spec)
         self.cells.register(self.state.reorder_pairs())
         if self.prune:
@@ -371,6 +391,7 @@ class Solver:
     def _kick_drift_and_bin(self):
         s = self.state
         dt = self.prm[None].dt
+        ti.loop_config(serialize=self.serial_light)
         for i in range(s.n[None]):
             kind = s.kind[i]
             if kind == FLUID:
@@ -463,6 +484,7 @@ class Solver:
         v_w = -sum_f v*_f W_wf / sum_f W_wf (no-slip mirror), rho_w,k from the inverse EOS."""
         s = self.state
         P = self.prm[None]
+        ti.loop_config(serialize=self.serial_light)
         for i in range(s.n[None]):
             if s.kind[i] != WALL:
                 k = self.phase_of(i)
@@ -642,6 +664,7 @@ class Solver:
         amax2 = 0.0
         numax = 0.0
         bad = NONE
+        ti.loop_config(serialize=self.serial_light)
         for i in range(s.n[None]):
             if s.kind[i] == FLUID:
                 k = self.phase_of(i)

@@ -81,3 +81,15 @@ def test_profile_step_times_the_three_states_and_leaves_docs_alone():
         ms, walk1, walk2 = float(cells[2]), float(cells[3].split()[0]), float(cells[4].split()[0])
         assert 0 < walk2 <= walk1 < ms
     assert (ROOT / "docs" / "benchmarks.md").read_text() == before
+
+
+def test_light_passes_benchmark_times_both_modes_and_writes_into_out(tmp_path):
+    import json
+
+    run_script("scripts/benchmark_light_passes.py", "--sizes", "0.012", "--threads", "1", "--steps", "2",
+               "--rounds", "1", "--out", tmp_path)
+    data = json.loads((tmp_path / "benchmark_light_passes.json").read_text())
+    (row,) = data["results"]
+    assert row["threads"] == 1 and row["auto"] == "serial"
+    assert all(math.isfinite(row["ms_median"][m]) and row["ms_median"][m] > 0 for m in ("serial", "parallel"))
+    assert "<!-- light_passes:begin -->" in (tmp_path / "benchmarks.md").read_text()

@@ -98,3 +98,28 @@ def test_phase_mass_exactly_constant_and_runs_repeat_bit_for_bit(ti32):
     assert s1["final"]["mass"]["water"]["exact"]
     for key in a1:
         np.testing.assert_array_equal(a1[key], a2[key])
+
+
+@pytest.mark.parametrize("config, overrides, steps", [
+    ("dam_break_obstacle_two_phase.yaml", ["numerics.dx=0.008"], 60),
+    ("channel_inflow_outflow.yaml", ["numerics.dx=0.01"], 120),
+])
+def test_light_passes_serial_and_parallel_give_the_same_bits(ti32, config, overrides, steps):
+    """runtime.light_passes only moves the binning, reorder, equation of state and kicks between
+    the calling thread and the thread pool: the state after many steps (injection, deletion and
+    two phases included) is the same bit for bit."""
+    def run(mode):
+        scene = load_scene(CONFIGS / config, [*overrides, "numerics.t_end=1", f"runtime.light_passes={mode}"])
+        sim = Simulation(scene)
+        assert sim.solver.serial_light == (mode == "serial")
+        for _ in range(steps):
+            sim.solver.step(sim.solver.next_dt()[0])
+        st = sim.solver.state
+        n = st.n_active
+        return sim.solver.t, {k: getattr(st, k).to_numpy()[:n] for k in ("x", "v", "rho", "p", "kind", "phase", "id")}
+
+    t_s, a = run("serial")
+    t_p, b = run("parallel")
+    assert t_s == t_p
+    for key in a:
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)

@@ -138,3 +138,14 @@ def test_short_periodic_axis_narrows_cells_down_to_the_floor():
     assert spec.cell_size[1] == pytest.approx(0.1)  # the free axis keeps the preferred width
     with pytest.raises(ValueError, match="at least 3"):
         make_grid_spec(2, 0.1, [0, 0], [0.28, 1], {0: (0.0, 0.0)}, [0, 0], [0.28, 1], floor=0.095)
+
+
+def test_light_passes_auto_is_serial_when_small_and_parallel_when_large(ti64):
+    """runtime.light_passes = auto: serial for a small particle capacity (the thread-pool dispatch
+    of ~20 tasks costs more than the work), parallel for a large one where there are threads to share."""
+    from sph_taichi.solver import SERIAL_LIGHT_WORK, serial_light_passes
+
+    threads = ti.lang.impl.current_cfg().cpu_max_num_threads
+    assert serial_light_passes("auto", 16_384)
+    assert serial_light_passes("auto", 10 * SERIAL_LIGHT_WORK) == (threads == 1)
+    assert serial_light_passes("serial", 10**7) and not serial_light_passes("parallel", 1024)

@@ -333,6 +333,12 @@ class Runtime(Strict):
     fast_math: bool = Field(True, description="Let the compiler reorder floating-point operations (faster); "
                             "false keeps the IEEE order, so builds that differ only in compiled-out code "
                             "(e.g. an unused second phase) give bit-identical results.")
+    light_passes: Literal["auto", "serial", "parallel"] = Field(
+        "auto", description="How the light per-particle passes of a step run (binning, reorder, equation of "
+        "state, kicks): serial on the calling thread, or as parallel tasks, each of which costs a thread-pool "
+        "dispatch of about 0.05-0.1 ms on the CPU. auto: serial on the CPU with one thread or up to about "
+        "110,000 particles on two (the measured break-even), parallel otherwise and always on a GPU. "
+        "The results are the same bit for bit either way; the neighbour walks are always parallel.")
 
 
 # --------------------------------------------------------------------------- render

@@ -1,0 +1,145 @@
+"""The light passes of a step serial or in parallel: the dam break's time per step both ways,
+side by side, at several sizes and thread counts.
+
+    python scripts/benchmark_light_passes.py              # 14k, 80k, 300k particles; 1 and 2 threads
+    python scripts/benchmark_light_passes.py --sizes 0.004 --threads 2 --steps 5 --rounds 3
+
+Besides its two neighbour walks and the wall pass, a step runs about twenty light passes over the
+particles (binning, the prefix sum, the scatter, the reorder of each persistent field, the equation
+of state, the kicks). On the CPU each parallel task costs a thread-pool dispatch of 0.05 to 0.1 ms
+whatever its size, which for small scenes is more than the work. `runtime.light_passes` runs them
+serially on the calling thread (`auto` decides by the capacity and the thread count). For each
+thread count one child process builds the serial and the parallel simulation of each size, then
+the two take turns, one block of steps each, so that a drift of the machine's speed falls on both;
+a mode's time is the median of its blocks. The fluid is jittered off its lattice first (--jitter,
+in dx), as in a developed flow. Writes the `light_passes` section of docs/benchmarks.md and
+docs/benchmark_light_passes.json. Run it on an idle machine: the numbers are wall-clock.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from sph_taichi.analysis import write_doc_section  # noqa: E402
+
+MODES = ("serial", "parallel")
+
+
+def one(sizes: list[float], threads: int, steps: int, rounds: int, jitter: float) -> list[dict]:
+    """Runs inside a child process (one thread count): for each spacing, the serial and the
+    parallel simulation take turns, one block of ``steps`` steps each per round."""
+    import numpy as np
+
+    import sph_taichi  # noqa: F401
+    from _common import jitter_fluid
+    from sph_taichi.config import load_scene
+    from sph_taichi.simulation import Simulation
+    from sph_taichi.solver import serial_light_passes
+
+    out = []
+    for dx in sizes:
+        sims = {}
+        for mode in MODES:
+            scene = load_scene(ROOT / "configs" / "dam_break.yaml",
+                               [f"numerics.dx={dx}", "output.frames=false", f"runtime.threads={threads}",
+                                f"runtime.light_passes={mode}"])
+            sim = Simulation(scene)
+            if jitter > 0:
+                jitter_fluid(sim.solver, jitter)
+            for _ in range(5):
+                sim.solver.step(sim.solver.next_dt()[0])
+            sims[mode] = sim
+        ms = {mode: [] for mode in MODES}
+        for _ in range(rounds):
+            for mode in MODES:
+                solver = sims[mode].solver
+                t0 = time.perf_counter()
+                for _ in range(steps):
+                    solver.step(solver.next_dt()[0])
+                ms[mode].append((time.perf_counter() - t0) / steps * 1e3)
+        solver = sims["serial"].solver
+        out.append({"dx": dx, "particles": solver.state.n_active, "capacity": solver.capacity,
+                    "auto": "serial" if serial_light_passes("auto", solver.capacity) else "parallel",
+                    "ms": ms, "ms_median": {m: float(np.median(v)) for m, v in ms.items()}})
+        del sims
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", default="0.002,0.0007725,0.0003883",
+                    help="particle spacings of the dam break (default: ~14k, ~80k, ~300k particles)")
+    ap.add_argument("--threads", default="1,2", help="thread counts, one child process each")
+    ap.add_argument("--steps", type=int, default=0, help="steps per timed block (0: about 0.25 s of work)")
+    ap.add_argument("--rounds", type=int, default=9, help="timed blocks per mode, the two modes taking turns")
+    ap.add_argument("--jitter", type=float, default=0.25, help="random offset of the fluid, in dx (0: lattice)")
+    ap.add_argument("--out", default=str(ROOT / "docs"), help="folder of benchmarks.md and the JSON")
+    ap.add_argument("--child", help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    sizes = [float(s) for s in args.sizes.split(",")]
+    if args.child is not None:
+        print("RESULT " + json.dumps(one(sizes, int(args.threads), args.steps, args.rounds, args.jitter)))
+        return 0
+    started = time.time()
+    results = []
+    for threads in (int(t) for t in args.threads.split(",")):
+        for dx in sizes:  # one child per size, so that each block is about 0.25 s long
+            steps = args.steps or max(3, int(round(0.25 * 2.5e6 / (14198 * (0.002 / dx) ** 2))))
+            cmd = [sys.executable, __file__, "--child", "1", "--sizes", str(dx), "--threads", str(threads),
+                   "--steps", str(steps), "--rounds", str(args.rounds), "--jitter", str(args.jitter)]
+            proc = subprocess.run(cmd, capture_output=True, text=True)
+            line = next((s for s in proc.stdout.splitlines() if s.startswith("RESULT ")), None)
+            if line is None:
+                print(f"{threads} threads, dx = {dx}: failed\n{proc.stderr[-2000:]}", file=sys.stderr)
+                results.append({"threads": threads, "dx": dx, "steps": steps, "error": proc.stderr[-300:]})
+                continue
+            for got in json.loads(line[7:]):
+                got.update(threads=threads, steps=steps)
+                results.append(got)
+                m = got["ms_median"]
+                print(f"{threads} thread(s), {got['particles']:>9,} particles: serial {m['serial']:8.2f} ms, "
+                      f"parallel {m['parallel']:8.2f} ms per step (auto: {got['auto']})", flush=True)
+    rows = ["| threads | particles | serial [ms per step] | parallel [ms per step] | parallel / serial | "
+            "M particle-steps/s, the faster | auto picks |", "|---|---|---|---|---|---|---|"]
+    for r in results:
+        if "error" in r:
+            rows.append(f"| {r['threads']} | dx = {r['dx']:g} m | failed | - | - | - | - |")
+            continue
+        s, p = r["ms_median"]["serial"], r["ms_median"]["parallel"]
+        rows.append(f"| {r['threads']} | {r['particles']:,} | {s:.2f} | {p:.2f} | {p / s:.2f} | "
+                    f"{r['particles'] / min(s, p) / 1e3:.2f} | {r['auto']} |")
+    machine = f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    text = f"""## Light passes: serial or parallel (runtime.light_passes)
+
+Command: `python scripts/benchmark_light_passes.py {' '.join(argv if argv is not None else sys.argv[1:])}`
+({time.strftime('%Y-%m-%d %H:%M')}, {machine}, load average {load:.1f} at the end, {time.time() - started:.0f} s
+in all). `configs/dam_break.yaml` at each spacing, the fluid jittered by up to {args.jitter:g} dx, f32;
+median of {args.rounds} blocks per mode after 5 warm-up steps, the serial and the parallel simulation
+taking turns block by block in one process per thread count and size. Particle-steps count every
+particle, walls included. "auto picks" is what `runtime.light_passes: auto` (the default) does at
+that capacity and thread count.
+
+{chr(10).join(rows)}
+"""
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "benchmark_light_passes.json").write_text(json.dumps(
+        {"date": time.strftime("%Y-%m-%d %H:%M"), "machine": machine, "results": results}, indent=2))
+    write_doc_section(out / "benchmarks.md", "light_passes", text,
+                      "# Benchmarks\n\nAccuracy against cost, measured by the scripts named in each section.\n")
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
