@@ -117,7 +117,8 @@ def cmd_run(argv: list[str]) -> int:
     try:
         sim = Simulation(scene, params, particles)
         summary["setup_s"] = sim.setup_s
-        _say(args.quiet, f"  compiled and initialised in {sim.setup_s:.1f} s")
+        mode = "serial" if sim.solver.serial_light else "parallel"
+        _say(args.quiet, f"  compiled and initialised in {sim.setup_s:.1f} s (light passes {mode})")
         summary = sim.run(folder, progress=not args.quiet)
     except BaseException as exc:
         summary.update({"status": "interrupted" if isinstance(exc, KeyboardInterrupt) else "error",

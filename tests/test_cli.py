@@ -24,6 +24,7 @@ def test_every_shipped_config_runs_a_few_steps(tmp_path, name):
     assert "Traceback" not in stderr
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "ok" and summary["steps"] == 3
+    assert summary["light_passes"] in ("serial", "parallel")
     config = yaml.safe_load((out / "config.yaml").read_text())
     assert config["numerics"]["max_steps"] == 3 and "h_over_dx" in config["numerics"]  # resolved
     params = json.loads((out / "params.json").read_text())
