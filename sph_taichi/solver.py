@@ -24,6 +24,11 @@ which is why continuity and momentum are two walks.) The cells walked around a p
 2h + skin on each side (numerics.link_cell_reach, link_cell_skin) so that the lists built at
 x^{n+1} also hold every midpoint pair; dt keeps dt |v|max below half the skin.
 
+Each loop at the top of the step kernel is one task. The three walks (continuity, walls,
+momentum) always run in parallel; the light passes (kick/drift and binning, prefix sum, scatter,
+reorder, equation of state, closing kick) run serially on the calling thread on the CPU while
+that is cheaper than a thread-pool dispatch per task (runtime.light_passes).
+
 Structure is compile-time (dimension, kernel, formulation, phase count, SGS, periodic axes);
 numbers (h, c0, gravity, the phase table, dt) are run-time fields, so a new dx or c0 does
 not recompile anything.
