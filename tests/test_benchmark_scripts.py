@@ -93,3 +93,13 @@ def test_light_passes_benchmark_times_both_modes_and_writes_into_out(tmp_path):
     assert row["threads"] == 1 and row["auto"] == "serial"
     assert all(math.isfinite(row["ms_median"][m]) and row["ms_median"][m] > 0 for m in ("serial", "parallel"))
     assert "<!-- light_passes:begin -->" in (tmp_path / "benchmarks.md").read_text()
+
+
+def test_half_stencil_walk_gives_the_full_walks_sums(tmp_path):
+    import json
+
+    run_script("scripts/benchmark_half_stencil.py", "--sizes", "30x20", "--threads", "1", "--repeats", "1",
+               "--out", tmp_path)
+    (row,) = json.loads((tmp_path / "benchmark_half_stencil.json").read_text())["results"]
+    assert row["particles"] == 600 and row["max_sum"] > 0
+    assert row["max_difference"] < 1e-5 * row["max_sum"]  # each pair once, none missed or doubled
