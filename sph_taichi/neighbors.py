@@ -177,7 +177,8 @@ class LinkCells:
     def build(self, n):
         """After ``count`` for every particle: cell starts (prefix sum), particle order by
         (cell, previous index), and the registered fields permuted into that order.
-        Called at a kernel's top level, each loop here is a parallel pass."""
+        Called at a kernel's top level, each loop here is a pass of its own: parallel, or serial on
+        the calling thread when the cells were made with ``serial`` (runtime.light_passes)."""
         total = self.grid[None].total
         bins = total + 1  # the cells and the bin of removed particles
         nblocks = (bins + SCAN_BLOCK - 1) // SCAN_BLOCK
@@ -187,6 +188,7 @@ class LinkCells:
             for k in range(b * SCAN_BLOCK, ti.min((b + 1) * SCAN_BLOCK, bins)):
                 s += self.cell_count[k]
             self.block_sum[b] = s
+        ti.loop_config(serialize=True)  # (a parallel task of one iteration would still be dispatched)
         for _ in range(1):  # one serial pass over the block sums
             run = 0
             for b in range(nblocks):

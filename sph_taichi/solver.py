@@ -35,6 +35,7 @@ not recompile anything.
 """
 
 import math
+import warnings
 
 import numpy as np
 import taichi as ti
@@ -78,10 +79,14 @@ SERIAL_LIGHT_WORK = 55_000
 
 def serial_light_passes(mode: str, capacity: int) -> bool:
     """Whether the light per-particle passes run serially (``runtime.light_passes``)."""
-    if mode != "auto":
-        return mode == "serial"
     cfg = ti.lang.impl.current_cfg()
-    if str(cfg.arch).split(".")[-1] not in ("x64", "arm64"):
+    on_cpu = str(cfg.arch).split(".")[-1] in ("x64", "arm64")
+    if mode != "auto":
+        if mode == "serial" and not on_cpu:
+            warnings.warn("runtime.light_passes = 'serial' on a GPU runs each light pass on one GPU thread "
+                          "(slow); 'auto' keeps them parallel there", RuntimeWarning, stacklevel=2)
+        return mode == "serial"
+    if not on_cpu:
         return False  # a serial loop on a GPU is one GPU thread
     threads = max(int(cfg.cpu_max_num_threads), 1)
     return threads == 1 or capacity * (1.0 - 1.0 / threads) <= SERIAL_LIGHT_WORK
@@ -754,6 +759,7 @@ class Solver:
         rho u dx per row (rho U A in all)."""
         s = self.state
         P = self.prm[None]
+        ti.loop_config(serialize=self.serial_light)  # rows take their slots in order when serial
         for r in range(self.n_rows):
             c = self.row_cursor[r] + P.dt * self.row_u[r]
             k = self.row_phase[r]
@@ -873,7 +879,8 @@ class Solver:
     # ------------------------------------------------------------------ schedule
     @ti.kernel
     def _step(self, dt: float, u_shift: float) -> ti.types.vector(5, ti.f32):
-        """One whole step in one launch; each loop in the functions below is a parallel pass."""
+        """One whole step in one launch; each loop in the functions below is a pass of its own
+        (the walks parallel, the light passes serial or parallel by runtime.light_passes)."""
         self.prm[None].dt = dt
         self.prm[None].shift_u = u_shift
         self._kick_drift_and_bin()
@@ -896,6 +903,7 @@ class Solver:
     def _start(self) -> ti.types.vector(4, ti.f32):
         """Bin the initial state and compute its accelerations (the first kick needs them)."""
         s = self.state
+        ti.loop_config(serialize=self.serial_light)
         for i in range(s.n[None]):
             self.cells.count(i, s.x[i], s.kind[i] != REMOVED)
         self.cells.build(s.n)

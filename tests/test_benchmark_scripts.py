@@ -102,4 +102,6 @@ def test_half_stencil_walk_gives_the_full_walks_sums(tmp_path):
                "--out", tmp_path)
     (row,) = json.loads((tmp_path / "benchmark_half_stencil.json").read_text())["results"]
     assert row["particles"] == 600 and row["max_sum"] > 0
-    assert row["max_difference"] < 1e-5 * row["max_sum"]  # each pair once, none missed or doubled
+    # each pair once, none missed or doubled (coverage; at this size every colour loop runs on one
+    # thread, so this does not test the colouring against races)
+    assert row["max_difference"] < 1e-5 * row["max_sum"]

@@ -111,15 +111,20 @@ def test_light_passes_serial_and_parallel_give_the_same_bits(ti32, config, overr
     def run(mode):
         scene = load_scene(CONFIGS / config, [*overrides, "numerics.t_end=1", f"runtime.light_passes={mode}"])
         sim = Simulation(scene)
-        assert sim.solver.serial_light == (mode == "serial")
+        assert sim.solver.serial_light == sim.solver.cells.serial == (mode == "serial")
         for _ in range(steps):
             sim.solver.step(sim.solver.next_dt()[0])
         st = sim.solver.state
         n = st.n_active
-        return sim.solver.t, {k: getattr(st, k).to_numpy()[:n] for k in ("x", "v", "rho", "p", "kind", "phase", "id")}
+        arrays = {k: getattr(st, k).to_numpy()[:n] for k in ("x", "v", "rho", "p", "kind", "phase", "id")}
+        return sim.solver.t, sim.counters(), arrays
 
-    t_s, a = run("serial")
-    t_p, b = run("parallel")
+    t_s, c_s, a = run("serial")
+    t_p, c_p, b = run("parallel")
     assert t_s == t_p
+    if "inflow" in config:  # the boundary regions did inject and delete in these steps
+        assert c_s["inflow"][0] > 0 and c_s["outflow"][0] > 0
+    for key in ("inflow", "outflow"):
+        np.testing.assert_array_equal(c_s[key], c_p[key])
     for key in a:
         np.testing.assert_array_equal(a[key], b[key], err_msg=key)

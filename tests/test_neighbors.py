@@ -8,8 +8,9 @@ from sph_taichi.neighbors import LinkCells, make_grid_spec
 MAXN = 160
 
 
-def walk_neighbours(x: np.ndarray, radius: float, lo, hi, periodic: dict, cell_min=None, reach=1):
-    """Neighbour id sets from LinkCells.for_each_neighbor (after the reorder)."""
+def walk_neighbours(x: np.ndarray, radius: float, lo, hi, periodic: dict, cell_min=None, reach=1, serial=False):
+    """Neighbour id sets from LinkCells.for_each_neighbor (after the reorder), the grid and the
+    permutation the reorder applied."""
     n, dim = x.shape
     spec = make_grid_spec(dim, cell_min or radius, x.min(0), x.max(0), periodic, lo, hi, reach)
     xf = ti.Vector.field(dim, ti.f64, n)
@@ -19,7 +20,8 @@ def walk_neighbours(x: np.ndarray, radius: float, lo, hi, periodic: dict, cell_m
     xf.from_numpy(x)
     ids.from_numpy(np.arange(n, dtype=np.int32))
     shifted = any(any(v != 0 for v in s) for s in periodic.values())
-    cells = LinkCells(dim, n, spec.total + 8, ti.f64, tuple(a in periodic for a in range(dim)), shifted, reach)
+    cells = LinkCells(dim, n, spec.total + 8, ti.f64, tuple(a in periodic for a in range(dim)), shifted, reach,
+                      serial=serial)
     cells.set_grid(spec)
     cells.register([(xf, ti.Vector.field(dim, ti.f64, n)), (ids, ti.field(ti.i32, n))])
     cells.bin_and_reorder(xf, count)
@@ -50,7 +52,7 @@ def walk_neighbours(x: np.ndarray, radius: float, lo, hi, periodic: dict, cell_m
     # the reorder is a permutation that keeps positions with their ids
     xs = xf.to_numpy()
     np.testing.assert_array_equal(xs, x[order])
-    return out, spec
+    return out, spec, order
 
 
 def brute_force(x: np.ndarray, radius: float, lo, hi, periodic: dict):
@@ -92,7 +94,7 @@ def test_random_points_2d(ti64, case, reach):
         x[:, 1] = 0.1 + 0.3 * rng.random(len(x)) - 0.137 * x[:, 0]
         lo, hi = np.array([0.0, -0.2]), np.array([1.0, 0.6])
     radius = 0.06
-    got, spec = walk_neighbours(x, radius, lo, hi, periodic, reach=reach)
+    got, spec, _ = walk_neighbours(x, radius, lo, hi, periodic, reach=reach)
     want = brute_force(x, radius, lo, hi, periodic)
     assert got == want
     assert all(w * reach >= radius for w in spec.cell_size) and all(w * reach < 1.5 * radius for w in spec.cell_size)
@@ -108,7 +110,7 @@ def test_points_on_cell_faces(ti64, reach):
     x = np.stack([m.ravel() for m in np.meshgrid(g, g, indexing="ij")], axis=1)
     lo, hi = np.array([0.0, 0.0]), np.array([0.5 + radius / 2, 0.5 + radius / 2])
     for periodic in ({}, {0: (0.0, 0.0)}):
-        got, spec = walk_neighbours(x, radius, lo, hi, periodic, reach=reach)
+        got, spec, _ = walk_neighbours(x, radius, lo, hi, periodic, reach=reach)
         assert got == brute_force(x, radius, lo, hi, periodic)
 
 
@@ -119,7 +121,7 @@ def test_random_points_3d_with_periodic_z(ti64, reach):
     x = rng.random((1200, 3)) * hi
     radius = 0.07
     periodic = {2: (0.0, 0.0, 0.0)}
-    got, _ = walk_neighbours(x, radius, lo, hi, periodic, reach=reach)
+    got, _, _ = walk_neighbours(x, radius, lo, hi, periodic, reach=reach)
     assert got == brute_force(x, radius, lo, hi, periodic)
 
 
@@ -149,3 +151,33 @@ def test_light_passes_auto_is_serial_when_small_and_parallel_when_large(ti64):
     assert serial_light_passes("auto", 16_384)
     assert serial_light_passes("auto", 10 * SERIAL_LIGHT_WORK) == (threads == 1)
     assert serial_light_passes("serial", 10**7) and not serial_light_passes("parallel", 1024)
+
+
+def test_light_passes_auto_is_parallel_on_a_gpu(monkeypatch):
+    """A serial loop on a GPU is one GPU thread: auto never picks it there, and an explicit
+    'serial' is honoured with a warning."""
+    from types import SimpleNamespace
+
+    from sph_taichi.solver import serial_light_passes
+
+    monkeypatch.setattr(ti.lang.impl, "current_cfg", lambda: SimpleNamespace(arch="Arch.cuda", cpu_max_num_threads=1))
+    assert not serial_light_passes("auto", 1024)
+    with pytest.warns(RuntimeWarning, match="one GPU thread"):
+        assert serial_light_passes("serial", 1024)
+
+
+@pytest.mark.parametrize("case", ["closed", "periodic_x_shift"])
+def test_serial_binning_gives_the_parallel_order_and_the_same_pairs(ti64, case):
+    """The binning and reorder as serial passes (runtime.light_passes) sort the particles into the
+    same order as the parallel passes, and the walk finds the brute-force pairs."""
+    rng = np.random.default_rng(3)
+    lo, hi = np.array([0.0, 0.0]), np.array([1.0, 0.6])
+    periodic = CASES[case]
+    x = rng.random((1500, 2)) * (hi - lo) + lo
+    if case == "periodic_x_shift":
+        x[:, 1] = 0.1 + 0.3 * rng.random(len(x)) - 0.137 * x[:, 0]
+        lo, hi = np.array([0.0, -0.2]), np.array([1.0, 0.6])
+    got_s, _, order_s = walk_neighbours(x, 0.06, lo, hi, periodic, serial=True)
+    got_p, _, order_p = walk_neighbours(x, 0.06, lo, hi, periodic, serial=False)
+    np.testing.assert_array_equal(order_s, order_p)
+    assert got_s == got_p == brute_force(x, 0.06, lo, hi, periodic)

@@ -336,9 +336,11 @@ class Runtime(Strict):
     light_passes: Literal["auto", "serial", "parallel"] = Field(
         "auto", description="How the light per-particle passes of a step run (binning, reorder, equation of "
         "state, kicks): serial on the calling thread, or as parallel tasks, each of which costs a thread-pool "
-        "dispatch of about 0.05-0.1 ms on the CPU. auto: serial on the CPU with one thread or up to about "
-        "110,000 particles on two (the measured break-even), parallel otherwise and always on a GPU. "
-        "The results are the same bit for bit either way; the neighbour walks are always parallel.")
+        "dispatch of about 0.05-0.1 ms on the CPU (measured on a 2-core virtual machine). auto: serial on the "
+        "CPU with one thread, or while the capacity x (1 - 1/threads) is at most 55,000 (a capacity of 110,000 "
+        "on two threads; a cost model fitted to that machine's profile), parallel otherwise and always on a "
+        "GPU; serial on a GPU runs each pass on one GPU thread (a warning says so). The results are the same "
+        "bit for bit either way; the neighbour walks are always parallel.")
 
 
 # --------------------------------------------------------------------------- render
