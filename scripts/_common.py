@@ -181,3 +181,39 @@ def jitter_fluid(solver, amount: float, seed: int = 0) -> None:
     x[live] += rng.uniform(-amount, amount, size=(live.size, x.shape[1])) * solver.params.dx
     state.x.from_numpy(x)
     solver.initialise()
+
+
+# ---------------------------------------------------------------- the timing benchmarks' plumbing
+BENCH_INTRO = "# Benchmarks\n\nAccuracy against cost, measured by the scripts named in each section.\n"
+
+
+def child_result(cmd: list[str]):
+    """Run a benchmark child process that prints its result as one ``RESULT <json>`` line;
+    return (the decoded result or None, the child's stderr)."""
+    import json
+    import subprocess
+
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    line = next((s for s in proc.stdout.splitlines() if s.startswith("RESULT ")), None)
+    return (json.loads(line[len("RESULT "):]) if line is not None else None), proc.stderr
+
+
+def short_machine() -> str:
+    return f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
+
+
+def load_average() -> float:
+    return os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+
+
+def save_benchmark(out, name: str, machine: str, results, text: str) -> None:
+    """docs/benchmark_<name>.json (date, machine, results) and section ``name`` of benchmarks.md
+    in the folder ``out``; prints the section."""
+    import json
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / f"benchmark_{name}.json").write_text(json.dumps(
+        {"date": time.strftime("%Y-%m-%d %H:%M"), "machine": machine, "results": results}, indent=2))
+    write_doc_section(out / "benchmarks.md", name, text, BENCH_INTRO)
+    print(text)

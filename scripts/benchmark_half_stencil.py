@@ -24,9 +24,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -100,27 +97,27 @@ def child(threads: int, nx: int, ny: int, repeats: int) -> dict:
             a_full[i] = acc
 
     @ti.func
+    def pairs_once(i, xi, lo, hi):
+        """Pairs of i with the particles lo..hi-1, each once: i's part returned, j's written."""
+        acc = ti.Vector.zero(ti.f32, 2)
+        for j in range(lo, hi):
+            r = xi - x[j]
+            r2 = r.dot(r)
+            if r2 < s2:
+                f = pair(i, j, r, r2)
+                acc += f
+                a_half[j] = a_half[j] - f * (rho[i] / rho[j])
+        return acc
+
+    @ti.func
     def cell_pairs(cx, cy):
         c = cx + ncx * cy
         for i in range(cs[c], cs[c + 1]):
             xi = x[i]
-            acc = ti.Vector.zero(ti.f32, 2)
-            for j in range(i + 1, cs[ti.min(cx + 1, ncx - 1) + ncx * cy + 1]):
-                r = xi - x[j]
-                r2 = r.dot(r)
-                if r2 < s2:
-                    f = pair(i, j, r, r2)
-                    acc += f
-                    a_half[j] = a_half[j] - f * (rho[i] / rho[j])
+            acc = pairs_once(i, xi, i + 1, cs[ti.min(cx + 1, ncx - 1) + ncx * cy + 1])
             if cy + 1 < ncy:
                 up = ncx * (cy + 1)
-                for j in range(cs[ti.max(cx - 1, 0) + up], cs[ti.min(cx + 1, ncx - 1) + up + 1]):
-                    r = xi - x[j]
-                    r2 = r.dot(r)
-                    if r2 < s2:
-                        f = pair(i, j, r, r2)
-                        acc += f
-                        a_half[j] = a_half[j] - f * (rho[i] / rho[j])
+                acc += pairs_once(i, xi, cs[ti.max(cx - 1, 0) + up], cs[ti.min(cx + 1, ncx - 1) + up + 1])
             a_half[i] = a_half[i] + acc
 
     @ti.kernel
@@ -170,18 +167,18 @@ def main(argv=None) -> int:
         t, nx, ny = (int(v) for v in args.child.split(","))
         print("RESULT " + json.dumps(child(t, nx, ny, args.repeats)))
         return 0
+    from _common import child_result, load_average, save_benchmark, short_machine
+
     started = time.time()
     results = []
     for t in (int(v) for v in args.threads.split(",")):
         for size in args.sizes.split(","):
             nx, ny = (int(v) for v in size.split("x"))
-            proc = subprocess.run([sys.executable, __file__, "--child", f"{t},{nx},{ny}", "--repeats",
-                                   str(args.repeats)], capture_output=True, text=True)
-            line = next((s for s in proc.stdout.splitlines() if s.startswith("RESULT ")), None)
-            if line is None:
-                print(f"{t} threads, {size}: failed\n{proc.stderr[-2000:]}", file=sys.stderr)
+            r, stderr = child_result([sys.executable, __file__, "--child", f"{t},{nx},{ny}", "--repeats",
+                                      str(args.repeats)])
+            if r is None:
+                print(f"{t} threads, {size}: failed\n{stderr[-2000:]}", file=sys.stderr)
                 return 1
-            r = json.loads(line[7:])
             results.append(r)
             m = r["ms_median"]
             print(f"{t} thread(s), {r['particles']:,} particles: full {m['full']:.2f} ms, half {m['half']:.2f} ms "
@@ -193,8 +190,7 @@ def main(argv=None) -> int:
         m = r["ms_median"]
         rows.append(f"| {r['threads']} | {r['particles']:,} | {m['full']:.2f} | {m['half']:.2f} | "
                     f"{m['half'] / m['full']:.2f} | {r['max_difference']:.1e} (of {r['max_sum']:.1e}) |")
-    machine = f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    machine, load = short_machine(), load_average()
     text = f"""## Each pair once: a half-stencil walk (stand-alone micro-benchmark)
 
 Command: `python scripts/benchmark_half_stencil.py {' '.join(argv if argv is not None else sys.argv[1:])}`
@@ -206,14 +202,7 @@ pair once and updates both particles, the cells in 6 colours so that no atomics 
 
 {chr(10).join(rows)}
 """
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "benchmark_half_stencil.json").write_text(json.dumps(
-        {"date": time.strftime("%Y-%m-%d %H:%M"), "machine": machine, "results": results}, indent=2))
-    from sph_taichi.analysis import write_doc_section
-    write_doc_section(out / "benchmarks.md", "half_stencil", text,
-                      "# Benchmarks\n\nAccuracy against cost, measured by the scripts named in each section.\n")
-    print(text)
+    save_benchmark(args.out, "half_stencil", machine, results, text)
     return 0
 
 

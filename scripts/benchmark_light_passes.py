@@ -19,9 +19,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -29,7 +26,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from sph_taichi.analysis import write_doc_section  # noqa: E402
+from _common import child_result, load_average, save_benchmark, short_machine  # noqa: E402
 
 MODES = ("serial", "parallel")
 
@@ -96,13 +93,12 @@ def main(argv=None) -> int:
             steps = args.steps or max(3, int(round(0.25 * 2.5e6 / (14198 * (0.002 / dx) ** 2))))
             cmd = [sys.executable, __file__, "--child", "1", "--sizes", str(dx), "--threads", str(threads),
                    "--steps", str(steps), "--rounds", str(args.rounds), "--jitter", str(args.jitter)]
-            proc = subprocess.run(cmd, capture_output=True, text=True)
-            line = next((s for s in proc.stdout.splitlines() if s.startswith("RESULT ")), None)
-            if line is None:
-                print(f"{threads} threads, dx = {dx}: failed\n{proc.stderr[-2000:]}", file=sys.stderr)
-                results.append({"threads": threads, "dx": dx, "steps": steps, "error": proc.stderr[-300:]})
+            got_all, stderr = child_result(cmd)
+            if got_all is None:
+                print(f"{threads} threads, dx = {dx}: failed\n{stderr[-2000:]}", file=sys.stderr)
+                results.append({"threads": threads, "dx": dx, "steps": steps, "error": stderr[-300:]})
                 continue
-            for got in json.loads(line[7:]):
+            for got in got_all:
                 got.update(threads=threads, steps=steps)
                 results.append(got)
                 m = got["ms_median"]
@@ -117,8 +113,7 @@ def main(argv=None) -> int:
         s, p = r["ms_median"]["serial"], r["ms_median"]["parallel"]
         rows.append(f"| {r['threads']} | {r['particles']:,} | {s:.2f} | {p:.2f} | {p / s:.2f} | "
                     f"{r['particles'] / min(s, p) / 1e3:.2f} | {r['auto']} |")
-    machine = f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    machine, load = short_machine(), load_average()
     text = f"""## Light passes: serial or parallel (runtime.light_passes)
 
 Command: `python scripts/benchmark_light_passes.py {' '.join(argv if argv is not None else sys.argv[1:])}`
@@ -131,13 +126,7 @@ that capacity and thread count.
 
 {chr(10).join(rows)}
 """
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "benchmark_light_passes.json").write_text(json.dumps(
-        {"date": time.strftime("%Y-%m-%d %H:%M"), "machine": machine, "results": results}, indent=2))
-    write_doc_section(out / "benchmarks.md", "light_passes", text,
-                      "# Benchmarks\n\nAccuracy against cost, measured by the scripts named in each section.\n")
-    print(text)
+    save_benchmark(args.out, "light_passes", machine, results, text)
     return 0
 
 

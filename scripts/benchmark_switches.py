@@ -23,9 +23,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -33,7 +30,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from sph_taichi.analysis import write_doc_section  # noqa: E402
+from _common import child_result, load_average, save_benchmark, short_machine  # noqa: E402
 
 PROBE = "probes=[{name: line, line: [[0.3, 0.005], [0.3, 0.2]], n: [40], every: 1}]"
 VARIANTS = [
@@ -125,14 +122,13 @@ def main(argv=None) -> int:
     for prec, members in groups.items():
         cmd = [sys.executable, __file__, "--child", json.dumps([r["overrides"] for r in members]), "--dx", str(args.dx),
                "--steps", str(args.steps), "--rounds", str(args.rounds), "--jitter", str(args.jitter)]
-        proc = subprocess.run(cmd, capture_output=True, text=True)
-        line = next((s for s in proc.stdout.splitlines() if s.startswith("RESULT ")), None)
-        if line is None:
-            print(f"{prec} variants: failed\n{proc.stderr[-2000:]}", file=sys.stderr)
+        got_all, stderr = child_result(cmd)
+        if got_all is None:
+            print(f"{prec} variants: failed\n{stderr[-2000:]}", file=sys.stderr)
             for r in members:
-                r["error"] = proc.stderr[-300:]
+                r["error"] = stderr[-300:]
             continue
-        for r, got in zip(members, json.loads(line[7:])):
+        for r, got in zip(members, got_all):
             r.update(got, process=prec)
             print(f"{r['name']:28s} {r['rate_median'] / 1e6:6.2f} M particle-steps/s ({r['particles']} particles, "
                   f"{r['field_bytes_per_particle']} B/particle)", flush=True)
@@ -149,8 +145,7 @@ def main(argv=None) -> int:
         rel = ref / r["rate_median"] - 1.0
         rows.append(f"| {r['name']} | {r['what']} | {r['rate_median'] / 1e6:.2f} M | {100 * rel:+.1f} % | "
                     f"{r['field_bytes_per_particle']} B |")
-    machine = f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    machine, load = short_machine(), load_average()
     text = f"""## What each switch costs (dam break, one switch at a time)
 
 Command: `python scripts/benchmark_switches.py {' '.join(argv if argv is not None else sys.argv[1:])}`
@@ -164,13 +159,7 @@ a "zero cost when off": a switch that is off compiles the shipped kernel itself.
 
 {chr(10).join(rows)}
 """
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "benchmark_switches.json").write_text(json.dumps({"date": time.strftime("%Y-%m-%d %H:%M"),
-                                                             "machine": machine, "results": results}, indent=2))
-    write_doc_section(out / "benchmarks.md", "switches", text,
-                      "# Benchmarks\n\nAccuracy against cost, measured by the scripts named in each section.\n")
-    print(text)
+    save_benchmark(args.out, "switches", machine, results, text)
     return 0
 
 
