@@ -106,7 +106,8 @@ SHIFT_A = 6.0  # numerics.shifting of the Taylor-Green variant with particle shi
 COLUMNS = ["case", "res", "dx", "momentum", "kernel", "precision", "arch", "background_pressure", "shifting", "default",
            "status", "t_end", "t_reached", "particles", "steps", "loop_s", "warmup_s", "run_s", "setup_s",
            "process_s",
-           "particle_steps_per_s", "steady_particle_steps_per_s", "peak_rss_mb", "error", "error_alt", "note",
+           "particle_steps_per_s", "steady_particle_steps_per_s", "peak_rss_mb", "error", "error_alt", "error_ref",
+           "note",
            "message"]
 
 
@@ -115,15 +116,18 @@ def common_overrides(spec: dict) -> list[str]:
     extra = [f"numerics.shifting={spec['shifting']!r}"] if spec.get("shifting") else []
     return extra + [f"numerics.dx={spec['dx']!r}", f"numerics.t_end={spec['t_end']!r}",
             f"numerics.momentum={spec['momentum']}", f"numerics.kernel={spec['kernel']}",
-            f"numerics.precision={spec['precision']}", f"runtime.arch={spec['arch']}", "runtime.threads=1",
+            f"numerics.precision={spec['precision']}", f"runtime.arch={spec['arch']}",
+            f"runtime.threads={spec.get('threads', 1)}",
             "output.frames=false"]
 
 
 class Clock:
-    """Observer that keeps the wall time and step of each output, for the steady-state rate."""
+    """Observer that keeps the wall time and step of each output, for the steady-state rate;
+    ``extra`` holds what a case adds to its run's record (the dam break's front history)."""
 
     def __init__(self):
         self.marks = []
+        self.extra = {}
 
     def __call__(self, sim, snap):
         self.marks.append((time.perf_counter(), sim.steps, len(snap["x"])))
@@ -254,9 +258,13 @@ def run_dam_break(spec, clock):
 
     sim = Simulation(scene)
     summary = sim.run(progress=False, observers=(clock, observe))
+    scale = math.sqrt(2 * 9.81 / A_DAM)
+    # the front history, for the error against the reference front (error_ref, set in the report)
+    clock.extra["front_T"] = [round(t * scale, 6) for t in times]
+    clock.extra["front_Z"] = [round(f / A_DAM, 6) for f in fronts]
     if summary["status"] != "ok" or len(times) < 3:
         return sim, summary, math.nan, math.nan, ""
-    T_last = times[-1] * math.sqrt(2 * 9.81 / A_DAM)
+    T_last = times[-1] * scale
     res = front_error(times, fronts, A_DAM, t_range=(0.8, min(3.3, T_last)), max_shift=0.5)
     return sim, summary, res["rms_shifted"], res["rms"], f"best shift {res['shift']:+.3f} in T"
 
@@ -306,7 +314,7 @@ def run_one(spec: dict) -> dict:
                steady_particle_steps_per_s=clock.steady_rate(),
                error=err if ok else math.nan, error_alt=err_alt if ok else math.nan, note=note,
                process_s=time.perf_counter() - t0,
-               peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
+               peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, **clock.extra)
     rec["arch"] = spec["arch"] if spec["arch"] == "cpu" else f"{spec['arch']} ({_running_arch()})"
     del sim
     return rec
@@ -374,6 +382,96 @@ def plan(cases, quick: bool, arches) -> list[dict]:
     return out
 
 
+# ---------------------------------------------------------------------------- the reference front
+# Martin and Moyce's front does not tell resolutions apart (the error stays at 1.5-3 % from a/dx = 10
+# to 73), so the dam break also gets error_ref: the RMS relative difference of its front history from
+# that of runs twice as fine as the shipped one, with two option sets far apart (momentum form and
+# kernel), averaged; half their difference is the reference's own uncertainty.
+REF_RES = 146  # a/dx of the reference runs (dx = 1 mm)
+REF_OPTIONS = (("paper", "cubic_spline", "f32"), ("hu_adams", "wendland_c2", "f32"))
+REF_FILE = "dam_break_reference.json"
+REF_T_RANGE = (0.8, 3.3)  # T = t sqrt(2 g / a), the range of the comparison with Martin and Moyce
+REF_KEYS = ("momentum", "kernel", "precision", "arch", "res", "dx", "threads", "particles", "steps", "loop_s", "error",
+            "error_alt", "note", "front_T", "front_Z")
+
+
+def run_reference(args) -> int:
+    """The dam break at a/dx = args.res with each of REF_OPTIONS, written to <out>/REF_FILE."""
+    started = time.perf_counter()
+    todo = []
+    for momentum, kernel, precision in REF_OPTIONS:
+        spec = make_spec("dam_break", args.res, CASES["dam_break"]["t_end"], momentum, kernel, precision, "cpu")
+        spec["threads"] = args.threads
+        todo.append(spec)
+    print(f"reference fronts: {len(todo)} dam-break runs at a/dx = {args.res:g}, {args.threads} threads each",
+          flush=True)
+    runs = []
+    with mp.get_context("spawn").Pool(1, maxtasksperchild=1) as pool:
+        for rec in pool.imap(run_one, todo):
+            print(f"  {label(rec):28s} {rec['status']:8s} {rec.get('particles', '-')} particles, "
+                  f"{rec.get('steps', '-')} steps, loop {fmt(rec.get('loop_s'), '.1f')} s, front error against "
+                  f"Martin and Moyce {fmt(rec['error'])}", flush=True)
+            if rec["status"] != "ok" or not rec.get("front_T"):
+                print(f"reference run {label(rec)} did not finish: {rec.get('message', '')}; nothing written",
+                      file=sys.stderr)
+                return 1
+            runs.append({k: rec.get(k) for k in REF_KEYS})
+    meta = {"command": " ".join(["python", "scripts/benchmark.py", *args.argv]),
+            "date": datetime.date.today().isoformat(), "machine": machine(), "elapsed_s": time.perf_counter() - started}
+    args.out.mkdir(parents=True, exist_ok=True)
+    path = args.out / REF_FILE
+    tmp = path.with_suffix(".json.part")
+    tmp.write_text(json.dumps({"meta": meta, "runs": runs}, indent=1))
+    tmp.replace(path)  # never a half-written reference
+    ref = load_reference(args.out)
+    print(f"wrote {path}; the two fronts differ by {100 * ref['spread']:.2f} % RMS (half their difference)")
+    return 0
+
+
+def load_reference(out: Path) -> dict | None:
+    """The reference front from <out>/REF_FILE, else from docs/ (None if neither has one): the mean
+    of its runs' Z at the first run's output times within REF_T_RANGE, and ``spread``, the RMS of
+    half the runs' difference relative to that mean."""
+    for folder in (out, ROOT / "docs"):
+        path = folder / REF_FILE
+        if path.is_file():
+            break
+    else:
+        return None
+    data = json.loads(path.read_text())
+    runs = data["runs"]
+    T = np.asarray(runs[0]["front_T"], dtype=float)
+    T = T[(T >= REF_T_RANGE[0]) & (T <= REF_T_RANGE[1])]
+    Zs = np.array([np.interp(T, r["front_T"], r["front_Z"]) for r in runs])
+    Z = Zs.mean(axis=0)
+    spread = float(np.sqrt(np.mean((0.5 * (Zs.max(axis=0) - Zs.min(axis=0)) / Z) ** 2)))
+    return {"T": T, "Z": Z, "spread": spread, "path": path, "meta": data["meta"], "runs": runs}
+
+
+def reference_error(r: dict, ref: dict) -> float:
+    """RMS relative difference of a run's front Z(T) from the reference's, at the reference's
+    times that the run reached (nan for a failed run or fewer than 3 such times)."""
+    T, Z = r.get("front_T"), r.get("front_Z")
+    if r.get("status") != "ok" or not T:
+        return math.nan
+    T = np.asarray(T, dtype=float)
+    Z = np.asarray([math.nan if z is None else z for z in Z], dtype=float)
+    ok = np.isfinite(Z)
+    if ok.sum() < 2:
+        return math.nan
+    sel = (ref["T"] >= T[ok].min()) & (ref["T"] <= T[ok].max())
+    if sel.sum() < 3:
+        return math.nan
+    rel = (np.interp(ref["T"][sel], T[ok], Z[ok]) - ref["Z"][sel]) / ref["Z"][sel]
+    return float(np.sqrt(np.mean(rel**2)))
+
+
+def attach_reference_errors(rows: list[dict], ref: dict | None) -> None:
+    for r in rows:
+        if r["case"] == "dam_break":
+            r["error_ref"] = reference_error(r, ref) if ref is not None else math.nan
+
+
 def gpu_available() -> bool:
     """Whether Taichi starts a GPU backend here (asked in a separate process)."""
     code = ("import os; os.environ['TI_LOG_LEVEL']='error'; os.environ['ENABLE_TAICHI_HEADER_PRINT']='False'; import taichi as ti; ti.init(arch=ti.gpu); "
@@ -398,35 +496,36 @@ def label(r: dict) -> str:
     return "/".join(parts)
 
 
+ERROR_KEYS = ("error", "error_alt", "error_ref")
 TIME = "run_s"  # the cost axis: loop wall time less the first calls' compile or load
 
 
-def usable(r: dict) -> bool:
-    return r.get("status") == "ok" and isinstance(r.get("error"), float) and math.isfinite(r["error"]) \
-        and r["error"] > 0
+def usable(r: dict, key: str = "error") -> bool:
+    """A finished run with a positive, finite error ``key`` (error, or the dam break's error_ref)."""
+    return r.get("status") == "ok" and isinstance(r.get(key), float) and math.isfinite(r[key]) and r[key] > 0
 
 
-def pareto(rows: list[dict]) -> list[dict]:
+def pareto(rows: list[dict], key: str = "error") -> list[dict]:
     """Runs not beaten by another in both run time (TIME) and error. Differences within TIE
     (relative) count as equal: timings on a shared machine scatter by several per cent."""
-    pts = [r for r in rows if usable(r)]
-    return sorted([r for r in pts if not any(beats(o, r) for o in pts)], key=lambda r: r[TIME])
+    pts = [r for r in rows if usable(r, key)]
+    return sorted([r for r in pts if not any(beats(o, r, key) for o in pts)], key=lambda r: r[TIME])
 
 
 TIE = 0.1
 
 
-def beats(o: dict, r: dict) -> bool:
+def beats(o: dict, r: dict, key: str = "error") -> bool:
     """o is no worse than r in time and error (within TIE) and clearly better in one of them."""
     if o is r:
         return False
-    no_worse = o[TIME] <= r[TIME] * (1 + TIE) and o["error"] <= r["error"] * (1 + TIE)
-    return no_worse and (o[TIME] < r[TIME] * (1 - TIE) or o["error"] < r["error"] * (1 - TIE))
+    no_worse = o[TIME] <= r[TIME] * (1 + TIE) and o[key] <= r[key] * (1 + TIE)
+    return no_worse and (o[TIME] < r[TIME] * (1 - TIE) or o[key] < r[key] * (1 - TIE))
 
 
-def observed_order(rows: list[dict]) -> float:
+def observed_order(rows: list[dict], key: str = "error") -> float:
     """Slope of log(error) against log(dx) over the usable runs (nan for fewer than 2 spacings)."""
-    pts = sorted({(r["dx"], r["error"]) for r in rows if usable(r)})
+    pts = sorted({(r["dx"], r[key]) for r in rows if usable(r, key)})
     if len({p[0] for p in pts}) < 2:
         return math.nan
     x, y = np.log([p[0] for p in pts]), np.log([p[1] for p in pts])
@@ -439,7 +538,8 @@ def fmt(v, f=".3g") -> str:
     return format(v, f)
 
 
-def figures(case: str, rows: list[dict], images: Path, prefix: str) -> dict:
+def figures(case: str, rows: list[dict], images: Path, prefix: str, key: str = "error",
+            title: str | None = None) -> dict:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -454,14 +554,16 @@ def figures(case: str, rows: list[dict], images: Path, prefix: str) -> dict:
     out = {}
 
     fig, ax = plt.subplots(figsize=(9, 4.5))
+    suffix = "" if key == "error" else "_" + key.removeprefix("error_")
+    title = title or spec["error"]
     for r in rows:
-        if usable(r):
-            ax.scatter(r[TIME], r["error"], color=colours[label(r)], marker=markers[r["res"]], s=36, zorder=3)
+        if usable(r, key):
+            ax.scatter(r[TIME], r[key], color=colours[label(r)], marker=markers[r["res"]], s=36, zorder=3)
             if r["default"]:
-                ax.scatter(r[TIME], r["error"], facecolors="none", edgecolors="k", s=160, zorder=4)
-    front = pareto(rows)
+                ax.scatter(r[TIME], r[key], facecolors="none", edgecolors="k", s=160, zorder=4)
+    front = pareto(rows, key)
     if front:
-        ax.step([r[TIME] for r in front], [r["error"] for r in front], where="post", color="k", lw=1,
+        ax.step([r[TIME] for r in front], [r[key] for r in front], where="post", color="k", lw=1,
                 label="Pareto front", zorder=2)
     for lab in labels:
         ax.scatter([], [], color=colours[lab], marker="o", label=lab)
@@ -472,54 +574,54 @@ def figures(case: str, rows: list[dict], images: Path, prefix: str) -> dict:
     ax.set_yscale("log")
     ax.set_xlabel("run time [s] (loop wall time less kernel compile/load)")
     ax.set_ylabel("error")
-    ax.set_title(f"{case}: {spec['error']}", fontsize=8)
+    ax.set_title(f"{case}: {title}", fontsize=8)
     ax.legend(fontsize=6, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
     ax.grid(True, which="both", alpha=0.3)
-    name = f"benchmark_{prefix}{case}_pareto.png"
+    name = f"benchmark_{prefix}{case}_pareto{suffix}.png"
     fig.savefig(images / name, dpi=100, bbox_inches="tight")
     plt.close(fig)
     out["pareto"] = name
 
     fig, ax = plt.subplots(figsize=(6, 4.5))
     for lab in labels:
-        sel = sorted([r for r in rows if label(r) == lab and usable(r)], key=lambda r: r["dx"])
+        sel = sorted([r for r in rows if label(r) == lab and usable(r, key)], key=lambda r: r["dx"])
         if not sel:
             continue
-        p = observed_order(sel)
-        ax.plot([r["dx"] for r in sel], [r["error"] for r in sel], "o-", color=colours[lab],
+        p = observed_order(sel, key)
+        ax.plot([r["dx"] for r in sel], [r[key] for r in sel], "o-", color=colours[lab],
                 label=f"{lab} (order {fmt(p, '.2f')})")
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("dx [m]")
     ax.set_ylabel("error")
-    ax.set_title(f"{case}: error against dx, fitted observed order", fontsize=8)
+    ax.set_title(f"{case}: {title}\nagainst dx, fitted observed order", fontsize=8)
     ax.legend(fontsize=6)
     ax.grid(True, which="both", alpha=0.3)
-    name = f"benchmark_{prefix}{case}_convergence.png"
+    name = f"benchmark_{prefix}{case}_convergence{suffix}.png"
     fig.savefig(images / name, dpi=100, bbox_inches="tight")
     plt.close(fig)
     out["convergence"] = name
     return out
 
 
-def default_verdict(case: str, rows: list[dict]) -> str:
-    front = pareto(rows)
+def default_verdict(case: str, rows: list[dict], key: str = "error") -> str:
+    front = pareto(rows, key)
     defaults = [r for r in rows if r["default"]]
     if not defaults:
         return "No run with the shipped options."
     lines = []
     for d in sorted(defaults, key=lambda r: r["dx"], reverse=True):
         where = f"{CASES[case]['res_kind']} = {d['res']:g}"
-        if not usable(d):
+        if not usable(d, key):
             lines.append(f"shipped options at {where}: {d['status']} ({d.get('message', '')[:80]}), not on the front")
             continue
         if any(d is f for f in front):
-            lines.append(f"shipped options at {where} (error {fmt(d['error'])}, {d[TIME]:.2f} s): on the front")
+            lines.append(f"shipped options at {where} (error {fmt(d[key])}, {d[TIME]:.2f} s): on the front")
             continue
-        better = [o for o in rows if usable(o) and beats(o, d)]
-        best = min(better, key=lambda o: o["error"])
-        lines.append(f"shipped options at {where} (error {fmt(d['error'])}, {d[TIME]:.2f} s): dominated, e.g. "
-                     f"by {label(best)} at {CASES[case]['res_kind']} = {best['res']:g} (error {fmt(best['error'])}, "
+        better = [o for o in rows if usable(o, key) and beats(o, d, key)]
+        best = min(better, key=lambda o: o[key])
+        lines.append(f"shipped options at {where} (error {fmt(d[key])}, {d[TIME]:.2f} s): dominated, e.g. "
+                     f"by {label(best)} at {CASES[case]['res_kind']} = {best['res']:g} (error {fmt(best[key])}, "
                      f"{best[TIME]:.2f} s)")
     return "; ".join(lines) + "."
 
@@ -567,7 +669,37 @@ def machine() -> str:
             f"{platform.python_version()}, Taichi {'.'.join(map(str, ti.__version__))}")
 
 
-def report(rows, cases, quick, meta, links, doc_dir: Path, csv_name: str) -> str:
+def reference_text(sel: list[dict], ref: dict | None, links: dict) -> list[str]:
+    """The dam break against the reference front: what it is, the observed order, the Pareto
+    front and the shipped options' place on it."""
+    if ref is None:
+        return [f"No reference front (`{REF_FILE}`; made by `python scripts/benchmark.py --reference`), so no "
+                "error_ref.", ""]
+    runs = ref["runs"]
+    made = "; ".join(f"{label(r)}: {r['particles']} particles, {r['steps']} steps, {r['loop_s']:.0f} s on "
+                     f"{r.get('threads') or 1} threads, front error against Martin and Moyce {fmt(r['error'])}"
+                     for r in runs)
+    lines = [f"error_ref: RMS relative difference of Z(T) from the reference front, the mean of {len(runs)} runs at "
+             f"a/dx = {runs[0]['res']:g} ({made}; `{ref['meta']['command']}`, {ref['meta']['date']}), at its "
+             f"{len(ref['T'])} output times in {REF_T_RANGE[0]:g} <= T <= {REF_T_RANGE[1]:g}, unshifted. Half the "
+             f"difference of the reference runs is {fmt(ref['spread'])} (RMS, relative): errors near that are not "
+             "resolved.", ""]
+    orders = []
+    for lab in dict.fromkeys(label(r) for r in sel):
+        p = observed_order([r for r in sel if label(r) == lab], "error_ref")
+        if math.isfinite(p):
+            orders.append(f"{lab} {p:.2f}")
+    lines += [f"Observed order of error_ref: {', '.join(orders) or 'needs 2 spacings'}.", "",
+              "Pareto front (run time, error_ref): "
+              + (", ".join(f"{label(r)} at {r['res']:g}" for r in pareto(sel, "error_ref")) or "none") + ".", "",
+              f"Shipped options (error_ref): {default_verdict('dam_break', sel, 'error_ref')}", ""]
+    if "ref" in links:
+        lines += [f"![dam_break Pareto, error_ref](images/{links['ref']['pareto']})",
+                  f"![dam_break convergence, error_ref](images/{links['ref']['convergence']})", ""]
+    return lines
+
+
+def report(rows, cases, quick, meta, links, doc_dir: Path, csv_name: str, ref: dict | None = None) -> str:
     from _common import markdown_table
 
     mode = "quick" if quick else "full"
@@ -605,16 +737,19 @@ def report(rows, cases, quick, meta, links, doc_dir: Path, csv_name: str) -> str
         t_end = sel[0]["t_end"]
         lines += [f"### {case}", "", f"Error: {spec['error']}; error_alt: {spec['error_alt']}. t_end = {t_end:g} s.",
                   ""]
+        with_ref = case == "dam_break"
         headers = [spec["res_kind"], "options", "shipped", "status", "particles", "steps", "loop [s]", "run [s]",
-                   "steady [M p-steps/s]", "peak RSS [MB]", "error", "error_alt", "note"]
+                   "steady [M p-steps/s]", "peak RSS [MB]", "error", "error_alt"]
+        headers += (["error_ref"] if with_ref else []) + ["note"]
         body = []
         for r in sorted(sel, key=lambda r: (-r["dx"], label(r))):
             body.append([f"{r['res']:g}", label(r), "yes" if r["default"] else "", r["status"],
                          str(r.get("particles", "-")), str(r.get("steps", "-")),
                          fmt(r.get("loop_s"), ".2f"), fmt(r.get("run_s"), ".2f"),
                          fmt((r.get("steady_particle_steps_per_s") or math.nan) / 1e6, ".2f"),
-                         fmt(r.get("peak_rss_mb"), ".0f"), fmt(r["error"]), fmt(r["error_alt"]),
-                         (r.get("note") or r.get("message", ""))[:90]])
+                         fmt(r.get("peak_rss_mb"), ".0f"), fmt(r["error"]), fmt(r["error_alt"])]
+                        + ([fmt(r.get("error_ref", math.nan))] if with_ref else [])
+                        + [(r.get("note") or r.get("message", ""))[:90]])
         lines += [markdown_table(headers, body), ""]
         orders = []
         for lab in dict.fromkeys(label(r) for r in sel):
@@ -630,6 +765,8 @@ def report(rows, cases, quick, meta, links, doc_dir: Path, csv_name: str) -> str
         if case in links:
             lines += [f"![{case} Pareto](images/{links[case]['pareto']})",
                       f"![{case} convergence](images/{links[case]['convergence']})", ""]
+        if with_ref:
+            lines += reference_text(sel, ref, links)
     lines.append(f"Raw data: `{csv_name}` and the matching `.json`.")
     return "\n".join(lines) + "\n"
 
@@ -648,7 +785,17 @@ def main(argv=None) -> int:
                     help="keep the other cases' runs of the earlier JSON in --out (the matrix run case by case)")
     ap.add_argument("--report-only", action="store_true",
                     help="rewrite the figures and the doc section from the JSON of an earlier run in --out")
+    ap.add_argument("--reference", action="store_true",
+                    help=f"run the dam break's reference fronts (a/dx = --res, {len(REF_OPTIONS)} option sets) into "
+                         f"--out/{REF_FILE}, which error_ref compares with")
+    ap.add_argument("--res", type=float, default=REF_RES, help=f"a/dx of the reference runs (default {REF_RES})")
+    ap.add_argument("--threads", type=int, default=2, help="Taichi CPU threads of each reference run (default 2)")
     args = ap.parse_args(argv)
+    args.argv = sys.argv[1:] if argv is None else list(argv)
+    if args.reference:
+        import sph_taichi  # noqa: F401
+
+        return run_reference(args)
     if args.report_only:
         return write_outputs(args, *load_runs(args))
     import sph_taichi  # noqa: F401  (quiet Taichi start-up in this process too)
@@ -687,7 +834,7 @@ def merged(args, rows, meta):
     old = json.loads(path.read_text())
     done = set(args.cases)
     kept = [r for r in old["runs"] if r["case"] not in done]
-    kept = [{k: (math.nan if v is None and k in ("error", "error_alt") else v) for k, v in r.items()} for r in kept]
+    kept = [{k: (math.nan if v is None and k in ERROR_KEYS else v) for k, v in r.items()} for r in kept]
     batches = []
     for b in old["meta"].get("batches", [old["meta"]]):
         cases = [c for c in b.get("cases", sorted({r["case"] for r in kept})) if c not in done]
@@ -700,7 +847,7 @@ def merged(args, rows, meta):
 def load_runs(args):
     stem = "benchmarks_quick" if args.quick else "benchmarks"
     data = json.loads((args.out / f"{stem}.json").read_text())
-    rows = [{k: (math.nan if v is None and k in ("error", "error_alt") else v) for k, v in r.items()}
+    rows = [{k: (math.nan if v is None and k in ERROR_KEYS else v) for k, v in r.items()}
             for r in data["runs"]]
     args.cases = [c for c in CASES if any(r["case"] == c for r in rows)]
     return rows, data["meta"]
@@ -710,14 +857,20 @@ def write_outputs(args, rows, meta, write_data=False) -> int:
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
     stem = "benchmarks_quick" if args.quick else "benchmarks"
+    ref = load_reference(out)
+    attach_reference_errors(rows, ref)
     if write_data:
         write_tables(out, stem, rows, meta)
     links = {}
+    prefix = "quick_" if args.quick else ""
     for case in args.cases:
         sel = [r for r in rows if r["case"] == case]
         if sel:
-            links[case] = figures(case, sel, out / "images", "quick_" if args.quick else "")
-    text = report(rows, args.cases, args.quick, meta, links, out, f"{stem}.csv")
+            links[case] = figures(case, sel, out / "images", prefix)
+        if case == "dam_break" and any(usable(r, "error_ref") for r in sel):
+            links["ref"] = figures(case, sel, out / "images", prefix, "error_ref",
+                                   f"RMS relative difference of Z = x/a from the reference front (a/dx = {REF_RES})")
+    text = report(rows, args.cases, args.quick, meta, links, out, f"{stem}.csv", ref)
     from sph_taichi.analysis import write_doc_section
 
     path = write_doc_section(out / "benchmarks.md", "quick" if args.quick else "full", text,
