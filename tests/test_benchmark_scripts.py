@@ -116,3 +116,46 @@ def test_half_stencil_walk_gives_the_full_walks_sums(tmp_path):
     # each pair once, none missed or doubled (coverage; at this size every colour loop runs on one
     # thread, so this does not test the colouring against races)
     assert row["max_difference"] < 1e-5 * row["max_sum"]
+
+
+def test_reference_error_compares_front_histories():
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import benchmark
+    import numpy as np
+
+    T = np.linspace(0.0, 3.5, 61)
+    Z = 1.0 + 0.8 * T
+    ref = {"T": T[(T >= 0.8) & (T <= 3.3)], "Z": (1.0 + 0.8 * T)[(T >= 0.8) & (T <= 3.3)]}
+    run = {"status": "ok", "front_T": list(T), "front_Z": list(Z)}
+    assert benchmark.reference_error(run, ref) == 0.0
+    assert abs(benchmark.reference_error({**run, "front_Z": list(1.02 * Z)}, ref) - 0.02) < 1e-12
+    # a run that stopped at T = 2 is compared at the reference's times it reached, not extrapolated
+    half = {"status": "ok", "front_T": list(T[T <= 2.0]), "front_Z": list(1.05 * Z[T <= 2.0])}
+    assert abs(benchmark.reference_error(half, ref) - 0.05) < 1e-12
+    assert math.isnan(benchmark.reference_error({**run, "status": "unstable"}, ref))
+    assert math.isnan(benchmark.reference_error({"status": "ok"}, ref))
+
+
+def test_dam_break_reference_fronts_give_error_ref(tmp_path):
+    import json
+
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import benchmark
+
+    run_script("scripts/benchmark.py", "--reference", "--res", "6", "--threads", "1", "--out", tmp_path)
+    runs = json.loads((tmp_path / benchmark.REF_FILE).read_text())["runs"]
+    assert [(r["momentum"], r["kernel"], r["precision"]) for r in runs] == list(benchmark.REF_OPTIONS)
+    for r in runs:
+        assert len(r["front_T"]) == len(r["front_Z"]) > 50 and r["front_T"] == sorted(r["front_T"])
+        assert r["res"] == 6 and 0 < r["error"] < 0.2
+    ref = benchmark.load_reference(tmp_path)
+    assert ref["T"].min() >= benchmark.REF_T_RANGE[0] and ref["T"].max() <= benchmark.REF_T_RANGE[1]
+    assert 0 < ref["spread"] < 0.1  # two option sets at one resolution: close, not equal
+    # the quick matrix's dam break is compared with the reference in --out
+    run_script("scripts/benchmark.py", "--quick", "--cases", "dam_break", "--limit", "1", "--no-gpu",
+               "--out", tmp_path)
+    _, rows = read_rows(tmp_path / "benchmarks_quick.csv")
+    assert len(rows) == 1 and 0 < float(rows[0]["error_ref"]) < 0.2
+    text = (tmp_path / "benchmarks.md").read_text()
+    assert "error_ref: RMS relative difference" in text and "Pareto front (run time, error_ref)" in text
+    assert (tmp_path / "images" / "benchmark_quick_dam_break_pareto_ref.png").is_file()
