@@ -242,13 +242,7 @@ def derive(scene: Scene, stage: str | None = None) -> Params:
 
 def pair_once_unsupported(p: Params) -> str | None:
     """Why the pair-once momentum walk (runtime.pair_walk) cannot run these parameters, or None.
-    The walk needs 2D cells with a non-periodic row axis, as wide as the support, and pair terms
-    whose sums it carries (the acceleration; the wall fraction of remove_escaped)."""
-    why = pair_once_cells_unsupported(p.dim, [a in p.periodic for a in range(p.dim)], p.link_cell_reach)
-    if why is not None:
-        return why
-    for on, key in ((p.shifting > 0.0, "numerics.shifting"),
-                    (p.wall_clearance > 0.0, "numerics.wall_clearance")):
-        if on:
-            return f"{key} accumulates sums of its own, which the walk does not carry"
-    return None
+    The walk needs 2D cells with a non-periodic row axis, as wide as the support; it carries every
+    sum of the momentum walk (the acceleration, the wall fraction of remove_escaped, the wall
+    clearance and particle shifting)."""
+    return pair_once_cells_unsupported(p.dim, [a in p.periodic for a in range(p.dim)], p.link_cell_reach)

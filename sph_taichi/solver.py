@@ -33,9 +33,13 @@ The momentum walk either gathers (every particle sums over the cells around its 
 pair is evaluated from both ends) or, with runtime.pair_walk once (the CPU default where the
 scene allows it), finds each pair once and gives both ends their part: the cells are taken in
 strips, every other strip in one parallel pass (two or three passes), so that no two threads
-write the same particle and no atomics are needed. The sums are the same up to the order of
-addition; the continuity walk always gathers (pair-once measured slower there: its pair term is
-too light to pay for writing the neighbour's sum).
+write the same particle and no atomics are needed. A particle's sums (the acceleration; grad C and
+div r of particle shifting; the wall fraction of remove_escaped) come partly from its own pairs
+and partly from those where it is the far end, added into its fields; the wall clearance's nearest
+surface point is a least distance, with ties broken by the normal, so it too does not depend on
+the order. The sums are the same up to the order of addition; the continuity walk always gathers
+(pair-once measured slower there: its pair term is too light to pay for writing the neighbour's
+sum).
 
 Structure is compile-time (dimension, kernel, formulation, phase count, SGS, periodic axes);
 numbers (h, c0, gravity, the phase table, dt) are run-time fields, so a new dx or c0 does
@@ -212,8 +216,10 @@ class Solver:
         self.cells.set_grid(self.grid_spec)
         self.pair_once = pair_once_walks(params.pair_walk, params)
         self.escape_test = len(self.remove_escaped) > 0 and self.has_walls
-        # the pair-once walk writes the wall fraction of remove_escaped from both ends of a pair
+        # the pair-once walk writes the wall fraction of remove_escaped and the div r of particle shifting
+        # from both ends of a pair, so they are fields (the other sums have fields already)
         self.wall_frac = ti.field(real, shape=self.capacity) if (self.pair_once and self.escape_test) else None
+        self.div_r = ti.field(real, shape=self.capacity) if (self.pair_once and self.shift) else None
         self.cells.register(self.state.reorder_pairs())
         if self.prune:
             self.wet = ti.field(ti.u8, shape=self.cells.cell_capacity)
@@ -392,6 +398,12 @@ class Solver:
         out.m = self.ph[k].mass
         out.a = ti.Vector.zero(self.real, self.dim)
         out.wall_fraction = 0.0
+        if ti.static(self.clear):
+            out.sd = BIG
+            out.nrm = ti.Vector.zero(self.real, self.dim)
+        if ti.static(self.shift):
+            out.grad_c = ti.Vector.zero(self.real, self.dim)
+            out.div_r = 0.0
         if ti.static(self.n_phases > 1):
             out.hydro = self.ph[k].rho0 * self.prm[None].inv_c02 * self.prm[None].gravity
             out.rep_D = self.ph[k].rep_D
@@ -683,20 +695,49 @@ class Solver:
         """The solid as the union of its wall particles' lattice cells (squares of side dx): the
         distance of particle a to the surface is the least distance to one of those cells, and
         the normal points from that cell's nearest point to a. Inside a cell (a has got into the
-        wall layer), the wall particle's own depth and surface normal say where the surface is."""
+        wall layer), the wall particle's own depth and surface normal say where the surface is.
+        Each wall neighbour gives a distance and a normal, and the least distance wins, so the
+        result does not depend on the order of the neighbours (the pair-once walk merges partial
+        results)."""
         s = self.state
         q = ti.abs(r) - acc.half_dx
         out = ti.max(q, 0.0)
         d_out = out.norm()
         d = d_out + ti.min(q.max(), 0.0)
-        if d < acc.sd:
-            if d_out > 0.0:
-                acc.sd = d
+        if d_out > 0.0:
+            if d <= acc.sd:
+                nrm = ti.Vector.zero(self.real, self.dim)
                 for a in ti.static(range(self.dim)):
-                    acc.nrm[a] = ti.math.sign(r[a]) * out[a] / d_out
-            else:
-                acc.nrm = s.wall_n[j]
-                acc.sd = ti.min(s.wall_sd[j] + r.dot(acc.nrm), d)
+                    nrm[a] = ti.math.sign(r[a]) * out[a] / d_out
+                if self._nearer(d, nrm, acc.sd, acc.nrm):
+                    acc.sd = d
+                    acc.nrm = nrm
+        else:
+            nrm = s.wall_n[j]
+            d_in = ti.min(s.wall_sd[j] + r.dot(nrm), d)
+            if self._nearer(d_in, nrm, acc.sd, acc.nrm):
+                acc.sd = d_in
+                acc.nrm = nrm
+
+    @ti.func
+    def _nearer(self, d, nrm, sd, nrm_sd):
+        """Whether the surface point (d, nrm) comes before (sd, nrm_sd): the smaller distance, a tie
+        (a particle as far from two faces of a corner) broken by the normals' components, so that
+        the nearest of a set does not depend on the order in which it is taken."""
+        out = d < sd
+        if d == sd:
+            decided = False
+            for a in ti.static(range(self.dim)):
+                if not decided and nrm[a] != nrm_sd[a]:
+                    out = nrm[a] > nrm_sd[a]
+                    decided = True
+        return out
+
+    @ti.func
+    def _shift_fade(self, div_r):
+        """Full shift in the interior (div r = d), none where the support is cut off by a free
+        surface or another phase (div r about d/2), a linear fade between."""
+        return ti.min(ti.max((div_r - (self.dim - 0.5)) * 2.0, 0.0), 1.0)
 
     @ti.func
     def _moves(self, i):
@@ -714,7 +755,6 @@ class Solver:
     def _momentum_once_task(self, i, j, r, acc: ti.template()):
         r2 = r.dot(r)
         if r2 < acc.support2 and r2 > 0.0:
-            s = self.state
             mi = self._moves(i)
             mj = self._moves(j)
             if mi and mj:
@@ -724,9 +764,7 @@ class Solver:
             elif mj:
                 acc_j = self._own_like(acc, j)
                 self._momentum_pair(acc_j, i, -r, r2)
-                s.a[j] = s.a[j] + acc_j.a  # no atomics: the strip colours keep j to one thread
-                if ti.static(self.escape_test):
-                    self.wall_frac[j] = self.wall_frac[j] + acc_j.wall_fraction
+                self._add_sums(j, acc_j)
 
     @ti.func
     def _momentum_both(self, acc: ti.template(), j, r, r2):
@@ -750,13 +788,42 @@ class Solver:
                                                       acc.alpha_c0_h, acc.eta2h2, -gradW)
         acc.a += fa
         s.a[j] = s.a[j] + fb  # no atomics: the strip colours keep j to one thread
+        if ti.static(self.shift):
+            same = True
+            if ti.static(self.n_phases > 1):
+                same = self.phase_of(j) == acc.k
+            if same:  # as in _momentum_pair, from both ends: V_b for a, V_a for b
+                wq = self.kernel.f(ti.sqrt(r2) * acc.inv_h) * acc.inv_w_dx
+                wq2 = wq * wq
+                g = (1.0 + 0.2 * wq2 * wq2) * gradW
+                rg = r.dot(gradW)
+                V_b = m_b / rho_b
+                V_a = acc.m / acc.rho
+                acc.grad_c += V_b * g
+                acc.div_r -= V_b * rg
+                s.grad_c[j] = s.grad_c[j] - V_a * g
+                self.div_r[j] = self.div_r[j] - V_a * rg
+
+    @ti.func
+    def _add_sums(self, i, acc: ti.template()):
+        """Add a part of particle i's pair sums (those found from one end of its pairs) to its
+        fields; no atomics: the strip colours keep i to one thread."""
+        s = self.state
+        s.a[i] = s.a[i] + acc.a
+        if ti.static(self.escape_test):
+            self.wall_frac[i] = self.wall_frac[i] + acc.wall_fraction
+        if ti.static(self.clear):
+            if self._nearer(acc.sd, acc.nrm, s.wall_sd[i], s.wall_n[i]):
+                s.wall_sd[i] = acc.sd
+                s.wall_n[i] = acc.nrm
+        if ti.static(self.shift):
+            s.grad_c[i] = s.grad_c[i] + acc.grad_c
+            self.div_r[i] = self.div_r[i] + acc.div_r
 
     @ti.func
     def _momentum_once_finish(self, i, acc: ti.template()):
         if self._moves(i):
-            self.state.a[i] = self.state.a[i] + acc.a
-            if ti.static(self.escape_test):
-                self.wall_frac[i] = self.wall_frac[i] + acc.wall_fraction
+            self._add_sums(i, acc)
 
     @ti.func
     def _momentum_once(self):
@@ -768,13 +835,23 @@ class Solver:
                 s.a[i] = g
                 if ti.static(self.escape_test):
                     self.wall_frac[i] = 0.0
+                if ti.static(self.clear):
+                    s.wall_sd[i] = BIG
+                    s.wall_n[i] = ti.Vector.zero(self.real, self.dim)
+                if ti.static(self.shift):
+                    s.grad_c[i] = ti.Vector.zero(self.real, self.dim)
+                    self.div_r[i] = 0.0
         for colour in ti.static(range(self.cells.n_colours)):
             self.cells.for_each_pair_once(colour, s.n, s.x, self._own, self._momentum_once_task,
                                           self._momentum_once_finish)
-        if ti.static(self.escape_test):
+        if ti.static(self.escape_test or self.shift):
             ti.loop_config(serialize=self.serial_light)
             for i in range(s.n[None]):
-                self._remove_if_escaped(i, self.phase_of(i), self.wall_frac[i])
+                if ti.static(self.shift):
+                    if self._moves(i):
+                        s.grad_c[i] = self._shift_fade(self.div_r[i]) * s.grad_c[i]
+                if ti.static(self.escape_test):
+                    self._remove_if_escaped(i, self.phase_of(i), self.wall_frac[i])
 
     @ti.func
     def _remove_if_escaped(self, i, k, wall_fraction):
@@ -807,10 +884,7 @@ class Solver:
                     s.wall_sd[i] = acc.sd
                     s.wall_n[i] = acc.nrm
                 if ti.static(self.shift):
-                    # full shift in the interior (div r = d), none where the support is cut off by
-                    # a free surface or another phase (div r about d/2), a linear fade between
-                    fade = ti.min(ti.max((acc.div_r - (self.dim - 0.5)) * 2.0, 0.0), 1.0)
-                    s.grad_c[i] = fade * acc.grad_c
+                    s.grad_c[i] = self._shift_fade(acc.div_r) * acc.grad_c
                 if ti.static(self.escape_test):
                     self._remove_if_escaped(i, acc.k, acc.wall_fraction)
 

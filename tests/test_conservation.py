@@ -165,11 +165,18 @@ def test_pair_once_walk_gives_equal_and_opposite_pair_forces(ti64, momentum, shi
 @pytest.mark.parametrize("config, overrides, steps", [
     ("dam_break.yaml", ["numerics.dx=0.008"], 40),
     ("poiseuille.yaml", ["numerics.sgs.enabled=true"], 40),
-])  # two phases, inflow and outflow: the stepped channel's test below
+    # particle shifting: grad C and div r from both ends of a pair
+    ("dam_break.yaml", ["numerics.dx=0.008", "numerics.shifting=6"], 40),
+    # two phases and the wall clearance (the nearest wall surface merged from both ends); inflow,
+    # outflow and the deletion of escaped air: the stepped channel's test below
+    ("dam_break_obstacle_two_phase.yaml", ["numerics.dx=0.008"], 60),
+])
 def test_pair_once_and_gather_walks_give_the_same_flow(ti64, config, overrides, steps):
     """runtime.pair_walk changes only the order in which the momentum walk adds a particle's pair
-    terms: after many steps (walls; a periodic axis with the sub-grid viscosity) the two walks agree
-    to round-off in double precision."""
+    terms: after many steps (walls; a periodic axis with the sub-grid viscosity; shifting; two phases
+    with the wall clearance) the two walks agree to round-off in double precision, and so do the
+    sums that the kick reads besides the acceleration (the wall clearance's distance and normal, the
+    shifting gradient)."""
     def run(mode):
         scene = load_scene(CONFIGS / config, [*overrides, "numerics.t_end=1", "numerics.precision=f64",
                                               f"runtime.pair_walk={mode}"])
@@ -179,16 +186,26 @@ def test_pair_once_and_gather_walks_give_the_same_flow(ti64, config, overrides, 
             sim.solver.step(sim.solver.next_dt()[0])
         st = sim.solver.state
         n = st.n_active
-        return sim.solver.t, sim.counters(), {k: getattr(st, k).to_numpy()[:n] for k in ("x", "v", "rho", "a", "id")}
+        keys = ["x", "v", "rho", "a", "id"] + [k for k in ("wall_sd", "wall_n", "grad_c")
+                                              if getattr(st, k) is not None]
+        return sim.solver.t, sim.counters(), {k: getattr(st, k).to_numpy()[:n] for k in keys}
 
     t_g, c_g, g = run("gather")
     t_o, c_o, o = run("once")
-    for key in ("inflow", "outflow"):
+    assert c_g.keys() == c_o.keys()
+    for key in c_g:
         np.testing.assert_array_equal(c_g[key], c_o[key])
     np.testing.assert_array_equal(g["id"], o["id"])
     assert abs(t_g - t_o) < 1e-12 * t_g
-    for key in ("x", "v", "rho", "a"):
+    if "wall_sd" in g:  # BIG where no wall is near, the same particles in both walks
+        near = g["wall_sd"] < 1e29
+        np.testing.assert_array_equal(near, o["wall_sd"] < 1e29)
+        assert near.sum() > 10
+        g["wall_sd"], o["wall_sd"] = g["wall_sd"][near], o["wall_sd"][near]
+        g["wall_n"], o["wall_n"] = g["wall_n"][near], o["wall_n"][near]
+    for key in g.keys() - {"id"}:
         scale = np.abs(g[key]).max()
+        assert scale > 0, key
         assert np.abs(g[key] - o[key]).max() < 1e-9 * scale, key
 
 

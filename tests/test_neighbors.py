@@ -299,13 +299,10 @@ def test_pair_walk_auto_rule_and_refusals(monkeypatch):
     monkeypatch.setattr(ti.lang.impl, "current_cfg", lambda: cpu)
     assert pair_once_walks("auto", dam) and not pair_once_walks("gather", dam)
     assert pair_once_walks("auto", steps)
-    assert not pair_once_walks("auto", obstacle)  # the wall clearance keeps sums of its own
+    assert pair_once_walks("auto", obstacle)  # the wall clearance: its nearest wall merged from both ends
     monkeypatch.setattr(ti.lang.impl, "current_cfg", lambda: gpu)
     assert not pair_once_walks("auto", dam)
     with pytest.warns(RuntimeWarning, match="one GPU thread"):
         assert pair_once_walks("once", dam)
-    for config, why in (("dam_break_obstacle_two_phase.yaml", "wall_clearance"),
-                        ("dam_break.yaml", "link_cell_reach")):
-        extra = ["numerics.link_cell_reach=2"] if config == "dam_break.yaml" else []
-        with pytest.raises(ConfigError, match=f"runtime.pair_walk.*{why}.*got 'once'"):
-            derive(load_scene(CONFIGS / config, ["runtime.pair_walk=once", *extra]))
+    with pytest.raises(ConfigError, match="runtime.pair_walk.*link_cell_reach.*got 'once'"):
+        derive(load_scene(CONFIGS / "dam_break.yaml", ["runtime.pair_walk=once", "numerics.link_cell_reach=2"]))

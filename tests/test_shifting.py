@@ -25,8 +25,8 @@ def strip(shifting: float | None):
         "fluids": [{"phase": "water", "min": [0, 0.02], "size": [0.12, 0.06], "pressure": "zero"}],
         "numerics": {"dx": DX, "t_end": 1.0, "u_ref": 1.0, "precision": "f64", "artificial_viscosity": 0.0,
                      **extra},
-        # shifting needs the gather walk; without it auto would take each pair once, which adds the
-        # same sums in another order: the off/on comparisons below are to the bit
+        # one walk for every run (either walk adds the same sums, in another order): the off/on
+        # comparisons below are to the bit
         "runtime": {"pair_walk": "gather"},
     })
 

@@ -102,8 +102,8 @@ def clearance_tank(clearance: float, water=((0.07, 0.0), (0.01, 0.01)), gravity=
         "fluids": [{"phase": "water", "min": list(water[0]), "size": list(water[1])}],
         "numerics": {"dx": 0.01, "t_end": 1.0, "u_ref": 1.0, "precision": "f64", "artificial_viscosity": 0.0,
                      "wall_clearance": clearance},
-        # the clearance needs the gather walk; without it auto would take each pair once (the same sums
-        # in another order), and the off/on comparisons are to the bit
+        # both runs in one walk (auto's choice depends on the backend): the off/on comparisons are to
+        # the bit, and the two walks add the same sums in another order
         "runtime": {"pair_walk": "gather"},
     })
 

@@ -346,7 +346,8 @@ class Runtime(Strict):
         "the 3 x 3 link cells around its own, so each pair is evaluated from both ends. once: each pair is "
         "found once (half the stencil) and both particles get their part; the cells are taken in strips of "
         "alternating colours, so no atomics are needed. once needs 2D, link_cell_reach 1 and an axis that "
-        "is not periodic, and does not carry the sums of particle shifting or the wall clearance. The sums are the same up to round-off (another order of addition). auto: once on "
+        "is not periodic. The sums (the acceleration, and those of particle shifting, the wall clearance "
+        "and remove_escaped) are the same up to round-off (another order of addition). auto: once on "
         "the CPU where the scene allows it, gather otherwise and always on a GPU (a strip is one GPU "
         "thread's work). The continuity walk always gathers.")
 
