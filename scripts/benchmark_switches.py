@@ -47,11 +47,11 @@ VARIANTS = [
      ["phases.1={name: air, rho0: 1.0, mu: 1.8e-5}"]),
     ("probe line, every step", "40 probe points sampled every step", [PROBE]),
     ("wall clearance", "numerics.wall_clearance=0.25 (surface frame per wall particle, contact test per fluid "
-     "particle; the momentum walk gathers)",
+     "particle; the nearest surface merged from both ends of a pair)",
      ["numerics.wall_clearance=0.25"]),
     ("wall force", "numerics.wall_repulsion=0.5 (Monaghan's short-range force)", ["numerics.wall_repulsion=0.5"]),
     ("particle shifting", "numerics.shifting=6 (concentration gradient in the momentum walk, shift after the kick; "
-     "the momentum walk gathers)",
+     "its sums from both ends of a pair)",
      ["numerics.shifting=6"]),
     ("f64", "numerics.precision=f64", ["numerics.precision=f64"]),
     ("link cells 2h + 0.1h, 3x3", "numerics.link_cell_reach=1, link_cell_skin=0.1 (the cells before 2026-12-13)",
