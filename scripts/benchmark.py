@@ -5,6 +5,7 @@ its error against the case's reference.
     python scripts/benchmark.py --quick                 # a few minutes: coarse, few options, short runs
     python scripts/benchmark.py                         # the full matrix (see below for its cost)
     python scripts/benchmark.py --cases dam_break poiseuille --jobs 1 --out /tmp/bench
+    python scripts/benchmark.py --reference             # the dam break's reference fronts (a/dx = 146)
 
 Cases and their errors (the reference tables are in ../shared/data):
 
@@ -17,7 +18,11 @@ Cases and their errors (the reference tables are in ../shared/data):
   of taylor_green_Re100_decay.csv up to t_end. Options include numerics.background_pressure.
 - dam_break: configs/dam_break.yaml; RMS relative error of the surge front Z = x/a against
   Martin and Moyce's Table 2 with the best time shift in [-0.5, 0.5] (error) and unshifted
-  (error_alt), as analysis.front_error.
+  (error_alt), as analysis.front_error; error_ref: the RMS relative difference of Z(T), unshifted,
+  from the reference fronts at a/dx = 146 in docs/dam_break_reference.json, which
+  `python scripts/benchmark.py --reference` makes (two runs of about 3 min on two threads). The
+  experiment's error does not fall with resolution; error_ref does, and has a Pareto front of
+  its own.
 - two_layer: configs/two_layer.yaml (density ratio 1000, at rest); largest interface spread
   max - min of analysis.interface_heights over the run, in metres (flat is exact).
 
