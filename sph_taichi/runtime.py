@@ -8,6 +8,12 @@ import taichi as ti
 
 ARCHES = {"cpu": "cpu", "gpu": "gpu", "cuda": "cuda", "vulkan": "vulkan", "metal": "metal"}
 _current: dict | None = None
+# Taichi's offline cache keeps 100 MB of compiled kernels by default and then drops the least
+# recently used quarter. Every structure of the solver (dimension, kernel, phases, switches, walk)
+# compiles its own tasks, a few MB together, so the test suite or a benchmark matrix outgrew it,
+# evicted kernels it needed again and recompiled them (tens of seconds each). 1 GiB holds them all;
+# TI_OFFLINE_CACHE_MAX_SIZE_OF_FILES (bytes) overrides it.
+OFFLINE_CACHE_MAX_BYTES = 1 << 30
 
 
 def _arch_name(arch) -> str:
@@ -36,6 +42,8 @@ def init_taichi(arch: str = "cpu", precision: str = "f32", threads: int | None =
                   random_seed=0)
     if threads:
         kwargs["cpu_max_num_threads"] = int(threads)
+    if offline_cache and "TI_OFFLINE_CACHE_MAX_SIZE_OF_FILES" not in os.environ:
+        kwargs["offline_cache_max_size_of_files"] = OFFLINE_CACHE_MAX_BYTES
     target = getattr(ti, ARCHES[arch])
     with contextlib.redirect_stdout(io.StringIO()):  # Taichi prints its start-up line
         ti.init(arch=target, **kwargs)
