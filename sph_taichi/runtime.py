@@ -21,8 +21,15 @@ def _arch_name(arch) -> str:
 
 
 def init_taichi(arch: str = "cpu", precision: str = "f32", threads: int | None = None,
-                offline_cache: bool = True, debug: bool = False, fast_math: bool = True) -> dict:
+                offline_cache: bool = True, debug: bool = False, fast_math: bool = True,
+                fresh: bool = False) -> dict:
     """Initialise Taichi once per (arch, precision, threads, fast_math); return what is running.
+
+    ``fresh`` starts a new Taichi program even if the settings are those running. The offline
+    cache's key of a kernel includes the ids of the fields it uses, which count up in a program,
+    so the second simulation of a structure in one program compiles its kernels again; in a new
+    program the ids start again and the kernels load from the cache (the test suite starts one
+    per test).
 
     ``fast_math`` lets the compiler reorder floating-point operations. Off, every kernel keeps
     the IEEE order of its source, so two builds that differ only in compiled-out code give
@@ -35,7 +42,7 @@ def init_taichi(arch: str = "cpu", precision: str = "f32", threads: int | None =
     global _current
     want = {"arch": arch, "precision": precision, "threads": threads, "offline_cache": offline_cache,
             "debug": debug, "fast_math": fast_math}
-    if _current is not None and _current["requested"] == want:
+    if _current is not None and _current["requested"] == want and not fresh:
         return _current
     fp = ti.f32 if precision == "f32" else ti.f64
     kwargs = dict(default_fp=fp, offline_cache=offline_cache, debug=debug, fast_math=fast_math,

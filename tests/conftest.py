@@ -1,4 +1,4 @@
-"""Shared test set-up: one Taichi start per precision, the offline cache on, paths."""
+"""Shared test set-up: a new Taichi program per test that asks for one, the offline cache on, paths."""
 import os
 import subprocess
 import sys
@@ -20,12 +20,16 @@ def data_file(name: str) -> Path:
     return path
 
 
+# Each test that asks for Taichi gets a new Taichi program: the offline cache keys a kernel by the
+# ids of its fields, which count up within a program, so in a shared program a test's simulation
+# compiled its kernels even where another test had built the same structure; in a new program the
+# ids start again and the kernels load from the cache (init: about 0.1 s).
 @pytest.fixture
 def ti64():
-    """Taichi on the CPU in double precision (re-initialised only when the setting changes)."""
+    """Taichi on the CPU in double precision, a new program for the test."""
     from sph_taichi.runtime import init_taichi
 
-    return init_taichi("cpu", "f64")
+    return init_taichi("cpu", "f64", fresh=True)
 
 
 @pytest.fixture
@@ -34,14 +38,14 @@ def ti64_exact():
     builds that differ only in compiled-out code give bit-identical results."""
     from sph_taichi.runtime import init_taichi
 
-    return init_taichi("cpu", "f64", fast_math=False)
+    return init_taichi("cpu", "f64", fast_math=False, fresh=True)
 
 
 @pytest.fixture
 def ti32():
     from sph_taichi.runtime import init_taichi
 
-    return init_taichi("cpu", "f32")
+    return init_taichi("cpu", "f32", fresh=True)
 
 
 def run_cli(*args, cwd=None, timeout=600):
