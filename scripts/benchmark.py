@@ -460,7 +460,7 @@ def reference_error(r: dict, ref: dict) -> float:
     if r.get("status") != "ok" or not T:
         return math.nan
     T = np.asarray(T, dtype=float)
-    Z = np.asarray([math.nan if z is None else z for z in Z], dtype=float)
+    Z = np.asarray(Z, dtype=float)  # a front that was not found (nan, or None from JSON) is nan
     ok = np.isfinite(Z)
     if ok.sum() < 2:
         return math.nan
@@ -674,6 +674,22 @@ def machine() -> str:
             f"{platform.python_version()}, Taichi {'.'.join(map(str, ti.__version__))}")
 
 
+def front_lines(case: str, sel: list[dict], key: str = "error") -> list[str]:
+    """The observed order of each option set, the Pareto front and the shipped options' place on
+    it, for the error ``key``."""
+    orders = []
+    for lab in dict.fromkeys(label(r) for r in sel):
+        p = observed_order([r for r in sel if label(r) == lab], key)
+        if math.isfinite(p):
+            orders.append(f"{lab} {p:.2f}")
+    first = "Observed order (slope of log error against log dx)" if key == "error" else f"Observed order of {key}"
+    shipped = "Shipped options" if key == "error" else f"Shipped options ({key})"
+    return [f"{first}: {', '.join(orders) or 'needs 2 spacings'}.", "",
+            f"Pareto front (run time, {key}): "
+            + (", ".join(f"{label(r)} at {r['res']:g}" for r in pareto(sel, key)) or "none") + ".", "",
+            f"{shipped}: {default_verdict(case, sel, key)}", ""]
+
+
 def reference_text(sel: list[dict], ref: dict | None, links: dict) -> list[str]:
     """The dam break against the reference front: what it is, the observed order, the Pareto
     front and the shipped options' place on it."""
@@ -689,15 +705,7 @@ def reference_text(sel: list[dict], ref: dict | None, links: dict) -> list[str]:
              f"{len(ref['T'])} output times in {REF_T_RANGE[0]:g} <= T <= {REF_T_RANGE[1]:g}, unshifted. Half the "
              f"difference of the reference runs is {fmt(ref['spread'])} (RMS, relative): errors near that are not "
              "resolved.", ""]
-    orders = []
-    for lab in dict.fromkeys(label(r) for r in sel):
-        p = observed_order([r for r in sel if label(r) == lab], "error_ref")
-        if math.isfinite(p):
-            orders.append(f"{lab} {p:.2f}")
-    lines += [f"Observed order of error_ref: {', '.join(orders) or 'needs 2 spacings'}.", "",
-              "Pareto front (run time, error_ref): "
-              + (", ".join(f"{label(r)} at {r['res']:g}" for r in pareto(sel, "error_ref")) or "none") + ".", "",
-              f"Shipped options (error_ref): {default_verdict('dam_break', sel, 'error_ref')}", ""]
+    lines += front_lines("dam_break", sel, "error_ref")
     if "ref" in links:
         lines += [f"![dam_break Pareto, error_ref](images/{links['ref']['pareto']})",
                   f"![dam_break convergence, error_ref](images/{links['ref']['convergence']})", ""]
@@ -756,15 +764,7 @@ def report(rows, cases, quick, meta, links, doc_dir: Path, csv_name: str, ref: d
                         + ([fmt(r.get("error_ref", math.nan))] if with_ref else [])
                         + [(r.get("note") or r.get("message", ""))[:90]])
         lines += [markdown_table(headers, body), ""]
-        orders = []
-        for lab in dict.fromkeys(label(r) for r in sel):
-            p = observed_order([r for r in sel if label(r) == lab])
-            if math.isfinite(p):
-                orders.append(f"{lab} {p:.2f}")
-        lines += [f"Observed order (slope of log error against log dx): {', '.join(orders) or 'needs 2 spacings'}.",
-                  "", "Pareto front (run time, error): "
-                  + (", ".join(f"{label(r)} at {r['res']:g}" for r in pareto(sel)) or "none") + ".",
-                  "", f"Shipped options: {default_verdict(case, sel)}", ""]
+        lines += front_lines(case, sel)
         if case == "taylor_green":
             lines += [background_comparison(sel), ""]
         if case in links:

@@ -681,10 +681,7 @@ class Solver:
                 same = wall or self.phase_of(j) == acc.k
             if same:
                 V_b = m_b / rho_b  # a wall particle's m_b / rho_b is the lattice volume
-                # the anti-clustering factor 1 + 0.2 (W_ab / W(dx))^4 (Sun et al. 2017)
-                wq = self.kernel.f(ti.sqrt(r2) * acc.inv_h) * acc.inv_w_dx
-                wq2 = wq * wq
-                acc.grad_c += V_b * (1.0 + 0.2 * wq2 * wq2) * gradW
+                acc.grad_c += V_b * self._shift_gradient(acc, r2, gradW)
                 acc.div_r -= V_b * r.dot(gradW)
         if ti.static(self.escape_test):
             if wall:
@@ -732,6 +729,14 @@ class Solver:
                     out = nrm[a] > nrm_sd[a]
                     decided = True
         return out
+
+    @ti.func
+    def _shift_gradient(self, acc: ti.template(), r2, gradW):
+        """grad W with the anti-clustering factor 1 + 0.2 (W_ab / W(dx))^4 (Sun et al. 2017): a pair's
+        part of grad C, per unit neighbour volume."""
+        wq = self.kernel.f(ti.sqrt(r2) * acc.inv_h) * acc.inv_w_dx
+        wq2 = wq * wq
+        return (1.0 + 0.2 * wq2 * wq2) * gradW
 
     @ti.func
     def _shift_fade(self, div_r):
@@ -793,9 +798,7 @@ class Solver:
             if ti.static(self.n_phases > 1):
                 same = self.phase_of(j) == acc.k
             if same:  # as in _momentum_pair, from both ends: V_b for a, V_a for b
-                wq = self.kernel.f(ti.sqrt(r2) * acc.inv_h) * acc.inv_w_dx
-                wq2 = wq * wq
-                g = (1.0 + 0.2 * wq2 * wq2) * gradW
+                g = self._shift_gradient(acc, r2, gradW)
                 rg = r.dot(gradW)
                 V_b = m_b / rho_b
                 V_a = acc.m / acc.rho

@@ -1,17 +1,22 @@
 """Taichi start-up settings that the runs depend on."""
-import os
-
-import pytest
 import taichi as ti
 
 
-def test_offline_cache_holds_every_structure(ti32):
+def test_offline_cache_holds_every_structure(monkeypatch):
     """The kernel cache limit is raised from Taichi's 100 MB, which the test suite and the benchmark
     matrices outgrow (least-recently-used kernels evicted and compiled again)."""
-    from sph_taichi.runtime import OFFLINE_CACHE_MAX_BYTES
+    from sph_taichi.runtime import OFFLINE_CACHE_MAX_BYTES, init_taichi
 
-    if "TI_OFFLINE_CACHE_MAX_SIZE_OF_FILES" in os.environ:
-        pytest.skip("the limit is set from the environment")
+    monkeypatch.delenv("TI_OFFLINE_CACHE_MAX_SIZE_OF_FILES", raising=False)  # the override, tested below
+    init_taichi("cpu", "f32", fresh=True)
     cfg = ti.lang.impl.current_cfg()
     assert cfg.offline_cache
     assert cfg.offline_cache_max_size_of_files == OFFLINE_CACHE_MAX_BYTES >= 1 << 30
+
+
+def test_offline_cache_limit_can_be_set_from_the_environment(monkeypatch):
+    from sph_taichi.runtime import init_taichi
+
+    monkeypatch.setenv("TI_OFFLINE_CACHE_MAX_SIZE_OF_FILES", str(1536 << 20))
+    init_taichi("cpu", "f32", fresh=True)
+    assert ti.lang.impl.current_cfg().offline_cache_max_size_of_files == 1536 << 20  # (a C int: at most 2 GiB)
