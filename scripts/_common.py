@@ -219,7 +219,7 @@ def save_benchmark(out, name: str, machine: str, results, text: str) -> None:
     print(text)
 
 
-def time_two_modes(key: str, modes: tuple[str, ...], dx: float, threads: int, steps: int, rounds: int,
+def time_two_modes(key: str, modes: tuple[str, str], dx: float, threads: int, steps: int, rounds: int,
                    jitter: float):
     """Inside a benchmark child: the default dam break at spacing ``dx`` built once per value of the
     config key ``key`` (``modes``), the fluid jittered, 5 warm-up steps; then the simulations take

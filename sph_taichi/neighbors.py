@@ -3,9 +3,6 @@ neighbour walk every pair term uses.
 
 Cells are at least 2h wide (the kernel support), so the neighbours of a particle lie in
 the 3^d cells around its own (or, with ``reach`` 2, at least h wide and the 5^d cells around).
-Along the row axis (the first axis that is not periodic) the cells may be ``row_split`` times
-narrower still: a walk takes the cells of a row as one range of particles, so narrower cells there
-shorten every row (fewer candidates beyond the support) without more rows to walk.
 After ``bin_and_reorder`` particles of a cell are contiguous in memory, in a deterministic
 order (cell, then previous index), so repeated runs give bit-identical sums.
 
@@ -42,17 +39,10 @@ class GridSpec:
         return int(np.prod(self.ncell))
 
 
-def row_axis_of(dim: int, periodic) -> int:
-    """The row axis of link cells: the first axis that is not periodic (-1 if all are)."""
-    free = [a for a in range(dim) if a not in periodic]
-    return free[0] if free else -1
-
-
 def make_grid_spec(dim: int, support: float, lo, hi, periodic: dict[int, tuple[float, ...]],
-                   domain_lo, domain_hi, reach: int = 1, floor: float | None = None,
-                   row_split: int = 1) -> GridSpec:
-    """Cells of size >= ``support`` / ``reach`` covering [lo, hi], and ``row_split`` times narrower
-    along the row axis (``row_axis_of``); periodic axes span the domain exactly.
+                   domain_lo, domain_hi, reach: int = 1, floor: float | None = None) -> GridSpec:
+    """Cells of size >= ``support`` / ``reach`` covering [lo, hi]; periodic axes span the domain
+    exactly.
 
     ``periodic`` maps axis -> shift vector. On a periodic axis the cell size is
     L / floor(L reach / support), so whole cells tile the period; at least 2 reach + 1 cells are
@@ -62,7 +52,6 @@ def make_grid_spec(dim: int, support: float, lo, hi, periodic: dict[int, tuple[f
     """
     floor = support if floor is None else min(floor, support)
     support = support / reach
-    row = row_axis_of(dim, periodic)
     origin, size, ncell, period, shift, per = [], [], [], [], [], []
     for a in range(dim):
         if a in periodic:
@@ -80,11 +69,10 @@ def make_grid_spec(dim: int, support: float, lo, hi, periodic: dict[int, tuple[f
             shift.append(tuple(float(s) for s in periodic[a]))
             per.append(True)
         else:
-            width = support / row_split if a == row else support
-            o = float(lo[a]) - 0.5 * width
-            n = int(math.ceil((float(hi[a]) + 0.5 * width - o) / width)) + 1
+            o = float(lo[a]) - 0.5 * support
+            n = int(math.ceil((float(hi[a]) + 0.5 * support - o) / support)) + 1
             origin.append(o)
-            size.append(width)
+            size.append(support)
             ncell.append(max(n, 1))
             period.append(0.0)
             shift.append(tuple(0.0 for _ in range(dim)))
@@ -110,24 +98,21 @@ class LinkCells:
     """Cell lists over a fixed grid; ``cell_capacity`` >= the number of cells. A walk visits the
     cells within ``reach`` cells of a particle's own (compile-time): 1 for cells as wide as the
     support, 2 for cells half as wide, which visits fewer candidates (in 2D 25 h^2 of area for
-    36 h^2 with reach 1) in more, shorter rows. Along the row axis the cells are ``row_split``
-    times narrower again and a walk takes the ``row_reach`` = reach row_split cells either side:
-    the rows stay as many, and each is shorter by up to (1 - 1/row_split) of a support."""
+    36 h^2 with reach 1) in more, shorter rows."""
 
     def __init__(self, dim: int, capacity: int, cell_capacity: int, real, periodic: tuple[bool, ...],
-                 shifted: bool = False, reach: int = 1, serial: bool = False, row_split: int = 1):
+                 shifted: bool = False, reach: int = 1, serial: bool = False):
         self.dim = dim
         self.serial = bool(serial)
         self.reach = int(reach)
-        self.row_split = int(row_split)
-        self.row_reach = self.reach * self.row_split  # cells either side of a particle's own along a row
         self.real = real
         self.periodic = tuple(bool(p) for p in periodic)
         self.shifted = bool(shifted)
         # cells along the first non-periodic axis are contiguous in memory, so the three
         # cells of a stencil row are one range of particles
-        self.row_axis = row_axis_of(dim, [a for a in range(dim) if self.periodic[a]])
-        self.axis_order = [a for a in range(dim) if a == self.row_axis] + [a for a in range(dim) if a != self.row_axis]
+        free = [a for a in range(dim) if not self.periodic[a]]
+        self.row_axis = free[0] if free else -1
+        self.axis_order = ([self.row_axis] if free else []) + [a for a in range(dim) if a != self.row_axis]
         self.others = [a for a in range(dim) if a != self.row_axis]
         self.stencil = [(-self.reach, self.reach + 1)] * len(self.others)
         self.cell_capacity = cell_capacity
@@ -293,8 +278,8 @@ class LinkCells:
         kernel's top level once per colour (0 .. n_colours - 1), after ``build``.
 
         A strip is a row of cells along the row axis. Particle i meets the later particles of its
-        own cell, the particles of the next ``row_split`` cells of its row and those of the
-        2 row_split + 1 cells of the strip above (across the seam of a periodic strip axis, through the image of i, the three
+        own cell, the particles of the next cell of its row and those of the three cells of the
+        strip above (across the seam of a periodic strip axis, through the image of i, the three
         cells around the image where the axis carries a shift): half the
         3 x 3 stencil, so that each pair comes once. A strip writes itself and the strip above,
         so strips of one colour (every other strip) never write the same particle and the task
@@ -328,7 +313,7 @@ class LinkCells:
                     xi = x[i]
                     cr = self.cell_coord(xi)[R]
                     acc = owner(i)
-                    for j in range(i + 1, self.cell_start[base + ti.min(cr + self.row_split, ncr - 1) + 1]):
+                    for j in range(i + 1, self.cell_start[base + ti.min(cr + 1, ncr - 1) + 1]):
                         task(i, j, xi - x[j], acc)
                     if has_above:
                         qi = xi + q_off
@@ -336,8 +321,8 @@ class LinkCells:
                         if ti.static(self.shifted):
                             if seam:  # a shift need not be a whole number of cells: the cells around the image
                                 ca = self.cell_coord(qi)[R]
-                        for j in range(self.cell_start[up + ti.max(ca - self.row_split, 0)],
-                                       self.cell_start[up + ti.min(ca + self.row_split, ncr - 1) + 1]):
+                        for j in range(self.cell_start[up + ti.max(ca - 1, 0)],
+                                       self.cell_start[up + ti.min(ca + 1, ncr - 1) + 1]):
                             task(i, j, qi - x[j], acc)
                     finish(i, acc)
 
@@ -379,15 +364,15 @@ class LinkCells:
                         valid = False
             if valid:
                 if ti.static(R >= 0):
-                    # the row: 2 row_reach + 1 consecutive cells along the row axis, one particle range
+                    # the row: 2 reach + 1 consecutive cells along the row axis, one particle range
                     kr = ci[R]
                     if ti.static(self.shifted):
                         kr = ti.min(ti.max(ti.cast(ti.floor((q[R] - g.origin[R]) * g.inv_size[R]), ti.i32), 0),
                                     g.ncell[R] - 1)
                     lo_c = cc
-                    lo_c[R] = ti.max(kr - self.row_reach, 0)
+                    lo_c[R] = ti.max(kr - self.reach, 0)
                     hi_c = cc
-                    hi_c[R] = ti.min(kr + self.row_reach, g.ncell[R] - 1)
+                    hi_c[R] = ti.min(kr + self.reach, g.ncell[R] - 1)
                     for j in range(self.cell_start[self.flat(lo_c)], self.cell_start[self.flat(hi_c) + 1]):
                         task(i, j, q - x[j], acc)
                 else:

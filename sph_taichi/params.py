@@ -79,7 +79,6 @@ class Params:
     wall_repulsion_scaling: str = "acceleration"  # or "pressure": D scaled by rho0_max / rho0_k
     link_cell_reach: int = 1       # link cells per support (1: 3^d cells walked, 2: 5^d)
     link_cell_skin: float = 0.3    # extra link cell width in h
-    link_cell_row_split: int = 1   # link cells this many times narrower along the row axis
     light_passes: str = "auto"     # runtime.light_passes: serial, parallel or auto (Solver decides)
     pair_walk: str = "auto"        # runtime.pair_walk: gather, once or auto (Solver decides)
     air_refill: dict | None = None  # {"every": N steps, "phase": index, "lo": [...], "hi": [...]} or None
@@ -229,7 +228,6 @@ def derive(scene: Scene, stage: str | None = None) -> Params:
         stage=stage, inflow=inflow, outflow=outflow, capacity=num.capacity, wall_repulsion=num.wall_repulsion,
         shifting=num.shifting, wall_repulsion_scaling=num.wall_repulsion_scaling, wall_clearance=num.wall_clearance,
         air_refill=air_refill, air_prune=air_prune, link_cell_reach=num.link_cell_reach, link_cell_skin=num.link_cell_skin,
-        link_cell_row_split=num.link_cell_row_split,
         light_passes=scene.runtime.light_passes, pair_walk=scene.runtime.pair_walk,
         density_band=band, domain_margin=num.guard.domain_margin_h * h,
         remove_escaped=tuple(sorted({[p.name for p in scene.phases].index(n) for n in num.guard.remove_escaped})),

@@ -52,7 +52,7 @@ import warnings
 import numpy as np
 import taichi as ti
 
-from .neighbors import LinkCells, make_grid_spec, row_axis_of
+from .neighbors import LinkCells, make_grid_spec
 from .params import Params, dt_limits, pair_once_unsupported
 from .physics import terms
 from .physics.eos import make_eos
@@ -208,15 +208,11 @@ class Solver:
         # a period too short for 2 reach + 1 cells of the preferred width gets narrower cells and
         # a thinner skin (so shorter steps), down to MIN_SKIN h
         floor = params.support + min(MIN_SKIN, params.link_cell_skin) * params.h
-        split = params.link_cell_row_split
         self.grid_spec = make_grid_spec(dim, self.cell_min, lo, hi, params.periodic,
-                                        params.domain_lo, params.domain_hi, reach, floor, split)
-        row = row_axis_of(dim, params.periodic)
-        # the reach of a walk along each axis, in support widths: the skin is the thinnest
-        self.skin = min(reach * (split if a == row else 1) * w
-                        for a, w in enumerate(self.grid_spec.cell_size)) - params.support
+                                        params.domain_lo, params.domain_hi, reach, floor)
+        self.skin = reach * min(self.grid_spec.cell_size) - params.support
         self.cells = LinkCells(dim, self.capacity, capacity_bucket(self.grid_spec.total + 1), real, periodic,
-                               shifted, reach, serial=self.serial_light, row_split=split)
+                               shifted, reach, serial=self.serial_light)
         self.cells.set_grid(self.grid_spec)
         self.pair_once = pair_once_walks(params.pair_walk, params)
         self.escape_test = len(self.remove_escaped) > 0 and self.has_walls
@@ -227,7 +223,7 @@ class Solver:
         self.cells.register(self.state.reorder_pairs())
         if self.prune:
             self.wet = ti.field(ti.u8, shape=self.cells.cell_capacity)
-            self.prune_cells = tuple(int(math.ceil(params.air_prune["beyond"] / w)) for w in self.grid_spec.cell_size)
+            self.prune_cells = int(math.ceil(params.air_prune["beyond"] / min(self.grid_spec.cell_size)))
 
         vec = ti.types.vector(dim, real)
         self.prm = ti.Struct.field(
@@ -1090,7 +1086,7 @@ class Solver:
             if s.kind[i] == FLUID and self.phase_of(i) == k_air:
                 ci = self.cells.cell_coord(s.x[i])
                 near = False
-                for off in ti.grouped(ti.ndrange(*[(-r, r + 1) for r in reach])):
+                for off in ti.grouped(ti.ndrange(*([(-reach, reach + 1)] * self.dim))):
                     cc = ci + off
                     inside = True
                     for a in ti.static(range(self.dim)):

@@ -5,7 +5,6 @@ import pytest
 
 from sph_taichi.config import load_scene, scene_from_dict
 from sph_taichi.simulation import Simulation
-from sph_taichi.state import FLUID, INFLOW
 
 from conftest import CONFIGS
 
@@ -178,39 +177,24 @@ def test_pair_once_and_gather_walks_give_the_same_flow(ti64, config, overrides, 
     with the wall clearance) the two walks agree to round-off in double precision, and so do the
     sums that the kick reads besides the acceleration (the wall clearance's distance and normal, the
     shifting gradient)."""
-    t_g, c_g, g = _steps_f64(config, [*overrides, "runtime.pair_walk=gather"], steps, pair_once=False)
-    t_o, c_o, o = _steps_f64(config, [*overrides, "runtime.pair_walk=once"], steps, pair_once=True)
-    _assert_same_flow(t_g, c_g, g, t_o, c_o, o)
+    def run(mode):
+        scene = load_scene(CONFIGS / config, [*overrides, "numerics.t_end=1", "numerics.precision=f64",
+                                              f"runtime.pair_walk={mode}"])
+        sim = Simulation(scene)
+        assert sim.solver.pair_once == (mode == "once")
+        for _ in range(steps):
+            sim.solver.step(sim.solver.next_dt()[0])
+        st = sim.solver.state
+        n = st.n_active
+        keys = ["x", "v", "rho", "a", "id"] + [k for k in ("wall_sd", "wall_n", "grad_c")
+                                              if getattr(st, k) is not None]
+        return sim.solver.t, sim.counters(), {k: getattr(st, k).to_numpy()[:n] for k in keys}
 
-
-def _steps_f64(config, overrides, steps, pair_once=None):
-    """A scene run for ``steps`` steps in double precision: its time, counters and particle arrays
-    (and the sums the kick reads besides the acceleration, where the scene has them)."""
-    scene = load_scene(CONFIGS / config, [*overrides, "numerics.t_end=1", "numerics.precision=f64"])
-    sim = Simulation(scene)
-    if pair_once is not None:
-        assert sim.solver.pair_once == pair_once
-    for _ in range(steps):
-        sim.solver.step(sim.solver.next_dt()[0])
-    st = sim.solver.state
-    n = st.n_active
-    keys = ["x", "v", "rho", "a", "id"] + [k for k in ("wall_sd", "wall_n", "grad_c") if getattr(st, k) is not None]
-    out = {k: getattr(st, k).to_numpy()[:n] for k in keys}
-    kind = st.kind.to_numpy()[:n]
-    out["a"][(kind != FLUID) & (kind != INFLOW)] = 0.0  # a is the moving particles'; others keep what their slot held
-    return sim.solver.t, sim.counters(), out
-
-
-def _assert_same_flow(t_g, c_g, g, t_o, c_o, o, by_id=False):
-    """Two runs of one scene equal up to round-off (1e-9 of each field's largest value), their
-    counters exactly, and so the particles' order in memory (by_id: the same particles, which
-    other link cells put in another order)."""
+    t_g, c_g, g = run("gather")
+    t_o, c_o, o = run("once")
     assert c_g.keys() == c_o.keys()
     for key in c_g:
         np.testing.assert_array_equal(c_g[key], c_o[key])
-    if by_id:
-        g = {k: v[np.argsort(g["id"])] for k, v in g.items()}
-        o = {k: v[np.argsort(o["id"])] for k, v in o.items()}
     np.testing.assert_array_equal(g["id"], o["id"])
     assert abs(t_g - t_o) < 1e-12 * t_g
     if "wall_sd" in g:  # BIG where no wall is near, the same particles in both walks
@@ -223,22 +207,6 @@ def _assert_same_flow(t_g, c_g, g, t_o, c_o, o, by_id=False):
         scale = np.abs(g[key]).max()
         assert scale > 0, key
         assert np.abs(g[key] - o[key]).max() < 1e-9 * scale, key
-
-
-@pytest.mark.parametrize("config, overrides, steps", [
-    ("dam_break.yaml", ["numerics.dx=0.008"], 40),                              # the pair-once walk
-    ("dam_break.yaml", ["numerics.dx=0.008", "runtime.pair_walk=gather"], 40),  # the gather walk
-    ("dam_break_obstacle_two_phase.yaml", ["numerics.dx=0.008"], 40),          # two phases, clearance
-    ("poiseuille.yaml", ["numerics.sgs.enabled=true"], 40),                    # rows along y (x periodic)
-])
-def test_link_cells_split_along_the_row_axis_give_the_same_flow(ti64, config, overrides, steps):
-    """numerics.link_cell_row_split only changes the cells' width along the row axis, so the walks
-    find the same pairs in another order: the flow agrees with that of square cells to round-off,
-    and so does the step length (the skin limit is that of square cells)."""
-    plain = _steps_f64(config, [*overrides, "numerics.link_cell_row_split=1"], steps)
-    split = _steps_f64(config, [*overrides, "numerics.link_cell_row_split=4"], steps)
-    assert not np.array_equal(plain[2]["id"], split[2]["id"])  # the cells differ, and so does the order
-    _assert_same_flow(*plain, *split, by_id=True)
 
 
 def test_pair_once_and_gather_walks_agree_through_a_stepped_channels_stages(ti64):

@@ -8,11 +8,11 @@ from sph_taichi.neighbors import LinkCells, make_grid_spec
 MAXN = 160
 
 
-def binned(x: np.ndarray, cell_min: float, lo, hi, periodic: dict, reach=1, serial=False, row_split=1):
+def binned(x: np.ndarray, cell_min: float, lo, hi, periodic: dict, reach=1, serial=False):
     """Points x binned into link cells and reordered by cell: (grid, cells, positions, ids, count),
     the ids giving each reordered point's index in x."""
     n, dim = x.shape
-    spec = make_grid_spec(dim, cell_min, x.min(0), x.max(0), periodic, lo, hi, reach, row_split=row_split)
+    spec = make_grid_spec(dim, cell_min, x.min(0), x.max(0), periodic, lo, hi, reach)
     xf = ti.Vector.field(dim, ti.f64, n)
     ids = ti.field(ti.i32, n)
     count = ti.field(ti.i32, ())
@@ -21,19 +21,18 @@ def binned(x: np.ndarray, cell_min: float, lo, hi, periodic: dict, reach=1, seri
     ids.from_numpy(np.arange(n, dtype=np.int32))
     shifted = any(any(v != 0 for v in s) for s in periodic.values())
     cells = LinkCells(dim, n, spec.total + 8, ti.f64, tuple(a in periodic for a in range(dim)), shifted, reach,
-                      serial=serial, row_split=row_split)
+                      serial=serial)
     cells.set_grid(spec)
     cells.register([(xf, ti.Vector.field(dim, ti.f64, n)), (ids, ti.field(ti.i32, n))])
     cells.bin_and_reorder(xf, count)
     return spec, cells, xf, ids, count
 
 
-def walk_neighbours(x: np.ndarray, radius: float, lo, hi, periodic: dict, cell_min=None, reach=1, serial=False,
-                    row_split=1):
+def walk_neighbours(x: np.ndarray, radius: float, lo, hi, periodic: dict, cell_min=None, reach=1, serial=False):
     """Neighbour id sets from LinkCells.for_each_neighbor (after the reorder), the grid and the
     permutation the reorder applied."""
     n, dim = x.shape
-    spec, cells, xf, ids, count = binned(x, cell_min or radius, lo, hi, periodic, reach, serial, row_split)
+    spec, cells, xf, ids, count = binned(x, cell_min or radius, lo, hi, periodic, reach, serial)
     nb = ti.field(ti.i32, (n, MAXN))
     cnt = ti.field(ti.i32, n)
     r2max = radius * radius
@@ -91,9 +90,9 @@ CASES = {
 }
 
 
-@pytest.mark.parametrize("reach, row_split", [(1, 1), (2, 1), (1, 3), (2, 2)])
+@pytest.mark.parametrize("reach", [1, 2])
 @pytest.mark.parametrize("case", list(CASES))
-def test_random_points_2d(ti64, case, reach, row_split):
+def test_random_points_2d(ti64, case, reach):
     rng = np.random.default_rng(7)
     lo, hi = np.array([0.0, 0.0]), np.array([1.0, 0.6])
     periodic = CASES[case]
@@ -103,15 +102,10 @@ def test_random_points_2d(ti64, case, reach, row_split):
         x[:, 1] = 0.1 + 0.3 * rng.random(len(x)) - 0.137 * x[:, 0]
         lo, hi = np.array([0.0, -0.2]), np.array([1.0, 0.6])
     radius = 0.06
-    got, spec, _ = walk_neighbours(x, radius, lo, hi, periodic, reach=reach, row_split=row_split)
+    got, spec, _ = walk_neighbours(x, radius, lo, hi, periodic, reach=reach)
     want = brute_force(x, radius, lo, hi, periodic)
     assert got == want
-    row = next((a for a in range(2) if a not in periodic), -1)  # the row axis: its cells row_split times narrower
-    reach_a = [reach * (row_split if a == row else 1) for a in range(2)]
-    assert all(w * k >= radius for w, k in zip(spec.cell_size, reach_a))
-    assert all(w * k < 1.5 * radius for w, k in zip(spec.cell_size, reach_a))
-    if row >= 0 and row_split > 1:
-        assert spec.cell_size[row] * row_split < 1.5 * spec.cell_size[1 - row]
+    assert all(w * reach >= radius for w in spec.cell_size) and all(w * reach < 1.5 * radius for w in spec.cell_size)
     assert np.mean([len(s) for s in want]) > 10
 
 
@@ -197,12 +191,12 @@ def test_serial_binning_gives_the_parallel_order_and_the_same_pairs(ti64, case):
     assert got_s == got_p == brute_force(x, 0.06, lo, hi, periodic)
 
 
-def pair_once_walk(x: np.ndarray, radius: float, lo, hi, periodic: dict, row_split=1):
+def pair_once_walk(x: np.ndarray, radius: float, lo, hi, periodic: dict):
     """The unordered pairs (as id pairs) that LinkCells.for_each_pair_once visits within radius,
     the number of times each was visited, the strips and colours, and whether two strips of one
     colour ever touched the same particle."""
     n, dim = x.shape
-    spec, cells, xf, ids, count = binned(x, radius, lo, hi, periodic, row_split=row_split)
+    spec, cells, xf, ids, count = binned(x, radius, lo, hi, periodic)
     assert cells.pair_once_unsupported() is None
     npairs = ti.field(ti.i32, ())
     pairs = ti.field(ti.i32, (n * MAXN, 2))
@@ -246,12 +240,10 @@ def pair_once_walk(x: np.ndarray, radius: float, lo, hi, periodic: dict, row_spl
     return got, spec, cells.n_colours, clash
 
 
-@pytest.mark.parametrize("case, hi_x, row_split", [("closed", 1.0, 1), ("periodic_x", 1.0, 1), ("periodic_x", 0.93, 1),
-                                                   ("periodic_y", 0.6, 1), ("periodic_y", 0.57, 1),
-                                                   ("periodic_x_shift", 1.0, 1), ("periodic_x_shift", 0.93, 1),
-                                                   ("closed", 1.0, 3), ("periodic_x_shift", 0.93, 4),
-                                                   ("periodic_y", 0.57, 2)])
-def test_pair_once_walk_finds_each_pair_once_and_keeps_colours_apart(ti64, case, hi_x, row_split):
+@pytest.mark.parametrize("case, hi_x", [("closed", 1.0), ("periodic_x", 1.0), ("periodic_x", 0.93),
+                                        ("periodic_y", 0.6), ("periodic_y", 0.57),
+                                        ("periodic_x_shift", 1.0), ("periodic_x_shift", 0.93)])
+def test_pair_once_walk_finds_each_pair_once_and_keeps_colours_apart(ti64, case, hi_x):
     """The pair-once walk (runtime.pair_walk: once) visits every brute-force pair exactly once,
     across periodic seams too (also one with a shift that is not a whole number of cells), with an
     even and an odd number of strips on the periodic strip axis,
@@ -265,7 +257,7 @@ def test_pair_once_walk_finds_each_pair_once_and_keeps_colours_apart(ti64, case,
         x[:, 1] = 0.1 + 0.3 * rng.random(len(x)) - 0.137 * x[:, 0] / hi_x
         lo, hi = np.array([0.0, -0.2]), np.array([hi_x, 0.6])
     radius = 0.06
-    got, spec, colours, clash = pair_once_walk(x, radius, lo, hi, periodic, row_split)
+    got, spec, colours, clash = pair_once_walk(x, radius, lo, hi, periodic)
     want = brute_force(x, radius, lo, hi, periodic)
     unordered = [tuple(sorted(p)) for p in got.tolist()]
     assert len(unordered) == len(set(unordered)), "a pair was visited twice"

@@ -263,17 +263,15 @@ def test_air_refill_is_counted_in_the_diagnostics_and_off_by_default(ti32):
     assert "added_air" not in Simulation(refill_tank(None)).diagnostics(sim.snapshot(), 0.0)
 
 
-@pytest.mark.parametrize("row_split", [1, 3])
-def test_far_air_is_pruned_and_counted_and_air_near_water_is_kept(ti32, row_split):
+def test_far_air_is_pruned_and_counted_and_air_near_water_is_kept(ti32):
     """Water under a 0.1 m air layer, air.prune_every = 1 with prune_beyond_h = 2: after one step
     no air particle within 2h of the water is gone, none is left beyond the cells' reach (two
     cell diagonals), the deletions are counted as `far` in the summary and the diagnostics, and
-    the water is untouched. With link cells split along the row axis the reach in cells differs
-    between the axes, the distance it covers does not."""
+    the water is untouched."""
     from scipy.spatial import cKDTree
 
     numerics = {"dx": 0.01, "t_end": 1.0, "u_ref": 1.4, "max_steps": 1, "momentum": "hu_adams",
-                "mass_modification": "light", "link_cell_row_split": row_split}
+                "mass_modification": "light"}
     scene = small_tank(1.0, 1.8e-5, numerics, fluids=(WATER_LAYER,),
                        air={"phase": "air", "band_h": 0, "boxes": [{"min": AIR_LAYER["min"], "size": AIR_LAYER["size"]}], "prune_every": 1,
                             "prune_beyond_h": 2.0})
@@ -288,8 +286,8 @@ def test_far_air_is_pruned_and_counted_and_air_near_water_is_kept(ti32, row_spli
     kept = np.isin(before["id"][air0], after["id"])
     assert kept.sum() > 0 and (~kept).sum() > 0
     assert np.all(kept[dist < 2.0 * h])                      # nothing near the water is deleted
-    reach = [(k + 1) * w for k, w in zip(sim.solver.prune_cells, sim.solver.grid_spec.cell_size)]
-    assert dist[kept].max() < np.hypot(*reach)  # nothing far is kept
+    cell = min(sim.solver.grid_spec.cell_size)
+    assert dist[kept].max() < (sim.solver.prune_cells + 1) * cell * np.sqrt(2)  # nothing far is kept
     removed = int((~kept).sum())
     assert summary["removed"]["air"] == {"wall": 0, "domain": 0, "density": 0, "speed": 0, "far": removed}
     assert sim.diagnostics(after, 0.0)["removed_air"] == removed

@@ -289,13 +289,6 @@ class Numerics(Strict):
         "over 5^d cells, which visits fewer candidates (in 2D an area of 25 (h + skin/2)^2 instead of "
         "9 (2h + skin)^2) in more, shorter rows; in the 2D dam break the two cost the same "
         "(docs/benchmarks.md). The pairs found are the same; only the order of the sums differs.")
-    link_cell_row_split: int = Field(
-        1, ge=1, le=8,
-        description="Link cells along the row axis (the first axis that is not periodic: x in a closed tank, "
-        "y in a channel periodic in x) this many times narrower than across it (compile-time). A walk takes "
-        "the cells of a row as one range of particles, so narrower cells there shorten each row to about "
-        "2 (2h + skin) + (2h + skin) / row_split without adding rows: fewer candidates beyond the support "
-        "for more, emptier cells. The pairs found are the same; only the order of the sums differs.")
     link_cell_skin: float = Field(
         0.3, gt=0, le=1.0,
         description="Extra link cell width, in h, beyond the support 2h. The continuity walk evaluates pairs at "
