@@ -6,6 +6,7 @@ its error against the case's reference.
     python scripts/benchmark.py                         # the full matrix (see below for its cost)
     python scripts/benchmark.py --cases dam_break poiseuille --jobs 1 --out /tmp/bench
     python scripts/benchmark.py --reference             # the dam break's reference fronts (a/dx = 146)
+    python scripts/benchmark.py --reference --res 292   # finer ones, kept beside those (~30 min)
 
 Cases and their errors (the reference tables are in ../shared/data):
 
@@ -19,10 +20,11 @@ Cases and their errors (the reference tables are in ../shared/data):
 - dam_break: configs/dam_break.yaml; RMS relative error of the surge front Z = x/a against
   Martin and Moyce's Table 2 with the best time shift in [-0.5, 0.5] (error) and unshifted
   (error_alt), as analysis.front_error; error_ref: the RMS relative difference of Z(T), unshifted,
-  from the reference fronts at a/dx = 146 in docs/dam_break_reference.json, which
-  `python scripts/benchmark.py --reference` makes (two runs of about 3 min on two threads). The
-  experiment's error does not fall with resolution; error_ref does, and has a Pareto front of
-  its own.
+  from the reference fronts at the finest resolution in docs/dam_break_reference.json, which
+  `python scripts/benchmark.py --reference [--res R]` makes: two runs at a/dx = R (146: about
+  3 min each on two threads; 292: 12 to 16 min), added to those at other resolutions. The next
+  coarser resolution there says how far the reference is from converged. The experiment's error
+  does not fall with resolution; error_ref does, and has a Pareto front of its own.
 - two_layer: configs/two_layer.yaml (density ratio 1000, at rest); largest interface spread
   max - min of analysis.interface_heights over the run, in metres (flat is exact).
 
@@ -390,9 +392,10 @@ def plan(cases, quick: bool, arches) -> list[dict]:
 # ---------------------------------------------------------------------------- the reference front
 # Martin and Moyce's front does not tell resolutions apart (the error stays at 1.5-3 % from a/dx = 10
 # to 73), so the dam break also gets error_ref: the RMS relative difference of its front history from
-# that of runs twice as fine as the shipped one, with two option sets far apart (momentum form and
-# kernel), averaged; half their difference is the reference's own uncertainty.
-REF_RES = 146  # a/dx of the reference runs (dx = 1 mm)
+# that of runs two or four times as fine as the shipped one, with two option sets far apart (momentum
+# form and kernel), averaged; half their difference is one part of the reference's own uncertainty,
+# the difference from the next coarser pair of runs the other.
+REF_RES = 146  # a/dx of the reference runs by default (dx = 1 mm); --res 292 for the finer ones
 REF_OPTIONS = (("paper", "cubic_spline", "f32"), ("hu_adams", "wendland_c2", "f32"))
 REF_FILE = "dam_break_reference.json"
 REF_T_RANGE = (0.8, 3.3)  # T = t sqrt(2 g / a), the range of the comparison with Martin and Moyce
@@ -401,7 +404,9 @@ REF_KEYS = ("momentum", "kernel", "precision", "arch", "res", "dx", "threads", "
 
 
 def run_reference(args) -> int:
-    """The dam break at a/dx = args.res with each of REF_OPTIONS, written to <out>/REF_FILE."""
+    """The dam break at a/dx = args.res with each of REF_OPTIONS, written to <out>/REF_FILE. Runs
+    at other resolutions already in that file are kept (the finest is the reference; the next
+    coarser says how far from converged it is); those at this resolution are replaced."""
     started = time.perf_counter()
     todo = []
     for momentum, kernel, precision in REF_OPTIONS:
@@ -410,6 +415,8 @@ def run_reference(args) -> int:
         todo.append(spec)
     print(f"reference fronts: {len(todo)} dam-break runs at a/dx = {args.res:g}, {args.threads} threads each",
           flush=True)
+    meta = {"command": " ".join(["python", "scripts/benchmark.py", *args.argv]),
+            "date": datetime.date.today().isoformat(), "machine": machine()}
     runs = []
     with mp.get_context("spawn").Pool(1, maxtasksperchild=1) as pool:
         for rec in pool.imap(run_one, todo):
@@ -420,23 +427,43 @@ def run_reference(args) -> int:
                 print(f"reference run {label(rec)} did not finish: {rec.get('message', '')}; nothing written",
                       file=sys.stderr)
                 return 1
-            runs.append({k: rec.get(k) for k in REF_KEYS})
-    meta = {"command": " ".join(["python", "scripts/benchmark.py", *args.argv]),
-            "date": datetime.date.today().isoformat(), "machine": machine(), "elapsed_s": time.perf_counter() - started}
+            runs.append({**{k: rec.get(k) for k in REF_KEYS}, "command": meta["command"], "date": meta["date"]})
+    meta["elapsed_s"] = time.perf_counter() - started
     args.out.mkdir(parents=True, exist_ok=True)
     path = args.out / REF_FILE
+    kept = []
+    if path.is_file():  # only this folder's file: a reference in docs/ is not copied into another --out
+        kept = [r for r in json.loads(path.read_text())["runs"] if r["res"] != runs[0]["res"]]
     tmp = path.with_suffix(".json.part")
-    tmp.write_text(json.dumps({"meta": meta, "runs": runs}, indent=1))
+    tmp.write_text(json.dumps({"meta": meta, "runs": kept + runs}, indent=1))
     tmp.replace(path)  # never a half-written reference
     ref = load_reference(args.out)
-    print(f"wrote {path}; the two fronts differ by {100 * ref['spread']:.2f} % RMS (half their difference)")
+    print(f"wrote {path}; at a/dx = {args.res:g} the two fronts differ by {100 * front_spread(runs, ref['T']):.2f} % "
+          f"RMS (half their difference); the reference is a/dx = {ref['res']:g}", flush=True)
+    if ref["coarser"] is not None:
+        c = ref["coarser"]
+        print(f"the reference's mean front differs from that at a/dx = {c['res']:g} by "
+              f"{100 * c['difference']:.2f} % RMS")
     return 0
+
+
+def mean_front(runs: list[dict], T: np.ndarray) -> np.ndarray:
+    return np.mean([np.interp(T, r["front_T"], r["front_Z"]) for r in runs], axis=0)
+
+
+def front_spread(runs: list[dict], T: np.ndarray) -> float:
+    """RMS over T of half the runs' difference relative to their mean front."""
+    Zs = np.array([np.interp(T, r["front_T"], r["front_Z"]) for r in runs])
+    return float(np.sqrt(np.mean((0.5 * (Zs.max(axis=0) - Zs.min(axis=0)) / Zs.mean(axis=0)) ** 2)))
 
 
 def load_reference(out: Path) -> dict | None:
     """The reference front from <out>/REF_FILE, else from docs/ (None if neither has one): the mean
-    of its runs' Z at the first run's output times within REF_T_RANGE, and ``spread``, the RMS of
-    half the runs' difference relative to that mean."""
+    of the runs at the finest resolution in the file, at the first such run's output times within
+    REF_T_RANGE; ``spread``, the RMS of half those runs' difference relative to that mean; and
+    ``coarser``, the next coarser resolution's runs with ``difference``, the RMS relative
+    difference of their mean front from the reference's (None if the file has one resolution):
+    at first order in dx, as far as the reference itself is from the converged front."""
     for folder in (out, ROOT / "docs"):
         path = folder / REF_FILE
         if path.is_file():
@@ -444,13 +471,21 @@ def load_reference(out: Path) -> dict | None:
     else:
         return None
     data = json.loads(path.read_text())
-    runs = data["runs"]
+    by_res = {}
+    for r in data["runs"]:
+        by_res.setdefault(r["res"], []).append(r)
+    levels = sorted(by_res, reverse=True)
+    runs = by_res[levels[0]]
     T = np.asarray(runs[0]["front_T"], dtype=float)
     T = T[(T >= REF_T_RANGE[0]) & (T <= REF_T_RANGE[1])]
-    Zs = np.array([np.interp(T, r["front_T"], r["front_Z"]) for r in runs])
-    Z = Zs.mean(axis=0)
-    spread = float(np.sqrt(np.mean((0.5 * (Zs.max(axis=0) - Zs.min(axis=0)) / Z) ** 2)))
-    return {"T": T, "Z": Z, "spread": spread, "path": path, "meta": data["meta"], "runs": runs}
+    Z = mean_front(runs, T)
+    coarser = None
+    if len(levels) > 1:
+        c = by_res[levels[1]]
+        coarser = {"res": levels[1], "runs": c,
+                   "difference": float(np.sqrt(np.mean(((mean_front(c, T) - Z) / Z) ** 2)))}
+    return {"T": T, "Z": Z, "spread": front_spread(runs, T), "path": path, "meta": data["meta"], "runs": runs,
+            "res": levels[0], "coarser": coarser}
 
 
 def reference_error(r: dict, ref: dict) -> float:
@@ -697,14 +732,27 @@ def reference_text(sel: list[dict], ref: dict | None, links: dict) -> list[str]:
         return [f"No reference front (`{REF_FILE}`; made by `python scripts/benchmark.py --reference`), so no "
                 "error_ref.", ""]
     runs = ref["runs"]
-    made = "; ".join(f"{label(r)}: {r['particles']} particles, {r['steps']} steps, {r['loop_s']:.0f} s on "
-                     f"{r.get('threads') or 1} threads, front error against Martin and Moyce {fmt(r['error'])}"
-                     for r in runs)
+
+    def made(group):
+        return "; ".join(f"{label(r)}: {r['particles']:,} particles, {r['steps']:,} steps, {r['loop_s']:.0f} s on "
+                         f"{r.get('threads') or 1} threads, front error against Martin and Moyce {fmt(r['error'])}"
+                         for r in group)
+
+    def how(group):
+        return f"`{group[0].get('command', ref['meta']['command'])}`, {group[0].get('date', ref['meta']['date'])}"
+
     lines = [f"error_ref: RMS relative difference of Z(T) from the reference front, the mean of {len(runs)} runs at "
-             f"a/dx = {runs[0]['res']:g} ({made}; `{ref['meta']['command']}`, {ref['meta']['date']}), at its "
+             f"a/dx = {ref['res']:g} ({made(runs)}; {how(runs)}), at its "
              f"{len(ref['T'])} output times in {REF_T_RANGE[0]:g} <= T <= {REF_T_RANGE[1]:g}, unshifted. Half the "
              f"difference of the reference runs is {fmt(ref['spread'])} (RMS, relative): errors near that are not "
-             "resolved.", ""]
+             "resolved."]
+    c = ref["coarser"]
+    if c is not None:
+        lines[-1] += (f" The same two option sets at a/dx = {c['res']:g} ({made(c['runs'])}; {how(c['runs'])}) "
+                      f"have a mean front {fmt(c['difference'])} from the reference's: at first order in dx that is "
+                      "also about how far the reference is from the converged front, so differences between errors "
+                      "smaller than that are not resolved either.")
+    lines.append("")
     lines += front_lines("dam_break", sel, "error_ref")
     if "ref" in links:
         lines += [f"![dam_break Pareto, error_ref](images/{links['ref']['pareto']})",
@@ -789,10 +837,11 @@ def main(argv=None) -> int:
     ap.add_argument("--merge", action="store_true",
                     help="keep the other cases' runs of the earlier JSON in --out (the matrix run case by case)")
     ap.add_argument("--report-only", action="store_true",
-                    help="rewrite the figures and the doc section from the JSON of an earlier run in --out")
+                    help="rewrite the figures, the doc section and the tables (error_ref against the reference "
+                         "front there now) from the JSON of an earlier run in --out")
     ap.add_argument("--reference", action="store_true",
                     help=f"run the dam break's reference fronts (a/dx = --res, {len(REF_OPTIONS)} option sets) into "
-                         f"--out/{REF_FILE}, which error_ref compares with")
+                         f"--out/{REF_FILE} beside its runs at other resolutions; error_ref compares with the finest")
     ap.add_argument("--res", type=float, default=REF_RES, help=f"a/dx of the reference runs (default {REF_RES})")
     ap.add_argument("--threads", type=int, default=2, help="Taichi CPU threads of each reference run (default 2)")
     args = ap.parse_args(argv)
@@ -801,8 +850,8 @@ def main(argv=None) -> int:
         import sph_taichi  # noqa: F401
 
         return run_reference(args)
-    if args.report_only:
-        return write_outputs(args, *load_runs(args))
+    if args.report_only:  # error_ref is recomputed against the reference there now, so the tables too
+        return write_outputs(args, *load_runs(args), write_data=True)
     import sph_taichi  # noqa: F401  (quiet Taichi start-up in this process too)
 
     started = time.perf_counter()
@@ -873,8 +922,8 @@ def write_outputs(args, rows, meta, write_data=False) -> int:
         if sel:
             links[case] = figures(case, sel, out / "images", prefix)
         if case == "dam_break" and any(usable(r, "error_ref") for r in sel):
-            links["ref"] = figures(case, sel, out / "images", prefix, "error_ref",
-                                   f"RMS relative difference of Z = x/a from the reference front (a/dx = {REF_RES})")
+            what = f"RMS relative difference of Z = x/a from the reference front (a/dx = {ref['res']:g})"
+            links["ref"] = figures(case, sel, out / "images", prefix, "error_ref", what)
     text = report(rows, args.cases, args.quick, meta, links, out, f"{stem}.csv", ref)
     from sph_taichi.analysis import write_doc_section
 

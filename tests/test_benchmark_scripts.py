@@ -142,15 +142,31 @@ def test_dam_break_reference_fronts_give_error_ref(tmp_path):
     sys.path.insert(0, str(ROOT / "scripts"))
     import benchmark
 
+    # a file from earlier reference runs: one at a coarser resolution is kept, one at this
+    # resolution is replaced
+    T = [0.1 * k for k in range(36)]
+    earlier = {"momentum": "paper", "kernel": "cubic_spline", "precision": "f32", "arch": "cpu", "particles": 1,
+               "steps": 1, "loop_s": 1.0, "threads": 1, "error": 0.05, "front_T": T,
+               "front_Z": [1.0 + 0.8 * t for t in T]}
+    (tmp_path / benchmark.REF_FILE).write_text(json.dumps({"meta": {"command": "earlier", "date": "2026-01-01"},
+                                                           "runs": [{**earlier, "res": 4}, {**earlier, "res": 6}]}))
     run_script("scripts/benchmark.py", "--reference", "--res", "6", "--threads", "1", "--out", tmp_path)
     runs = json.loads((tmp_path / benchmark.REF_FILE).read_text())["runs"]
+    assert [r["res"] for r in runs] == [4, 6, 6] and runs[0]["loop_s"] == 1.0
+    runs = runs[1:]
     assert [(r["momentum"], r["kernel"], r["precision"]) for r in runs] == list(benchmark.REF_OPTIONS)
     for r in runs:
         assert len(r["front_T"]) == len(r["front_Z"]) > 50 and r["front_T"] == sorted(r["front_T"])
-        assert r["res"] == 6 and 0 < r["error"] < 0.2
+        assert r["res"] == 6 and 0 < r["error"] < 0.2 and "--res 6" in r["command"]
     ref = benchmark.load_reference(tmp_path)
     assert ref["T"].min() >= benchmark.REF_T_RANGE[0] and ref["T"].max() <= benchmark.REF_T_RANGE[1]
     assert 0 < ref["spread"] < 0.1  # two option sets at one resolution: close, not equal
+    # the finest resolution is the reference; the coarser one says how far from converged it is
+    import numpy as np
+
+    assert ref["res"] == 6 and ref["coarser"]["res"] == 4
+    want = np.sqrt(np.mean(((1.0 + 0.8 * ref["T"]) / ref["Z"] - 1.0) ** 2))
+    assert abs(ref["coarser"]["difference"] - want) < 1e-9 and want > 0.01
     # the quick matrix's dam break is compared with the reference in --out
     run_script("scripts/benchmark.py", "--quick", "--cases", "dam_break", "--limit", "1", "--no-gpu",
                "--out", tmp_path)
@@ -158,4 +174,5 @@ def test_dam_break_reference_fronts_give_error_ref(tmp_path):
     assert len(rows) == 1 and 0 < float(rows[0]["error_ref"]) < 0.2
     text = (tmp_path / "benchmarks.md").read_text()
     assert "error_ref: RMS relative difference" in text and "Pareto front (run time, error_ref)" in text
+    assert "The same two option sets at a/dx = 4" in text
     assert (tmp_path / "images" / "benchmark_quick_dam_break_pareto_ref.png").is_file()
