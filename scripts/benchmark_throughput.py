@@ -6,9 +6,14 @@ per simulated second of the default scene.
     python scripts/benchmark_throughput.py --sizes 10000,20000,80000,300000,1000000   # and the N scaling
     python scripts/benchmark_throughput.py --sizes 20000 --precisions f32 --steps 100
 
-Each case runs in its own process (a fresh Taichi and a clean memory count). Prints a table,
-saves docs/benchmark_throughput.json and writes the table into README.md between the
-throughput markers. Run it on an otherwise idle machine: the numbers are wall-clock.
+Each case runs in its own process (a fresh Taichi and a clean memory count). A first, untimed
+pass over the cases (one step each; --no-warm skips it) fills Taichi's offline kernel cache, so
+that the timed processes load their kernels rather than compile them: compiling a step kernel
+leaves about 120 MB more in the resident set (LLVM's memory), which would otherwise count as
+memory per particle in whichever case happened to compile. Its set-up time is the "compile +
+set-up" column (the compile time where the cache was cold), the timed one's the "set-up" column.
+Prints a table, saves docs/benchmark_throughput.json and writes the table into README.md between
+the throughput markers. Run it on an otherwise idle machine: the numbers are wall-clock.
 """
 from __future__ import annotations
 
@@ -193,12 +198,14 @@ def marginal_memory(results: list[dict]) -> dict:
 
 def table(results: list[dict], tts: dict | None) -> str:
     lines = ["| particles | precision | particle-steps/s (median, best) | jittered lattice (median) | compile + set-up "
-             "| neighbours | field bytes/particle | peak RSS increment/particle | running RSS increment/particle |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "| set-up | neighbours | field bytes/particle | peak RSS increment/particle "
+             "| running RSS increment/particle |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for r in results:
         jit = f"{r['rate_jittered_median'] / 1e6:.2f} M" if r.get("rate_jittered_median") else "-"
+        first = f"{r['first_setup_s']:.1f} s" if r.get("first_setup_s") is not None else "-"
         lines.append(f"| {r['particles']:,} | {r['precision']} | {r['rate_median'] / 1e6:.2f} M, {r['rate_best'] / 1e6:.2f} M "
-                     f"| {jit} "
+                     f"| {jit} | {first} "
                      f"| {r['setup_s']:.1f} s | {r['neighbours_mean']:.1f} | {r['field_bytes_per_particle']} B "
                      f"| {r['bytes_per_particle_rss']:.0f} B "
                      f"| {r.get('bytes_per_particle_running', float('nan')):.0f} B |")
@@ -232,6 +239,10 @@ def main(argv=None) -> int:
     ap.add_argument("--jitter", type=float, default=0.25,
                     help="also time the particles moved off the lattice by up to this many dx (0: skip)")
     ap.add_argument("--no-readme", action="store_true")
+    ap.add_argument("--out", default=str(ROOT / "docs"), help="folder of benchmark_throughput.json")
+    ap.add_argument("--no-warm", action="store_true",
+                    help="skip the untimed first pass that fills the kernel cache (then a case that compiles "
+                         "counts the compiler's memory as its own)")
     ap.add_argument("--child", choices=["case", "tts"], help=argparse.SUPPRESS)
     ap.add_argument("--dx", type=float, help=argparse.SUPPRESS)
     ap.add_argument("--precision", help=argparse.SUPPRESS)
@@ -239,31 +250,38 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.child:
         return child(args)
-    common = ["--steps", str(args.steps), "--repeats", str(args.repeats), "--jitter", str(args.jitter)]
-    if args.threads:
-        common += ["--threads", str(args.threads)]
+    threads = ["--threads", str(args.threads)] if args.threads else []
+    common = ["--steps", str(args.steps), "--repeats", str(args.repeats), "--jitter", str(args.jitter), *threads]
     results = []
-    for n in [int(s) for s in args.sizes.split(",")]:
-        dx = dx_for(n)
-        for prec in args.precisions.split(","):
-            r = run_child(["--child", "case", "--dx", str(dx), "--precision", prec, *common])
-            r["target"] = n
-            results.append(r)
-            print(f"{r['particles']:>8} {prec}: {r['rate_median'] / 1e6:.2f} M particle-steps/s (best "
-                  f"{r['rate_best'] / 1e6:.2f}), set-up {r['setup_s']:.1f} s, {r['neighbours_mean']:.1f} neighbours, "
-                  f"{r['field_bytes_per_particle']} B/particle in fields, {r['bytes_per_particle_rss']:.0f} B RSS",
-                  flush=True)
+    cases = [(n, dx_for(n), prec) for n in [int(s) for s in args.sizes.split(",")]
+             for prec in args.precisions.split(",")]
+    first_setup = {}
+    if not args.no_warm:  # untimed: one step of each case, so that the timed ones load their kernels
+        for n, dx, prec in cases:
+            r = run_child(["--child", "case", "--dx", str(dx), "--precision", prec,
+                           "--steps", "1", "--repeats", "1", "--jitter", "0", *threads])
+            first_setup[(n, prec)] = r["setup_s"]
+            print(f"{r['particles']:>8} {prec}: kernels in the cache (first set-up {r['setup_s']:.1f} s)", flush=True)
+    for n, dx, prec in cases:
+        r = run_child(["--child", "case", "--dx", str(dx), "--precision", prec, *common])
+        r["target"] = n
+        r["first_setup_s"] = first_setup.get((n, prec))
+        results.append(r)
+        print(f"{r['particles']:>8} {prec}: {r['rate_median'] / 1e6:.2f} M particle-steps/s (best "
+              f"{r['rate_best'] / 1e6:.2f}), set-up {r['setup_s']:.1f} s, {r['neighbours_mean']:.1f} neighbours, "
+              f"{r['field_bytes_per_particle']} B/particle in fields, {r['bytes_per_particle_rss']:.0f} B RSS",
+              flush=True)
     tts = None
     if args.tts > 0:
-        tts = run_child(["--child", "tts", "--t-sim", str(args.tts)] + (["--threads", str(args.threads)]
-                                                                          if args.threads else []))
+        tts = run_child(["--child", "tts", "--t-sim", str(args.tts), *threads])
     machine = f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
     out = {"date": time.strftime("%Y-%m-%d %H:%M"), "machine": machine, "results": results, "default": tts,
            "scaling_exponent": {k: v[0] for k, v in scaling(results).items()},
            "marginal_bytes_per_particle": {k: v[0] for k, v in marginal_memory(results).items()},
+           "warm_cache": not args.no_warm,
            "command": "python scripts/benchmark_throughput.py " + " ".join(argv or sys.argv[1:])}
-    (ROOT / "docs").mkdir(exist_ok=True)
-    (ROOT / "docs" / "benchmark_throughput.json").write_text(json.dumps(out, indent=2) + "\n")
+    Path(args.out).mkdir(parents=True, exist_ok=True)
+    (Path(args.out) / "benchmark_throughput.json").write_text(json.dumps(out, indent=2) + "\n")
     from sph_taichi.config.schema import Numerics
 
     text = table(results, tts)

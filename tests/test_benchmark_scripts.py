@@ -118,6 +118,24 @@ def test_half_stencil_walk_gives_the_full_walks_sums(tmp_path):
     assert row["max_difference"] < 1e-5 * row["max_sum"]
 
 
+def test_throughput_benchmark_fills_the_kernel_cache_before_timing(tmp_path):
+    """benchmark_throughput.py at its smallest: an untimed first pass per case (so that the timed
+    process loads its kernels instead of compiling them, and the compiler's memory is not counted
+    per particle), then the timed case, into --out and not into the README."""
+    import json
+
+    readme = (ROOT / "README.md").read_text()
+    out = run_script("scripts/benchmark_throughput.py", "--sizes", "2500", "--precisions", "f32", "--steps", "2",
+                     "--repeats", "1", "--jitter", "0", "--tts", "0", "--no-readme", "--out", tmp_path)
+    assert "kernels in the cache" in out
+    data = json.loads((tmp_path / "benchmark_throughput.json").read_text())
+    assert data["warm_cache"] is True
+    (r,) = data["results"]
+    assert r["first_setup_s"] > 0 and r["setup_s"] > 0 and r["rate_median"] > 0
+    assert 1500 < r["particles"] < 4000 and r["field_bytes_per_particle"] > 0
+    assert (ROOT / "README.md").read_text() == readme
+
+
 def test_reference_error_compares_front_histories():
     sys.path.insert(0, str(ROOT / "scripts"))
     import benchmark
