@@ -110,7 +110,8 @@ SHIPPED_MOMENTUM = {"hydrostatic": "paper", "poiseuille": "paper", "taylor_green
 TG = {"U": 1.0, "L": 1.0, "rho0": 1.0, "Re": 100.0}
 SHIFT_A = 6.0  # numerics.shifting of the Taylor-Green variant with particle shifting
 
-COLUMNS = ["case", "res", "dx", "momentum", "kernel", "precision", "arch", "background_pressure", "shifting", "default",
+COLUMNS = ["case", "res", "dx", "momentum", "kernel", "precision", "arch", "background_pressure", "shifting",
+           "h_over_dx", "default",
            "status", "t_end", "t_reached", "particles", "steps", "loop_s", "warmup_s", "run_s", "setup_s",
            "process_s",
            "particle_steps_per_s", "steady_particle_steps_per_s", "peak_rss_mb", "error", "error_alt", "error_ref",
@@ -121,6 +122,8 @@ COLUMNS = ["case", "res", "dx", "momentum", "kernel", "precision", "arch", "back
 # ---------------------------------------------------------------------------- runs (in a worker)
 def common_overrides(spec: dict) -> list[str]:
     extra = [f"numerics.shifting={spec['shifting']!r}"] if spec.get("shifting") else []
+    if spec.get("h_over_dx"):
+        extra.append(f"numerics.h_over_dx={spec['h_over_dx']!r}")
     return extra + [f"numerics.dx={spec['dx']!r}", f"numerics.t_end={spec['t_end']!r}",
             f"numerics.momentum={spec['momentum']}", f"numerics.kernel={spec['kernel']}",
             f"numerics.precision={spec['precision']}", f"runtime.arch={spec['arch']}",
@@ -216,7 +219,8 @@ def taylor_green_scene(spec):
     return scene(spec["dx"], spec["t_end"], L=TG["L"], U=TG["U"], rho0=TG["rho0"], Re=TG["Re"],
                  numerics={"momentum": spec["momentum"], "kernel": spec["kernel"], "precision": spec["precision"],
                            "background_pressure": spec["background_pressure"],
-                           "shifting": spec.get("shifting", 0.0)},
+                           "shifting": spec.get("shifting", 0.0),
+                           **({"h_over_dx": spec["h_over_dx"]} if spec.get("h_over_dx") else {})},
                  runtime={"arch": spec["arch"], "threads": 1})
 
 
@@ -360,6 +364,20 @@ def make_spec(case, res, t_end, momentum, kernel, precision, arch, variant=("0",
     return {"case": case, "res": res, "dx": dx_of(case, res), "t_end": t_end, "momentum": momentum,
             "kernel": kernel, "precision": precision, "arch": arch,
             "background_pressure": background_for(case, pb), "shifting": shift, "default": default}
+
+
+def restricted(todo: list[dict], args) -> list[dict]:
+    """The plan cut to --momenta / --kernels / --precisions, and every run at --h-over-dx (a batch
+    of its own: such runs are not the shipped options, and --merge keeps the others beside them)."""
+    def keep(spec):
+        momenta = args.momenta and [SHIPPED_MOMENTUM[spec["case"]] if m == "shipped" else m for m in args.momenta]
+        return ((not momenta or spec["momentum"] in momenta) and (not args.kernels or spec["kernel"] in args.kernels)
+                and (not args.precisions or spec["precision"] in args.precisions))
+
+    out = [spec for spec in todo if keep(spec)]
+    if args.h_over_dx:
+        out = [{**spec, "h_over_dx": args.h_over_dx, "default": False} for spec in out]
+    return out
 
 
 def plan(cases, quick: bool, arches) -> list[dict]:
@@ -533,6 +551,8 @@ def label(r: dict) -> str:
         parts.append(f"pb={r['background_pressure']:.3g}")
     if r.get("shifting"):
         parts.append(f"shift={r['shifting']:g}")
+    if r.get("h_over_dx"):
+        parts.append(f"h={r['h_over_dx']:g}dx")
     return "/".join(parts)
 
 
@@ -834,6 +854,12 @@ def main(argv=None) -> int:
                     help="folder for the CSV, JSON, benchmarks.md and images/ (default: docs/)")
     ap.add_argument("--limit", type=int, default=None, help="run only the first N runs of the plan (smoke tests)")
     ap.add_argument("--no-gpu", action="store_true", help="do not look for a GPU backend")
+    ap.add_argument("--momenta", nargs="+", choices=[*MOMENTA, "shipped"],
+                    help="only these momentum forms (shipped: each case's own)")
+    ap.add_argument("--kernels", nargs="+", choices=list(KERNELS), help="only these kernels")
+    ap.add_argument("--precisions", nargs="+", choices=list(PRECISIONS), help="only these precisions")
+    ap.add_argument("--h-over-dx", type=float, default=None,
+                    help="run at this h/dx instead of the config's (1.3); with --merge the runs at other h/dx stay")
     ap.add_argument("--merge", action="store_true",
                     help="keep the other cases' runs of the earlier JSON in --out (the matrix run case by case)")
     ap.add_argument("--report-only", action="store_true",
@@ -857,7 +883,7 @@ def main(argv=None) -> int:
     started = time.perf_counter()
     load_start = os.getloadavg()[0]
     arches = ["cpu"] + ([] if args.no_gpu or not gpu_available() else ["gpu"])
-    todo = plan(args.cases, args.quick, arches)
+    todo = restricted(plan(args.cases, args.quick, arches), args)
     if args.limit:
         todo = todo[: args.limit]
     print(f"{len(todo)} runs, {args.jobs} at a time, backends {arches}", flush=True)
@@ -887,6 +913,10 @@ def merged(args, rows, meta):
         return rows, meta
     old = json.loads(path.read_text())
     done = set(args.cases)
+    if args.h_over_dx:  # a batch at one h/dx replaces only the earlier runs at that h/dx
+        kept = [r for r in old["runs"] if r["case"] not in done or r.get("h_over_dx") != args.h_over_dx]
+        kept = [{k: (math.nan if v is None and k in ERROR_KEYS else v) for k, v in r.items()} for r in kept]
+        return kept + rows, {"batches": old["meta"].get("batches", [old["meta"]]) + [meta]}
     kept = [r for r in old["runs"] if r["case"] not in done]
     kept = [{k: (math.nan if v is None and k in ERROR_KEYS else v) for k, v in r.items()} for r in kept]
     batches = []

@@ -194,3 +194,28 @@ def test_dam_break_reference_fronts_give_error_ref(tmp_path):
     assert "error_ref: RMS relative difference" in text and "Pareto front (run time, error_ref)" in text
     assert "The same two option sets at a/dx = 4" in text
     assert (tmp_path / "images" / "benchmark_quick_dam_break_pareto_ref.png").is_file()
+    # a batch at another h/dx, merged: the earlier run stays beside it, and the new one is no default
+    run_script("scripts/benchmark.py", "--quick", "--cases", "dam_break", "--limit", "1", "--no-gpu", "--merge",
+               "--h-over-dx", "2", "--kernels", "wendland_c2", "--out", tmp_path)
+    _, rows = read_rows(tmp_path / "benchmarks_quick.csv")
+    assert [(r["kernel"], r["h_over_dx"], r["default"]) for r in rows] == [
+        ("cubic_spline", "", "True"), ("wendland_c2", "2", "False")]
+    assert 0 < float(rows[1]["error_ref"]) < 0.3
+    assert "paper/wendland/f32/h=2dx" in (tmp_path / "benchmarks.md").read_text()
+
+
+def test_benchmark_plan_restricted_to_options_and_an_h_over_dx():
+    from types import SimpleNamespace
+
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import benchmark
+
+    todo = benchmark.plan(["hydrostatic", "dam_break"], False, ["cpu"])
+    args = SimpleNamespace(momenta=["shipped"], kernels=["wendland_c2"], precisions=["f32"], h_over_dx=2.0)
+    got = benchmark.restricted(todo, args)
+    assert len(got) == len(benchmark.CASES["hydrostatic"]["full"]) + len(benchmark.CASES["dam_break"]["full"])
+    assert {(r["momentum"], r["kernel"], r["precision"], r["h_over_dx"], r["default"]) for r in got} == {
+        ("paper", "wendland_c2", "f32", 2.0, False)}
+    assert "h_over_dx=2.0" in " ".join(benchmark.common_overrides(got[0]))
+    none = SimpleNamespace(momenta=None, kernels=None, precisions=None, h_over_dx=None)
+    assert benchmark.restricted(todo, none) == todo
