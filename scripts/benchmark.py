@@ -7,6 +7,7 @@ its error against the case's reference.
     python scripts/benchmark.py --cases dam_break poiseuille --jobs 1 --out /tmp/bench
     python scripts/benchmark.py --reference             # the dam break's reference fronts (a/dx = 146)
     python scripts/benchmark.py --reference --res 292   # finer ones, kept beside those (~30 min)
+    python scripts/benchmark.py --cases dam_break --kernels wendland_c2 --momenta shipped --h-over-dx 2 --merge
 
 Cases and their errors (the reference tables are in ../shared/data):
 
@@ -188,7 +189,8 @@ def run_poiseuille(spec, clock):
     from sph_taichi.simulation import Simulation
 
     dx = spec["dx"]
-    length = 10 * dx  # at least 3 link cells of 2h along the periodic axis
+    # at least 3 link cells of 2h + 0.3h along the periodic axis (the flow does not depend on x)
+    length = max(10, math.ceil(3 * 2.3 * (spec.get("h_over_dx") or 1.3))) * dx
     ov = common_overrides(spec) + [f"domain.max.0={length!r}", f"solids.0.size.0={length!r}",
                                    f"fluids.0.size.0={length!r}", f"output.interval={spec['t_end'] / 5!r}"]
     scene = load_scene(CONFIGS / "poiseuille.yaml", ov)
@@ -787,7 +789,8 @@ def report(rows, cases, quick, meta, links, doc_dir: Path, csv_name: str, ref: d
     lines = [f"## Benchmarks ({mode})", ""]
     batches = meta.get("batches", [meta])
     for b in batches:
-        n_b = len(rows) if len(batches) == 1 else sum(r["case"] in b.get("cases", ()) for r in rows)
+        n_b = b.get("runs") or (len(rows) if len(batches) == 1 else sum(
+            r["case"] in b.get("cases", ()) and r.get("h_over_dx") == b.get("h_over_dx") for r in rows))
         lines += [(f"Produced by `{b['command']}` on {b['date']} ({b['elapsed_s'] / 60:.1f} min in all, "
                    f"{n_b} runs, {b['jobs']} at a time, one Taichi CPU thread per run)."),
                   (f"Machine: {b['machine']}; load average {b['load_start']:.2f} at the start and "
@@ -898,7 +901,8 @@ def main(argv=None) -> int:
             else " ".join(["python", "scripts/benchmark.py", *argv]),
             "date": datetime.date.today().isoformat(), "machine": machine(), "jobs": args.jobs,
             "arches": arches, "load_start": load_start, "load_end": os.getloadavg()[0],
-            "elapsed_s": time.perf_counter() - started, "quick": args.quick, "cases": list(args.cases)}
+            "elapsed_s": time.perf_counter() - started, "quick": args.quick, "cases": list(args.cases),
+            "runs": len(rows), "h_over_dx": args.h_over_dx}
     if args.merge:
         rows, meta = merged(args, rows, meta)
     return write_outputs(args, rows, meta, write_data=True)
@@ -916,7 +920,17 @@ def merged(args, rows, meta):
     if args.h_over_dx:  # a batch at one h/dx replaces only the earlier runs at that h/dx
         kept = [r for r in old["runs"] if r["case"] not in done or r.get("h_over_dx") != args.h_over_dx]
         kept = [{k: (math.nan if v is None and k in ERROR_KEYS else v) for k, v in r.items()} for r in kept]
-        return kept + rows, {"batches": old["meta"].get("batches", [old["meta"]]) + [meta]}
+        batches = []
+        for b in old["meta"].get("batches", [old["meta"]]):
+            if b.get("h_over_dx") == args.h_over_dx:  # an earlier batch at this h/dx loses the cases rerun
+                cases = [c for c in b.get("cases", []) if c not in done]
+                b = {**b, "cases": cases, "runs": sum(r["case"] in cases and r.get("h_over_dx") == args.h_over_dx
+                                                      for r in kept)}
+                if not cases:
+                    continue
+            batches.append(b)
+        args.cases = [c for c in CASES if c in done or any(r["case"] == c for r in kept)]
+        return kept + rows, {"batches": batches + [meta]}
     kept = [r for r in old["runs"] if r["case"] not in done]
     kept = [{k: (math.nan if v is None and k in ERROR_KEYS else v) for k, v in r.items()} for r in kept]
     batches = []

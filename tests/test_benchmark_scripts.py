@@ -219,3 +219,31 @@ def test_benchmark_plan_restricted_to_options_and_an_h_over_dx():
     assert "h_over_dx=2.0" in " ".join(benchmark.common_overrides(got[0]))
     none = SimpleNamespace(momenta=None, kernels=None, precisions=None, h_over_dx=None)
     assert benchmark.restricted(todo, none) == todo
+
+
+def test_merging_a_batch_at_an_h_over_dx_keeps_the_rest_and_recounts_the_batches(tmp_path):
+    """--merge with --h-over-dx: the runs at other h/dx stay whatever their case; an earlier batch
+    at the same h/dx gives up the cases that were run again, and its run count follows."""
+    import json
+    from types import SimpleNamespace
+
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import benchmark
+
+    def run(case, h=None):
+        return {"case": case, "h_over_dx": h, "error": 0.1}
+
+    old = [run("hydrostatic"), run("dam_break"), run("hydrostatic", 2.0), run("poiseuille", 2.0),
+           run("poiseuille", 2.0)]
+    batches = [{"command": "plain", "cases": ["hydrostatic", "dam_break"]},
+               {"command": "first at 2", "cases": ["hydrostatic", "poiseuille"], "runs": 3, "h_over_dx": 2.0}]
+    (tmp_path / "benchmarks.json").write_text(json.dumps({"meta": {"batches": batches}, "runs": old}))
+    args = SimpleNamespace(quick=False, out=tmp_path, cases=["poiseuille"], h_over_dx=2.0)
+    rows, meta = benchmark.merged(args, [run("poiseuille", 2.0)], {"command": "again at 2", "runs": 1,
+                                                                    "h_over_dx": 2.0, "cases": ["poiseuille"]})
+    assert [(r["case"], r["h_over_dx"]) for r in rows] == [
+        ("hydrostatic", None), ("dam_break", None), ("hydrostatic", 2.0), ("poiseuille", 2.0)]
+    assert [(b["command"], b.get("cases"), b.get("runs")) for b in meta["batches"]] == [
+        ("plain", ["hydrostatic", "dam_break"], None), ("first at 2", ["hydrostatic"], 1),
+        ("again at 2", ["poiseuille"], 1)]
+    assert args.cases == ["hydrostatic", "poiseuille", "dam_break"]
