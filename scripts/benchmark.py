@@ -909,35 +909,29 @@ def main(argv=None) -> int:
 
 
 def merged(args, rows, meta):
-    """The rows of this run and those of the other cases in the earlier JSON in --out (a matrix
-    run case by case); each batch keeps its own command, date and load."""
+    """The rows of this run and those of the earlier JSON in --out that it does not replace: the runs
+    of other cases, and those at another h/dx (--h-over-dx; the config's when it is not given). Each
+    batch keeps its own command, date and load; an earlier batch at this h/dx gives up the cases run
+    again (and its run count follows)."""
     stem = "benchmarks_quick" if args.quick else "benchmarks"
     path = args.out / f"{stem}.json"
     if not path.exists():
         return rows, meta
     old = json.loads(path.read_text())
     done = set(args.cases)
-    if args.h_over_dx:  # a batch at one h/dx replaces only the earlier runs at that h/dx
-        kept = [r for r in old["runs"] if r["case"] not in done or r.get("h_over_dx") != args.h_over_dx]
-        kept = [{k: (math.nan if v is None and k in ERROR_KEYS else v) for k, v in r.items()} for r in kept]
-        batches = []
-        for b in old["meta"].get("batches", [old["meta"]]):
-            if b.get("h_over_dx") == args.h_over_dx:  # an earlier batch at this h/dx loses the cases rerun
-                cases = [c for c in b.get("cases", []) if c not in done]
-                b = {**b, "cases": cases, "runs": sum(r["case"] in cases and r.get("h_over_dx") == args.h_over_dx
-                                                      for r in kept)}
-                if not cases:
-                    continue
-            batches.append(b)
-        args.cases = [c for c in CASES if c in done or any(r["case"] == c for r in kept)]
-        return kept + rows, {"batches": batches + [meta]}
-    kept = [r for r in old["runs"] if r["case"] not in done]
+    h = args.h_over_dx
+    kept = [r for r in old["runs"] if r["case"] not in done or r.get("h_over_dx") != h]
     kept = [{k: (math.nan if v is None and k in ERROR_KEYS else v) for k, v in r.items()} for r in kept]
     batches = []
     for b in old["meta"].get("batches", [old["meta"]]):
-        cases = [c for c in b.get("cases", sorted({r["case"] for r in kept})) if c not in done]
-        if cases:
-            batches.append({**b, "cases": cases})
+        if b.get("h_over_dx") == h:
+            cases = [c for c in b.get("cases", sorted({r["case"] for r in kept})) if c not in done]
+            if not cases:
+                continue
+            b = {**b, "cases": cases}
+            if "runs" in b:
+                b["runs"] = sum(r["case"] in cases and r.get("h_over_dx") == h for r in kept)
+        batches.append(b)
     args.cases = [c for c in CASES if c in done or any(r["case"] == c for r in kept)]
     return kept + rows, {"batches": batches + [meta]}
 

@@ -247,3 +247,12 @@ def test_merging_a_batch_at_an_h_over_dx_keeps_the_rest_and_recounts_the_batches
         ("plain", ["hydrostatic", "dam_break"], None), ("first at 2", ["hydrostatic"], 1),
         ("again at 2", ["poiseuille"], 1)]
     assert args.cases == ["hydrostatic", "poiseuille", "dam_break"]
+    # a plain batch of a case replaces its runs at the config's h/dx and keeps those at h/dx = 2
+    (tmp_path / "benchmarks.json").write_text(json.dumps({"meta": {"batches": batches}, "runs": old}))
+    args = SimpleNamespace(quick=False, out=tmp_path, cases=["hydrostatic"], h_over_dx=None)
+    rows, meta = benchmark.merged(args, [run("hydrostatic")], {"command": "plain again", "cases": ["hydrostatic"]})
+    assert [(r["case"], r["h_over_dx"]) for r in rows] == [
+        ("dam_break", None), ("hydrostatic", 2.0), ("poiseuille", 2.0), ("poiseuille", 2.0), ("hydrostatic", None)]
+    assert [(b["command"], b.get("cases"), b.get("runs")) for b in meta["batches"]] == [
+        ("plain", ["dam_break"], None), ("first at 2", ["hydrostatic", "poiseuille"], 3),
+        ("plain again", ["hydrostatic"], None)]
