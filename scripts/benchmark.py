@@ -189,8 +189,10 @@ def run_poiseuille(spec, clock):
     from sph_taichi.simulation import Simulation
 
     dx = spec["dx"]
-    # at least 3 link cells of 2h + 0.3h along the periodic axis (the flow does not depend on x)
-    length = max(10, math.ceil(3 * 2.3 * (spec.get("h_over_dx") or 1.3))) * dx
+    # 3 link cells along the periodic axis (the flow does not depend on x): 10 dx holds them at the
+    # config's h/dx = 1.5 with the skin shrunk to about 0.2 h; a batch at another h/dx gets 3 cells
+    # of 2h + 0.3h
+    length = (max(10, math.ceil(3 * 2.3 * spec["h_over_dx"])) if spec.get("h_over_dx") else 10) * dx
     ov = common_overrides(spec) + [f"domain.max.0={length!r}", f"solids.0.size.0={length!r}",
                                    f"fluids.0.size.0={length!r}", f"output.interval={spec['t_end'] / 5!r}"]
     scene = load_scene(CONFIGS / "poiseuille.yaml", ov)
@@ -453,7 +455,9 @@ def run_reference(args) -> int:
     path = args.out / REF_FILE
     kept = []
     if path.is_file():  # only this folder's file: a reference in docs/ is not copied into another --out
-        kept = [r for r in json.loads(path.read_text())["runs"] if r["res"] != runs[0]["res"]]
+        old = json.loads(path.read_text())
+        made_by = {k: old.get("meta", {}).get(k) for k in ("command", "date")}  # runs kept from older files
+        kept = [{**made_by, **r} for r in old["runs"] if r["res"] != runs[0]["res"]]
     tmp = path.with_suffix(".json.part")
     tmp.write_text(json.dumps({"meta": meta, "runs": kept + runs}, indent=1))
     tmp.replace(path)  # never a half-written reference
@@ -692,7 +696,8 @@ def _plain_twin(rows: list[dict], r: dict) -> dict | None:
     """The run of the same resolution and options as r without background pressure or shifting."""
     return next((o for o in rows if not o["background_pressure"] and not o.get("shifting")
                  and o["dx"] == r["dx"] and o["momentum"] == r["momentum"] and o["kernel"] == r["kernel"]
-                 and o["precision"] == r["precision"] and o["arch"] == r["arch"]), None)
+                 and o["precision"] == r["precision"] and o["arch"] == r["arch"]
+                 and o.get("h_over_dx") == r.get("h_over_dx")), None)
 
 
 def background_comparison(rows: list[dict]) -> str:
@@ -770,7 +775,7 @@ def reference_text(sel: list[dict], ref: dict | None, links: dict) -> list[str]:
              "resolved."]
     c = ref["coarser"]
     if c is not None:
-        lines[-1] += (f" The same two option sets at a/dx = {c['res']:g} ({made(c['runs'])}; {how(c['runs'])}) "
+        lines[-1] += (f" The runs at a/dx = {c['res']:g} ({made(c['runs'])}; {how(c['runs'])}) "
                       f"have a mean front {fmt(c['difference'])} from the reference's: at first order in dx that is "
                       "also about how far the reference is from the converged front, so differences between errors "
                       "smaller than that are not resolved either.")
@@ -782,6 +787,16 @@ def reference_text(sel: list[dict], ref: dict | None, links: dict) -> list[str]:
     return lines
 
 
+def batch_run_count(b: dict, rows: list[dict], n_batches: int) -> int:
+    """The runs of batch b among rows: those that carry its command, or for a batch from before the
+    runs carried one, the runs of its cases at its h/dx that carry none."""
+    own = sum(r.get("batch") == b["command"] for r in rows)
+    if own or n_batches == 1:
+        return own or len(rows)
+    return sum(r["case"] in b.get("cases", ()) and r.get("h_over_dx") == b.get("h_over_dx") and not r.get("batch")
+               for r in rows)
+
+
 def report(rows, cases, quick, meta, links, doc_dir: Path, csv_name: str, ref: dict | None = None) -> str:
     from _common import markdown_table
 
@@ -789,8 +804,7 @@ def report(rows, cases, quick, meta, links, doc_dir: Path, csv_name: str, ref: d
     lines = [f"## Benchmarks ({mode})", ""]
     batches = meta.get("batches", [meta])
     for b in batches:
-        n_b = b.get("runs") or (len(rows) if len(batches) == 1 else sum(
-            r["case"] in b.get("cases", ()) and r.get("h_over_dx") == b.get("h_over_dx") for r in rows))
+        n_b = batch_run_count(b, rows, len(batches))
         lines += [(f"Produced by `{b['command']}` on {b['date']} ({b['elapsed_s'] / 60:.1f} min in all, "
                    f"{n_b} runs, {b['jobs']} at a time, one Taichi CPU thread per run)."),
                   (f"Machine: {b['machine']}; load average {b['load_start']:.2f} at the start and "
@@ -862,7 +876,8 @@ def main(argv=None) -> int:
     ap.add_argument("--kernels", nargs="+", choices=list(KERNELS), help="only these kernels")
     ap.add_argument("--precisions", nargs="+", choices=list(PRECISIONS), help="only these precisions")
     ap.add_argument("--h-over-dx", type=float, default=None,
-                    help="run at this h/dx instead of the config's (1.3); with --merge the runs at other h/dx stay")
+                    help="run at this h/dx instead of each config's own (1.3; 1.5 for poiseuille); with --merge "
+                         "the runs at other h/dx stay")
     ap.add_argument("--merge", action="store_true",
                     help="keep the other cases' runs of the earlier JSON in --out (the matrix run case by case)")
     ap.add_argument("--report-only", action="store_true",
@@ -889,6 +904,10 @@ def main(argv=None) -> int:
     todo = restricted(plan(args.cases, args.quick, arches), args)
     if args.limit:
         todo = todo[: args.limit]
+    if not todo:
+        print("benchmark.py: no run of the matrix has these --cases, --momenta, --kernels and --precisions; "
+              "nothing run, nothing written", file=sys.stderr)
+        return 2
     print(f"{len(todo)} runs, {args.jobs} at a time, backends {arches}", flush=True)
     rows = []
     with mp.get_context("spawn").Pool(args.jobs, maxtasksperchild=1) as pool:
@@ -902,37 +921,46 @@ def main(argv=None) -> int:
             "date": datetime.date.today().isoformat(), "machine": machine(), "jobs": args.jobs,
             "arches": arches, "load_start": load_start, "load_end": os.getloadavg()[0],
             "elapsed_s": time.perf_counter() - started, "quick": args.quick, "cases": list(args.cases),
-            "runs": len(rows), "h_over_dx": args.h_over_dx}
+            "h_over_dx": args.h_over_dx}
+    for r in rows:  # which batch made each run, for the report and a later --merge
+        r["batch"] = meta["command"]
     if args.merge:
         rows, meta = merged(args, rows, meta)
     return write_outputs(args, rows, meta, write_data=True)
 
 
+def option_key(r: dict) -> tuple:
+    """What makes two runs the same point of the matrix."""
+    return (r["case"], r["res"], r["momentum"], r["kernel"], r["precision"], r["arch"],
+            r.get("background_pressure") or 0.0, r.get("shifting") or 0.0, r.get("h_over_dx"))
+
+
 def merged(args, rows, meta):
-    """The rows of this run and those of the earlier JSON in --out that it does not replace: the runs
-    of other cases, and those at another h/dx (--h-over-dx; the config's when it is not given). Each
-    batch keeps its own command, date and load; an earlier batch at this h/dx gives up the cases run
-    again (and its run count follows)."""
+    """The rows of this run and those of the earlier JSON in --out that it did not run again (a run
+    is replaced by one of the same case, resolution and options, h/dx included), so a matrix can
+    be run case by case or a cut of it (--kernels ...) at a time. Each batch keeps its own
+    command, date and load, and is dropped when none of its runs is left."""
     stem = "benchmarks_quick" if args.quick else "benchmarks"
     path = args.out / f"{stem}.json"
     if not path.exists():
         return rows, meta
     old = json.loads(path.read_text())
-    done = set(args.cases)
-    h = args.h_over_dx
-    kept = [r for r in old["runs"] if r["case"] not in done or r.get("h_over_dx") != h]
+    again = {option_key(r) for r in rows}
+    kept = [r for r in old["runs"] if option_key(r) not in again]
     kept = [{k: (math.nan if v is None and k in ERROR_KEYS else v) for k, v in r.items()} for r in kept]
     batches = []
     for b in old["meta"].get("batches", [old["meta"]]):
-        if b.get("h_over_dx") == h:
-            cases = [c for c in b.get("cases", sorted({r["case"] for r in kept})) if c not in done]
-            if not cases:
-                continue
-            b = {**b, "cases": cases}
-            if "runs" in b:
-                b["runs"] = sum(r["case"] in cases and r.get("h_over_dx") == h for r in kept)
-        batches.append(b)
-    args.cases = [c for c in CASES if c in done or any(r["case"] == c for r in kept)]
+        if any(r.get("batch") == b["command"] for r in old["runs"]):  # its runs say they are its own
+            if any(r.get("batch") == b["command"] for r in kept):
+                batches.append(b)
+            continue
+        # a batch from before the runs carried their batch: its cases with runs at its h/dx left
+        cases = [c for c in b.get("cases", sorted({r["case"] for r in kept}))
+                 if any(r["case"] == c and r.get("h_over_dx") == b.get("h_over_dx") and not r.get("batch")
+                        for r in kept)]
+        if cases:
+            batches.append({**b, "cases": cases})
+    args.cases = [c for c in CASES if any(r["case"] == c for r in kept + rows)]
     return kept + rows, {"batches": batches + [meta]}
 
 

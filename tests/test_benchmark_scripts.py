@@ -125,6 +125,7 @@ def test_throughput_benchmark_fills_the_kernel_cache_before_timing(tmp_path):
     import json
 
     readme = (ROOT / "README.md").read_text()
+    shipped_json = (ROOT / "docs" / "benchmark_throughput.json").read_text()
     out = run_script("scripts/benchmark_throughput.py", "--sizes", "2500", "--precisions", "f32", "--steps", "2",
                      "--repeats", "1", "--jitter", "0", "--tts", "0", "--no-readme", "--out", tmp_path)
     assert "kernels in the cache" in out
@@ -134,6 +135,7 @@ def test_throughput_benchmark_fills_the_kernel_cache_before_timing(tmp_path):
     assert r["first_setup_s"] > 0 and r["setup_s"] > 0 and r["rate_median"] > 0
     assert 1500 < r["particles"] < 4000 and r["field_bytes_per_particle"] > 0
     assert (ROOT / "README.md").read_text() == readme
+    assert (ROOT / "docs" / "benchmark_throughput.json").read_text() == shipped_json
 
 
 def test_reference_error_compares_front_histories():
@@ -171,6 +173,7 @@ def test_dam_break_reference_fronts_give_error_ref(tmp_path):
     run_script("scripts/benchmark.py", "--reference", "--res", "6", "--threads", "1", "--out", tmp_path)
     runs = json.loads((tmp_path / benchmark.REF_FILE).read_text())["runs"]
     assert [r["res"] for r in runs] == [4, 6, 6] and runs[0]["loop_s"] == 1.0
+    assert (runs[0]["command"], runs[0]["date"]) == ("earlier", "2026-01-01")  # from the file it came from
     runs = runs[1:]
     assert [(r["momentum"], r["kernel"], r["precision"]) for r in runs] == list(benchmark.REF_OPTIONS)
     for r in runs:
@@ -192,7 +195,7 @@ def test_dam_break_reference_fronts_give_error_ref(tmp_path):
     assert len(rows) == 1 and 0 < float(rows[0]["error_ref"]) < 0.2
     text = (tmp_path / "benchmarks.md").read_text()
     assert "error_ref: RMS relative difference" in text and "Pareto front (run time, error_ref)" in text
-    assert "The same two option sets at a/dx = 4" in text
+    assert "The runs at a/dx = 4 (paper/cubic/f32: 1 particles" in text and "`earlier`, 2026-01-01" in text
     assert (tmp_path / "images" / "benchmark_quick_dam_break_pareto_ref.png").is_file()
     # a batch at another h/dx, merged: the earlier run stays beside it, and the new one is no default
     run_script("scripts/benchmark.py", "--quick", "--cases", "dam_break", "--limit", "1", "--no-gpu", "--merge",
@@ -210,49 +213,59 @@ def test_benchmark_plan_restricted_to_options_and_an_h_over_dx():
     sys.path.insert(0, str(ROOT / "scripts"))
     import benchmark
 
-    todo = benchmark.plan(["hydrostatic", "dam_break"], False, ["cpu"])
+    cases = ["hydrostatic", "dam_break", "two_layer"]  # shipped: paper, paper, hu_adams
+    todo = benchmark.plan(cases, False, ["cpu"])
     args = SimpleNamespace(momenta=["shipped"], kernels=["wendland_c2"], precisions=["f32"], h_over_dx=2.0)
     got = benchmark.restricted(todo, args)
-    assert len(got) == len(benchmark.CASES["hydrostatic"]["full"]) + len(benchmark.CASES["dam_break"]["full"])
-    assert {(r["momentum"], r["kernel"], r["precision"], r["h_over_dx"], r["default"]) for r in got} == {
-        ("paper", "wendland_c2", "f32", 2.0, False)}
+    assert len(got) == sum(len(benchmark.CASES[c]["full"]) for c in cases)
+    assert {(r["case"], r["momentum"], r["kernel"], r["precision"], r["h_over_dx"], r["default"]) for r in got} == {
+        (c, benchmark.SHIPPED_MOMENTUM[c], "wendland_c2", "f32", 2.0, False) for c in cases}
+    assert benchmark.SHIPPED_MOMENTUM["two_layer"] != "paper"
     assert "h_over_dx=2.0" in " ".join(benchmark.common_overrides(got[0]))
     none = SimpleNamespace(momenta=None, kernels=None, precisions=None, h_over_dx=None)
     assert benchmark.restricted(todo, none) == todo
 
 
-def test_merging_a_batch_at_an_h_over_dx_keeps_the_rest_and_recounts_the_batches(tmp_path):
-    """--merge with --h-over-dx: the runs at other h/dx stay whatever their case; an earlier batch
-    at the same h/dx gives up the cases that were run again, and its run count follows."""
+def test_merge_replaces_only_the_runs_a_batch_ran_again(tmp_path):
+    """--merge: a run is replaced by one of the same case, resolution and options (h/dx included), so
+    a batch cut by --kernels or --h-over-dx leaves the other runs of its cases alone; a batch whose
+    runs are all replaced is dropped, and the report counts each batch's own runs."""
     import json
     from types import SimpleNamespace
 
     sys.path.insert(0, str(ROOT / "scripts"))
     import benchmark
 
-    def run(case, h=None):
-        return {"case": case, "h_over_dx": h, "error": 0.1}
+    def run(case, kernel="cubic_spline", h=None, batch=None):
+        r = {"case": case, "res": 10, "momentum": "paper", "kernel": kernel, "precision": "f32", "arch": "cpu",
+             "background_pressure": 0.0, "shifting": 0.0, "h_over_dx": h, "error": 0.1}
+        return {**r, "batch": batch} if batch else r
 
-    old = [run("hydrostatic"), run("dam_break"), run("hydrostatic", 2.0), run("poiseuille", 2.0),
-           run("poiseuille", 2.0)]
-    batches = [{"command": "plain", "cases": ["hydrostatic", "dam_break"]},
-               {"command": "first at 2", "cases": ["hydrostatic", "poiseuille"], "runs": 3, "h_over_dx": 2.0}]
+    old = [run("hydrostatic"), run("hydrostatic", "wendland_c2"), run("dam_break"),
+           run("dam_break", "wendland_c2", 2.0, batch="at 2"), run("poiseuille", "wendland_c2", 2.0, batch="at 2")]
+    batches = [{"command": "plain", "cases": ["hydrostatic", "dam_break"]}, {"command": "at 2", "h_over_dx": 2.0}]
     (tmp_path / "benchmarks.json").write_text(json.dumps({"meta": {"batches": batches}, "runs": old}))
-    args = SimpleNamespace(quick=False, out=tmp_path, cases=["poiseuille"], h_over_dx=2.0)
-    rows, meta = benchmark.merged(args, [run("poiseuille", 2.0)], {"command": "again at 2", "runs": 1,
-                                                                    "h_over_dx": 2.0, "cases": ["poiseuille"]})
-    assert [(r["case"], r["h_over_dx"]) for r in rows] == [
-        ("hydrostatic", None), ("dam_break", None), ("hydrostatic", 2.0), ("poiseuille", 2.0)]
-    assert [(b["command"], b.get("cases"), b.get("runs")) for b in meta["batches"]] == [
-        ("plain", ["hydrostatic", "dam_break"], None), ("first at 2", ["hydrostatic"], 1),
-        ("again at 2", ["poiseuille"], 1)]
+
+    def merge(cases, new, command):
+        args = SimpleNamespace(quick=False, out=tmp_path, cases=cases)
+        rows, meta = benchmark.merged(args, [{**r, "batch": command} for r in new], {"command": command})
+        return args, rows, [b["command"] for b in meta["batches"]]
+
+    # a Wendland-only batch of the hydrostatic case: the cubic-spline run stays
+    args, rows, names = merge(["hydrostatic"], [run("hydrostatic", "wendland_c2")], "wendland again")
+    assert [(r["case"], r["kernel"], r.get("batch")) for r in rows] == [
+        ("hydrostatic", "cubic_spline", None), ("dam_break", "cubic_spline", None),
+        ("dam_break", "wendland_c2", "at 2"), ("poiseuille", "wendland_c2", "at 2"),
+        ("hydrostatic", "wendland_c2", "wendland again")]
+    assert names == ["plain", "at 2", "wendland again"]
     assert args.cases == ["hydrostatic", "poiseuille", "dam_break"]
-    # a plain batch of a case replaces its runs at the config's h/dx and keeps those at h/dx = 2
-    (tmp_path / "benchmarks.json").write_text(json.dumps({"meta": {"batches": batches}, "runs": old}))
-    args = SimpleNamespace(quick=False, out=tmp_path, cases=["hydrostatic"], h_over_dx=None)
-    rows, meta = benchmark.merged(args, [run("hydrostatic")], {"command": "plain again", "cases": ["hydrostatic"]})
-    assert [(r["case"], r["h_over_dx"]) for r in rows] == [
-        ("dam_break", None), ("hydrostatic", 2.0), ("poiseuille", 2.0), ("poiseuille", 2.0), ("hydrostatic", None)]
-    assert [(b["command"], b.get("cases"), b.get("runs")) for b in meta["batches"]] == [
-        ("plain", ["dam_break"], None), ("first at 2", ["hydrostatic", "poiseuille"], 3),
-        ("plain again", ["hydrostatic"], None)]
+    # both runs of the batch at h/dx = 2 again: that batch goes, the runs at the config's h/dx stay
+    _, rows, names = merge(["dam_break", "poiseuille"], [run("dam_break", "wendland_c2", 2.0),
+                                                          run("poiseuille", "wendland_c2", 2.0)], "at 2, again")
+    assert names == ["plain", "at 2, again"]
+    assert sum(r.get("h_over_dx") is None for r in rows) == 3
+    # the report counts the runs of each batch: by the batch they carry, or for an older batch whose
+    # runs carry none, by its cases and h/dx
+    assert benchmark.batch_run_count({"command": "at 2, again"}, rows, 2) == 2
+    assert benchmark.batch_run_count(batches[0], rows, 2) == 3  # its three runs at the config's h/dx
+    assert benchmark.batch_run_count({"command": "alone"}, rows, 1) == len(rows)
