@@ -269,3 +269,10 @@ def test_merge_replaces_only_the_runs_a_batch_ran_again(tmp_path):
     assert benchmark.batch_run_count({"command": "at 2, again"}, rows, 2) == 2
     assert benchmark.batch_run_count(batches[0], rows, 2) == 3  # its three runs at the config's h/dx
     assert benchmark.batch_run_count({"command": "alone"}, rows, 1) == len(rows)
+
+
+def test_a_cut_of_the_matrix_with_no_run_writes_nothing(tmp_path):
+    proc = subprocess.run([sys.executable, "scripts/benchmark.py", "--cases", "two_layer", "--momenta", "textbook",
+                           "--no-gpu", "--out", str(tmp_path)], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert proc.returncode == 2 and "no run of the matrix" in proc.stderr
+    assert list(tmp_path.iterdir()) == []
