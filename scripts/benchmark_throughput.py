@@ -7,11 +7,13 @@ per simulated second of the default scene.
     python scripts/benchmark_throughput.py --sizes 20000 --precisions f32 --steps 100
 
 Each case runs in its own process (a fresh Taichi and a clean memory count). A first, untimed
-pass over the cases (one step each; --no-warm skips it) fills Taichi's offline kernel cache, so
+pass over the cases (a few steps each; --no-warm skips it) fills Taichi's offline kernel cache, so
 that the timed processes load their kernels rather than compile them: compiling a step kernel
 leaves about 120 MB more in the resident set (LLVM's memory), which would otherwise count as
-memory per particle in whichever case happened to compile. Its set-up time is the "compile +
-set-up" column (the compile time where the cache was cold), the timed one's the "set-up" column.
+memory per particle in whichever case happened to compile (and the default dam break's wall
+seconds per simulated second would include the compile). Its set-up and first step (where the
+step kernel compiles, or loads from the cache) are the "compile + set-up" column, the timed
+process's the "set-up" column.
 Prints a table, saves docs/benchmark_throughput.json and writes the table into README.md between
 the throughput markers. Run it on an otherwise idle machine: the numbers are wall-clock.
 """
@@ -104,7 +106,11 @@ def one_case(dx: float, precision: str, steps: int, repeats: int, threads: int |
             out.append(n * steps / (time.perf_counter() - t1))
         return out
 
-    rates = timed(10)
+    t1 = time.perf_counter()  # the first step compiles the step kernel, or loads it from the cache
+    dt, _ = solver.next_dt()
+    solver.step(dt)
+    first_step = time.perf_counter() - t1
+    rates = timed(9)
     # memory is read before the neighbour count below, whose Python lists would dominate it
     peak = rss_mb()
     running = rss_now_mb() - base_now
@@ -123,7 +129,8 @@ def one_case(dx: float, precision: str, steps: int, repeats: int, threads: int |
     tree = cKDTree(snap["x"])
     counts = tree.query_ball_point(snap["x"][fluid], 2 * sim.params.h * (1 - 1e-9), return_length=True) - 1
     return {"dx": dx, "precision": precision, "particles": n, "capacity": solver.capacity,
-            "setup_s": setup, "rates": rates, "rate_median": float(np.median(rates)), "rate_best": max(rates),
+            "setup_s": setup, "first_step_s": first_step, "rates": rates,
+            "rate_median": float(np.median(rates)), "rate_best": max(rates),
             "rates_jittered": jittered, "jitter_dx": jitter,
             "rate_jittered_median": float(np.median(jittered)) if jittered else None,
             "neighbours_mean": float(counts.mean()), "h_over_dx": sim.params.h / sim.params.dx,
@@ -203,10 +210,13 @@ def table(results: list[dict], tts: dict | None) -> str:
              "|---|---|---|---|---|---|---|---|---|---|"]
     for r in results:
         jit = f"{r['rate_jittered_median'] / 1e6:.2f} M" if r.get("rate_jittered_median") else "-"
-        first = f"{r['first_setup_s']:.1f} s" if r.get("first_setup_s") is not None else "-"
+        # set-up and first step: compiling or loading the kernels (the first pass's, where it ran, met
+        # the cache as it was; the timed process's found the kernels there)
+        start = r["setup_s"] + r.get("first_step_s", 0.0)
+        first = f"{r['first_setup_s']:.1f} s" if r.get("first_setup_s") is not None else f"{start:.1f} s"
         lines.append(f"| {r['particles']:,} | {r['precision']} | {r['rate_median'] / 1e6:.2f} M, {r['rate_best'] / 1e6:.2f} M "
                      f"| {jit} | {first} "
-                     f"| {r['setup_s']:.1f} s | {r['neighbours_mean']:.1f} | {r['field_bytes_per_particle']} B "
+                     f"| {start:.1f} s | {r['neighbours_mean']:.1f} | {r['field_bytes_per_particle']} B "
                      f"| {r['bytes_per_particle_rss']:.0f} B "
                      f"| {r.get('bytes_per_particle_running', float('nan')):.0f} B |")
     text = "\n".join(lines) + "\n"
@@ -260,7 +270,7 @@ def main(argv=None) -> int:
         for n, dx, prec in cases:
             r = run_child(["--child", "case", "--dx", str(dx), "--precision", prec,
                            "--steps", "1", "--repeats", "1", "--jitter", "0", *threads])
-            first_setup[(n, prec)] = r["setup_s"]
+            first_setup[(n, prec)] = r["setup_s"] + r["first_step_s"]
             print(f"{r['particles']:>8} {prec}: kernels in the cache (first set-up {r['setup_s']:.1f} s)", flush=True)
     for n, dx, prec in cases:
         r = run_child(["--child", "case", "--dx", str(dx), "--precision", prec, *common])
@@ -273,6 +283,8 @@ def main(argv=None) -> int:
               flush=True)
     tts = None
     if args.tts > 0:
+        if not args.no_warm:  # the default scene's kernels into the cache too, so that tts loads them
+            run_child(["--child", "tts", "--t-sim", str(min(args.tts, 0.002)), *threads])
         tts = run_child(["--child", "tts", "--t-sim", str(args.tts), *threads])
     machine = f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
     out = {"date": time.strftime("%Y-%m-%d %H:%M"), "machine": machine, "results": results, "default": tts,
