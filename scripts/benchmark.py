@@ -191,8 +191,13 @@ def run_poiseuille(spec, clock):
     dx = spec["dx"]
     # 3 link cells along the periodic axis (the flow does not depend on x): 10 dx holds them at the
     # config's h/dx = 1.5 with the skin shrunk to about 0.2 h; a batch at another h/dx gets 3 cells
-    # of 2h + 0.3h
-    length = (max(10, math.ceil(3 * 2.3 * spec["h_over_dx"])) if spec.get("h_over_dx") else 10) * dx
+    # of 2h + the default skin
+    length = 10 * dx
+    if spec.get("h_over_dx"):
+        from sph_taichi.config.schema import Numerics
+
+        cell = 2.0 + Numerics.model_fields["link_cell_skin"].default  # in h
+        length = max(10, math.ceil(3 * cell * spec["h_over_dx"])) * dx
     ov = common_overrides(spec) + [f"domain.max.0={length!r}", f"solids.0.size.0={length!r}",
                                    f"fluids.0.size.0={length!r}", f"output.interval={spec['t_end'] / 5!r}"]
     scene = load_scene(CONFIGS / "poiseuille.yaml", ov)
@@ -471,14 +476,25 @@ def run_reference(args) -> int:
     return 0
 
 
+def rms_relative(Z: np.ndarray, Z_ref: np.ndarray) -> float:
+    """RMS over the times of (Z - Z_ref) / Z_ref."""
+    return float(np.sqrt(np.mean(((Z - Z_ref) / Z_ref) ** 2)))
+
+
+def fronts(runs: list[dict], T: np.ndarray) -> np.ndarray:
+    """The runs' fronts Z at the times T, one row per run."""
+    return np.array([np.interp(T, r["front_T"], r["front_Z"]) for r in runs])
+
+
 def mean_front(runs: list[dict], T: np.ndarray) -> np.ndarray:
-    return np.mean([np.interp(T, r["front_T"], r["front_Z"]) for r in runs], axis=0)
+    return fronts(runs, T).mean(axis=0)
 
 
 def front_spread(runs: list[dict], T: np.ndarray) -> float:
     """RMS over T of half the runs' difference relative to their mean front."""
-    Zs = np.array([np.interp(T, r["front_T"], r["front_Z"]) for r in runs])
-    return float(np.sqrt(np.mean((0.5 * (Zs.max(axis=0) - Zs.min(axis=0)) / Zs.mean(axis=0)) ** 2)))
+    Zs = fronts(runs, T)
+    mean = Zs.mean(axis=0)
+    return rms_relative(mean + 0.5 * (Zs.max(axis=0) - Zs.min(axis=0)), mean)
 
 
 def load_reference(out: Path) -> dict | None:
@@ -506,8 +522,7 @@ def load_reference(out: Path) -> dict | None:
     coarser = None
     if len(levels) > 1:
         c = by_res[levels[1]]
-        coarser = {"res": levels[1], "runs": c,
-                   "difference": float(np.sqrt(np.mean(((mean_front(c, T) - Z) / Z) ** 2)))}
+        coarser = {"res": levels[1], "runs": c, "difference": rms_relative(mean_front(c, T), Z)}
     return {"T": T, "Z": Z, "spread": front_spread(runs, T), "path": path, "meta": data["meta"], "runs": runs,
             "res": levels[0], "coarser": coarser}
 
@@ -526,8 +541,7 @@ def reference_error(r: dict, ref: dict) -> float:
     sel = (ref["T"] >= T[ok].min()) & (ref["T"] <= T[ok].max())
     if sel.sum() < 3:
         return math.nan
-    rel = (np.interp(ref["T"][sel], T[ok], Z[ok]) - ref["Z"][sel]) / ref["Z"][sel]
-    return float(np.sqrt(np.mean(rel**2)))
+    return rms_relative(np.interp(ref["T"][sel], T[ok], Z[ok]), ref["Z"][sel])
 
 
 def attach_reference_errors(rows: list[dict], ref: dict | None) -> None:

@@ -266,12 +266,13 @@ def main(argv=None) -> int:
     cases = [(n, dx_for(n), prec) for n in [int(s) for s in args.sizes.split(",")]
              for prec in args.precisions.split(",")]
     first_setup = {}
-    if not args.no_warm:  # untimed: one step of each case, so that the timed ones load their kernels
+    if not args.no_warm:  # untimed: a few steps of each case, so that the timed ones load their kernels
         for n, dx, prec in cases:
             r = run_child(["--child", "case", "--dx", str(dx), "--precision", prec,
                            "--steps", "1", "--repeats", "1", "--jitter", "0", *threads])
             first_setup[(n, prec)] = r["setup_s"] + r["first_step_s"]
-            print(f"{r['particles']:>8} {prec}: kernels in the cache (first set-up {r['setup_s']:.1f} s)", flush=True)
+            print(f"{r['particles']:>8} {prec}: kernels in the cache (set-up and first step "
+                  f"{first_setup[(n, prec)]:.1f} s)", flush=True)
     for n, dx, prec in cases:
         r = run_child(["--child", "case", "--dx", str(dx), "--precision", prec, *common])
         r["target"] = n
