@@ -273,7 +273,6 @@ class Simulation:
             "setup_s": self.setup_s,
             "light_passes": "serial" if self.solver.serial_light else "parallel",
             "pair_walk": "once" if self.solver.pair_once else "gather",
-            "field_layout": self.solver.state.layout,
             "loop_s": loop_s,
             "particle_steps_per_s": getattr(self, "particle_steps", 0) / loop_s if loop_s > 0 else 0.0,
             "wall_s_per_simulated_s": loop_s / self.t if self.t > 0 else math.nan,

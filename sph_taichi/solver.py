@@ -200,7 +200,7 @@ class Solver:
 
         self.serial_light = serial_light_passes(params.light_passes, self.capacity)
         self.state = ParticleState(dim, self.capacity, real, self.n_phases, sgs=self.sgs, clearance=self.clear,
-                                   shifting=self.shift, layout=params.field_layout)
+                                   shifting=self.shift)
         lo = np.minimum(particles.x.min(axis=0), params.domain_lo) if n else np.array(params.domain_lo)
         hi = np.maximum(particles.x.max(axis=0), params.domain_hi) if n else np.array(params.domain_hi)
         self.cell_min = params.support + params.link_cell_skin * params.h

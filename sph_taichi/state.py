@@ -27,20 +27,17 @@ def capacity_bucket(n: int, minimum: int = 1024) -> int:
     return int(math.ceil(size / 256.0) * 256)
 
 
-LAYOUTS = {"soa": ti.Layout.SOA, "aos": ti.Layout.AOS}
-
-
 def _signature(field):
     if isinstance(field, ti.MatrixField):
         return ("matrix" if field.ndim == 2 else "vector", field.n, field.m, field.dtype)
     return ("scalar", field.dtype)
 
 
-def _twin(field, capacity, layout):
+def _twin(field, capacity):
     if isinstance(field, ti.MatrixField):
         if field.ndim == 2:
-            return ti.Matrix.field(field.n, field.m, field.dtype, shape=capacity, layout=layout)
-        return ti.Vector.field(field.n, field.dtype, shape=capacity, layout=layout)
+            return ti.Matrix.field(field.n, field.m, field.dtype, shape=capacity)
+        return ti.Vector.field(field.n, field.dtype, shape=capacity)
     return ti.field(field.dtype, shape=capacity)
 
 
@@ -60,18 +57,14 @@ class ParticleState:
     """
 
     def __init__(self, dim: int, capacity: int, real, n_phases: int, *, sgs: bool = False,
-                 clearance: bool = False, shifting: bool = False, layout: str = "soa"):
+                 clearance: bool = False, shifting: bool = False):
         self.dim = dim
         self.capacity = capacity
         self.real = real
         self.n_phases = n_phases
         self.sgs = sgs
         self.n = ti.field(ti.i32, shape=())
-        # the vector and matrix fields' memory layout (runtime.field_layout): soa keeps each
-        # component in an array of its own, which made the neighbour walks faster on the CPU
-        self.layout = layout
-        lay = LAYOUTS[layout]
-        vec = lambda: ti.Vector.field(dim, real, shape=capacity, layout=lay)  # noqa: E731
+        vec = lambda: ti.Vector.field(dim, real, shape=capacity)  # noqa: E731
         sca = lambda: ti.field(real, shape=capacity)  # noqa: E731
         self.x, self.v, self.v_ghost, self.a = vec(), vec(), vec(), vec()
         self.rho, self.p, self.drho = sca(), sca(), sca()
@@ -81,9 +74,9 @@ class ParticleState:
         self.id = ti.field(ti.i32, shape=capacity)
         self.mu_t = sca() if sgs else None
         multi = n_phases > 1
-        self.rho_w = ti.Vector.field(n_phases, real, shape=capacity, layout=lay) if multi else None
-        self.p_w = ti.Vector.field(n_phases, real, shape=capacity, layout=lay) if multi else None
-        self.v_ghost_k = ti.Matrix.field(n_phases, dim, real, shape=capacity, layout=lay) if multi else None
+        self.rho_w = ti.Vector.field(n_phases, real, shape=capacity) if multi else None
+        self.p_w = ti.Vector.field(n_phases, real, shape=capacity) if multi else None
+        self.v_ghost_k = ti.Matrix.field(n_phases, dim, real, shape=capacity) if multi else None
         # wall clearance: a wall particle's signed distance to the surface and the outward normal;
         # for a fluid particle, between the momentum walk and the kick, its own estimates of both
         self.wall_sd = sca() if clearance else None
@@ -109,7 +102,7 @@ class ParticleState:
         for f in persistent:
             key = _signature(f)
             if key not in scratch:
-                scratch[key] = _twin(f, capacity, lay)
+                scratch[key] = _twin(f, capacity)
             self._reorder.append((f, scratch[key]))
         self._scratch = list(scratch.values())
 

@@ -350,11 +350,6 @@ class Runtime(Strict):
         "and remove_escaped) are the same up to round-off (another order of addition). auto: once on "
         "the CPU where the scene allows it, gather otherwise and always on a GPU (a strip is one GPU "
         "thread's work). The continuity walk always gathers.")
-    field_layout: Literal["soa", "aos"] = Field(
-        "soa", description="Memory layout of the particles' vector fields (position, velocity, acceleration "
-        "...): soa keeps each component in an array of its own, aos the components of a particle side by side. "
-        "The results are the same; soa made the neighbour walks faster on the CPU (docs/benchmarks.md, "
-        "section field_layout).")
 
 
 # --------------------------------------------------------------------------- render
