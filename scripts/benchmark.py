@@ -544,6 +544,32 @@ def reference_error(r: dict, ref: dict) -> float:
     return rms_relative(np.interp(ref["T"][sel], T[ok], Z[ok]), ref["Z"][sel])
 
 
+def front_lags(sel: list[dict], ref: dict) -> list[dict]:
+    """How far the dam-break fronts are from the reference's, in particle spacings of each run
+    ((Z - Z_ref) a/dx, since Z = x/a), per resolution, for the runs at the config's own h/dx that
+    reached every reference time: ``rms`` (min, median, max over the option sets) of the RMS over T,
+    ``mean`` the median of the mean signed lag, and ``spread`` the median over T of the standard
+    deviation of the option sets' fronts (None with fewer than 2 sets)."""
+    by_res: dict = {}
+    for r in sel:
+        if r.get("status") != "ok" or r.get("h_over_dx") or not r.get("front_T"):
+            continue
+        T = np.asarray(r["front_T"], dtype=float)
+        Z = np.asarray(r["front_Z"], dtype=float)
+        ok = np.isfinite(Z)
+        if ok.sum() < 2 or T[ok].min() > ref["T"].min() or T[ok].max() < ref["T"].max():
+            continue
+        by_res.setdefault(r["res"], []).append(np.interp(ref["T"], T[ok], Z[ok]))
+    out = []
+    for res in sorted(by_res):
+        lag = (np.array(by_res[res]) - ref["Z"]) * res
+        rms = np.sqrt(np.mean(lag ** 2, axis=1))
+        out.append({"res": res, "n": len(rms), "rms": (float(rms.min()), float(np.median(rms)), float(rms.max())),
+                    "mean": float(np.median(lag.mean(axis=1))),
+                    "spread": float(np.median(lag.std(axis=0))) if len(rms) > 1 else None})
+    return out
+
+
 def attach_reference_errors(rows: list[dict], ref: dict | None) -> None:
     for r in rows:
         if r["case"] == "dam_break":
@@ -793,6 +819,18 @@ def reference_text(sel: list[dict], ref: dict | None, links: dict) -> list[str]:
                       f"have a mean front {fmt(c['difference'])} from the reference's: at first order in dx that is "
                       "also about how far the reference is from the converged front, so differences between errors "
                       "smaller than that are not resolved either.")
+    lags = front_lags(sel, ref)
+    if lags:
+        lines += ["", "The fronts in particle spacings of each run, (Z - Z_ref) a/dx (the runs at the config's h/dx "
+                  "that reached every reference time; the spread is the standard deviation of the option sets' "
+                  "fronts at one time, median over T):", "",
+                  "| a/dx | option sets | RMS lag over T [dx]: least / median / largest | mean signed lag [dx], "
+                  "median | spread of the sets [dx] |", "|---|---|---|---|---|"]
+        lines += [f"| {g['res']:g} | {g['n']} | {g['rms'][0]:.2f} / {g['rms'][1]:.2f} / {g['rms'][2]:.2f} | "
+                  f"{g['mean']:+.2f} | {'-' if g['spread'] is None else format(g['spread'], '.2f')} |" for g in lags]
+        lines += ["", "A lag of the same number of spacings at every resolution is an error of first order in dx. "
+                  "Where the option sets lie within a fraction of a spacing of each other, their places rest on less "
+                  "than the one-spacing step of the front's definition (the leading particle plus half a spacing)."]
     lines.append("")
     lines += front_lines("dam_break", sel, "error_ref")
     if "ref" in links:

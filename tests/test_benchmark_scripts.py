@@ -156,6 +156,31 @@ def test_reference_error_compares_front_histories():
     assert math.isnan(benchmark.reference_error({"status": "ok"}, ref))
 
 
+def test_front_lags_count_particle_spacings_behind_the_reference():
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import benchmark
+    import numpy as np
+
+    T = np.linspace(0.0, 3.5, 61)
+    Z = 1.0 + 0.8 * T
+    inside = (T >= 0.8) & (T <= 3.3)
+    ref = {"T": T[inside], "Z": Z[inside]}
+
+    def run(res, lag, **kw):  # a front ``lag`` spacings (a/res each, Z = x/a) behind the reference
+        return {"status": "ok", "res": res, "front_T": list(T), "front_Z": list(Z - lag / res), **kw}
+
+    sel = [run(10, 2.0), run(10, 1.0), run(20, 1.5),
+           run(10, 9.0, h_over_dx=2.0),          # another h/dx: not one of the config's option sets
+           run(10, 9.0, status="unstable"),       # failed
+           {**run(10, 9.0), "front_T": list(T[T <= 2.0]), "front_Z": list((Z - 0.9)[T <= 2.0])}]  # stopped early
+    g10, g20 = benchmark.front_lags(sel, ref)
+    assert (g10["res"], g10["n"], g20["res"], g20["n"]) == (10, 2, 20, 1)
+    np.testing.assert_allclose(g10["rms"], (1.0, 1.5, 2.0), rtol=1e-9)
+    assert abs(g10["mean"] + 1.5) < 1e-9 and abs(g10["spread"] - 0.5) < 1e-9  # std of -2 and -1
+    np.testing.assert_allclose(g20["rms"], (1.5, 1.5, 1.5), rtol=1e-9)
+    assert g20["spread"] is None
+
+
 def test_dam_break_reference_fronts_give_error_ref(tmp_path):
     import json
 
