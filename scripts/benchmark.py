@@ -123,6 +123,7 @@ COLUMNS = ["case", "res", "dx", "momentum", "kernel", "precision", "arch", "back
 # ---------------------------------------------------------------------------- runs (in a worker)
 def common_overrides(spec: dict) -> list[str]:
     extra = [f"numerics.shifting={spec['shifting']!r}"] if spec.get("shifting") else []
+    extra += list(spec.get("overrides", ()))  # config overrides of a study outside the matrix
     if spec.get("h_over_dx"):
         extra.append(f"numerics.h_over_dx={spec['h_over_dx']!r}")
     return extra + [f"numerics.dx={spec['dx']!r}", f"numerics.t_end={spec['t_end']!r}",

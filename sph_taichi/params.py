@@ -81,6 +81,7 @@ class Params:
     link_cell_skin: float = 0.3    # extra link cell width in h
     light_passes: str = "auto"     # runtime.light_passes: serial, parallel or auto (Solver decides)
     pair_walk: str = "auto"        # runtime.pair_walk: gather, once or auto (Solver decides)
+    artificial_viscosity_walls: bool = True  # numerics.artificial_viscosity_walls: fluid-wall pairs in it
     air_refill: dict | None = None  # {"every": N steps, "phase": index, "lo": [...], "hi": [...]} or None
     air_prune: dict | None = None   # {"every": N steps, "phase": index, "beyond": distance in m} or None
 
@@ -219,7 +220,9 @@ def derive(scene: Scene, stage: str | None = None) -> Params:
         c0=c0, c0_source=source, u_ref=u_ref, phases=phases, gravity=g,
         wall_layers=layers, wall_thickness=layers * dx,
         continuity=num.continuity, momentum=num.momentum, sgs=num.sgs.enabled, sgs_cs=num.sgs.cs,
-        artificial_viscosity=num.artificial_viscosity, density_diffusion=num.density_diffusion,
+        artificial_viscosity=num.artificial_viscosity,
+        artificial_viscosity_walls=num.artificial_viscosity_walls,
+        density_diffusion=num.density_diffusion,
         mass_modification=num.mass_modification, background_pressure=num.background_pressure,
         cfl=num.cfl, cfl_force=num.cfl_force, cfl_viscous=num.cfl_viscous,
         dt_acoustic=lim["acoustic"], dt_force=lim["force"], dt_viscous=lim["viscous"],

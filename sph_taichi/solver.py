@@ -155,6 +155,7 @@ class Solver:
         self.pressure_term = terms.PRESSURE_TERMS[params.momentum]
         self.sgs = params.sgs
         self.av = params.artificial_viscosity > 0.0
+        self.av_walls = params.artificial_viscosity_walls  # fluid-wall pairs too (compile-time)
         self.mass_mod = params.mass_modification if self.n_phases > 1 else "none"
         self.remove_escaped = tuple(params.remove_escaped)
         # deleted light particles per phase and reason (REMOVAL_REASONS): driven into a wall layer,
@@ -671,8 +672,9 @@ class Solver:
                                                    acc.h, acc.eta2h2, acc.c_mu, gradW)
         if ti.static(self.av):
             # v_b = 0 for a wall (it is at rest); a free-slip wall exerts no tangential stress,
-            # so it takes no part in the artificial viscosity either
-            if visc:
+            # so it takes no part in the artificial viscosity either, nor does any wall with
+            # numerics.artificial_viscosity_walls false
+            if visc and (ti.static(self.av_walls) or not wall):
                 acc.a += terms.artificial_viscosity_monaghan(m_b, acc.rho, rho_b, acc.v - s.v[j], r, r2,
                                                              acc.alpha_c0_h, acc.eta2h2, gradW)
         if ti.static(self.shift):

@@ -238,6 +238,12 @@ class Numerics(Strict):
         "pairs, added to Eq. 9 (compiled out at 0). At water's viscosity the physical and sub-grid terms alone "
         "do not damp the noise of a collapsing column; 0.02 keeps the dam break stable (docs/validation.md). "
         "Set 0 for laminar viscous flows such as Poiseuille.")
+    artificial_viscosity_walls: bool = Field(
+        True, description="Whether fluid particles and the particles of no-slip walls form artificial viscosity "
+        "pairs (a wall at rest, v_b = 0). The term is first order in h, and next to a wall it acts as a friction "
+        "far above water's: in the dam break it holds the surge front back by about one particle spacing at "
+        "every resolution (docs/benchmarks.md, section wall_av). false keeps it to pairs of fluid particles; the "
+        "physical no-slip viscosity (Eq. 9 with the mirrored velocity) stays. Compiled out when false.")
     mass_modification: Literal["none", "cross", "light"] = Field(
         "none", description="Mass in cross-phase pairs of the continuity sum: none (m_b), cross (rho_a V_b "
         "for every cross-phase pair, physics.md's minimal reading of the paper), or light (min(m_b, "
