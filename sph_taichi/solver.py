@@ -670,11 +670,16 @@ class Solver:
                     v_v = self.wall_velocity(j, acc.k)
             acc.a += terms.viscous_kajtar_monaghan(m_b, acc.rho, rho_b, acc.mu, mu_b, acc.v - v_v, r, r2,
                                                    acc.h, acc.eta2h2, acc.c_mu, gradW)
-        if ti.static(self.av):
+        if ti.static(self.av and self.av_walls):
             # v_b = 0 for a wall (it is at rest); a free-slip wall exerts no tangential stress,
-            # so it takes no part in the artificial viscosity either, nor does any wall with
-            # numerics.artificial_viscosity_walls false
-            if visc and (ti.static(self.av_walls) or not wall):
+            # so it takes no part in the artificial viscosity either
+            if visc:
+                acc.a += terms.artificial_viscosity_monaghan(m_b, acc.rho, rho_b, acc.v - s.v[j], r, r2,
+                                                             acc.alpha_c0_h, acc.eta2h2, gradW)
+        if ti.static(self.av and not self.av_walls):
+            # numerics.artificial_viscosity_walls false: pairs of fluid particles only (a separate
+            # branch, so that the default compiles the same kernel as before the switch existed)
+            if visc and not wall:
                 acc.a += terms.artificial_viscosity_monaghan(m_b, acc.rho, rho_b, acc.v - s.v[j], r, r2,
                                                              acc.alpha_c0_h, acc.eta2h2, gradW)
         if ti.static(self.shift):

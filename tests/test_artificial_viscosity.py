@@ -24,10 +24,12 @@ def sliding_block(alpha: float, walls: bool, walk: str):
 
 
 def first_accelerations(scene, velocity):
-    """The accelerations of the initial state with every water particle moving at ``velocity``."""
+    """The accelerations of the initial state with every water particle moving at ``velocity`` (a
+    vector, or a function of the positions)."""
     params = derive(scene)
     particles = build_particles(scene, params)
-    particles.v[particles.kind == FLUID] = velocity
+    fluid = particles.kind == FLUID
+    particles.v[fluid] = velocity(particles.x[fluid]) if callable(velocity) else velocity
     sim = Simulation(scene, params, particles)
     snap = sim.snapshot()
     n = len(snap["x"])
@@ -57,6 +59,24 @@ def test_walls_take_part_in_the_artificial_viscosity_only_when_asked(ti64_exact,
     # about alpha c0 h u / h^2 in size: the scale of the wall friction it makes
     scale = 0.05 * params.c0 * params.h * u[0] / params.h ** 2
     assert 0.01 * scale < np.abs(drag[floor, 0]).max() < 10 * scale
+
+
+@pytest.mark.parametrize("walk", ["gather", "once"])
+def test_fluid_pairs_keep_their_artificial_viscosity_without_the_walls(ti64_exact, walk):
+    def squeeze(x):  # the block compressed along x: its own pairs approach each other
+        return np.stack([-2.0 * (x[:, 0] - 0.08), np.zeros(len(x))], axis=1)
+
+    x, kind, a_on, params = first_accelerations(sliding_block(0.05, True, walk), squeeze)
+    _, _, a_off, _ = first_accelerations(sliding_block(0.05, False, walk), squeeze)
+    _, _, a_none, _ = first_accelerations(sliding_block(0.0, True, walk), squeeze)
+    fluid = kind == FLUID
+    wall_x = x[kind == WALL]
+    far = np.array([np.min(np.linalg.norm(wall_x - p, axis=1)) >= params.support for p in x[fluid]])
+    assert far.any()
+    # away from the walls the switch changes nothing, and the artificial viscosity is at work there
+    np.testing.assert_array_equal(a_off[fluid][far], a_on[fluid][far])
+    scale = 0.05 * params.c0 * params.h * 2.0 * params.dx / params.h ** 2
+    assert np.abs(a_off[fluid][far] - a_none[fluid][far]).max() > 0.01 * scale
 
 
 def test_the_key_reaches_the_parameters_and_defaults_to_on():

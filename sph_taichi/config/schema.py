@@ -241,8 +241,8 @@ class Numerics(Strict):
     artificial_viscosity_walls: bool = Field(
         True, description="Whether fluid particles and the particles of no-slip walls form artificial viscosity "
         "pairs (a wall at rest, v_b = 0). The term is first order in h, and next to a wall it acts as a friction "
-        "far above water's: in the dam break it holds the surge front back by about one particle spacing at "
-        "every resolution (docs/benchmarks.md, section wall_av). false keeps it to pairs of fluid particles; the "
+        "far above water's: in the dam break at a/dx = 40 and 73 it holds the surge front back by about two "
+        "particle spacings (docs/benchmarks.md, section wall_av). false keeps it to pairs of fluid particles; the "
         "physical no-slip viscosity (Eq. 9 with the mirrored velocity) stays. Compiled out when false.")
     mass_modification: Literal["none", "cross", "light"] = Field(
         "none", description="Mass in cross-phase pairs of the continuity sum: none (m_b), cross (rho_a V_b "
