@@ -531,18 +531,25 @@ def load_reference(out: Path) -> dict | None:
 def reference_error(r: dict, ref: dict) -> float:
     """RMS relative difference of a run's front Z(T) from the reference's, at the reference's
     times that the run reached (nan for a failed run or fewer than 3 such times)."""
-    T, Z = r.get("front_T"), r.get("front_Z")
-    if r.get("status") != "ok" or not T:
+    front = found_front(r)
+    if front is None:
         return math.nan
-    T = np.asarray(T, dtype=float)
-    Z = np.asarray(Z, dtype=float)  # a front that was not found (nan, or None from JSON) is nan
-    ok = np.isfinite(Z)
-    if ok.sum() < 2:
-        return math.nan
-    sel = (ref["T"] >= T[ok].min()) & (ref["T"] <= T[ok].max())
+    T, Z = front
+    sel = (ref["T"] >= T.min()) & (ref["T"] <= T.max())
     if sel.sum() < 3:
         return math.nan
-    return rms_relative(np.interp(ref["T"][sel], T[ok], Z[ok]), ref["Z"][sel])
+    return rms_relative(np.interp(ref["T"][sel], T, Z), ref["Z"][sel])
+
+
+def found_front(r: dict) -> tuple[np.ndarray, np.ndarray] | None:
+    """A finished run's front history (T, Z) at the times its front was found (a front that was
+    not found is nan, or None from JSON); None for a failed run or fewer than 2 such times."""
+    if r.get("status") != "ok" or not r.get("front_T"):
+        return None
+    T = np.asarray(r["front_T"], dtype=float)
+    Z = np.asarray(r["front_Z"], dtype=float)
+    ok = np.isfinite(Z)
+    return (T[ok], Z[ok]) if ok.sum() >= 2 else None
 
 
 def front_lags(sel: list[dict], ref: dict) -> list[dict]:
@@ -553,14 +560,10 @@ def front_lags(sel: list[dict], ref: dict) -> list[dict]:
     deviation of the option sets' fronts (None with fewer than 2 sets)."""
     by_res: dict = {}
     for r in sel:
-        if r.get("status") != "ok" or r.get("h_over_dx") or not r.get("front_T"):
+        front = None if r.get("h_over_dx") else found_front(r)
+        if front is None or front[0].min() > ref["T"].min() or front[0].max() < ref["T"].max():
             continue
-        T = np.asarray(r["front_T"], dtype=float)
-        Z = np.asarray(r["front_Z"], dtype=float)
-        ok = np.isfinite(Z)
-        if ok.sum() < 2 or T[ok].min() > ref["T"].min() or T[ok].max() < ref["T"].max():
-            continue
-        by_res.setdefault(r["res"], []).append(np.interp(ref["T"], T[ok], Z[ok]))
+        by_res.setdefault(r["res"], []).append(np.interp(ref["T"], *front))
     out = []
     for res in sorted(by_res):
         lag = (np.array(by_res[res]) - ref["Z"]) * res

@@ -45,13 +45,12 @@ def specs(resolutions, all_options: bool = False) -> list[dict]:
 
 
 def lag_dx(run: dict, ref: dict) -> float:
-    """Mean of (Z - Z_ref) a/dx over the reference's times: how many particle spacings the front trails."""
-    import numpy as np
+    """Mean of (Z - Z_ref) a/dx over the reference's times: how many particle spacings the front
+    trails (benchmark.front_lags for this one run; nan if it did not reach every reference time)."""
+    import benchmark
 
-    if run.get("status") != "ok" or not run.get("front_T"):
-        return float("nan")
-    Z = np.interp(ref["T"], run["front_T"], run["front_Z"])
-    return float(np.mean((Z - ref["Z"]) * run["res"]))
+    lags = benchmark.front_lags([run], ref)
+    return lags[0]["mean"] if lags else float("nan")
 
 
 def main(argv=None) -> int:
