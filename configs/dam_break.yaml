@@ -25,6 +25,10 @@ numerics:
   # acoustic step limit dt <= cfl h/(c0 + |v|max): 0.6 gives the front error of 0.2 in a third
   # of the steps (docs/benchmarks.md, time to solution); runs to 1 s are stable at 0.8 as well
   cfl: 0.6
+  # the artificial viscosity between water and the no-slip walls is a friction of first order in h
+  # (alpha c0 h / 8, 156 times water's viscosity at a/dx = 73): without those pairs the front trails
+  # the a/dx = 292 reference by 0.2-0.5 instead of 2 particle spacings (docs/benchmarks.md, wall_av)
+  artificial_viscosity_walls: false
   t_end: 1.0
 output:
   interval: 0.02
