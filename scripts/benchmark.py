@@ -431,6 +431,25 @@ REF_KEYS = ("momentum", "kernel", "precision", "arch", "res", "dx", "threads", "
             "error_alt", "note", "front_T", "front_Z")
 
 
+def av_walls(spec: dict) -> bool:
+    """numerics.artificial_viscosity_walls of the dam-break scene of ``spec`` (the config and its
+    overrides): whether the no-slip walls take part in the artificial viscosity."""
+    from sph_taichi.config import load_scene
+
+    return load_scene(CONFIGS / "dam_break.yaml", common_overrides(spec)).numerics.artificial_viscosity_walls
+
+
+def walls_text(ref: dict) -> str:
+    """How the reference runs treated the walls in the artificial viscosity (files made before the
+    key was recorded had the walls in: the key's default, and no config set it then)."""
+    seen = {r.get("artificial_viscosity_walls", True) for r in ref["runs"]}
+    if seen == {True}:
+        return "the walls in the artificial viscosity"
+    if seen == {False}:
+        return "the walls out of the artificial viscosity"
+    return "runs with and without the walls in the artificial viscosity"
+
+
 def run_reference(args) -> int:
     """The dam break at a/dx = args.res with each of REF_OPTIONS, written to <out>/REF_FILE. Runs
     at other resolutions already in that file are kept (the finest is the reference; the next
@@ -455,7 +474,8 @@ def run_reference(args) -> int:
                 print(f"reference run {label(rec)} did not finish: {rec.get('message', '')}; nothing written",
                       file=sys.stderr)
                 return 1
-            runs.append({**{k: rec.get(k) for k in REF_KEYS}, "command": meta["command"], "date": meta["date"]})
+            runs.append({**{k: rec.get(k) for k in REF_KEYS}, "command": meta["command"], "date": meta["date"],
+                         "artificial_viscosity_walls": av_walls(todo[len(runs)])})
     meta["elapsed_s"] = time.perf_counter() - started
     args.out.mkdir(parents=True, exist_ok=True)
     path = args.out / REF_FILE
@@ -813,7 +833,7 @@ def reference_text(sel: list[dict], ref: dict | None, links: dict) -> list[str]:
         return f"`{group[0].get('command', ref['meta']['command'])}`, {group[0].get('date', ref['meta']['date'])}"
 
     lines = [f"error_ref: RMS relative difference of Z(T) from the reference front, the mean of {len(runs)} runs at "
-             f"a/dx = {ref['res']:g} ({made(runs)}; {how(runs)}), at its "
+             f"a/dx = {ref['res']:g} ({made(runs)}; {how(runs)}; {walls_text(ref)}), at its "
              f"{len(ref['T'])} output times in {REF_T_RANGE[0]:g} <= T <= {REF_T_RANGE[1]:g}, unshifted. Half the "
              f"difference of the reference runs is {fmt(ref['spread'])} (RMS, relative): errors near that are not "
              "resolved."]
