@@ -7,8 +7,9 @@ The artificial viscosity (alpha = 0.02) makes pairs of approaching particles; a 
 that a sliding water particle approaches is such a pair, so next to a no-slip wall the term acts as a
 friction, of first order in h like the term itself. The dam break of the benchmark matrix (shipped
 options, t_end = 0.3 s, each run a process of its own, as in scripts/benchmark.py) is run three ways at
-each resolution: the walls in the artificial viscosity (shipped), the walls out of it (the physical no-slip
-viscosity stays), and a free-slip tank (no viscous term and no artificial viscosity with the walls).
+each resolution: the walls in the artificial viscosity, the walls out of it (the physical no-slip
+viscosity stays; what configs/dam_break.yaml runs), and a free-slip tank (no viscous term and no
+artificial viscosity with the walls).
 Each run's front is compared with Martin and Moyce (best time shift, as `error`) and with the converged
 reference front of docs/dam_break_reference.json (error_ref, and the mean lag in particle spacings).
 Writes the `wall_av` section of docs/benchmarks.md and docs/benchmark_wall_av.json.
@@ -26,10 +27,19 @@ sys.path.insert(0, str(ROOT / "scripts"))
 sys.path.insert(0, str(ROOT))
 
 VARIANTS = {
-    "walls in (shipped)": [],
+    "walls in": ["numerics.artificial_viscosity_walls=true"],
     "walls out": ["numerics.artificial_viscosity_walls=false"],
     "free-slip tank": ["solids.0.condition=free_slip"],
 }
+
+
+def shipped_variant() -> str:
+    """The variant that configs/dam_break.yaml itself runs."""
+    import benchmark
+    from sph_taichi.config import load_scene
+
+    return "walls in" if load_scene(benchmark.CONFIGS / "dam_break.yaml").numerics.artificial_viscosity_walls \
+        else "walls out"
 
 
 def specs(resolutions, all_options: bool = False) -> list[dict]:
@@ -66,6 +76,7 @@ def main(argv=None) -> int:
                          "and its Pareto front of run time against error_ref (section wall_av_matrix)")
     args = ap.parse_args(argv)
     todo = specs(args.res, args.all_options)
+    shipped = shipped_variant()
     if not todo:
         print(f"benchmark_wall_av.py: the matrix has no dam-break resolution among --res {args.res}", file=sys.stderr)
         return 2
@@ -85,7 +96,8 @@ def main(argv=None) -> int:
         ["a/dx", "options" if args.all_options else "artificial viscosity", "status", "steps", "run [s]",
          "error (Martin and Moyce, best shift)", "best shift", "error_ref", "mean lag behind the reference [dx]"],
         [[f"{r['res']:g}", (benchmark.label(r) + (" (shipped)" if r["default"] else "")) if args.all_options
-          else r["variant"], r["status"], f"{r.get('steps', 0):,}", benchmark.fmt(r.get("run_s"), ".2f"),
+          else r["variant"] + (" (shipped)" if r["variant"] == shipped else ""), r["status"],
+          f"{r.get('steps', 0):,}", benchmark.fmt(r.get("run_s"), ".2f"),
           benchmark.fmt(r["error"]), r.get("note", "").replace("best shift ", ""), benchmark.fmt(r["error_ref"]),
           f"{r['lag_dx']:+.2f}"] for r in rows])
     if args.all_options:
@@ -93,8 +105,8 @@ def main(argv=None) -> int:
         table += ("\n\nPareto front (run time, error_ref), the walls out of the artificial viscosity for every set: "
                   + (", ".join(f"{benchmark.label(r)} at {r['res']:g}" for r in front) or "none") + ".\n\n"
                   + "Shipped options (error_ref): " + benchmark.default_verdict("dam_break", rows, "error_ref") + "\n")
-    where = (f"the reference front of `{benchmark.REF_FILE}` (a/dx = {ref['res']:g}, made with the walls in the "
-             "artificial viscosity)") if ref is not None else "no reference front (error_ref is nan)"
+    where = (f"the reference front of `{benchmark.REF_FILE}` (a/dx = {ref['res']:g}, made with "
+             f"{benchmark.walls_text(ref)})") if ref is not None else "no reference front (error_ref is nan)"
     title = ("Every option set with the walls out of the artificial viscosity" if args.all_options
              else "The walls in the artificial viscosity (numerics.artificial_viscosity_walls)")
     what = ("every option set of the matrix's dam break (t_end = 0.3 s) with `numerics.artificial_viscosity_walls: "
