@@ -156,6 +156,25 @@ def test_reference_error_compares_front_histories():
     assert math.isnan(benchmark.reference_error({"status": "ok"}, ref))
 
 
+def test_reference_says_how_its_runs_treated_the_walls():
+    """The reference runs record numerics.artificial_viscosity_walls of their scene; a file from
+    before the key existed had the walls in (the default, which no config set then)."""
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import benchmark
+
+    spec = benchmark.make_spec("dam_break", 10, 0.3, "paper", "cubic_spline", "f32", "cpu")
+    shipped = benchmark.av_walls(spec)
+    assert benchmark.av_walls({**spec, "overrides": ["numerics.artificial_viscosity_walls=true"]}) is True
+    assert benchmark.av_walls({**spec, "overrides": ["numerics.artificial_viscosity_walls=false"]}) is False
+    assert shipped is False  # configs/dam_break.yaml leaves the walls out
+    old = {"runs": [{"res": 292}, {"res": 292}]}
+    assert benchmark.walls_text(old) == "the walls in the artificial viscosity"
+    out = {"runs": [{"artificial_viscosity_walls": False}] * 2}
+    assert benchmark.walls_text(out) == "the walls out of the artificial viscosity"
+    mixed = {"runs": [{"artificial_viscosity_walls": False}, {}]}
+    assert benchmark.walls_text(mixed).startswith("runs with and without")
+
+
 def test_front_lags_count_particle_spacings_behind_the_reference():
     sys.path.insert(0, str(ROOT / "scripts"))
     import benchmark
