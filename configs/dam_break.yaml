@@ -27,7 +27,8 @@ numerics:
   cfl: 0.6
   # the artificial viscosity between water and the no-slip walls is a friction of first order in h
   # (alpha c0 h / 8, 156 times water's viscosity at a/dx = 73): without those pairs the front trails
-  # the a/dx = 292 reference by 0.2-0.5 instead of 2 particle spacings (docs/benchmarks.md, wall_av)
+  # the a/dx = 292 reference by 1.4 instead of 2.5-3 particle spacings at a/dx = 40 and 73
+  # (docs/benchmarks.md, wall_av)
   artificial_viscosity_walls: false
   t_end: 1.0
 output:

@@ -241,7 +241,7 @@ class Numerics(Strict):
     artificial_viscosity_walls: bool = Field(
         True, description="Whether fluid particles and the particles of no-slip walls form artificial viscosity "
         "pairs (a wall at rest, v_b = 0). The term is first order in h, and next to a wall it acts as a friction "
-        "far above water's: in the dam break at a/dx = 40 and 73 it holds the surge front back by about two "
+        "far above water's: in the dam break at a/dx = 40 and 73 it holds the surge front back by 1.1 to 1.6 "
         "particle spacings (docs/benchmarks.md, section wall_av). false keeps it to pairs of fluid particles; the "
         "physical no-slip viscosity (Eq. 9 with the mirrored velocity) stays. Compiled out when false. "
         "configs/dam_break.yaml sets false; the other shipped configs keep the default.")
