@@ -466,7 +466,7 @@ def run_reference(args) -> int:
             "date": datetime.date.today().isoformat(), "machine": machine()}
     runs = []
     with mp.get_context("spawn").Pool(1, maxtasksperchild=1) as pool:
-        for rec in pool.imap(run_one, todo):
+        for spec, rec in zip(todo, pool.imap(run_one, todo)):
             print(f"  {label(rec):28s} {rec['status']:8s} {rec.get('particles', '-')} particles, "
                   f"{rec.get('steps', '-')} steps, loop {fmt(rec.get('loop_s'), '.1f')} s, front error against "
                   f"Martin and Moyce {fmt(rec['error'])}", flush=True)
@@ -475,7 +475,7 @@ def run_reference(args) -> int:
                       file=sys.stderr)
                 return 1
             runs.append({**{k: rec.get(k) for k in REF_KEYS}, "command": meta["command"], "date": meta["date"],
-                         "artificial_viscosity_walls": av_walls(todo[len(runs)])})
+                         "artificial_viscosity_walls": av_walls(spec)})
     meta["elapsed_s"] = time.perf_counter() - started
     args.out.mkdir(parents=True, exist_ok=True)
     path = args.out / REF_FILE

@@ -33,13 +33,11 @@ VARIANTS = {
 }
 
 
-def shipped_variant() -> str:
-    """The variant that configs/dam_break.yaml itself runs."""
+def shipped_variant(spec: dict) -> str:
+    """The variant that configs/dam_break.yaml itself runs (``spec``: a run of the study)."""
     import benchmark
-    from sph_taichi.config import load_scene
 
-    return "walls in" if load_scene(benchmark.CONFIGS / "dam_break.yaml").numerics.artificial_viscosity_walls \
-        else "walls out"
+    return "walls in" if benchmark.av_walls({**spec, "overrides": []}) else "walls out"
 
 
 def specs(resolutions, all_options: bool = False) -> list[dict]:
@@ -76,10 +74,10 @@ def main(argv=None) -> int:
                          "and its Pareto front of run time against error_ref (section wall_av_matrix)")
     args = ap.parse_args(argv)
     todo = specs(args.res, args.all_options)
-    shipped = shipped_variant()
     if not todo:
         print(f"benchmark_wall_av.py: the matrix has no dam-break resolution among --res {args.res}", file=sys.stderr)
         return 2
+    shipped = shipped_variant(todo[0])
     ref = benchmark.load_reference(Path(args.out))
     started = time.time()
     rows = []
