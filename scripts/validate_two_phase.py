@@ -3,6 +3,7 @@ the single-phase run and Martin and Moyce, and the Rayleigh-Taylor interface at 
 
     python scripts/validate_two_phase.py                # default resolutions (about an hour on 2 cores)
     python scripts/validate_two_phase.py --dx 0.004     # coarser and faster
+    python scripts/validate_two_phase.py --skip-rt --set numerics.artificial_viscosity_walls=false
 
 Writes PNGs under docs/images/ and the two_phase and rayleigh_taylor sections of
 docs/validation.md. Every number comes from the runs made here.
@@ -99,6 +100,8 @@ def main(argv=None) -> int:
     ap.add_argument("--remark", default="", help="a sentence for the doc, e.g. how reused folders were made")
     ap.add_argument("--reuse-case", action="append", default=[], metavar="LABEL",
                     help="measure this case (e.g. 'single phase') from its folder in --runs and run the others")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="overrides",
+                    help="a config override for every case (e.g. numerics.artificial_viscosity_walls=false)")
     args = ap.parse_args(argv)
     argv_used = list(sys.argv[1:] if argv is None else argv)
     if "--remark" in argv_used:  # the remark is printed as a sentence of its own
@@ -110,7 +113,8 @@ def main(argv=None) -> int:
     runs = Path(args.runs)
     images = ROOT / "docs" / "images"
     images.mkdir(parents=True, exist_ok=True)
-    base = [f"numerics.t_end={args.t_end}", "output.interval=0.005"] + ([f"numerics.dx={args.dx}"] if args.dx else [])
+    base = ([f"numerics.t_end={args.t_end}", "output.interval=0.005"]
+            + ([f"numerics.dx={args.dx}"] if args.dx else []) + args.overrides)
     table = read_reference_csv(ROOT.parent / "shared" / "data" / "martin_moyce_1952_n2_2_a2.25in_front_table2.csv")
     cases = [("single phase", "dam_break_obstacle.yaml", []),
              ("two phase 1:1000", "dam_break_obstacle_two_phase.yaml", []),
