@@ -2,6 +2,7 @@
 
     python scripts/benchmark_half_stencil.py                     # 12k and 78k particles, 1 and 2 threads
     python scripts/benchmark_half_stencil.py --sizes 60x50 --threads 1 --repeats 3
+    python scripts/benchmark_half_stencil.py --lists 0.3   # and the walks over Verlet lists (2h + 0.3h)
 
 Not the solver: a jittered 2D lattice (dx = 1, h = 1.3 dx, cells 2h + 0.3h, the rows of cells
 contiguous in memory as in sph_taichi.neighbors) and a pair term shaped like the momentum walk's
@@ -19,6 +20,10 @@ With uniform density and pressure the pair term is antisymmetric and both walks 
 same sums, which the script checks. The two walks take turns; a time is the median of --repeats
 calls. Writes docs/benchmark_half_stencil.json and the `half_stencil` section of
 docs/benchmarks.md. Wall-clock: run it on an idle machine.
+
+With --lists SKIN the same walks are also run over Verlet lists (the particles within 2h + SKIN h,
+made from the cells; see ``list_walks``), with the time to make the lists, and the results go to
+docs/benchmark_verlet_list.json and the `verlet_list` section instead.
 """
 from __future__ import annotations
 
@@ -32,7 +37,8 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 
-def child(threads: int, nx: int, ny: int, repeats: int) -> dict:
+def child(threads: int, nx: int, ny: int, repeats: int, lists: float | None = None) -> dict:
+    """The walks on one lattice; with ``lists`` (the list skin in h) also the Verlet-list walks."""
     import numpy as np
     import taichi as ti
 
@@ -133,6 +139,11 @@ def child(threads: int, nx: int, ny: int, repeats: int) -> dict:
                         cell_pairs(cx, cy)
 
     walks = {"full": full, "half": half}
+    info = {}
+    if lists is not None:
+        extra, info = list_walks(x, n, cs, ncx, ncy, ncx3, ncy2, cell, (support + lists * h) ** 2, s2, pair,
+                                 rho, repeats)
+        walks.update(extra)
     for f in walks.values():
         f()
     ti.sync()
@@ -146,13 +157,289 @@ def child(threads: int, nx: int, ny: int, repeats: int) -> dict:
     # the same sums: with uniform density and pressure the pair term is antisymmetric
     rho.fill(1000.0)
     p.fill(50.0)
-    full()
-    half()
+    for f in walks.values():
+        f()
     ti.sync()
     af, ah = a_full.to_numpy(), a_half.to_numpy()
-    return {"threads": threads, "particles": n, "ms": ms,
-            "ms_median": {k: float(np.median(val)) for k, val in ms.items()},
-            "max_difference": float(np.abs(af - ah).max()), "max_sum": float(np.abs(af).max())}
+    res = {"threads": threads, "particles": n, "ms": ms,
+           "ms_median": {k: float(np.median(val)) for k, val in ms.items()},
+           "max_difference": float(np.abs(af - ah).max()), "max_sum": float(np.abs(af).max())}
+    if info:
+        # a list walk must give its cell walk's sums: the same pairs in the same order
+        sums = info.pop("sums")
+        res.update(info, list_skin_h=lists, list_difference={
+            k: float(np.abs(sums[k].to_numpy() - (af if "full" in k else ah)).max()) for k in sums})
+    return res
+
+
+def list_walks(x, n, cs, ncx, ncy, ncx3, ncy2, cell, rl2, s2, pair, rho, repeats):
+    """Verlet lists made from the link cells, and the walks over them (``--lists``).
+
+    A list holds, for every particle, the particles within rl = 2h + skin of it at the time it is
+    made (compressed rows: an offset per particle, then the neighbour indices): "full" every such
+    particle of the 3 x 3 cells (for a gather walk), "half" only those of the half stencil of the
+    pair-once walk (each pair once). The list walks compute the same pair term as the cell walks,
+    either testing r < 2h ("test") or not ("no test": the cubic spline's gradient is zero beyond 2h,
+    so a pair outside adds an exact zero and the sum is the same). Returns the walks and the
+    build times and sizes of the two lists.
+    """
+    import numpy as np
+    import taichi as ti
+
+    per = int(np.ceil(np.pi * rl2 * 1.3)) + 8  # room per particle (dx = 1), checked after the count
+    off = {k: ti.field(ti.i32, n + 1) for k in ("full", "half")}
+    nbr = {"full": ti.field(ti.i32, n * per), "half": ti.field(ti.i32, n * per // 2 + 8)}
+    out = {k: ti.Vector.field(2, ti.f32, n)
+           for k in ("list_full", "list_full_nt", "list_half", "list_half_nt", "compact_full", "compact_half")}
+
+    @ti.func
+    def cell_of(xi):
+        cx = ti.min(ti.max(ti.cast(ti.floor(xi[0] / cell), ti.i32), 0), ncx - 1)
+        cy = ti.min(ti.max(ti.cast(ti.floor(xi[1] / cell), ti.i32), 0), ncy - 1)
+        return cx, cy
+
+    def make_pass(kind, write):
+        o, nb = off[kind], nbr[kind]
+
+        @ti.func
+        def scan_row(i, xi, lo, hi, c):
+            for j in range(lo, hi):
+                r = xi - x[j]
+                if r.dot(r) < rl2 and j != i:
+                    if ti.static(write):
+                        nb[o[i] + c] = j
+                    c += 1
+            return c
+
+        @ti.kernel
+        def pass_():
+            for i in range(n):
+                xi = x[i]
+                cx, cy = cell_of(xi)
+                c = 0
+                if ti.static(kind == "full"):
+                    for dy in ti.static(range(-1, 2)):
+                        yy = cy + dy
+                        if 0 <= yy < ncy:
+                            c = scan_row(i, xi, cs[ti.max(cx - 1, 0) + ncx * yy],
+                                         cs[ti.min(cx + 1, ncx - 1) + ncx * yy + 1], c)
+                else:
+                    c = scan_row(i, xi, i + 1, cs[ti.min(cx + 1, ncx - 1) + ncx * cy + 1], c)
+                    if cy + 1 < ncy:
+                        up = ncx * (cy + 1)
+                        c = scan_row(i, xi, cs[ti.max(cx - 1, 0) + up], cs[ti.min(cx + 1, ncx - 1) + up + 1],
+                                     c)
+                if ti.static(not write):
+                    o[i + 1] = c
+        return pass_
+
+    def make_scan(o):
+        @ti.kernel
+        def scan():
+            ti.loop_config(serialize=True)
+            for _ in range(1):
+                o[0] = 0
+                for i in range(n):
+                    o[i + 1] += o[i]
+        return scan
+
+    def builder(kind):
+        count, scan, fill = make_pass(kind, False), make_scan(off[kind]), make_pass(kind, True)
+
+        def build():
+            count()
+            scan()
+            fill()
+        return build
+
+    builds = {k: builder(k) for k in ("full", "half")}
+
+    def make_full(test):
+        dst = out["list_full" if test else "list_full_nt"]
+        o, nb = off["full"], nbr["full"]
+
+        @ti.kernel
+        def walk():
+            for i in range(n):
+                xi = x[i]
+                acc = ti.Vector.zero(ti.f32, 2)
+                for k in range(o[i], o[i + 1]):
+                    j = nb[k]
+                    r = xi - x[j]
+                    r2 = r.dot(r)
+                    if ti.static(test):
+                        if r2 < s2:
+                            acc += pair(i, j, r, r2)
+                    else:
+                        acc += pair(i, j, r, r2)
+                dst[i] = acc
+        return walk
+
+    def make_half(test):
+        dst = out["list_half" if test else "list_half_nt"]
+        o, nb = off["half"], nbr["half"]
+
+        @ti.func
+        def one(i, j, xi):
+            r = xi - x[j]
+            f = pair(i, j, r, r.dot(r))
+            dst[j] = dst[j] - f * (rho[i] / rho[j])
+            return f
+
+        @ti.kernel
+        def walk():
+            for i in range(n):
+                dst[i] = ti.Vector.zero(ti.f32, 2)
+            for oy in ti.static(range(2)):
+                for ox in ti.static(range(3)):
+                    for k in range(ncx3 * ncy2):
+                        cx = 3 * (k % ncx3) + ox
+                        cy = 2 * (k // ncx3) + oy
+                        if cx < ncx and cy < ncy:
+                            c = cx + ncx * cy
+                            for i in range(cs[c], cs[c + 1]):
+                                xi = x[i]
+                                acc = ti.Vector.zero(ti.f32, 2)
+                                for m in range(o[i], o[i + 1]):
+                                    j = nb[m]
+                                    if ti.static(test):
+                                        r = xi - x[j]
+                                        if r.dot(r) < s2:
+                                            acc += one(i, j, xi)
+                                    else:
+                                        acc += one(i, j, xi)
+                                dst[i] = dst[i] + acc
+        return walk
+
+    def make_compacted(kind, room):
+        """A cell walk in two stages per particle: its candidates within 2h are collected into a
+        local buffer without a branch (every candidate is stored, the count advances only for a
+        neighbour), then the pair term runs over the buffer without a test; a full buffer is
+        emptied the same way (a branch that is almost never taken)."""
+        dst = out["compact_" + kind]
+
+        @ti.func
+        def flush(i, xi, buf, c):
+            acc = ti.Vector.zero(ti.f32, 2)
+            for m in range(c):
+                j = buf[m]
+                r = xi - x[j]
+                f = pair(i, j, r, r.dot(r))
+                acc += f
+                if ti.static(kind == "half"):
+                    dst[j] = dst[j] - f * (rho[i] / rho[j])
+            return acc
+
+        @ti.func
+        def gather(i, xi, lo, hi, buf, c, acc):
+            for j in range(lo, hi):
+                r = xi - x[j]
+                r2 = r.dot(r)
+                buf[c] = j
+                c += ti.select((r2 < s2) & (r2 > 0.0), 1, 0)
+                if c == room:
+                    acc += flush(i, xi, buf, c)
+                    c = 0
+            return buf, c, acc
+
+        @ti.func
+        def particle(i):
+            xi = x[i]
+            cx, cy = cell_of(xi)
+            buf = ti.Vector.zero(ti.i32, room)
+            c = 0
+            acc = ti.Vector.zero(ti.f32, 2)
+            if ti.static(kind == "full"):
+                for dy in ti.static(range(-1, 2)):
+                    yy = cy + dy
+                    if 0 <= yy < ncy:
+                        buf, c, acc = gather(i, xi, cs[ti.max(cx - 1, 0) + ncx * yy],
+                                             cs[ti.min(cx + 1, ncx - 1) + ncx * yy + 1], buf, c, acc)
+            else:
+                buf, c, acc = gather(i, xi, i + 1, cs[ti.min(cx + 1, ncx - 1) + ncx * cy + 1], buf, c, acc)
+                if cy + 1 < ncy:
+                    up = ncx * (cy + 1)
+                    buf, c, acc = gather(i, xi, cs[ti.max(cx - 1, 0) + up], cs[ti.min(cx + 1, ncx - 1) + up + 1],
+                                         buf, c, acc)
+            return acc + flush(i, xi, buf, c)
+
+        @ti.kernel
+        def walk():
+            if ti.static(kind == "full"):
+                for i in range(n):
+                    dst[i] = particle(i)
+            else:
+                for i in range(n):
+                    dst[i] = ti.Vector.zero(ti.f32, 2)
+                for oy in ti.static(range(2)):
+                    for ox in ti.static(range(3)):
+                        for k in range(ncx3 * ncy2):
+                            cx = 3 * (k % ncx3) + ox
+                            cy = 2 * (k // ncx3) + oy
+                            if cx < ncx and cy < ncy:
+                                c = cx + ncx * cy
+                                for i in range(cs[c], cs[c + 1]):
+                                    dst[i] = dst[i] + particle(i)
+        return walk
+
+    for kind, b in builds.items():
+        off[kind].fill(0)
+        b()
+        total = int(off[kind][n])
+        if total > nbr[kind].shape[0]:
+            raise RuntimeError(f"{kind} list: {total} entries exceed the room for {nbr[kind].shape[0]}")
+    ti.sync()
+    build_ms = {k: [] for k in builds}
+    for _ in range(repeats):
+        for k, b in builds.items():
+            t0 = time.perf_counter()
+            b()
+            ti.sync()
+            build_ms[k].append((time.perf_counter() - t0) * 1e3)
+    entries = {k: int(off[k][n]) / n for k in builds}
+    walks = {"list_full": make_full(True), "list_full_nt": make_full(False),
+             "list_half": make_half(True), "list_half_nt": make_half(False),
+             "compact_full": make_compacted("full", 32), "compact_half": make_compacted("half", 16)}
+    info = {"build_ms": build_ms, "build_ms_median": {k: float(np.median(v)) for k, v in build_ms.items()},
+            "entries_per_particle": entries, "sums": out}
+    return walks, info
+
+
+def save_lists(args, argv, results, started) -> int:
+    """The section verlet_list: the list walks beside the cell walks, and what a list costs."""
+    from _common import load_average, save_benchmark, short_machine
+
+    rows = ["| threads | particles | gather: cells / compacted / list, test / list, no test [ms] "
+            "| pair once: cells / compacted / list, test / list, no test [ms] | build full / half list [ms] "
+            "| entries per particle, full / half | list bytes per particle, full / half |",
+            "|---|---|---|---|---|---|---|"]
+    for r in results:
+        m, b, e = r["ms_median"], r["build_ms_median"], r["entries_per_particle"]
+        rows.append(f"| {r['threads']} | {r['particles']:,} | {m['full']:.2f} / {m['compact_full']:.2f} / "
+                    f"{m['list_full']:.2f} / {m['list_full_nt']:.2f} | {m['half']:.2f} / {m['compact_half']:.2f} / "
+                    f"{m['list_half']:.2f} / {m['list_half_nt']:.2f} | {b['full']:.2f} / {b['half']:.2f} | "
+                    f"{e['full']:.1f} / {e['half']:.1f} | {4 * (e['full'] + 1):.0f} / {4 * (e['half'] + 1):.0f} |")
+    worst = max(max(r["list_difference"].values()) for r in results)
+    largest = max(r["max_sum"] for r in results)
+    machine, load = short_machine(), load_average()
+    text = f"""## Verlet lists: the walks over a neighbour list (stand-alone micro-benchmark)
+
+Command: `python scripts/benchmark_half_stencil.py {' '.join(argv if argv is not None else sys.argv[1:])}`
+({time.strftime('%Y-%m-%d %H:%M')}, {machine}, load average {load:.1f} at the end, {time.time() - started:.0f} s
+in all). The lattice and pair term of the half-stencil section; the lists hold the particles within
+2h + {args.lists:g} h of each particle, made from the link cells (a count pass, a serial prefix sum, a fill
+pass), "full" for a gather walk and "half" for the pair-once walk. A list walk either tests r < 2h for
+each entry ("test") or adds every entry (the spline's gradient is an exact zero beyond 2h).
+"Compacted" is a cell walk without a list: a particle's candidates within 2h are first collected
+into a local buffer without a branch, then the pair term runs over the buffer without a test. Medians
+of {args.repeats} calls per walk, the walks taking turns. Every list walk gave its cell walk's sums
+(largest difference {worst:.1e}, of sums up to {largest:.1e}: the rounding of f32). Bytes per
+particle: the offset and the entries, 4 B each.
+
+{chr(10).join(rows)}
+"""
+    save_benchmark(args.out, "verlet_list", machine, results, text)
+    return 0
 
 
 def main(argv=None) -> int:
@@ -161,11 +448,13 @@ def main(argv=None) -> int:
     ap.add_argument("--threads", default="1,2")
     ap.add_argument("--repeats", type=int, default=15)
     ap.add_argument("--out", default=str(ROOT / "docs"))
+    ap.add_argument("--lists", type=float, metavar="SKIN",
+                    help="also the Verlet-list walks, lists to 2h + SKIN h (section verlet_list)")
     ap.add_argument("--child", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child:
         t, nx, ny = (int(v) for v in args.child.split(","))
-        print("RESULT " + json.dumps(child(t, nx, ny, args.repeats)))
+        print("RESULT " + json.dumps(child(t, nx, ny, args.repeats, args.lists)))
         return 0
     from _common import child_result, load_average, save_benchmark, short_machine
 
@@ -175,7 +464,7 @@ def main(argv=None) -> int:
         for size in args.sizes.split(","):
             nx, ny = (int(v) for v in size.split("x"))
             r, stderr = child_result([sys.executable, __file__, "--child", f"{t},{nx},{ny}", "--repeats",
-                                      str(args.repeats)])
+                                      str(args.repeats)] + ([] if args.lists is None else ["--lists", str(args.lists)]))
             if r is None:
                 print(f"{t} threads, {size}: failed\n{stderr[-2000:]}", file=sys.stderr)
                 return 1
@@ -184,6 +473,8 @@ def main(argv=None) -> int:
             print(f"{t} thread(s), {r['particles']:,} particles: full {m['full']:.2f} ms, half {m['half']:.2f} ms "
                   f"(half / full {m['half'] / m['full']:.2f}); max difference {r['max_difference']:.2e} of "
                   f"{r['max_sum']:.2e}", flush=True)
+    if args.lists is not None:
+        return save_lists(args, argv, results, started)
     rows = ["| threads | particles | full walk [ms] | half walk [ms] | half / full | max difference of the sums |",
             "|---|---|---|---|---|---|"]
     for r in results:

@@ -106,6 +106,35 @@ def test_pair_walk_benchmark_times_both_walks_and_writes_into_out(tmp_path):
     assert "<!-- pair_walk:begin -->" in (tmp_path / "benchmarks.md").read_text()
 
 
+def test_candidate_tests_benchmark_times_both_modes_and_writes_into_out(tmp_path):
+    import json
+
+    run_script("scripts/benchmark_candidate_tests.py", "--sizes", "0.012", "--threads", "1", "--steps", "2",
+               "--rounds", "1", "--out", tmp_path)
+    (row,) = json.loads((tmp_path / "benchmark_candidate_tests.json").read_text())["results"]
+    assert row["threads"] == 1 and row["particles"] > 0
+    assert all(math.isfinite(row["ms_median"][m]) and row["ms_median"][m] > 0 for m in ("branch", "compact"))
+    assert "<!-- candidate_tests:begin -->" in (tmp_path / "benchmarks.md").read_text()
+
+
+def test_verlet_list_prototype_gives_the_cell_walks_sums(tmp_path):
+    """benchmark_half_stencil.py --lists: the walks over Verlet lists and the compacted cell walks sum the
+    same pairs as the cell walks (up to f32 rounding), and the lists hold the particles within 2h + skin."""
+    import json
+
+    run_script("scripts/benchmark_half_stencil.py", "--sizes", "30x20", "--threads", "1", "--repeats", "1",
+               "--lists", "0.3", "--out", tmp_path)
+    (row,) = json.loads((tmp_path / "benchmark_verlet_list.json").read_text())["results"]
+    assert set(row["list_difference"]) == {"list_full", "list_full_nt", "list_half", "list_half_nt",
+                                           "compact_full", "compact_half"}
+    assert max(row["list_difference"].values()) < 1e-5 * row["max_sum"]
+    # a jittered unit lattice: about pi (2.3 h)^2 = 28 particles within 2h + 0.3h, fewer at the edges
+    e = row["entries_per_particle"]
+    assert 20 < e["full"] < 29 and abs(e["half"] - e["full"] / 2) < 0.01
+    assert "<!-- verlet_list:begin -->" in (tmp_path / "benchmarks.md").read_text()
+    assert not (tmp_path / "benchmark_half_stencil.json").exists()
+
+
 def test_half_stencil_walk_gives_the_full_walks_sums(tmp_path):
     import json
 

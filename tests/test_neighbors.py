@@ -191,6 +191,93 @@ def test_serial_binning_gives_the_parallel_order_and_the_same_pairs(ti64, case):
     assert got_s == got_p == brute_force(x, 0.06, lo, hi, periodic)
 
 
+def ordered_walks(x: np.ndarray, radius: float, lo, hi, periodic: dict, reach=1):
+    """Each point's neighbours (ids, in the order met) by for_each_neighbor with a task that tests
+    the distance, and by for_each_neighbor_compacted with that test apart; and the permutation."""
+    n, dim = x.shape
+    spec, cells, xf, ids, count = binned(x, radius, lo, hi, periodic, reach)
+    tables = {k: ti.field(ti.i32, (n, MAXN)) for k in ("plain", "compacted")}
+    counts = {k: ti.field(ti.i32, n) for k in tables}
+    r2max = radius * radius
+
+    def recorder(nb):
+        @ti.func
+        def record(i, j, r, acc: ti.template()):
+            if acc.c < MAXN:
+                nb[i, acc.c] = ids[j]
+            acc.c += 1
+        return record
+
+    rec_plain, rec_compacted = recorder(tables["plain"]), recorder(tables["compacted"])
+
+    @ti.func
+    def test(i, j, r, acc: ti.template()):
+        return (r.dot(r) < r2max) & (i != j)
+
+    @ti.func
+    def plain_task(i, j, r, acc: ti.template()):
+        if test(i, j, r, acc):
+            rec_plain(i, j, r, acc)
+
+    @ti.kernel
+    def walk():
+        for i in range(n):
+            acc = ti.Struct(c=0)
+            cells.for_each_neighbor(i, xf[i], xf, plain_task, acc)
+            counts["plain"][i] = acc.c
+            acc2 = ti.Struct(c=0)
+            cells.for_each_neighbor_compacted(i, xf[i], xf, test, rec_compacted, acc2)
+            counts["compacted"][i] = acc2.c
+
+    walk()
+    out = {}
+    for k in tables:
+        c, table = counts[k].to_numpy(), tables[k].to_numpy()
+        assert c.max() < MAXN
+        out[k] = [table[m, : c[m]].tolist() for m in range(n)]
+    return out, ids.to_numpy()
+
+
+@pytest.mark.parametrize("case", ["closed", "periodic_x_shift", "periodic_xy"])
+@pytest.mark.parametrize("reach", [1, 2])
+def test_compacted_walk_meets_the_same_neighbours_in_the_same_order(ti64, case, reach):
+    """runtime.candidate_tests = compact: the walk that collects a row's neighbours into a buffer before
+    the task finds the brute-force pairs, in the order of the plain walk, also where a row holds more
+    neighbours than the buffer (dense points: the buffer is emptied on the way)."""
+    from sph_taichi.neighbors import COMPACT_ROOM
+
+    rng = np.random.default_rng(5)
+    lo, hi = np.array([0.0, 0.0]), np.array([1.0, 0.6])
+    periodic = CASES[case]
+    x = rng.random((2500, 2)) * (hi - lo) + lo
+    if case == "periodic_x_shift":  # half as many points between floors half as far apart
+        x = x[:1250]
+        x[:, 1] = 0.1 + 0.3 * rng.random(len(x)) - 0.137 * x[:, 0]
+        lo, hi = np.array([0.0, -0.2]), np.array([1.0, 0.6])
+    radius = 0.08
+    got, order = ordered_walks(x, radius, lo, hi, periodic, reach)
+    assert got["compacted"] == got["plain"]
+    want = brute_force(x, radius, lo, hi, periodic)
+    assert [set(got["compacted"][k]) for k in np.argsort(order)] == want
+    # with reach 1 a point's neighbours lie in three rows of cells: more than three buffers' worth
+    # means that at least one row filled the buffer
+    if reach == 1:
+        assert max(len(w) for w in want) > 3 * COMPACT_ROOM
+
+
+def test_candidate_tests_auto_rule(monkeypatch):
+    """auto compacts on the CPU and tests each candidate on a GPU; 'compact' on a GPU warns."""
+    from sph_taichi import solver
+
+    monkeypatch.setattr(solver, "_on_cpu", lambda: True)
+    assert solver.compacted_tests("auto") and solver.compacted_tests("compact")
+    assert not solver.compacted_tests("branch")
+    monkeypatch.setattr(solver, "_on_cpu", lambda: False)
+    assert not solver.compacted_tests("auto") and not solver.compacted_tests("branch")
+    with pytest.warns(RuntimeWarning, match="local"):
+        assert solver.compacted_tests("compact")
+
+
 def pair_once_walk(x: np.ndarray, radius: float, lo, hi, periodic: dict):
     """The unordered pairs (as id pairs) that LinkCells.for_each_pair_once visits within radius,
     the number of times each was visited, the strips and colours, and whether two strips of one
