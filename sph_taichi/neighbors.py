@@ -21,7 +21,6 @@ import numpy as np
 import taichi as ti
 
 SCAN_BLOCK = 512
-COMPACT_ROOM = 32  # neighbours a compacted walk collects before it evaluates them (more are taken in turns)
 
 
 @dataclass(frozen=True)
@@ -334,42 +333,6 @@ class LinkCells:
         r_ij = x_i - x_j through the periodic image. j == i is included and so are pairs
         beyond 2h: tasks test the distance (r_ij = 0 for j == i).
         """
-        self._stencil(i, xi, x, 0, task, acc)
-
-    @ti.func
-    def for_each_neighbor_compacted(self, i, xi, x: ti.template(), test: ti.template(), task: ti.template(),
-                                    acc: ti.template()):
-        """As ``for_each_neighbor``, in two stages per row of cells: ``test(i, j, r_ij, acc)`` (is j a
-        neighbour?) for every candidate, the neighbours' indices collected into a local buffer without
-        a branch (each candidate is stored, the count advances by the test's outcome), then
-        ``task(i, j, r_ij, acc)`` for the collected ones, in the order met, without a test. The
-        pairs and their order are those of ``for_each_neighbor`` with a task that tests first; what
-        is saved is the mispredicted branch of each candidate (runtime.candidate_tests)."""
-        self._stencil(i, xi, x, test, task, acc)
-
-    @ti.func
-    def _row(self, i, q, lo, hi, x: ti.template(), test: ti.template(), task: ti.template(), acc: ti.template()):
-        if ti.static(isinstance(test, int)):
-            for j in range(lo, hi):
-                task(i, j, q - x[j], acc)
-        else:
-            room = ti.static(COMPACT_ROOM)
-            buf = ti.Vector.zero(ti.i32, room)
-            c = 0
-            for j in range(lo, hi):
-                buf[c] = j
-                c += ti.select(test(i, j, q - x[j], acc), 1, 0)
-                if c == room:  # a full buffer (rare: a row holds about 10 neighbours at h = 1.3 dx)
-                    for m in range(room):
-                        jj = buf[m]
-                        task(i, jj, q - x[jj], acc)
-                    c = 0
-            for m in range(c):
-                jj = buf[m]
-                task(i, jj, q - x[jj], acc)
-
-    @ti.func
-    def _stencil(self, i, xi, x: ti.template(), test: ti.template(), task: ti.template(), acc: ti.template()):
         g = self.grid[None]
         ci = self.cell_coord(xi)
         R = ti.static(self.row_axis)
@@ -410,8 +373,9 @@ class LinkCells:
                     lo_c[R] = ti.max(kr - self.reach, 0)
                     hi_c = cc
                     hi_c[R] = ti.min(kr + self.reach, g.ncell[R] - 1)
-                    self._row(i, q, self.cell_start[self.flat(lo_c)], self.cell_start[self.flat(hi_c) + 1], x,
-                              test, task, acc)
+                    for j in range(self.cell_start[self.flat(lo_c)], self.cell_start[self.flat(hi_c) + 1]):
+                        task(i, j, q - x[j], acc)
                 else:
                     c = self.flat(cc)
-                    self._row(i, q, self.cell_start[c], self.cell_start[c + 1], x, test, task, acc)
+                    for j in range(self.cell_start[c], self.cell_start[c + 1]):
+                        task(i, j, q - x[j], acc)

@@ -81,7 +81,6 @@ class Params:
     link_cell_skin: float = 0.3    # extra link cell width in h
     light_passes: str = "auto"     # runtime.light_passes: serial, parallel or auto (Solver decides)
     pair_walk: str = "auto"        # runtime.pair_walk: gather, once or auto (Solver decides)
-    candidate_tests: str = "auto"  # runtime.candidate_tests: branch, compact or auto (Solver decides)
     artificial_viscosity_walls: bool = True  # numerics.artificial_viscosity_walls: fluid-wall pairs in it
     air_refill: dict | None = None  # {"every": N steps, "phase": index, "lo": [...], "hi": [...]} or None
     air_prune: dict | None = None   # {"every": N steps, "phase": index, "beyond": distance in m} or None
@@ -233,7 +232,6 @@ def derive(scene: Scene, stage: str | None = None) -> Params:
         shifting=num.shifting, wall_repulsion_scaling=num.wall_repulsion_scaling, wall_clearance=num.wall_clearance,
         air_refill=air_refill, air_prune=air_prune, link_cell_reach=num.link_cell_reach, link_cell_skin=num.link_cell_skin,
         light_passes=scene.runtime.light_passes, pair_walk=scene.runtime.pair_walk,
-        candidate_tests=scene.runtime.candidate_tests,
         density_band=band, domain_margin=num.guard.domain_margin_h * h,
         remove_escaped=tuple(sorted({[p.name for p in scene.phases].index(n) for n in num.guard.remove_escaped})),
     )

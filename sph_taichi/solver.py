@@ -124,15 +124,6 @@ def pair_once_walks(mode: str, params: Params) -> bool:
     return on_cpu and why is None
 
 
-def compacted_tests(mode: str) -> bool:
-    """Whether the gather walks collect their neighbours before evaluating them
-    (``runtime.candidate_tests``)."""
-    if mode == "compact" and not _on_cpu():
-        warnings.warn("runtime.candidate_tests = 'compact' on a GPU keeps a buffer per GPU thread in local "
-                      "memory; 'auto' tests each candidate there", RuntimeWarning, stacklevel=2)
-    return mode == "compact" or (mode == "auto" and _on_cpu())
-
-
 def real_type(precision: str):
     return ti.f32 if precision == "f32" else ti.f64
 
@@ -225,7 +216,6 @@ class Solver:
                                shifted, reach, serial=self.serial_light)
         self.cells.set_grid(self.grid_spec)
         self.pair_once = pair_once_walks(params.pair_walk, params)
-        self.compact = compacted_tests(params.candidate_tests)
         self.escape_test = len(self.remove_escaped) > 0 and self.has_walls
         # the pair-once walk writes the wall fraction of remove_escaped and the div r of particle shifting
         # from both ends of a pair, so they are fields (the other sums have fields already)
@@ -502,18 +492,6 @@ class Solver:
             self._continuity_pair(acc, j, v_b, rm, r2)
 
     @ti.func
-    def _continuity_test(self, i, j, r, acc: ti.template()):
-        rm = r - acc.half_dt * (acc.v - self.state.v[j])
-        r2 = rm.dot(rm)
-        return (r2 < acc.support2) & (r2 > 0.0)
-
-    @ti.func
-    def _continuity_tested(self, i, j, r, acc: ti.template()):
-        v_b = self.state.v[j]
-        rm = r - acc.half_dt * (acc.v - v_b)
-        self._continuity_pair(acc, j, v_b, rm, rm.dot(rm))
-
-    @ti.func
     def _continuity_pair(self, acc: ti.template(), j, v_b, rm, r2):
         m_b, rho_b, p_b, mu_b, wall, visc = self._neighbour(acc, j)
         gradW = self.grad_w(acc, rm, r2)
@@ -551,50 +529,31 @@ class Solver:
         for i in range(s.n[None]):
             if s.kind[i] == FLUID:
                 acc = self._own(i)
-                if ti.static(self.compact):
-                    self.cells.for_each_neighbor_compacted(i, s.x[i], s.x, self._continuity_test,
-                                                           self._continuity_tested, acc)
-                else:
-                    self.cells.for_each_neighbor(i, s.x[i], s.x, self._continuity_task, acc)
+                self.cells.for_each_neighbor(i, s.x[i], s.x, self._continuity_task, acc)
                 s.drho[i] = acc.drho
                 if ti.static(self.sgs):
                     s.mu_t[i] = terms.smagorinsky_mu_t(acc.rho, P.cs_dx2, acc.gv)
 
     @ti.func
     def _wall_task(self, i, j, r, acc: ti.template()):
-        if self._wall_test(i, j, r, acc):
-            self._wall_tested(i, j, r, acc)
-
-    @ti.func
-    def _wall_test(self, i, j, r, acc: ti.template()):
-        return (r.dot(r) < acc.support2) & (self.state.kind[j] != WALL)
-
-    @ti.func
-    def _wall_tested(self, i, j, r, acc: ti.template()):
         s = self.state
-        w = acc.alpha * self.kernel.f(ti.sqrt(r.dot(r)) * acc.inv_h)
-        if ti.static(self.n_phases == 1):
-            acc.sw += w
-            acc.sp += s.p[j] * w
-            acc.srr += s.rho[j] * r * w
-            acc.sv += s.v[j] * w
-        else:
-            kb = self.phase_of(j)
-            for k in ti.static(range(self.n_phases)):
-                if kb == k:
-                    acc.sw[k] += w
-                    acc.sp[k] += s.p[j] * w
-                    for d in ti.static(range(self.dim)):
-                        acc.srr[k, d] += s.rho[j] * r[d] * w
-                        acc.sv[k, d] += s.v[j][d] * w
-
-    @ti.func
-    def _wall_walk(self, i, acc: ti.template()):
-        s = self.state
-        if ti.static(self.compact):
-            self.cells.for_each_neighbor_compacted(i, s.x[i], s.x, self._wall_test, self._wall_tested, acc)
-        else:
-            self.cells.for_each_neighbor(i, s.x[i], s.x, self._wall_task, acc)
+        r2 = r.dot(r)
+        if r2 < acc.support2 and s.kind[j] != WALL:
+            w = acc.alpha * self.kernel.f(ti.sqrt(r2) * acc.inv_h)
+            if ti.static(self.n_phases == 1):
+                acc.sw += w
+                acc.sp += s.p[j] * w
+                acc.srr += s.rho[j] * r * w
+                acc.sv += s.v[j] * w
+            else:
+                kb = self.phase_of(j)
+                for k in ti.static(range(self.n_phases)):
+                    if kb == k:
+                        acc.sw[k] += w
+                        acc.sp[k] += s.p[j] * w
+                        for d in ti.static(range(self.dim)):
+                            acc.srr[k, d] += s.rho[j] * r[d] * w
+                            acc.sv[k, d] += s.v[j][d] * w
 
     @ti.func
     def _update_and_walls(self, advance):
@@ -624,7 +583,7 @@ class Solver:
         P = self.prm[None]
         zero = ti.Vector.zero(self.real, self.dim)
         acc = ti.Struct(sw=0.0, sp=0.0, srr=zero, sv=zero, support2=P.support2, alpha=P.alpha, inv_h=P.inv_h)
-        self._wall_walk(i, acc)
+        self.cells.for_each_neighbor(i, s.x[i], s.x, self._wall_task, acc)
         pw = P.p_b
         vw = zero
         if acc.sw > 0.0:
@@ -646,7 +605,7 @@ class Solver:
         acc = ti.Struct(sw=ti.Vector.zero(self.real, NP), sp=ti.Vector.zero(self.real, NP),
                         srr=ti.Matrix.zero(self.real, NP, self.dim), sv=ti.Matrix.zero(self.real, NP, self.dim),
                         support2=P.support2, alpha=P.alpha, inv_h=P.inv_h)
-        self._wall_walk(i, acc)
+        self.cells.for_each_neighbor(i, s.x[i], s.x, self._wall_task, acc)
         sw_all = acc.sw.sum()
         sp_all = acc.sp.sum()
         srr_all = ti.Vector.zero(self.real, self.dim)
@@ -681,15 +640,6 @@ class Solver:
         r2 = r.dot(r)
         if r2 < acc.support2 and r2 > 0.0:
             self._momentum_pair(acc, j, r, r2)
-
-    @ti.func
-    def _momentum_test(self, i, j, r, acc: ti.template()):
-        r2 = r.dot(r)
-        return (r2 < acc.support2) & (r2 > 0.0)
-
-    @ti.func
-    def _momentum_tested(self, i, j, r, acc: ti.template()):
-        self._momentum_pair(acc, j, r, r.dot(r))
 
     @ti.func
     def _momentum_pair(self, acc: ti.template(), j, r, r2):
@@ -938,11 +888,7 @@ class Solver:
             # inflow particles get a too, so that they kick correctly once they become fluid
             if s.kind[i] == FLUID or (ti.static(self.has_inflow) and s.kind[i] == INFLOW):
                 acc = self._own(i)
-                if ti.static(self.compact):
-                    self.cells.for_each_neighbor_compacted(i, s.x[i], s.x, self._momentum_test,
-                                                           self._momentum_tested, acc)
-                else:
-                    self.cells.for_each_neighbor(i, s.x[i], s.x, self._momentum_task, acc)
+                self.cells.for_each_neighbor(i, s.x[i], s.x, self._momentum_task, acc)
                 s.a[i] = acc.a + g
                 if ti.static(self.clear):
                     s.wall_sd[i] = acc.sd

@@ -106,17 +106,6 @@ def test_pair_walk_benchmark_times_both_walks_and_writes_into_out(tmp_path):
     assert "<!-- pair_walk:begin -->" in (tmp_path / "benchmarks.md").read_text()
 
 
-def test_candidate_tests_benchmark_times_both_modes_and_writes_into_out(tmp_path):
-    import json
-
-    run_script("scripts/benchmark_candidate_tests.py", "--sizes", "0.012", "--threads", "1", "--steps", "2",
-               "--rounds", "1", "--out", tmp_path)
-    (row,) = json.loads((tmp_path / "benchmark_candidate_tests.json").read_text())["results"]
-    assert row["threads"] == 1 and row["particles"] > 0
-    assert all(math.isfinite(row["ms_median"][m]) and row["ms_median"][m] > 0 for m in ("branch", "compact"))
-    assert "<!-- candidate_tests:begin -->" in (tmp_path / "benchmarks.md").read_text()
-
-
 def test_verlet_list_prototype_gives_the_cell_walks_sums(tmp_path):
     """benchmark_half_stencil.py --lists: the walks over Verlet lists and the compacted cell walks sum the
     same pairs as the cell walks (up to f32 rounding), and the lists hold the particles within 2h + skin."""

@@ -130,40 +130,6 @@ def test_light_passes_serial_and_parallel_give_the_same_bits(ti32, config, overr
         np.testing.assert_array_equal(a[key], b[key], err_msg=key)
 
 
-@pytest.mark.parametrize("config, overrides, steps", [
-    ("dam_break.yaml", ["numerics.dx=0.008"], 40),
-    # two phases, density diffusion, mass modification, the wall clearance; the momentum walk gathering
-    ("dam_break_obstacle_two_phase.yaml", ["numerics.dx=0.008", "runtime.pair_walk=gather"], 60),
-    # the sub-grid viscosity's velocity gradient in the continuity walk, a periodic axis
-    ("poiseuille.yaml", ["numerics.sgs.enabled=true"], 40),
-    # inflow, outflow and the outlet's mirror
-    ("channel_inflow_outflow.yaml", ["numerics.dx=0.01"], 120),
-])
-def test_compacted_and_branching_candidate_tests_give_the_same_bits(ti64_exact, config, overrides, steps):
-    """runtime.candidate_tests only splits the gathering walks' test from their pair terms (the neighbours
-    of a row collected first): the same pairs in the same order, so with the IEEE order kept the state
-    after many steps is the same bit for bit."""
-    def run(mode):
-        scene = load_scene(CONFIGS / config, [*overrides, "numerics.t_end=1", "numerics.precision=f64",
-                                              "runtime.fast_math=false", f"runtime.candidate_tests={mode}"])
-        sim = Simulation(scene)
-        assert sim.solver.compact == (mode == "compact")
-        for _ in range(steps):
-            sim.solver.step(sim.solver.next_dt()[0])
-        st = sim.solver.state
-        n = st.n_active
-        arrays = {k: getattr(st, k).to_numpy()[:n] for k in ("x", "v", "rho", "p", "a", "kind", "id")}
-        return sim.solver.t, sim.counters(), arrays
-
-    t_b, c_b, b = run("branch")
-    t_c, c_c, c = run("compact")
-    assert t_b == t_c
-    for key in c_b:
-        np.testing.assert_array_equal(c_b[key], c_c[key], err_msg=key)
-    for key in b:
-        np.testing.assert_array_equal(b[key], c[key], err_msg=key)
-
-
 def channel_box(momentum: str, n: int = 24, shift: float = 0.0):
     """Periodic along x only (with a shift in y across the seam), free along y (no walls, no
     gravity): the pair-once walk can run it."""

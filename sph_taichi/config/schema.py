@@ -357,14 +357,6 @@ class Runtime(Strict):
         "and remove_escaped) are the same up to round-off (another order of addition). auto: once on "
         "the CPU where the scene allows it, gather otherwise and always on a GPU (a strip is one GPU "
         "thread's work). The continuity walk always gathers.")
-    candidate_tests: Literal["auto", "branch", "compact"] = Field(
-        "auto", description="How the gathering walks (continuity, the wall extrapolation, and the momentum walk "
-        "when it gathers) treat the candidates of the cells around a particle, about three of which in eight "
-        "are neighbours. branch: a test and a jump per candidate, which the processor mispredicts once the "
-        "particles are off their lattice. compact: for each row of cells the neighbours are first collected "
-        "into a small buffer without a jump, then the pair terms run over the buffer. The pairs and the order "
-        "of the sums are the same. auto: compact on the CPU, branch on a GPU (where the buffer would live in "
-        "each GPU thread's local memory).")
 
 
 # --------------------------------------------------------------------------- render
