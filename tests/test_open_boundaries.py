@@ -109,11 +109,15 @@ def test_steady_channel_mass_and_fluxes(ti32):
 
 
 def tilted_channel(extra=()):
-    """The stepped channel's main region alone, periodic with its shift, water only. At this coarse
-    spacing, without the wall clearance, a splash left the domain at t = 0.28 s after changes that
-    only alter rounding (the run had passed before them); with it (60 contacts in this run) it
-    does not. The walls are not what this scene tests."""
+    """The stepped channel's main region alone, periodic with its shift, water only, with the wall
+    clearance. The config's domain ends at y = 0.2 m; a particle that leaves the downstream face
+    re-enters 0.1 m higher, so here, with 12 cm of coarse water sloshing down the steps, a splash of
+    8 cm at that face left the domain through the top: in 2 of 24 variants that only change the
+    rounding (f32 / f64, fast math on / off, the two momentum walks, CFL 0.19 / 0.2 / 0.21), at
+    t = 0.19 and 0.28 s. With the top at 0.4 m all 24 ran to the end. The height of the domain is
+    not what this scene tests."""
     return load_scene(CONFIGS / "stepped_channel_d080.yaml", [
+        "domain.max=[0.35, 0.4]",
         "boundaries={}", "air=null", "probes=[]", "phases=[{name: water, rho0: 1000.0, mu: 1.0e-3}]",
         "numerics.guard.remove_escaped=[]",
         "fluids=[{phase: water, min: [0.0, -0.1], size: [0.35, 0.12]}]", "numerics.dx=0.0125",

@@ -334,7 +334,9 @@ def test_obstacle_scene_keeps_every_particle_with_the_wall_clearance(ti32):
     """The shipped two-phase obstacle scene, coarse (dx = 14.6 mm), to t = 0.6 s (the collapse, the
     impact on the obstacle and the far wall): without the clearance air is driven through the
     walls and leaves the tank; with it nothing is deleted, the contacts are counted, and both
-    masses are exactly those of the start."""
+    masses are exactly those of the start. Both outcomes held in all 12 variants that change only
+    the rounding (fast math on / off, the two momentum walks, CFL 0.19 / 0.2 / 0.21; f32, 2026-12-17):
+    without the clearance a particle left at t = 0.41 to 0.47 s, with it every run reached 0.6 s."""
     def run(clearance):
         scene = load_scene(CONFIGS / "dam_break_obstacle_two_phase.yaml",
                            ["numerics.dx=0.0146", "numerics.t_end=0.6", "output.interval=0.1",

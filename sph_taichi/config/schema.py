@@ -244,7 +244,8 @@ class Numerics(Strict):
         "far above water's: in the dam break at a/dx = 40 and 73 it holds the surge front back by 1.1 to 1.6 "
         "particle spacings (docs/benchmarks.md, section wall_av). false keeps it to pairs of fluid particles; the "
         "physical no-slip viscosity (Eq. 9 with the mirrored velocity) stays. Compiled out when false. "
-        "configs/dam_break.yaml sets false; the other shipped configs keep the default.")
+        "configs/dam_break.yaml sets false; the other shipped configs keep the default (the obstacle scenes "
+        "and the 8 cm stepped channel, run both ways, gained nothing against their data: docs/validation.md).")
     mass_modification: Literal["none", "cross", "light"] = Field(
         "none", description="Mass in cross-phase pairs of the continuity sum: none (m_b), cross (rho_a V_b "
         "for every cross-phase pair, physics.md's minimal reading of the paper), or light (min(m_b, "
