@@ -1184,6 +1184,25 @@ class Solver:
                 f"at t = {self.t:.6g} s the inflow needed {int(st[4])} particles beyond the capacity of "
                 f"{self.capacity}; set numerics.capacity larger (now {self.capacity})")
 
+    def _seam_hint(self, x, outside, lo, hi) -> str:
+        """Why a particle just past a periodic seam with a shift may be outside: crossing the max face
+        moves it by +shift, crossing the min face by -shift, and a domain without that much room
+        beyond the flow at the other face loses it through its side."""
+        P = self.params
+        for p, shift in P.periodic.items():
+            near_min = x[p] - P.domain_lo[p] < P.support
+            near_max = P.domain_hi[p] - x[p] < P.support
+            for a in outside:
+                if shift[a] == 0.0:
+                    continue
+                moved = shift[a] if near_min else -shift[a] if near_max else 0.0
+                if (moved > 0 and x[a] > hi[a]) or (moved < 0 and x[a] < lo[a]):
+                    side = "domain.max" if moved > 0 else "domain.min"
+                    return (f" just after crossing the periodic seam along {'xyz'[p]}, which moves a particle "
+                            f"by {moved:+g} m along {'xyz'[a]}: where the flow crosses the seam, the domain needs at "
+                            f"least that much room beyond it on that side ({side} along {'xyz'[a]})")
+        return ""
+
     def _describe_bad(self, i: int) -> tuple[str, dict]:
         s = self.state
         P = self.params
@@ -1200,7 +1219,8 @@ class Solver:
         hi = np.array(P.domain_hi) + P.domain_margin
         outside = [a for a in range(self.dim) if a not in P.periodic and not (lo[a] <= x[a] <= hi[a])]
         if outside:
-            reasons.append("left the domain along " + ",".join("xyz"[a] for a in outside))
+            reasons.append("left the domain along " + ",".join("xyz"[a] for a in outside)
+                           + self._seam_hint(x, outside, lo, hi))
         ratio = rho / phase.rho0
         if not (phase.density_band[0] <= ratio <= phase.density_band[1]):
             reasons.append(f"density ratio rho/rho0 = {ratio:.4g} outside {list(phase.density_band)}")

@@ -142,6 +142,27 @@ def test_tilted_periodic_channel_conserves_mass_exactly(ti32):
     assert len(jumped) > 0
 
 
+def test_a_particle_lost_past_a_shifted_seam_is_explained(ti32):
+    """A particle outside the domain just past a periodic seam with a shift: the instability message
+    says that the crossing moved it and which side of the domain needs the room; elsewhere it does not."""
+    sim = Simulation(tilted_channel(["domain.max=[0.35, 0.2]"]))
+    solver = sim.solver
+    i = int(np.nonzero(solver.state.kind.to_numpy()[: solver.state.n_active] == FLUID)[0][0])
+    h = solver.params.h
+
+    def message(x):
+        solver.state.x[i] = x
+        return solver._describe_bad(i)[0]
+
+    up = message([0.2 * h, 0.29])  # re-entered at the min face, moved up by the shift (0, 0.1)
+    assert "left the domain along y just after crossing the periodic seam along x" in up
+    assert "+0.1 m along y" in up and "domain.max along y" in up
+    down = message([0.35 - 0.2 * h, -0.3])  # crossed the min face backwards: moved down
+    assert "-0.1 m along y" in down and "domain.min along y" in down
+    middle = message([0.17, 0.29])
+    assert "left the domain along y" in middle and "seam" not in middle
+
+
 def test_steps_walls_repeat_across_the_shifted_seam():
     dx, s, l = 0.005, 0.05, 0.175
     t = 3 * dx
