@@ -70,7 +70,6 @@ def child(threads: int, nx: int, ny: int, repeats: int, lists: float | None = No
     cs.from_numpy(starts)
     s2, inv_h, eta2 = support * support, 1.0 / h, 0.01 * h * h
     alpha_g = 15.0 / (7.0 * np.pi * h * h) / h
-    ncx3, ncy2 = (ncx + 2) // 3, (ncy + 1) // 2
 
     @ti.func
     def pair(i, j, r, r2):
@@ -126,22 +125,12 @@ def child(threads: int, nx: int, ny: int, repeats: int, lists: float | None = No
                 acc += pairs_once(i, xi, cs[ti.max(cx - 1, 0) + up], cs[ti.min(cx + 1, ncx - 1) + up + 1])
             a_half[i] = a_half[i] + acc
 
-    @ti.kernel
-    def half():
-        for i in range(n):
-            a_half[i] = ti.Vector.zero(ti.f32, 2)
-        for oy in ti.static(range(2)):
-            for ox in ti.static(range(3)):
-                for k in range(ncx3 * ncy2):
-                    cx = 3 * (k % ncx3) + ox
-                    cy = 2 * (k // ncx3) + oy
-                    if cx < ncx and cy < ncy:
-                        cell_pairs(cx, cy)
+    half = colour_kernel(n, ncx, ncy, a_half, cell_pairs)
 
     walks = {"full": full, "half": half}
     info = {}
     if lists is not None:
-        extra, info = list_walks(x, n, cs, ncx, ncy, ncx3, ncy2, cell, (support + lists * h) ** 2, s2, pair,
+        extra, info = list_walks(x, n, cs, ncx, ncy, cell, (support + lists * h) ** 2, s2, pair,
                                  rho, repeats)
         walks.update(extra)
     for f in walks.values():
@@ -172,7 +161,28 @@ def child(threads: int, nx: int, ny: int, repeats: int, lists: float | None = No
     return res
 
 
-def list_walks(x, n, cs, ncx, ncy, ncx3, ncy2, cell, rl2, s2, pair, rho, repeats):
+def colour_kernel(n, ncx, ncy, dst, cell):
+    """A kernel that zeroes ``dst`` and calls ``cell(cx, cy)`` for every cell, in 6 colours (column mod 3,
+    row mod 2), one parallel loop each: two cells of a loop never write the same particle."""
+    import taichi as ti
+
+    ncx3, ncy2 = (ncx + 2) // 3, (ncy + 1) // 2
+
+    @ti.kernel
+    def walk():
+        for i in range(n):
+            dst[i] = ti.Vector.zero(ti.f32, 2)
+        for oy in ti.static(range(2)):
+            for ox in ti.static(range(3)):
+                for k in range(ncx3 * ncy2):
+                    cx = 3 * (k % ncx3) + ox
+                    cy = 2 * (k // ncx3) + oy
+                    if cx < ncx and cy < ncy:
+                        cell(cx, cy)
+    return walk
+
+
+def list_walks(x, n, cs, ncx, ncy, cell, rl2, s2, pair, rho, repeats):
     """Verlet lists made from the link cells, and the walks over them (``--lists``).
 
     A list holds, for every particle, the particles within rl = 2h + skin of it at the time it is
@@ -286,30 +296,22 @@ def list_walks(x, n, cs, ncx, ncy, ncx3, ncy2, cell, rl2, s2, pair, rho, repeats
             dst[j] = dst[j] - f * (rho[i] / rho[j])
             return f
 
-        @ti.kernel
-        def walk():
-            for i in range(n):
-                dst[i] = ti.Vector.zero(ti.f32, 2)
-            for oy in ti.static(range(2)):
-                for ox in ti.static(range(3)):
-                    for k in range(ncx3 * ncy2):
-                        cx = 3 * (k % ncx3) + ox
-                        cy = 2 * (k // ncx3) + oy
-                        if cx < ncx and cy < ncy:
-                            c = cx + ncx * cy
-                            for i in range(cs[c], cs[c + 1]):
-                                xi = x[i]
-                                acc = ti.Vector.zero(ti.f32, 2)
-                                for m in range(o[i], o[i + 1]):
-                                    j = nb[m]
-                                    if ti.static(test):
-                                        r = xi - x[j]
-                                        if r.dot(r) < s2:
-                                            acc += one(i, j, xi)
-                                    else:
-                                        acc += one(i, j, xi)
-                                dst[i] = dst[i] + acc
-        return walk
+        @ti.func
+        def cell(cx, cy):
+            c = cx + ncx * cy
+            for i in range(cs[c], cs[c + 1]):
+                xi = x[i]
+                acc = ti.Vector.zero(ti.f32, 2)
+                for m in range(o[i], o[i + 1]):
+                    j = nb[m]
+                    if ti.static(test):
+                        r = xi - x[j]
+                        if r.dot(r) < s2:
+                            acc += one(i, j, xi)
+                    else:
+                        acc += one(i, j, xi)
+                dst[i] = dst[i] + acc
+        return colour_kernel(n, ncx, ncy, dst, cell)
 
     def make_compacted(kind, room):
         """A cell walk in two stages per particle: its candidates within 2h are collected into a
@@ -363,23 +365,18 @@ def list_walks(x, n, cs, ncx, ncy, ncx3, ncy2, cell, rl2, s2, pair, rho, repeats
                                          buf, c, acc)
             return acc + flush(i, xi, buf, c)
 
+        if kind == "half":
+            @ti.func
+            def cell(cx, cy):
+                c = cx + ncx * cy
+                for i in range(cs[c], cs[c + 1]):
+                    dst[i] = dst[i] + particle(i)
+            return colour_kernel(n, ncx, ncy, dst, cell)
+
         @ti.kernel
         def walk():
-            if ti.static(kind == "full"):
-                for i in range(n):
-                    dst[i] = particle(i)
-            else:
-                for i in range(n):
-                    dst[i] = ti.Vector.zero(ti.f32, 2)
-                for oy in ti.static(range(2)):
-                    for ox in ti.static(range(3)):
-                        for k in range(ncx3 * ncy2):
-                            cx = 3 * (k % ncx3) + ox
-                            cy = 2 * (k // ncx3) + oy
-                            if cx < ncx and cy < ncy:
-                                c = cx + ncx * cy
-                                for i in range(cs[c], cs[c + 1]):
-                                    dst[i] = dst[i] + particle(i)
+            for i in range(n):
+                dst[i] = particle(i)
         return walk
 
     for kind, b in builds.items():
