@@ -84,17 +84,28 @@ def child(threads: int, nx: int, ny: int, repeats: int, lists: float | None = No
         av = 0.2 * h * ti.min(vr, 0.0) / (0.5 * (rho[i] + rho[j]) * (r2 + eta2))
         return (fp + visc + av) * gw
 
+    @ti.func
+    def cell_of(xi):
+        cx = ti.min(ti.max(ti.cast(ti.floor(xi[0] / cell), ti.i32), 0), ncx - 1)
+        cy = ti.min(ti.max(ti.cast(ti.floor(xi[1] / cell), ti.i32), 0), ncy - 1)
+        return cx, cy
+
+    @ti.func
+    def row(cx, cy):
+        """The particles of the three cells around column cx in row cy: one range."""
+        return cs[ti.max(cx - 1, 0) + ncx * cy], cs[ti.min(cx + 1, ncx - 1) + ncx * cy + 1]
+
     @ti.kernel
     def full():
         for i in range(n):
             xi = x[i]
-            cx = ti.min(ti.max(ti.cast(ti.floor(xi[0] / cell), ti.i32), 0), ncx - 1)
-            cy = ti.min(ti.max(ti.cast(ti.floor(xi[1] / cell), ti.i32), 0), ncy - 1)
+            cx, cy = cell_of(xi)
             acc = ti.Vector.zero(ti.f32, 2)
             for dy in ti.static(range(-1, 2)):
                 yy = cy + dy
                 if 0 <= yy < ncy:
-                    for j in range(cs[ti.max(cx - 1, 0) + ncx * yy], cs[ti.min(cx + 1, ncx - 1) + ncx * yy + 1]):
+                    lo, hi = row(cx, yy)
+                    for j in range(lo, hi):
                         r = xi - x[j]
                         r2 = r.dot(r)
                         if r2 < s2 and r2 > 0.0:
@@ -119,10 +130,11 @@ def child(threads: int, nx: int, ny: int, repeats: int, lists: float | None = No
         c = cx + ncx * cy
         for i in range(cs[c], cs[c + 1]):
             xi = x[i]
-            acc = pairs_once(i, xi, i + 1, cs[ti.min(cx + 1, ncx - 1) + ncx * cy + 1])
+            _, own_end = row(cx, cy)
+            acc = pairs_once(i, xi, i + 1, own_end)
             if cy + 1 < ncy:
-                up = ncx * (cy + 1)
-                acc += pairs_once(i, xi, cs[ti.max(cx - 1, 0) + up], cs[ti.min(cx + 1, ncx - 1) + up + 1])
+                lo, hi = row(cx, cy + 1)
+                acc += pairs_once(i, xi, lo, hi)
             a_half[i] = a_half[i] + acc
 
     half = colour_kernel(n, ncx, ncy, a_half, cell_pairs)
@@ -130,7 +142,7 @@ def child(threads: int, nx: int, ny: int, repeats: int, lists: float | None = No
     walks = {"full": full, "half": half}
     info = {}
     if lists is not None:
-        extra, info = list_walks(x, n, cs, ncx, ncy, cell, (support + lists * h) ** 2, s2, pair,
+        extra, info = list_walks(x, n, cs, ncx, ncy, cell_of, row, (support + lists * h) ** 2, s2, pair,
                                  rho, repeats)
         walks.update(extra)
     for f in walks.values():
@@ -182,7 +194,7 @@ def colour_kernel(n, ncx, ncy, dst, cell):
     return walk
 
 
-def list_walks(x, n, cs, ncx, ncy, cell, rl2, s2, pair, rho, repeats):
+def list_walks(x, n, cs, ncx, ncy, cell_of, row, rl2, s2, pair, rho, repeats):
     """Verlet lists made from the link cells, and the walks over them (``--lists``).
 
     A list holds, for every particle, the particles within rl = 2h + skin of it at the time it is
@@ -201,12 +213,6 @@ def list_walks(x, n, cs, ncx, ncy, cell, rl2, s2, pair, rho, repeats):
     nbr = {"full": ti.field(ti.i32, n * per), "half": ti.field(ti.i32, n * per // 2 + 8)}
     out = {k: ti.Vector.field(2, ti.f32, n)
            for k in ("list_full", "list_full_nt", "list_half", "list_half_nt", "compact_full", "compact_half")}
-
-    @ti.func
-    def cell_of(xi):
-        cx = ti.min(ti.max(ti.cast(ti.floor(xi[0] / cell), ti.i32), 0), ncx - 1)
-        cy = ti.min(ti.max(ti.cast(ti.floor(xi[1] / cell), ti.i32), 0), ncy - 1)
-        return cx, cy
 
     def make_pass(kind, write):
         o, nb = off[kind], nbr[kind]
@@ -231,14 +237,14 @@ def list_walks(x, n, cs, ncx, ncy, cell, rl2, s2, pair, rho, repeats):
                     for dy in ti.static(range(-1, 2)):
                         yy = cy + dy
                         if 0 <= yy < ncy:
-                            c = scan_row(i, xi, cs[ti.max(cx - 1, 0) + ncx * yy],
-                                         cs[ti.min(cx + 1, ncx - 1) + ncx * yy + 1], c)
+                            lo, hi = row(cx, yy)
+                            c = scan_row(i, xi, lo, hi, c)
                 else:
-                    c = scan_row(i, xi, i + 1, cs[ti.min(cx + 1, ncx - 1) + ncx * cy + 1], c)
+                    _, own_end = row(cx, cy)
+                    c = scan_row(i, xi, i + 1, own_end, c)
                     if cy + 1 < ncy:
-                        up = ncx * (cy + 1)
-                        c = scan_row(i, xi, cs[ti.max(cx - 1, 0) + up], cs[ti.min(cx + 1, ncx - 1) + up + 1],
-                                     c)
+                        lo, hi = row(cx, cy + 1)
+                        c = scan_row(i, xi, lo, hi, c)
                 if ti.static(not write):
                     o[i + 1] = c
         return pass_
@@ -355,14 +361,14 @@ def list_walks(x, n, cs, ncx, ncy, cell, rl2, s2, pair, rho, repeats):
                 for dy in ti.static(range(-1, 2)):
                     yy = cy + dy
                     if 0 <= yy < ncy:
-                        buf, c, acc = gather(i, xi, cs[ti.max(cx - 1, 0) + ncx * yy],
-                                             cs[ti.min(cx + 1, ncx - 1) + ncx * yy + 1], buf, c, acc)
+                        lo, hi = row(cx, yy)
+                        buf, c, acc = gather(i, xi, lo, hi, buf, c, acc)
             else:
-                buf, c, acc = gather(i, xi, i + 1, cs[ti.min(cx + 1, ncx - 1) + ncx * cy + 1], buf, c, acc)
+                _, own_end = row(cx, cy)
+                buf, c, acc = gather(i, xi, i + 1, own_end, buf, c, acc)
                 if cy + 1 < ncy:
-                    up = ncx * (cy + 1)
-                    buf, c, acc = gather(i, xi, cs[ti.max(cx - 1, 0) + up], cs[ti.min(cx + 1, ncx - 1) + up + 1],
-                                         buf, c, acc)
+                    lo, hi = row(cx, cy + 1)
+                    buf, c, acc = gather(i, xi, lo, hi, buf, c, acc)
             return acc + flush(i, xi, buf, c)
 
         if kind == "half":

@@ -1193,8 +1193,6 @@ class Solver:
             near_min = x[p] - P.domain_lo[p] < P.support
             near_max = P.domain_hi[p] - x[p] < P.support
             for a in outside:
-                if shift[a] == 0.0:
-                    continue
                 moved = shift[a] if near_min else -shift[a] if near_max else 0.0
                 if (moved > 0 and x[a] > hi[a]) or (moved < 0 and x[a] < lo[a]):
                     side = "domain.max" if moved > 0 else "domain.min"
