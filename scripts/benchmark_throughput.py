@@ -5,6 +5,7 @@ per simulated second of the default scene.
     python scripts/benchmark_throughput.py                  # ~20k, ~80k, ~300k particles, f32 and f64
     python scripts/benchmark_throughput.py --sizes 10000,20000,80000,300000,1000000   # and the N scaling
     python scripts/benchmark_throughput.py --sizes 20000 --precisions f32 --steps 100
+    python scripts/benchmark_throughput.py --sizes 80000 --precisions f32 --against /tmp/old-checkout
 
 Each case runs in its own process (a fresh Taichi and a clean memory count). A first, untimed
 pass over the cases (a few steps each; --no-warm skips it) fills Taichi's offline kernel cache, so
@@ -164,8 +165,11 @@ def child(args) -> int:
     return 0
 
 
-def run_child(extra: list[str]) -> dict:
-    proc = subprocess.run([sys.executable, __file__, *extra], capture_output=True, text=True, cwd=ROOT)
+def run_child(extra: list[str], tree: Path | None = None) -> dict:
+    """One child process of this script, or of the same script in another checkout ``tree``."""
+    root = Path(tree).resolve() if tree else ROOT
+    proc = subprocess.run([sys.executable, str(root / "scripts" / Path(__file__).name), *extra],
+                          capture_output=True, text=True, cwd=root)
     for line in proc.stdout.splitlines():
         if line.startswith("RESULT "):
             return json.loads(line[7:])
@@ -238,6 +242,80 @@ def table(results: list[dict], tts: dict | None) -> str:
     return text
 
 
+def against(args, tree: Path, cases, threads: list[str], common: list[str]) -> int:
+    """The cases of this tree and of another checkout side by side: their child processes take
+    turns, --rounds times per case, after an untimed pass of each that fills the kernel cache."""
+    tree = tree.resolve()
+    trees = [("against", tree), ("this tree", ROOT)]
+    for n, dx, prec in cases:
+        for _, root in trees:
+            run_child(["--child", "case", "--dx", str(dx), "--precision", prec, "--steps", "1", "--repeats", "1",
+                       "--jitter", "0", *threads], root)
+    rows = []
+    for n, dx, prec in cases:
+        got = {label: [] for label, _ in trees}
+        for _ in range(args.rounds):
+            for label, root in trees:
+                r = run_child(["--child", "case", "--dx", str(dx), "--precision", prec, *common], root)
+                got[label].append(r)
+                print(f"{r['particles']:>8} {prec} {label}: {r['rate_median'] / 1e6:.2f} M lattice, "
+                      f"{(r.get('rate_jittered_median') or 0) / 1e6:.2f} M jittered", flush=True)
+        rows.append({"particles": got["this tree"][0]["particles"], "precision": prec, "runs": got})
+
+    def med(rs, key):
+        import statistics
+
+        vals = [r[key] for r in rs if r.get(key)]
+        return statistics.median(vals) if vals else float("nan")
+
+    lines = ["| particles | precision | tree | lattice, each round [M/s] | jittered, each round [M/s] "
+             "| median lattice / jittered [M/s] | field bytes/particle |", "|---|---|---|---|---|---|---|"]
+    for row in rows:
+        for label, root in trees:
+            rs = row["runs"][label]
+            name = f"{label} ({_commit(root)})"
+            lattice = " / ".join(f"{r['rate_median'] / 1e6:.2f}" for r in rs)
+            jittered = " / ".join(f"{(r.get('rate_jittered_median') or 0) / 1e6:.2f}" for r in rs)
+            lines.append(f"| {row['particles']:,} | {row['precision']} | {name} | {lattice} | {jittered} "
+                         f"| {med(rs, 'rate_median') / 1e6:.2f} / {med(rs, 'rate_jittered_median') / 1e6:.2f} "
+                         f"| {rs[0]['field_bytes_per_particle']} B |")
+        a, b = row["runs"]["against"], row["runs"]["this tree"]
+        row["ratio_lattice"] = med(b, "rate_median") / med(a, "rate_median")
+        row["ratio_jittered"] = med(b, "rate_jittered_median") / med(a, "rate_jittered_median")
+    machine = f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
+    command = "python scripts/benchmark_throughput.py " + " ".join(sys.argv[1:])
+    text = ("\n".join(lines) + "\n\nThis tree against the other, median rates: "
+            + "; ".join(f"{r['particles']:,} {r['precision']}: {r['ratio_lattice']:.2f} x on the lattice, "
+                        f"{r['ratio_jittered']:.2f} x jittered" for r in rows)
+            + f".\n\nMeasured {time.strftime('%Y-%m-%d %H:%M')} on {machine} by `{command}`: each case's child "
+              "processes of the two checkouts (each its own code and configs/dam_break.yaml) take turns, "
+              f"{args.rounds} rounds, {args.steps} steps x {args.repeats} repeats each.\n")
+    print(text)
+    Path(args.out).mkdir(parents=True, exist_ok=True)
+    (Path(args.out) / "benchmark_throughput_against.json").write_text(json.dumps(
+        {"date": time.strftime("%Y-%m-%d %H:%M"), "machine": machine, "command": command,
+         "trees": {label: {"path": str(root), "commit": _commit(root)} for label, root in trees}, "rows": rows},
+        indent=2) + "\n")
+    if not args.no_doc:
+        from sph_taichi.analysis import write_doc_section
+
+        write_doc_section(ROOT / "docs" / "benchmarks.md", "throughput_against",
+                          "## Throughput side by side with another checkout\n\n" + text, "# Benchmarks\n")
+    return 0
+
+
+def _commit(root: Path) -> str:
+    """The checkout's commit, with + when its tracked files differ from it."""
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                              cwd=root, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True,
+                               text=True, cwd=root).stdout.strip()
+        return head + ("+" if dirty else "")
+    except (OSError, subprocess.CalledProcessError):
+        return "?"
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", default="20000,80000,300000")
@@ -253,6 +331,11 @@ def main(argv=None) -> int:
     ap.add_argument("--no-warm", action="store_true",
                     help="skip the untimed first pass that fills the kernel cache (then a case that compiles "
                          "counts the compiler's memory as its own)")
+    ap.add_argument("--against", type=Path, default=None, metavar="TREE",
+                    help="time the cases side by side with the same script of another checkout (no README, "
+                         "no --tts; writes docs/benchmark_throughput_against.json and a benchmarks.md section)")
+    ap.add_argument("--rounds", type=int, default=2, help="with --against: turns per case and tree")
+    ap.add_argument("--no-doc", action="store_true", help="with --against: leave docs/benchmarks.md alone")
     ap.add_argument("--child", choices=["case", "tts"], help=argparse.SUPPRESS)
     ap.add_argument("--dx", type=float, help=argparse.SUPPRESS)
     ap.add_argument("--precision", help=argparse.SUPPRESS)
@@ -265,6 +348,8 @@ def main(argv=None) -> int:
     results = []
     cases = [(n, dx_for(n), prec) for n in [int(s) for s in args.sizes.split(",")]
              for prec in args.precisions.split(",")]
+    if args.against is not None:
+        return against(args, args.against, cases, threads, common)
     first_setup = {}
     if not args.no_warm:  # untimed: a few steps of each case, so that the timed ones load their kernels
         for n, dx, prec in cases:

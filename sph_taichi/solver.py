@@ -372,7 +372,7 @@ class Solver:
                          drho=0.0, a=zero, gv=ti.Matrix.zero(self.real, self.dim, self.dim),
                          # run-time constants, read once per particle rather than per pair
                          support2=P.support2, inv_h=P.inv_h,
-                         alpha_g=P.alpha * P.inv_h, half_dt=0.5 * P.dt, volume=P.volume, h=P.h,
+                         alpha_g=P.alpha * P.inv_h, volume=P.volume, h=P.h,
                          eta2h2=P.eta2h2, c_mu=P.c_mu, alpha_c0_h=P.alpha_c0_h, delta_c0_h=P.delta_c0_h,
                          hydro=self.ph[k].rho0 * P.inv_c02 * P.gravity, wall_fraction=0.0,
                          p_floor=P.p_b, rep2=P.rep2, rep_D=self.ph[k].rep_D,
@@ -481,15 +481,22 @@ class Solver:
             self.cells.count(i, s.x[i], kind != REMOVED)
 
     @ti.func
-    def _continuity_task(self, i, j, r, acc: ti.template()):
+    def _midpoints(self):
+        """x^{n+1/2} = x^{n+1} - dt/2 v for every particle in cell order (the continuity walk's
+        positions; walls have v = 0), so that the walk reads v_b only for the pairs within 2h."""
         s = self.state
-        # one test per candidate, at the midpoint (a pre-test at x^{n+1} would be a second
-        # unpredictable branch; the skin makes the two tests select the same pairs anyway)
-        v_b = s.v[j]  # zero for (static) walls
-        rm = r - acc.half_dt * (acc.v - v_b)  # the pair at the midpoint x^{n+1/2}
-        r2 = rm.dot(rm)
+        half_dt = 0.5 * self.prm[None].dt
+        ti.loop_config(serialize=self.serial_light)
+        for i in range(s.n[None]):
+            s.x_mid[i] = s.x[i] - half_dt * s.v[i]
+
+    @ti.func
+    def _continuity_task(self, i, j, r, acc: ti.template()):
+        # r is the pair at the midpoint x^{n+1/2}: one test per candidate (a pre-test at x^{n+1}
+        # would be a second unpredictable branch; the skin makes the two select the same pairs)
+        r2 = r.dot(r)
         if r2 < acc.support2 and r2 > 0.0:
-            self._continuity_pair(acc, j, v_b, rm, r2)
+            self._continuity_pair(acc, j, self.state.v[j], r, r2)  # v_b zero for (static) walls
 
     @ti.func
     def _continuity_pair(self, acc: ti.template(), j, v_b, rm, r2):
@@ -529,7 +536,7 @@ class Solver:
         for i in range(s.n[None]):
             if s.kind[i] == FLUID:
                 acc = self._own(i)
-                self.cells.for_each_neighbor(i, s.x[i], s.x, self._continuity_task, acc)
+                self.cells.for_each_neighbor(i, s.x_mid[i], s.x_mid, self._continuity_task, acc)
                 s.drho[i] = acc.drho
                 if ti.static(self.sgs):
                     s.mu_t[i] = terms.smagorinsky_mu_t(acc.rho, P.cs_dx2, acc.gv)
@@ -1120,6 +1127,7 @@ class Solver:
         self.cells.build(self.state.n)
         if ti.static(self.out_extrapolate):
             self._outlet()
+        self._midpoints()
         self._continuity()
         self._update_and_walls(1)
         self._momentum()

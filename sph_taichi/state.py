@@ -105,6 +105,9 @@ class ParticleState:
                 scratch[key] = _twin(f, capacity)
             self._reorder.append((f, scratch[key]))
         self._scratch = list(scratch.values())
+        # the positions at the middle of the step, x^{n+1/2} = x^{n+1} - dt/2 v_h, for the continuity
+        # walk: in the vector scratch twin, which is free from the end of a reorder to the next one
+        self.x_mid = scratch[_signature(self.x)]
 
     def reorder_pairs(self):
         """(field, scratch) pairs that the link cells permute into cell order."""
@@ -120,9 +123,11 @@ class ParticleState:
         fields = [f for f in vars(self).values() if isinstance(f, (ti.Field, ti.MatrixField))]
         fields += self._scratch
         total = 0
+        counted = set()
         for f in fields:
-            if f.shape != (self.capacity,):
+            if f.shape != (self.capacity,) or id(f) in counted:  # x_mid is a scratch twin, counted once
                 continue
+            counted.add(id(f))
             comps = f.n * (f.m if isinstance(f, ti.MatrixField) and f.ndim == 2 else 1) \
                 if isinstance(f, ti.MatrixField) else 1
             total += comps * sizes[f.dtype]
