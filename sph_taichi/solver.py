@@ -5,7 +5,8 @@ variable driven by the velocity:
 
     kick/drift  v_h = v^n + dt/2 a^n,  x^{n+1} = x^n + dt v_h
     bin         link cells at x^{n+1}, particles reordered by cell
-    continuity  drho = D(x^{n+1/2}, v_h) (Eq. 6), pair distances taken back to the midpoint;
+    midpoints   x^{n+1/2} = x^{n+1} - dt/2 v_h, once per particle
+    continuity  drho = D(x^{n+1/2}, v_h) (Eq. 6), the pairs taken at the midpoint positions;
                 the sub-grid viscosity from grad v_h in the same walk
     walls       rho^{n+1} = rho^n + dt drho, fluid pressure from the EOS; wall pressure and
                 no-slip velocity extrapolated (Adami et al. 2012)
