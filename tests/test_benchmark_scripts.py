@@ -156,6 +156,32 @@ def test_throughput_benchmark_fills_the_kernel_cache_before_timing(tmp_path):
     assert (ROOT / "docs" / "benchmark_throughput.json").read_text() == shipped_json
 
 
+def test_throughput_against_another_tree_takes_turns_and_writes_into_out(tmp_path):
+    """benchmark_throughput.py --against: the cases of another checkout (here this one) and of this tree
+    take turns; the JSON in --out has every round of both and their ratio, and the docs stay as they are."""
+    import json
+
+    shipped = (ROOT / "docs" / "benchmarks.md").read_text()
+    out = run_script("scripts/benchmark_throughput.py", "--sizes", "2500", "--precisions", "f32", "--steps", "2",
+                     "--repeats", "1", "--jitter", "0", "--rounds", "2", "--against", ROOT, "--out", tmp_path,
+                     "--no-doc")
+    assert "This tree against the other" in out
+    (row,) = json.loads((tmp_path / "benchmark_throughput_against.json").read_text())["rows"]
+    assert sorted(row["runs"]) == ["against", "this tree"]
+    assert all(len(runs) == 2 and all(r["rate_median"] > 0 for r in runs) for runs in row["runs"].values())
+    assert row["ratio_lattice"] > 0
+    assert (ROOT / "docs" / "benchmarks.md").read_text() == shipped
+
+
+def test_walks_benchmark_times_each_walk_on_one_and_two_threads():
+    """benchmark_walks.py at a coarse spacing: a row per walk with both thread counts, docs untouched."""
+    shipped = (ROOT / "docs" / "benchmarks.md").read_text()
+    out = run_script("scripts/benchmark_walks.py", "--dx", "0.01", "--rounds", "1", "--calls", "2", "--no-doc")
+    for walk in ("continuity", "candidates only", "walls", "momentum, each pair once", "momentum, gathering"):
+        assert f"| {walk} | " in out
+    assert (ROOT / "docs" / "benchmarks.md").read_text() == shipped
+
+
 def test_reference_error_compares_front_histories():
     sys.path.insert(0, str(ROOT / "scripts"))
     import benchmark

@@ -306,3 +306,37 @@ def test_pair_walk_auto_rule_and_refusals(monkeypatch):
         assert pair_once_walks("once", dam)
     with pytest.raises(ConfigError, match="runtime.pair_walk.*link_cell_reach.*got 'once'"):
         derive(load_scene(CONFIGS / "dam_break.yaml", ["runtime.pair_walk=once", "numerics.link_cell_reach=2"]))
+
+
+def test_continuity_walk_takes_its_pairs_at_the_midpoint_positions(ti64):
+    """After one step of a Taylor-Green box (periodic on both axes, f64), every particle's drho is
+    Eq. 6 summed by brute force over all pairs at x^{n+1/2} = x^{n+1} - dt/2 v_h, with
+    v_h = v^{n+1} - dt/2 a^{n+1} recovered from the step's end state (no shifting, no walls)."""
+    from sph_taichi.physics.kernels import get_kernel
+    from sph_taichi.scene.taylor_green import taylor_green_scene, taylor_green_start
+    from sph_taichi.solver import Solver
+
+    L = 1.0
+    scene = taylor_green_scene(L / 20, 1.0, numerics={"precision": "f64"})
+    params, particles = taylor_green_start(scene)
+    solver = Solver(params, particles)
+    solver.initialise()
+    dt, _ = solver.next_dt()
+    solver.step(dt)
+    st = solver.state
+    n = st.n_active
+    x, v, a = (f.to_numpy()[:n] for f in (st.x, st.v, st.a))
+    v_h = v - 0.5 * dt * a
+    x_mid = x - 0.5 * dt * v_h
+    d = x_mid[:, None, :] - x_mid[None, :, :]
+    d -= L * np.round(d / L)  # the periodic image
+    r = np.sqrt((d**2).sum(-1))
+    np.fill_diagonal(r, np.inf)
+    q = r / params.h
+    grad = (params.kernel_alpha / params.h) * get_kernel(params.kernel).df_np(np.minimum(q, 2.0))
+    grad = np.where(q < 2.0, grad / r, 0.0)[..., None] * d  # grad_a W_ab
+    v_ab = v_h[:, None, :] - v_h[None, :, :]
+    want = params.phases[0].mass * (v_ab * grad).sum(-1).sum(1)
+    got = st.drho.to_numpy()[:n]
+    assert np.abs(want).max() > 1e-3  # the flow compresses and stretches the fluid
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-9 * np.abs(want).max())
