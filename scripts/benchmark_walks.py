@@ -6,7 +6,8 @@ threads: what a walk costs, how much of it is the candidate loop, and what the s
 
 The default dam break at --dx, every fluid particle jittered by up to 0.25 dx (the state of a
 developed flow) and advanced a few steps. Then each walk runs alone in a kernel, 25 calls, median:
-the continuity walk (over the midpoint positions, made once beforehand), the wall pass (equation of state and the wall
+the continuity walk (over the midpoint positions, made once beforehand) gathering and each pair
+once, the wall pass (equation of state and the wall
 extrapolation), the momentum walk each pair once and gathering, and "candidates only", the
 continuity walk's loop over the cells with its distance test but a pair term that only counts
 (what the walk costs beside the pair arithmetic). Each thread count runs in its own process, and
@@ -28,7 +29,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "scripts"))
 
-WALKS = ("continuity", "candidates only", "walls", "momentum, each pair once", "momentum, gathering")
+WALKS = ("continuity, gathering", "continuity, each pair once", "candidates only", "walls", "momentum, each pair once", "momentum, gathering")
 
 
 def child(dx: float, threads: int, calls: int) -> dict:
@@ -65,7 +66,7 @@ def child(dx: float, threads: int, calls: int) -> dict:
 
     @ti.kernel
     def continuity():
-        s._continuity()
+        s._continuity_gather()
 
     @ti.kernel
     def candidates():
@@ -74,6 +75,12 @@ def child(dx: float, threads: int, calls: int) -> dict:
                 acc = s._own(i)
                 s.cells.for_each_neighbor(i, st.x_mid[i], st.x_mid, count_task, acc)
                 st.drho[i] = acc.drho
+
+    assert s.continuity_once, "the dam break's continuity walk goes each pair once on the CPU"
+
+    @ti.kernel
+    def continuity_once():
+        s._continuity_once()
 
     @ti.kernel
     def walls():
@@ -100,9 +107,17 @@ def child(dx: float, threads: int, calls: int) -> dict:
             out.append(time.perf_counter() - t0)
         return statistics.median(out) * 1e3
 
-    ms = dict(zip(WALKS, (timed(continuity), timed(candidates), timed(walls), timed(momentum_once),
-                          timed(momentum_gather))))
-    return {"threads": threads, "particles": int(st.n[None]), "ms": ms}
+    import numpy as np
+
+    continuity()
+    want = st.drho.to_numpy()
+    continuity_once()
+    got = st.drho.to_numpy()
+    fluid = st.kind.to_numpy() == FLUID
+    diff = float(np.abs(got - want)[fluid].max() / np.abs(want[fluid]).max())
+    ms = dict(zip(WALKS, (timed(continuity), timed(continuity_once), timed(candidates), timed(walls),
+                          timed(momentum_once), timed(momentum_gather))))
+    return {"threads": threads, "particles": int(st.n[None]), "ms": ms, "once_max_rel_diff": diff}
 
 
 def main(argv=None) -> int:
@@ -126,7 +141,8 @@ def main(argv=None) -> int:
                 raise SystemExit(f"the child on {threads} thread(s) failed:\n{proc.stderr[-3000:]}")
             r = json.loads(line[0][7:])
             runs[threads].append(r)
-            print(f"{threads} thread(s): " + ", ".join(f"{k} {v:.2f} ms" for k, v in r["ms"].items()), flush=True)
+            print(f"{threads} thread(s): " + ", ".join(f"{k} {v:.2f} ms" for k, v in r["ms"].items())
+                  + f"; pair-once drho within {r['once_max_rel_diff']:.1e} of the walk's", flush=True)
     n = runs[1][0]["particles"]
     med = {t: {w: statistics.median(r["ms"][w] for r in runs[t]) for w in WALKS} for t in runs}
     lines = ["| walk | 1 thread, each round [ms] | 2 threads, each round [ms] | median 1 / 2 threads [ms] "
@@ -141,7 +157,11 @@ def main(argv=None) -> int:
             f"Command: `{command.strip()}` ({time.strftime('%Y-%m-%d %H:%M')}, {machine}; configs/dam_break.yaml at "
             f"dx = {args.dx:g} m, {n:,} particles, f32, jittered by up to 0.25 dx; each walk alone in a kernel, "
             f"median of {args.calls} calls; the two thread counts in their own processes, taking turns, "
-            f"{args.rounds} rounds). \"Candidates only\" is the continuity walk with a pair term that only counts.\n\n"
+            f"{args.rounds} rounds). \"Candidates only\" is the continuity walk with a pair term that only counts. "
+            "The pair-once continuity walk (the shipped one of the dam break) finds each pair once in the strips "
+            "and colours of the pair-once momentum walk and adds Eq. 6 to both ends; its drho is within "
+            f"{max(r['once_max_rel_diff'] for t in runs for r in runs[t]):.1e} (largest difference over the largest "
+            "|drho|) of the continuity walk's.\n\n"
             + "\n".join(lines) + "\n")
     print(text)
     out = {"date": time.strftime("%Y-%m-%d %H:%M"), "machine": machine, "command": command, "dx": args.dx,

@@ -271,11 +271,16 @@ class LinkCells:
 
     @ti.func
     def for_each_pair_once(self, colour, n: ti.template(), x: ti.template(), owner: ti.template(),
-                           task: ti.template(), finish: ti.template()):
+                           task: ti.template(), finish: ti.template(), xr: ti.template()):
         """One pass of the pair-once walk: ``task(i, j, r_ij, acc)`` once for every pair of particles
         in neighbouring cells whose first particle i lies in a strip of this colour, with
         ``acc = owner(i)`` before i's pairs and ``finish(i, acc)`` after them. Call it at a
         kernel's top level once per colour (0 .. n_colours - 1), after ``build``.
+
+        ``x`` are the positions the particles were binned at (they place a particle in its strip and
+        row); r_ij = xr_i - xr_j, through the periodic image, from ``xr``: the same field, or positions
+        within the skin of ``x`` (the continuity walk's midpoints), whose pairs within 2h the cells
+        around ``x`` still hold.
 
         A strip is a row of cells along the row axis. Particle i meets the later particles of its
         own cell, the particles of the next cell of its row and those of the three cells of the
@@ -311,19 +316,20 @@ class LinkCells:
                 up = above * g.stride[S]
                 for i in range(k, self.cell_start[base + ncr]):
                     xi = x[i]
+                    ri = xr[i]
                     cr = self.cell_coord(xi)[R]
                     acc = owner(i)
                     for j in range(i + 1, self.cell_start[base + ti.min(cr + 1, ncr - 1) + 1]):
-                        task(i, j, xi - x[j], acc)
+                        task(i, j, ri - xr[j], acc)
                     if has_above:
-                        qi = xi + q_off
                         ca = cr
                         if ti.static(self.shifted):
                             if seam:  # a shift need not be a whole number of cells: the cells around the image
-                                ca = self.cell_coord(qi)[R]
+                                ca = self.cell_coord(xi + q_off)[R]
+                        qi = ri + q_off
                         for j in range(self.cell_start[up + ti.max(ca - 1, 0)],
                                        self.cell_start[up + ti.min(ca + 1, ncr - 1) + 1]):
-                            task(i, j, qi - x[j], acc)
+                            task(i, j, qi - xr[j], acc)
                     finish(i, acc)
 
     @ti.func

@@ -217,6 +217,10 @@ class Solver:
                                shifted, reach, serial=self.serial_light)
         self.cells.set_grid(self.grid_spec)
         self.pair_once = pair_once_walks(params.pair_walk, params)
+        # the continuity walk each pair once too where its terms are those the pair-once form carries
+        # (Eq. 6 with the particle masses; no density diffusion, no sub-grid viscosity)
+        self.continuity_once = (self.pair_once and self.continuity == "eq6" and self.mass_mod == "none"
+                                and not params.density_diffusion > 0.0 and not self.sgs)
         self.escape_test = len(self.remove_escaped) > 0 and self.has_walls
         # the pair-once walk writes the wall fraction of remove_escaped and the div r of particle shifting
         # from both ends of a pair, so they are fields (the other sums have fields already)
@@ -531,7 +535,56 @@ class Solver:
                 acc.gv += terms.velocity_gradient(m_b / rho_b, acc.v - v_v, gradW)
 
     @ti.func
+    def _continuity_mass(self, j, k):
+        """m_b of neighbour j in Eq. 6 as seen by a fluid particle of phase k (a wall's from its
+        extrapolated density)."""
+        m_b = self.ph[self.phase_of(j)].mass
+        if ti.static(self.has_walls):
+            if self.state.kind[j] == WALL:
+                m_b = self.wall_density(j, k) * self.prm[None].volume
+        return m_b
+
+    # the pair-once continuity walk (runtime.pair_walk once, Eq. 6 without the terms that it does not
+    # carry): each pair within 2h at the midpoints found once, v_ab . grad_a W_ab shared by both ends
+    @ti.func
+    def _continuity_once_task(self, i, j, r, acc: ti.template()):
+        r2 = r.dot(r)
+        if r2 < acc.support2 and r2 > 0.0:
+            s = self.state
+            fi = s.kind[i] == FLUID
+            fj = s.kind[j] == FLUID
+            if fi or fj:
+                d = (acc.v - s.v[j]).dot(self.grad_w(acc, r, r2))  # the same from b: both signs turn
+                if fi:
+                    acc.drho += self._continuity_mass(j, acc.k) * d
+                if fj:
+                    s.drho[j] = s.drho[j] + self._continuity_mass(i, self.phase_of(j)) * d  # strip colours
+
+    @ti.func
+    def _continuity_once_finish(self, i, acc: ti.template()):
+        if self.state.kind[i] == FLUID:
+            self.state.drho[i] = self.state.drho[i] + acc.drho
+
+    @ti.func
+    def _continuity_once(self):
+        s = self.state
+        ti.loop_config(serialize=self.serial_light)
+        for i in range(s.n[None]):
+            s.drho[i] = 0.0
+        for colour in ti.static(range(self.cells.n_colours)):
+            # strips and rows from the binned x^{n+1}, pairs at the midpoints
+            self.cells.for_each_pair_once(colour, s.n, s.x, self._own, self._continuity_once_task,
+                                          self._continuity_once_finish, s.x_mid)
+
+    @ti.func
     def _continuity(self):
+        if ti.static(self.continuity_once):
+            self._continuity_once()
+        else:
+            self._continuity_gather()
+
+    @ti.func
+    def _continuity_gather(self):
         s = self.state
         P = self.prm[None]
         for i in range(s.n[None]):
@@ -861,7 +914,7 @@ class Solver:
                     self.div_r[i] = 0.0
         for colour in ti.static(range(self.cells.n_colours)):
             self.cells.for_each_pair_once(colour, s.n, s.x, self._own, self._momentum_once_task,
-                                          self._momentum_once_finish)
+                                          self._momentum_once_finish, s.x)
         if ti.static(self.escape_test or self.shift):
             ti.loop_config(serialize=self.serial_light)
             for i in range(s.n[None]):

@@ -177,7 +177,8 @@ def test_walks_benchmark_times_each_walk_on_one_and_two_threads():
     """benchmark_walks.py at a coarse spacing: a row per walk with both thread counts, docs untouched."""
     shipped = (ROOT / "docs" / "benchmarks.md").read_text()
     out = run_script("scripts/benchmark_walks.py", "--dx", "0.01", "--rounds", "1", "--calls", "2", "--no-doc")
-    for walk in ("continuity", "candidates only", "walls", "momentum, each pair once", "momentum, gathering"):
+    for walk in ("continuity, gathering", "continuity, each pair once", "candidates only", "walls",
+                 "momentum, each pair once", "momentum, gathering"):
         assert f"| {walk} | " in out
     assert (ROOT / "docs" / "benchmarks.md").read_text() == shipped
 

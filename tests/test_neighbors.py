@@ -4,6 +4,7 @@ import pytest
 import taichi as ti
 
 from sph_taichi.neighbors import LinkCells, make_grid_spec
+from conftest import ROOT
 
 MAXN = 160
 
@@ -191,12 +192,17 @@ def test_serial_binning_gives_the_parallel_order_and_the_same_pairs(ti64, case):
     assert got_s == got_p == brute_force(x, 0.06, lo, hi, periodic)
 
 
-def pair_once_walk(x: np.ndarray, radius: float, lo, hi, periodic: dict):
+def pair_once_walk(x: np.ndarray, radius: float, lo, hi, periodic: dict, offset=None, cell_min=None):
     """The unordered pairs (as id pairs) that LinkCells.for_each_pair_once visits within radius,
     the number of times each was visited, the strips and colours, and whether two strips of one
-    colour ever touched the same particle."""
+    colour ever touched the same particle. With ``offset``, the particles are binned at x and the pairs
+    taken at x + offset (cells of ``cell_min``, wide enough for the offsets)."""
     n, dim = x.shape
-    spec, cells, xf, ids, count = binned(x, radius, lo, hi, periodic)
+    spec, cells, xf, ids, count = binned(x, cell_min or radius, lo, hi, periodic)
+    xr = xf
+    if offset is not None:
+        xr = ti.Vector.field(dim, ti.f64, n)
+        xr.from_numpy(xf.to_numpy() + offset[ids.to_numpy()])
     assert cells.pair_once_unsupported() is None
     npairs = ti.field(ti.i32, ())
     pairs = ti.field(ti.i32, (n * MAXN, 2))
@@ -230,7 +236,7 @@ def pair_once_walk(x: np.ndarray, radius: float, lo, hi, periodic: dict):
     @ti.kernel
     def walk():
         for colour in ti.static(range(cells.n_colours)):
-            cells.for_each_pair_once(colour, count, xf, owner, task, finish)
+            cells.for_each_pair_once(colour, count, xf, owner, task, finish, xr)
 
     walk()
     m = npairs[None]
@@ -340,3 +346,81 @@ def test_continuity_walk_takes_its_pairs_at_the_midpoint_positions(ti64):
     got = st.drho.to_numpy()[:n]
     assert np.abs(want).max() > 1e-3  # the flow compresses and stretches the fluid
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-9 * np.abs(want).max())
+
+
+def test_pair_once_continuity_walk_gives_the_gathering_walks_drho(ti64_exact):
+    """In a developed dam break (t = 0.15 s, the surge running: midpoints cross cell faces), the
+    pair-once continuity walk over the midpoints gives every fluid particle the drho of the gathering
+    walk, up to the order of addition; the scene runs it by default on the CPU."""
+    from sph_taichi.config import load_scene
+    from sph_taichi.simulation import Simulation
+
+    scene = load_scene(ROOT / "configs" / "dam_break.yaml",
+                       ["numerics.dx=0.008", "numerics.t_end=0.15", "output.interval=0.15", "numerics.precision=f64"])
+    sim = Simulation(scene)
+    s = sim.solver
+    assert s.continuity_once
+    sim.run(progress=False)
+    st = s.state
+    s.cells.bin_and_reorder(st.x, st.n)  # cells of the current positions, as after a step's binning
+    m = s.prm[None]
+    m.dt = 0.5 * s.skin / s.last_stats["vmax"]  # the longest step the skin allows: midpoints skin / 4 off
+    s.prm[None] = m
+
+    @ti.kernel
+    def once():
+        s._midpoints()
+        s._continuity_once()
+
+    @ti.kernel
+    def gather():
+        s._continuity_gather()
+
+    once()
+    got = st.drho.to_numpy()[: st.n_active]
+    gather()
+    want = st.drho.to_numpy()[: st.n_active]
+    fluid = st.kind.to_numpy()[: st.n_active] == 0
+    g = s.grid_spec
+
+    def cell(x):
+        return np.floor((x - np.array(g.origin)) / np.array(g.cell_size)).astype(int)
+
+    x, x_mid = st.x.to_numpy()[: st.n_active], st.x_mid.to_numpy()[: st.n_active]
+    moved = (cell(x) != cell(x_mid)).any(axis=1) & fluid
+    assert moved.sum() > 5  # fluid particles whose midpoint lies in another cell than their bin
+    assert np.abs(want[fluid]).max() > 1.0
+    np.testing.assert_allclose(got[fluid], want[fluid], rtol=0, atol=1e-10 * np.abs(want[fluid]).max())
+
+
+def test_continuity_walk_gathers_where_its_pair_once_form_lacks_a_term(ti64):
+    """Density diffusion (and the sub-grid viscosity, the mass modification) keep the continuity walk
+    gathering while the momentum walk goes each pair once."""
+    from sph_taichi.config import load_scene
+    from sph_taichi.simulation import Simulation
+
+    scene = load_scene(ROOT / "configs" / "dam_break.yaml",
+                       ["numerics.dx=0.02", "numerics.density_diffusion=0.1"])
+    s = Simulation(scene).solver
+    assert s.pair_once and not s.continuity_once
+
+
+@pytest.mark.parametrize("case", ["closed", "periodic_x"])
+def test_pair_once_walk_takes_its_pairs_off_the_binned_positions(ti64, case):
+    """Binned at x, pairs taken at positions moved off x by less than the skin (as the continuity walk's
+    midpoints): every pair within the radius at the moved positions is visited exactly once, also where
+    the first particle of a strip has moved into the next strip."""
+    rng = np.random.default_rng(11)
+    periodic = CASES[case]
+    lo, hi = np.array([0.0, 0.0]), np.array([1.0, 2.0])
+    x = rng.random((3000, 2)) * (hi - lo) + lo
+    radius, d = 0.06, 0.01
+    offset = rng.uniform(-d, d, size=x.shape)
+    offset[:, 0] = np.where(case == "closed", np.clip(x[:, 0] + offset[:, 0], lo[0], hi[0]) - x[:, 0], offset[:, 0])
+    offset[:, 1] = np.clip(x[:, 1] + offset[:, 1], lo[1], hi[1]) - x[:, 1]
+    got, spec, colours, clash = pair_once_walk(x, radius, lo, hi, periodic, offset, cell_min=radius + 2 * d)
+    want = brute_force(x + offset, radius, lo, hi, periodic)
+    unordered = [tuple(sorted(p)) for p in got.tolist()]
+    assert len(unordered) == len(set(unordered)), "a pair was visited twice"
+    assert set(unordered) == {(i, j) for i in range(len(x)) for j in want[i] if i < j}
+    assert not clash
