@@ -157,11 +157,11 @@ def main(argv=None) -> int:
             f"Command: `{command.strip()}` ({time.strftime('%Y-%m-%d %H:%M')}, {machine}; configs/dam_break.yaml at "
             f"dx = {args.dx:g} m, {n:,} particles, f32, jittered by up to 0.25 dx; each walk alone in a kernel, "
             f"median of {args.calls} calls; the two thread counts in their own processes, taking turns, "
-            f"{args.rounds} rounds). \"Candidates only\" is the continuity walk with a pair term that only counts. "
+            f"{args.rounds} rounds). \"Candidates only\" is the gathering continuity walk with a pair term that only counts. "
             "The pair-once continuity walk (the shipped one of the dam break) finds each pair once in the strips "
             "and colours of the pair-once momentum walk and adds Eq. 6 to both ends; its drho is within "
             f"{max(r['once_max_rel_diff'] for t in runs for r in runs[t]):.1e} (largest difference over the largest "
-            "|drho|) of the continuity walk's.\n\n"
+            "|drho|) of the gathering walk's.\n\n"
             + "\n".join(lines) + "\n")
     print(text)
     out = {"date": time.strftime("%Y-%m-%d %H:%M"), "machine": machine, "command": command, "dx": args.dx,

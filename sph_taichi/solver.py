@@ -38,9 +38,9 @@ write the same particle and no atomics are needed. A particle's sums (the accele
 div r of particle shifting; the wall fraction of remove_escaped) come partly from its own pairs
 and partly from those where it is the far end, added into its fields; the wall clearance's nearest
 surface point is a least distance, with ties broken by the normal, so it too does not depend on
-the order. The sums are the same up to the order of addition; the continuity walk always gathers
-(pair-once measured slower there: its pair term is too light to pay for writing the neighbour's
-sum).
+the order. The sums are the same up to the order of addition. The continuity walk goes each pair
+once too where its terms allow (Eq. 6 without density diffusion, mass modification or SGS): over the
+midpoint positions it takes about 0.6 of the gathering walk; it gathers otherwise.
 
 Structure is compile-time (dimension, kernel, formulation, phase count, SGS, periodic axes);
 numbers (h, c0, gravity, the phase table, dt) are run-time fields, so a new dx or c0 does
