@@ -218,9 +218,9 @@ class Solver:
         self.cells.set_grid(self.grid_spec)
         self.pair_once = pair_once_walks(params.pair_walk, params)
         # the continuity walk each pair once too where its terms are those the pair-once form carries
-        # (Eq. 6 with the particle masses; no density diffusion, no sub-grid viscosity)
+        # (Eq. 6 with the particle masses; no mass modification, density diffusion or sub-grid viscosity)
         self.continuity_once = (self.pair_once and self.continuity == "eq6" and self.mass_mod == "none"
-                                and not params.density_diffusion > 0.0 and not self.sgs)
+                                and not self.dd and not self.sgs)
         self.escape_test = len(self.remove_escaped) > 0 and self.has_walls
         # the pair-once walk writes the wall fraction of remove_escaped and the div r of particle shifting
         # from both ends of a pair, so they are fields (the other sums have fields already)
