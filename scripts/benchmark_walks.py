@@ -3,8 +3,9 @@ threads: what a walk costs, how much of it is the candidate loop, and what the s
 
     python scripts/benchmark_walks.py                     # ~68k particles (dx = 0.84 mm), 3 rounds
     python scripts/benchmark_walks.py --dx 0.002 --rounds 2 --no-doc
+    python scripts/benchmark_walks.py --config dam_break_obstacle_two_phase.yaml --dx 0.0012 --section walks_two_phase
 
-The default dam break at --dx, every fluid particle jittered by up to 0.25 dx (the state of a
+The default dam break (or --config) at --dx, every fluid particle jittered by up to 0.25 dx (the state of a
 developed flow) and advanced a few steps. Then each walk runs alone in a kernel, 25 calls, median:
 the continuity walk (over the midpoint positions, made once beforehand) gathering and each pair
 once, the wall pass (equation of state and the wall
@@ -12,7 +13,8 @@ extrapolation), the momentum walk each pair once and gathering, and "candidates 
 continuity walk's loop over the cells with its distance test but a pair term that only counts
 (what the walk costs beside the pair arithmetic). Each thread count runs in its own process, and
 the processes take turns for --rounds rounds. The kernel profiler is off: it times a step's tasks
-itself, which changes what they cost. Prints a table; writes it and the JSON into docs/.
+itself, which changes what they cost. Prints a table; writes it and the JSON into docs/ (section and
+file named by --section).
 """
 
 import argparse
@@ -32,7 +34,7 @@ sys.path.insert(0, str(ROOT / "scripts"))
 WALKS = ("continuity, gathering", "continuity, each pair once", "candidates only", "walls", "momentum, each pair once", "momentum, gathering")
 
 
-def child(dx: float, threads: int, calls: int) -> dict:
+def child(dx: float, threads: int, calls: int, config: str) -> dict:
     import taichi as ti
 
     from _common import jitter_fluid
@@ -42,7 +44,7 @@ def child(dx: float, threads: int, calls: int) -> dict:
 
     sims = {}
     for walk in ("once", "gather"):
-        scene = load_scene(ROOT / "configs" / "dam_break.yaml",
+        scene = load_scene(ROOT / "configs" / config,
                            [f"numerics.dx={dx}", f"runtime.threads={threads}", "numerics.t_end=10",
                             "output.interval=10", f"runtime.pair_walk={walk}"], check_geometry=False)
         sim = Simulation(scene)
@@ -76,7 +78,7 @@ def child(dx: float, threads: int, calls: int) -> dict:
                 s.cells.for_each_neighbor(i, st.x_mid[i], st.x_mid, count_task, acc)
                 st.drho[i] = acc.drho
 
-    assert s.continuity_once, "the dam break's continuity walk goes each pair once on the CPU"
+    assert s.continuity_once, f"{config}: the continuity walk goes each pair once on the CPU"
 
     @ti.kernel
     def continuity_once():
@@ -125,17 +127,19 @@ def main(argv=None) -> int:
     ap.add_argument("--dx", type=float, default=0.00084)
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--calls", type=int, default=25)
+    ap.add_argument("--config", default="dam_break.yaml", help="a shipped config (configs/)")
+    ap.add_argument("--section", default="walks", help="docs/benchmarks.md section and docs/benchmark_SECTION.json")
     ap.add_argument("--no-doc", action="store_true")
     ap.add_argument("--child", type=int, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child:
-        print("RESULT " + json.dumps(child(args.dx, args.child, args.calls)))
+        print("RESULT " + json.dumps(child(args.dx, args.child, args.calls, args.config)))
         return 0
     runs = {1: [], 2: []}
     for _ in range(args.rounds):
         for threads in (1, 2):
             proc = subprocess.run([sys.executable, __file__, "--child", str(threads), "--dx", str(args.dx),
-                                   "--calls", str(args.calls)], capture_output=True, text=True, cwd=ROOT)
+                                   "--calls", str(args.calls), "--config", args.config], capture_output=True, text=True, cwd=ROOT)
             line = [x for x in proc.stdout.splitlines() if x.startswith("RESULT ")]
             if not line:
                 raise SystemExit(f"the child on {threads} thread(s) failed:\n{proc.stderr[-3000:]}")
@@ -154,23 +158,24 @@ def main(argv=None) -> int:
     machine = f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
     command = "python scripts/benchmark_walks.py " + " ".join(argv if argv is not None else sys.argv[1:])
     text = ("## The walks one at a time, on one and two threads\n\n"
-            f"Command: `{command.strip()}` ({time.strftime('%Y-%m-%d %H:%M')}, {machine}; configs/dam_break.yaml at "
+            f"Command: `{command.strip()}` ({time.strftime('%Y-%m-%d %H:%M')}, {machine}; configs/{args.config} at "
             f"dx = {args.dx:g} m, {n:,} particles, f32, jittered by up to 0.25 dx; each walk alone in a kernel, "
             f"median of {args.calls} calls; the two thread counts in their own processes, taking turns, "
             f"{args.rounds} rounds). \"Candidates only\" is the gathering continuity walk with a pair term that only counts. "
-            "The pair-once continuity walk (the shipped one of the dam break) finds each pair once in the strips "
-            "and colours of the pair-once momentum walk and adds Eq. 6 to both ends; its drho is within "
+            "The pair-once continuity walk (the one the scene runs on the CPU) finds each pair once in the strips "
+            "and colours of the pair-once momentum walk and adds its terms to both ends; its drho is within "
             f"{max(r['once_max_rel_diff'] for t in runs for r in runs[t]):.1e} (largest difference over the largest "
             "|drho|) of the gathering walk's.\n\n"
             + "\n".join(lines) + "\n")
     print(text)
-    out = {"date": time.strftime("%Y-%m-%d %H:%M"), "machine": machine, "command": command, "dx": args.dx,
+    out = {"date": time.strftime("%Y-%m-%d %H:%M"), "machine": machine, "command": command, "config": args.config,
+           "dx": args.dx,
            "particles": n, "runs": runs, "median_ms": med}
     if not args.no_doc:
         from sph_taichi.analysis import write_doc_section
 
-        (ROOT / "docs" / "benchmark_walks.json").write_text(json.dumps(out, indent=2) + "\n")
-        write_doc_section(ROOT / "docs" / "benchmarks.md", "walks", text, "# Benchmarks\n")
+        (ROOT / "docs" / f"benchmark_{args.section}.json").write_text(json.dumps(out, indent=2) + "\n")
+        write_doc_section(ROOT / "docs" / "benchmarks.md", args.section, text, "# Benchmarks\n")
     return 0
 
 

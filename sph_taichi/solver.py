@@ -39,8 +39,8 @@ div r of particle shifting; the wall fraction of remove_escaped) come partly fro
 and partly from those where it is the far end, added into its fields; the wall clearance's nearest
 surface point is a least distance, with ties broken by the normal, so it too does not depend on
 the order. The sums are the same up to the order of addition. The continuity walk goes each pair
-once too where its terms allow (Eq. 6 without density diffusion, mass modification or SGS): over the
-midpoint positions it takes about 0.6 of the gathering walk; it gathers otherwise.
+once too (Eq. 6 with the mass modification and the density diffusion; it gathers with the sub-grid
+viscosity): over the midpoint positions it takes about 0.6 of the gathering walk.
 
 Structure is compile-time (dimension, kernel, formulation, phase count, SGS, periodic axes);
 numbers (h, c0, gravity, the phase table, dt) are run-time fields, so a new dx or c0 does
@@ -218,9 +218,9 @@ class Solver:
         self.cells.set_grid(self.grid_spec)
         self.pair_once = pair_once_walks(params.pair_walk, params)
         # the continuity walk each pair once too where its terms are those the pair-once form carries
-        # (Eq. 6 with the particle masses; no mass modification, density diffusion or sub-grid viscosity)
-        self.continuity_once = (self.pair_once and self.continuity == "eq6" and self.mass_mod == "none"
-                                and not self.dd and not self.sgs)
+        # (Eq. 6, with the mass modification and density diffusion; not the sub-grid viscosity, whose
+        # velocity gradient would need a tensor field for the far ends' parts)
+        self.continuity_once = self.pair_once and self.continuity == "eq6" and not self.sgs
         self.escape_test = len(self.remove_escaped) > 0 and self.has_walls
         # the pair-once walk writes the wall fraction of remove_escaped and the div r of particle shifting
         # from both ends of a pair, so they are fields (the other sums have fields already)
@@ -544,8 +544,9 @@ class Solver:
                 m_b = self.wall_density(j, k) * self.prm[None].volume
         return m_b
 
-    # the pair-once continuity walk (runtime.pair_walk once, Eq. 6 without the terms that it does not
-    # carry): each pair within 2h at the midpoints found once, v_ab . grad_a W_ab shared by both ends
+    # the pair-once continuity walk (runtime.pair_walk once, Eq. 6 without the sub-grid viscosity): each
+    # pair within 2h at the midpoints found once, v_ab . grad_a W_ab shared by both ends, and so is the
+    # density diffusion's flux (antisymmetric: what a gains, b loses, each times the other's volume)
     @ti.func
     def _continuity_once_task(self, i, j, r, acc: ti.template()):
         r2 = r.dot(r)
@@ -554,11 +555,44 @@ class Solver:
             fi = s.kind[i] == FLUID
             fj = s.kind[j] == FLUID
             if fi or fj:
-                d = (acc.v - s.v[j]).dot(self.grad_w(acc, r, r2))  # the same from b: both signs turn
-                if fi:
-                    acc.drho += self._continuity_mass(j, acc.k) * d
-                if fj:
-                    s.drho[j] = s.drho[j] + self._continuity_mass(i, self.phase_of(j)) * d  # strip colours
+                gradW = self.grad_w(acc, r, r2)
+                d = (acc.v - s.v[j]).dot(gradW)  # the same from b: both signs turn
+                kj = self.phase_of(j)
+                m_j = self._continuity_mass(j, acc.k)  # j's mass in i's sum
+                m_i = self._continuity_mass(i, kj)  # i's mass in j's sum
+                if ti.static(self.mass_mod != "none" or self.dd):
+                    rho_j = s.rho[j]
+                    wall = False
+                    if ti.static(self.has_walls):
+                        wall = s.kind[i] == WALL or s.kind[j] == WALL
+                    if ti.static(self.mass_mod != "none"):
+                        if not wall and kj != acc.k:  # cross-phase pair: rho_a V_b in place of m_b
+                            mc_j = acc.rho * m_j / rho_j
+                            mc_i = rho_j * m_i / acc.rho
+                            if ti.static(self.mass_mod == "light"):
+                                mc_j = ti.min(mc_j, m_j)
+                                mc_i = ti.min(mc_i, m_i)
+                            m_j = mc_j
+                            m_i = mc_i
+                    gi = m_j * d
+                    gj = m_i * d
+                    if ti.static(self.dd):
+                        if not wall and kj == acc.k:
+                            # Fourtakas et al.'s flux of rho - rho_H between a and b (the same phase, the
+                            # same hydrostatic gradient): +X V_b to a, -X V_a to b
+                            x_ab = terms.density_diffusion(acc.delta_c0_h, 1.0, acc.rho, rho_j, acc.hydro.dot(r),
+                                                           r, r2, acc.eta2h2, gradW)
+                            gi += x_ab * self.ph[kj].mass / rho_j
+                            gj -= x_ab * acc.m / acc.rho
+                    if fi:
+                        acc.drho += gi
+                    if fj:
+                        s.drho[j] = s.drho[j] + gj  # strip colours: no other thread writes j
+                else:
+                    if fi:
+                        acc.drho += m_j * d
+                    if fj:
+                        s.drho[j] = s.drho[j] + m_i * d  # strip colours: no other thread writes j
 
     @ti.func
     def _continuity_once_finish(self, i, acc: ti.template()):

@@ -365,3 +365,33 @@ def test_a_cut_of_the_matrix_with_no_run_writes_nothing(tmp_path):
                            "--no-gpu", "--out", str(tmp_path)], capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert proc.returncode == 2 and "no run of the matrix" in proc.stderr
     assert list(tmp_path.iterdir()) == []
+
+
+def test_cli_against_another_tree_takes_turns_and_writes_into_out(tmp_path):
+    """benchmark_against.py: the CLI of another checkout (here this one) and of this tree on a shipped scene,
+    taking turns; the JSON in --out holds every run of both with summary.json's numbers, the docs stay."""
+    import json
+
+    shipped = (ROOT / "docs" / "benchmarks.md").read_text()
+    out = run_script("scripts/benchmark_against.py", "--against", ROOT, "--config", "hydrostatic.yaml",
+                     "--set", "numerics.dx=0.05", "--set", "numerics.t_end=0.02", "--rounds", "2", "--threads", "1",
+                     "--out", tmp_path, "--no-doc")
+    assert "This tree against the other" in out and out.count("| this tree (") == 1
+    data = json.loads((tmp_path / "benchmark_against_hydrostatic.json").read_text())
+    assert sorted(data["runs"]) == ["against", "this tree"]
+    for runs in data["runs"].values():
+        assert len(runs) == 2
+        assert all(r["status"] == "ok" and r["particle_steps_per_s"] > 0 and r["steps"] > 0 for r in runs)
+    assert data["runs"]["against"][0]["steps"] == data["runs"]["this tree"][0]["steps"]  # the same code
+    assert data["ratio"] > 0 and "runtime.threads=1" in data["sets"]
+    assert (ROOT / "docs" / "benchmarks.md").read_text() == shipped
+
+
+def test_cli_against_stops_with_the_failing_runs_message(tmp_path):
+    """A run that the CLI refuses ends the comparison with exit code 1 and the CLI's own message."""
+    proc = subprocess.run([sys.executable, "scripts/benchmark_against.py", "--against", str(ROOT), "--config",
+                           "hydrostatic.yaml", "--set", "numerics.dx=-1", "--rounds", "1", "--out", str(tmp_path),
+                           "--no-doc"], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert proc.returncode == 1
+    assert "exited with 2" in proc.stderr and "numerics.dx" in proc.stderr and "Traceback" not in proc.stderr
+    assert not list(tmp_path.iterdir())

@@ -172,8 +172,9 @@ def test_pair_once_walk_gives_equal_and_opposite_pair_forces(ti64, momentum, shi
     ("dam_break_obstacle_two_phase.yaml", ["numerics.dx=0.008"], 60),
 ])
 def test_pair_once_and_gather_walks_give_the_same_flow(ti64, config, overrides, steps):
-    """runtime.pair_walk changes only the order in which the momentum walk adds a particle's pair
-    terms: after many steps (walls; a periodic axis with the sub-grid viscosity; shifting; two phases
+    """runtime.pair_walk changes only the order in which the momentum and continuity walks add a
+    particle's pair terms (the continuity walk's mass modification and density diffusion in the
+    two-phase scene): after many steps (walls; a periodic axis with the sub-grid viscosity; shifting; two phases
     with the wall clearance) the two walks agree to round-off in double precision, and so do the
     sums that the kick reads besides the acceleration (the wall clearance's distance and normal, the
     shifting gradient)."""
@@ -212,7 +213,8 @@ def test_pair_once_and_gather_walks_give_the_same_flow(ti64, config, overrides, 
 def test_pair_once_and_gather_walks_agree_through_a_stepped_channels_stages(ti64):
     """The stepped channel: inflow, outflow and the deletion of escaped air (remove_escaped, whose
     wall fraction the pair-once walk writes from both ends), then the periodic stage with its
-    shifted seam; the two walks agree to round-off in double precision."""
+    shifted seam, the continuity walk's two phases and density diffusion each pair once too; the two
+    walks agree to round-off in double precision."""
     def run(mode):
         scene = load_scene(CONFIGS / "stepped_channel_d025.yaml", [
             "numerics.dx=0.005", "numerics.t_end=0.03", "output.interval=0.01", "numerics.precision=f64",

@@ -348,15 +348,27 @@ def test_continuity_walk_takes_its_pairs_at_the_midpoint_positions(ti64):
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-9 * np.abs(want).max())
 
 
-def test_pair_once_continuity_walk_gives_the_gathering_walks_drho(ti64_exact):
-    """In a developed dam break (t = 0.15 s, the surge running: midpoints cross cell faces), the
-    pair-once continuity walk over the midpoints gives every fluid particle the drho of the gathering
-    walk, up to the order of addition; the scene runs it by default on the CPU."""
+CONTINUITY_SCENES = {
+    # the surge running: midpoints cross cell faces
+    "dam_break": ("dam_break.yaml", ["numerics.dx=0.008", "numerics.t_end=0.15", "output.interval=0.15"]),
+    # air and water across the interface (mass modification light) and density diffusion within each phase,
+    # walls of the tank and the obstacle, the column collapsing onto the air layer of the floor
+    "two_phase": ("dam_break_obstacle_two_phase.yaml", ["numerics.dx=0.008", "numerics.t_end=0.12",
+                                                        "output.interval=0.12"]),
+}
+
+
+@pytest.mark.parametrize("scene_name", list(CONTINUITY_SCENES))
+def test_pair_once_continuity_walk_gives_the_gathering_walks_drho(ti64_exact, scene_name):
+    """In a developed flow, the pair-once continuity walk over the midpoints gives every fluid particle
+    the drho of the gathering walk, up to the order of addition, with the terms that the scene has
+    (in the two-phase scene the mass modification across the interface and the density diffusion);
+    each scene runs it by default on the CPU."""
     from sph_taichi.config import load_scene
     from sph_taichi.simulation import Simulation
 
-    scene = load_scene(ROOT / "configs" / "dam_break.yaml",
-                       ["numerics.dx=0.008", "numerics.t_end=0.15", "output.interval=0.15", "numerics.precision=f64"])
+    config, sets = CONTINUITY_SCENES[scene_name]
+    scene = load_scene(ROOT / "configs" / config, sets + ["numerics.precision=f64"])
     sim = Simulation(scene)
     s = sim.solver
     assert s.continuity_once
@@ -389,20 +401,23 @@ def test_pair_once_continuity_walk_gives_the_gathering_walks_drho(ti64_exact):
     x, x_mid = st.x.to_numpy()[: st.n_active], st.x_mid.to_numpy()[: st.n_active]
     moved = (cell(x) != cell(x_mid)).any(axis=1) & fluid
     assert moved.sum() > 5  # fluid particles whose midpoint lies in another cell than their bin
-    assert np.abs(want[fluid]).max() > 1.0
-    np.testing.assert_allclose(got[fluid], want[fluid], rtol=0, atol=1e-10 * np.abs(want[fluid]).max())
+    phase = st.phase.to_numpy()[: st.n_active]
+    for k in range(s.n_phases):  # each phase on its own: the air's drho is far below the water's
+        sel = fluid & (phase == k)
+        assert sel.sum() > 50 and np.abs(want[sel]).max() > 1e-3 * s.params.phases[k].rho0
+        np.testing.assert_allclose(got[sel], want[sel], rtol=0, atol=1e-10 * np.abs(want[sel]).max())
 
 
 def test_continuity_walk_gathers_where_its_pair_once_form_lacks_a_term(ti64):
-    """Density diffusion (and the sub-grid viscosity, the mass modification) keep the continuity walk
-    gathering while the momentum walk goes each pair once."""
+    """The sub-grid viscosity (its velocity gradient, which the pair-once form does not sum) keeps the
+    continuity walk gathering while the momentum walk goes each pair once; density diffusion does not."""
     from sph_taichi.config import load_scene
     from sph_taichi.simulation import Simulation
 
-    scene = load_scene(ROOT / "configs" / "dam_break.yaml",
-                       ["numerics.dx=0.02", "numerics.density_diffusion=0.1"])
-    s = Simulation(scene).solver
-    assert s.pair_once and not s.continuity_once
+    for sets, once in ((["numerics.sgs.enabled=true"], False), (["numerics.density_diffusion=0.1"], True)):
+        scene = load_scene(ROOT / "configs" / "dam_break.yaml", ["numerics.dx=0.02"] + sets)
+        s = Simulation(scene).solver
+        assert s.pair_once and s.continuity_once == once, sets
 
 
 @pytest.mark.parametrize("case", ["closed", "periodic_x"])

@@ -358,8 +358,8 @@ class Runtime(Strict):
         "and remove_escaped) are the same up to round-off (another order of addition). auto: once on "
         "the CPU where the scene allows it, gather otherwise and always on a GPU (a strip is one GPU "
         "thread's work). With once, the continuity walk also finds each pair once where its terms allow it "
-        "(Eq. 6 without density diffusion, mass modification or sub-grid viscosity; summary.json's "
-        "continuity_walk says which); it gathers otherwise.")
+        "(Eq. 6 with the mass modification and the density diffusion, not with the sub-grid viscosity; "
+        "summary.json's continuity_walk says which); it gathers otherwise.")
 
 
 # --------------------------------------------------------------------------- render

@@ -1,0 +1,146 @@
+"""Any shipped scene through the real CLI of this checkout and of another, side by side.
+
+    python scripts/benchmark_against.py --against /tmp/base --config dam_break_obstacle_two_phase.yaml \\
+        --set numerics.t_end=0.1 --rounds 3 --threads 2
+    python scripts/benchmark_against.py --against /tmp/base --config two_layer.yaml --set numerics.t_end=0.2 --no-doc
+
+Each run is `python -m sph_taichi CONFIG --set ...` in the checkout's own folder (its own code and its
+own copy of the config), without frames or rendering, into a temporary folder that is removed after
+its summary.json is read. The two checkouts take turns, --rounds runs each, after one untimed run of
+each that fills its kernel cache. The numbers come from summary.json: the stepping loop's wall time per
+simulated second and particle-steps per second (compilation and setup are outside the loop), the
+steps, and the end state (maximum density error, whether each phase's mass is exact), so that a
+faster run that changed the flow shows it. Prints a table; writes benchmark_<section>.json into --out
+(default docs/) and, unless --no-doc, the section of docs/benchmarks.md (--section, default
+against_<config stem>). A run that fails stops the comparison with its output (exit code 1).
+"""
+
+import argparse
+import json
+import os
+import platform
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+QUIET = ["output.frames=false", "render=null"]
+
+
+def commit(root: Path) -> str:
+    """The checkout's commit, with + when its tracked files differ from it."""
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                              cwd=root, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True,
+                               text=True, cwd=root).stdout.strip()
+        return head + ("+" if dirty else "")
+    except (OSError, subprocess.CalledProcessError):
+        return "?"
+
+
+def run_cli(root: Path, config: str, sets: list[str]) -> dict:
+    """One run of the CLI of checkout ``root``; its summary.json, or a RuntimeError with its output."""
+    out = Path(tempfile.mkdtemp(prefix="sph_against_"))
+    try:
+        cmd = [sys.executable, "-m", "sph_taichi", str(root / "configs" / config), "--out", str(out / "run"),
+               "--quiet"]
+        for s in QUIET + sets:
+            cmd += ["--set", s]
+        env = dict(os.environ, PYTHONPATH=str(root))  # that checkout's package, whatever is installed
+        proc = subprocess.run(cmd, capture_output=True, text=True, cwd=root, env=env)
+        summary = out / "run" / "summary.json"
+        if proc.returncode != 0 or not summary.exists():
+            raise RuntimeError(f"{root}: `{' '.join(cmd)}` exited with {proc.returncode}:\n"
+                               f"{proc.stdout[-2000:]}\n{proc.stderr[-3000:]}")
+        return json.loads(summary.read_text())
+    finally:
+        shutil.rmtree(out, ignore_errors=True)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--against", type=Path, required=True, metavar="TREE", help="the other checkout")
+    ap.add_argument("--config", required=True, help="a shipped config (configs/), the same name in both trees")
+    ap.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+                    help="config override for both trees (repeatable)")
+    ap.add_argument("--threads", type=int, default=None, help="runtime.threads (default: the config's)")
+    ap.add_argument("--rounds", type=int, default=3, help="timed runs per checkout, taking turns")
+    ap.add_argument("--section", default=None, help="docs section and JSON name (default against_<config stem>)")
+    ap.add_argument("--out", type=Path, default=ROOT / "docs", help="folder of the JSON (default docs/)")
+    ap.add_argument("--no-doc", action="store_true", help="leave docs/benchmarks.md alone")
+    args = ap.parse_args(argv)
+    other = args.against.resolve()
+    if not (other / "configs" / args.config).exists():
+        ap.error(f"--against {other}: no configs/{args.config} there")
+    if not (ROOT / "configs" / args.config).exists():
+        ap.error(f"--config {args.config}: no such file in {ROOT / 'configs'}")
+    sets = list(args.sets) + ([f"runtime.threads={args.threads}"] if args.threads else [])
+    section = args.section or "against_" + Path(args.config).stem
+    trees = [("against", other), ("this tree", ROOT)]
+    started = time.time()
+    runs = {label: [] for label, _ in trees}
+    try:
+        for _, root in trees:  # fill each checkout's kernel cache
+            run_cli(root, args.config, sets)
+        for k in range(args.rounds):
+            for label, root in trees:
+                s = run_cli(root, args.config, sets)
+                runs[label].append(s)
+                print(f"round {k + 1}, {label}: {s['particle_steps_per_s'] / 1e6:.3f} M particle-steps/s, "
+                      f"{s['wall_s_per_simulated_s']:.1f} wall s per simulated s, {s['steps']} steps, "
+                      f"status {s['status']}", flush=True)
+    except RuntimeError as e:
+        print(f"benchmark_against.py: {e}", file=sys.stderr)
+        return 1
+
+    def med(label, key):
+        return statistics.median(s[key] for s in runs[label])
+
+    lines = ["| tree | particle-steps/s, each round [M] | wall s per simulated s, each round | median [M/s] "
+             "| steps | particles at the end | walks (pair, continuity) | max density error | masses exact |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for label, root in trees:
+        rs = runs[label]
+        last = rs[-1]
+        exact = all(m["exact"] for m in last["final"]["mass"].values())
+        rates = " / ".join(f"{s['particle_steps_per_s'] / 1e6:.3f}" for s in rs)
+        walls = " / ".join(f"{s['wall_s_per_simulated_s']:.1f}" for s in rs)
+        lines.append(f"| {label} ({commit(root)}) | {rates} | {walls} "
+                     f"| {med(label, 'particle_steps_per_s') / 1e6:.3f} | {last['steps']} | {last['n_particles']:,} "
+                     f"| {last.get('pair_walk', '-')}, {last.get('continuity_walk', '-')} "
+                     f"| {last['final']['max_density_error']:.4g} | {'yes' if exact else 'no'} |")
+    ratio = med("this tree", "particle_steps_per_s") / med("against", "particle_steps_per_s")
+    machine = f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
+    command = "python scripts/benchmark_against.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    text = (f"## configs/{args.config} side by side with another checkout\n\n"
+            f"Command: `{command.strip()}` ({time.strftime('%Y-%m-%d %H:%M')}, {machine}, "
+            f"{time.time() - started:.0f} s in all). The real CLI of each checkout with "
+            f"{', '.join(f'`{s}`' for s in QUIET + sets)}; the checkouts take turns, {args.rounds} runs each after "
+            "an untimed one each; the numbers are summary.json's (the stepping loop only).\n\n"
+            + "\n".join(lines)
+            + f"\n\nThis tree against the other, median particle-steps per second: {ratio:.2f} x.\n")
+    print(text)
+    out = {"date": time.strftime("%Y-%m-%d %H:%M"), "machine": machine, "command": command,
+           "config": args.config, "sets": sets, "ratio": ratio,
+           "trees": {label: {"path": str(root), "commit": commit(root)} for label, root in trees},
+           "runs": {label: [{k: s[k] for k in ("particle_steps_per_s", "wall_s_per_simulated_s", "steps",
+                                               "n_particles", "status", "loop_s")} for s in rs]
+                    for label, rs in runs.items()}}
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / f"benchmark_{section}.json").write_text(json.dumps(out, indent=2) + "\n")
+    if not args.no_doc:
+        from sph_taichi.analysis import write_doc_section
+
+        write_doc_section(ROOT / "docs" / "benchmarks.md", section, text, "# Benchmarks\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
