@@ -103,7 +103,7 @@ def one(dx: float, variants: list[list[str]], steps: int, rounds: int, jitter: f
             run["rates"].append(n * steps / (time.perf_counter() - t1))
     return [{"particles": run["sim"].solver.state.n_active, "setup_s": run["setup_s"], "rates": run["rates"],
              "rate_median": float(np.median(run["rates"])),
-             "field_bytes_per_particle": run["sim"].solver.state.nbytes_per_particle()} for run in runs]
+             "field_bytes_per_particle": run["sim"].solver.nbytes_per_particle()} for run in runs]
 
 
 def main(argv=None) -> int:

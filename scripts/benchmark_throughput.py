@@ -135,7 +135,7 @@ def one_case(dx: float, precision: str, steps: int, repeats: int, threads: int |
             "rates_jittered": jittered, "jitter_dx": jitter,
             "rate_jittered_median": float(np.median(jittered)) if jittered else None,
             "neighbours_mean": float(counts.mean()), "h_over_dx": sim.params.h / sim.params.dx,
-            "field_bytes_per_particle": solver.state.nbytes_per_particle(),
+            "field_bytes_per_particle": solver.nbytes_per_particle(),
             "rss_peak_mb": peak, "rss_increment_mb": peak - base,
             "bytes_per_particle_rss": (peak - base) * 1024 * 1024 / n,
             "rss_running_mb": running, "bytes_per_particle_running": running * 2**20 / n,

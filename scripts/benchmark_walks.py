@@ -3,10 +3,12 @@ threads: what a walk costs, how much of it is the candidate loop, and what the s
 
     python scripts/benchmark_walks.py                     # ~68k particles (dx = 0.84 mm), 3 rounds
     python scripts/benchmark_walks.py --dx 0.002 --rounds 2 --no-doc
-    python scripts/benchmark_walks.py --config dam_break_obstacle_two_phase.yaml --dx 0.0012 --section walks_two_phase
+    python scripts/benchmark_walks.py --config dam_break_obstacle_two_phase.yaml --dx 0.0012 \\
+        --section walks_two_phase
+    python scripts/benchmark_walks.py --set numerics.sgs.enabled=true --section walks_sgs
 
-The default dam break (or --config) at --dx, every fluid particle jittered by up to 0.25 dx (the state of a
-developed flow) and advanced a few steps. Then each walk runs alone in a kernel, 25 calls, median:
+The default dam break (or --config, with --set overrides) at --dx, every fluid particle jittered by
+up to 0.25 dx (the state of a developed flow) and advanced a few steps. Then each walk runs alone in a kernel, 25 calls, median:
 the continuity walk (over the midpoint positions, made once beforehand) gathering and each pair
 once, the wall pass (equation of state and the wall
 extrapolation), the momentum walk each pair once and gathering, and "candidates only", the
@@ -34,7 +36,7 @@ sys.path.insert(0, str(ROOT / "scripts"))
 WALKS = ("continuity, gathering", "continuity, each pair once", "candidates only", "walls", "momentum, each pair once", "momentum, gathering")
 
 
-def child(dx: float, threads: int, calls: int, config: str) -> dict:
+def child(dx: float, threads: int, calls: int, config: str, sets: list[str]) -> dict:
     import taichi as ti
 
     from _common import jitter_fluid
@@ -46,7 +48,7 @@ def child(dx: float, threads: int, calls: int, config: str) -> dict:
     for walk in ("once", "gather"):
         scene = load_scene(ROOT / "configs" / config,
                            [f"numerics.dx={dx}", f"runtime.threads={threads}", "numerics.t_end=10",
-                            "output.interval=10", f"runtime.pair_walk={walk}"], check_geometry=False)
+                            "output.interval=10", f"runtime.pair_walk={walk}", *sets], check_geometry=False)
         sim = Simulation(scene)
         jitter_fluid(sim.solver, 0.25)
         for _ in range(3):
@@ -128,18 +130,21 @@ def main(argv=None) -> int:
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--calls", type=int, default=25)
     ap.add_argument("--config", default="dam_break.yaml", help="a shipped config (configs/)")
+    ap.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+                    help="config override (repeatable)")
     ap.add_argument("--section", default="walks", help="docs/benchmarks.md section and docs/benchmark_SECTION.json")
     ap.add_argument("--no-doc", action="store_true")
     ap.add_argument("--child", type=int, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child:
-        print("RESULT " + json.dumps(child(args.dx, args.child, args.calls, args.config)))
+        print("RESULT " + json.dumps(child(args.dx, args.child, args.calls, args.config, args.sets)))
         return 0
     runs = {1: [], 2: []}
     for _ in range(args.rounds):
         for threads in (1, 2):
             proc = subprocess.run([sys.executable, __file__, "--child", str(threads), "--dx", str(args.dx),
-                                   "--calls", str(args.calls), "--config", args.config], capture_output=True, text=True, cwd=ROOT)
+                                   "--calls", str(args.calls), "--config", args.config,
+                                   *[f"--set={s}" for s in args.sets]], capture_output=True, text=True, cwd=ROOT)
             line = [x for x in proc.stdout.splitlines() if x.startswith("RESULT ")]
             if not line:
                 raise SystemExit(f"the child on {threads} thread(s) failed:\n{proc.stderr[-3000:]}")
@@ -158,7 +163,8 @@ def main(argv=None) -> int:
     machine = f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
     command = "python scripts/benchmark_walks.py " + " ".join(argv if argv is not None else sys.argv[1:])
     text = ("## The walks one at a time, on one and two threads\n\n"
-            f"Command: `{command.strip()}` ({time.strftime('%Y-%m-%d %H:%M')}, {machine}; configs/{args.config} at "
+            f"Command: `{command.strip()}` ({time.strftime('%Y-%m-%d %H:%M')}, {machine}; configs/{args.config}"
+            f"{''.join(f' with {s}' for s in args.sets)} at "
             f"dx = {args.dx:g} m, {n:,} particles, f32, jittered by up to 0.25 dx; each walk alone in a kernel, "
             f"median of {args.calls} calls; the two thread counts in their own processes, taking turns, "
             f"{args.rounds} rounds). \"Candidates only\" is the gathering continuity walk with a pair term that only counts. "
@@ -168,7 +174,7 @@ def main(argv=None) -> int:
             "|drho|) of the gathering walk's.\n\n"
             + "\n".join(lines) + "\n")
     print(text)
-    out = {"date": time.strftime("%Y-%m-%d %H:%M"), "machine": machine, "command": command, "config": args.config,
+    out = {"date": time.strftime("%Y-%m-%d %H:%M"), "machine": machine, "command": command, "config": args.config, "sets": args.sets,
            "dx": args.dx,
            "particles": n, "runs": runs, "median_ms": med}
     if not args.no_doc:

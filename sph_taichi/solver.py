@@ -39,8 +39,8 @@ div r of particle shifting; the wall fraction of remove_escaped) come partly fro
 and partly from those where it is the far end, added into its fields; the wall clearance's nearest
 surface point is a least distance, with ties broken by the normal, so it too does not depend on
 the order. The sums are the same up to the order of addition. The continuity walk goes each pair
-once too (Eq. 6 with the mass modification and the density diffusion; it gathers with the sub-grid
-viscosity): over the midpoint positions it takes about 0.6 of the gathering walk.
+once too (Eq. 6 with the mass modification, the density diffusion and the velocity gradient of the
+sub-grid viscosity): over the midpoint positions it takes about 0.6 of the gathering walk.
 
 Structure is compile-time (dimension, kernel, formulation, phase count, SGS, periodic axes);
 numbers (h, c0, gravity, the phase table, dt) are run-time fields, so a new dx or c0 does
@@ -218,9 +218,11 @@ class Solver:
         self.cells.set_grid(self.grid_spec)
         self.pair_once = pair_once_walks(params.pair_walk, params)
         # the continuity walk each pair once too where its terms are those the pair-once form carries
-        # (Eq. 6, with the mass modification and density diffusion; not the sub-grid viscosity, whose
-        # velocity gradient would need a tensor field for the far ends' parts)
-        self.continuity_once = self.pair_once and self.continuity == "eq6" and not self.sgs
+        # (Eq. 6, with the mass modification, density diffusion and the sub-grid viscosity's velocity
+        # gradient, whose far ends' parts need a tensor field)
+        self.continuity_once = self.pair_once and self.continuity == "eq6"
+        self.grad_v = (ti.Matrix.field(self.dim, self.dim, real, shape=self.capacity)
+                       if (self.continuity_once and self.sgs) else None)
         self.escape_test = len(self.remove_escaped) > 0 and self.has_walls
         # the pair-once walk writes the wall fraction of remove_escaped and the div r of particle shifting
         # from both ends of a pair, so they are fields (the other sums have fields already)
@@ -544,9 +546,9 @@ class Solver:
                 m_b = self.wall_density(j, k) * self.prm[None].volume
         return m_b
 
-    # the pair-once continuity walk (runtime.pair_walk once, Eq. 6 without the sub-grid viscosity): each
-    # pair within 2h at the midpoints found once, v_ab . grad_a W_ab shared by both ends, and so is the
-    # density diffusion's flux (antisymmetric: what a gains, b loses, each times the other's volume)
+    # the pair-once continuity walk (runtime.pair_walk once, Eq. 6): each pair within 2h at the midpoints
+    # found once, v_ab . grad_a W_ab shared by both ends, and so are the density diffusion's flux
+    # (antisymmetric: what a gains, b loses, each times the other's volume) and the SGS's v_ab (x) grad W
     @ti.func
     def _continuity_once_task(self, i, j, r, acc: ti.template()):
         r2 = r.dot(r)
@@ -558,9 +560,9 @@ class Solver:
                 gradW = self.grad_w(acc, r, r2)
                 d = (acc.v - s.v[j]).dot(gradW)  # the same from b: both signs turn
                 kj = self.phase_of(j)
-                m_j = self._continuity_mass(j, acc.k)  # j's mass in i's sum
-                m_i = self._continuity_mass(i, kj)  # i's mass in j's sum
-                if ti.static(self.mass_mod != "none" or self.dd):
+                if ti.static(self.mass_mod != "none" or self.dd or self.sgs):
+                    m_j = self._continuity_mass(j, acc.k)  # j's mass in i's sum
+                    m_i = self._continuity_mass(i, kj)  # i's mass in j's sum
                     rho_j = s.rho[j]
                     wall = False
                     if ti.static(self.has_walls):
@@ -588,16 +590,55 @@ class Solver:
                         acc.drho += gi
                     if fj:
                         s.drho[j] = s.drho[j] + gj  # strip colours: no other thread writes j
-                else:
+                    if ti.static(self.sgs):
+                        self._grad_v_once(i, j, fi, fj, kj, rho_j, r, gradW, acc)
+                else:  # Eq. 6 alone: each mass looked up only for the end that moves
                     if fi:
-                        acc.drho += m_j * d
+                        acc.drho += self._continuity_mass(j, acc.k) * d
                     if fj:
-                        s.drho[j] = s.drho[j] + m_i * d  # strip colours: no other thread writes j
+                        s.drho[j] = s.drho[j] + self._continuity_mass(i, kj) * d  # no other thread writes j
+
+    @ti.func
+    def _grad_v_once(self, i, j, fi, fj, kj, rho_j, r, gradW, acc: ti.template()):
+        """Both ends' parts of grad v = sum_b V_b (v_b - v_a) (x) grad_a W_ab (the sub-grid viscosity): for
+        two fluid particles -V_b v_ab (x) grad W to a and -V_a v_ab (x) grad W to b (both signs turn); a wall
+        end enters with its volume and, where no-slip, its mirrored velocity as seen by the fluid end's
+        phase; a free-slip wall not at all."""
+        s = self.state
+        if fi and fj:
+            G = (acc.v - s.v[j]).outer_product(gradW)
+            acc.gv -= (self.ph[kj].mass / rho_j) * G
+            self.grad_v[j] = self.grad_v[j] - (acc.m / acc.rho) * G
+        elif fi:
+            V_j, v_j, visc = self._sgs_far_end(j, acc.k, rho_j)
+            if visc:
+                acc.gv -= V_j * (acc.v - v_j).outer_product(gradW)
+        elif fj:
+            V_i, v_i, visc = self._sgs_far_end(i, kj, acc.rho)
+            if visc:  # grad_b W_ba = -grad W
+                self.grad_v[j] = self.grad_v[j] + V_i * (s.v[j] - v_i).outer_product(gradW)
+
+    @ti.func
+    def _sgs_far_end(self, j, k, rho_j):
+        """(V_b, the velocity b enters grad v with, whether it enters) of a particle j that does not move by
+        the walk's sums (a wall, an inflow or outflow particle) seen from a fluid particle of phase k."""
+        s = self.state
+        V = self.ph[self.phase_of(j)].mass / rho_j
+        v = s.v[j]
+        visc = True
+        if ti.static(self.has_walls):
+            if s.kind[j] == WALL:
+                V = self.prm[None].volume
+                v = self.wall_velocity(j, k)
+                visc = s.slip[j] == NO_SLIP
+        return V, v, visc
 
     @ti.func
     def _continuity_once_finish(self, i, acc: ti.template()):
         if self.state.kind[i] == FLUID:
             self.state.drho[i] = self.state.drho[i] + acc.drho
+            if ti.static(self.sgs):
+                self.grad_v[i] = self.grad_v[i] + acc.gv
 
     @ti.func
     def _continuity_once(self):
@@ -605,10 +646,18 @@ class Solver:
         ti.loop_config(serialize=self.serial_light)
         for i in range(s.n[None]):
             s.drho[i] = 0.0
+            if ti.static(self.sgs):
+                self.grad_v[i] = ti.Matrix.zero(self.real, self.dim, self.dim)
         for colour in ti.static(range(self.cells.n_colours)):
             # strips and rows from the binned x^{n+1}, pairs at the midpoints
             self.cells.for_each_pair_once(colour, s.n, s.x, self._own, self._continuity_once_task,
                                           self._continuity_once_finish, s.x_mid)
+        if ti.static(self.sgs):
+            P = self.prm[None]
+            ti.loop_config(serialize=self.serial_light)
+            for i in range(s.n[None]):
+                if s.kind[i] == FLUID:
+                    s.mu_t[i] = terms.smagorinsky_mu_t(s.rho[i], P.cs_dx2, self.grad_v[i])
 
     @ti.func
     def _continuity(self):
@@ -1239,6 +1288,11 @@ class Solver:
         self._update_and_walls(0)
         self._momentum()
         return self._kick(0)
+
+    def nbytes_per_particle(self) -> int:
+        """Bytes of field storage per unit of capacity: the particle state's and the sums that the
+        pair-once walks keep per particle for the far ends of pairs."""
+        return self.state.nbytes_per_particle(extra=(self.wall_frac, self.div_r, self.grad_v))
 
     def initialise(self):
         self._read_stats(self._start())

@@ -117,11 +117,12 @@ class ParticleState:
     def n_active(self) -> int:
         return int(self.n[None])
 
-    def nbytes_per_particle(self) -> int:
-        """Bytes of field storage per unit of capacity, scratch twins included."""
+    def nbytes_per_particle(self, extra=()) -> int:
+        """Bytes of field storage per unit of capacity, scratch twins included, and of the per-particle
+        fields in ``extra`` (the solver's own)."""
         sizes = {ti.f32: 4, ti.f64: 8, ti.i32: 4, ti.u8: 1}
         fields = [f for f in vars(self).values() if isinstance(f, (ti.Field, ti.MatrixField))]
-        fields += self._scratch
+        fields += self._scratch + [f for f in extra if f is not None]
         total = 0
         counted = set()
         for f in fields:

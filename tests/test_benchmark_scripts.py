@@ -174,9 +174,12 @@ def test_throughput_against_another_tree_takes_turns_and_writes_into_out(tmp_pat
 
 
 def test_walks_benchmark_times_each_walk_on_one_and_two_threads():
-    """benchmark_walks.py at a coarse spacing: a row per walk with both thread counts, docs untouched."""
+    """benchmark_walks.py at a coarse spacing, with an override (the sub-grid viscosity, whose velocity
+    gradient the pair-once continuity walk sums too): a row per walk with both thread counts, docs untouched."""
     shipped = (ROOT / "docs" / "benchmarks.md").read_text()
-    out = run_script("scripts/benchmark_walks.py", "--dx", "0.01", "--rounds", "1", "--calls", "2", "--no-doc")
+    out = run_script("scripts/benchmark_walks.py", "--dx", "0.01", "--rounds", "1", "--calls", "2", "--no-doc",
+                     "--set", "numerics.sgs.enabled=true")
+    assert "with numerics.sgs.enabled=true at dx = 0.01 m" in out
     for walk in ("continuity, gathering", "continuity, each pair once", "candidates only", "walls",
                  "momentum, each pair once", "momentum, gathering"):
         assert f"| {walk} | " in out

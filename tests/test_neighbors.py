@@ -355,6 +355,9 @@ CONTINUITY_SCENES = {
     # walls of the tank and the obstacle, the column collapsing onto the air layer of the floor
     "two_phase": ("dam_break_obstacle_two_phase.yaml", ["numerics.dx=0.008", "numerics.t_end=0.12",
                                                         "output.interval=0.12"]),
+    # the sub-grid viscosity: its velocity gradient from both ends, the no-slip walls' mirrored velocity
+    "sgs": ("dam_break.yaml", ["numerics.dx=0.008", "numerics.t_end=0.15", "output.interval=0.15",
+                               "numerics.sgs.enabled=true"]),
 }
 
 
@@ -362,8 +365,8 @@ CONTINUITY_SCENES = {
 def test_pair_once_continuity_walk_gives_the_gathering_walks_drho(ti64_exact, scene_name):
     """In a developed flow, the pair-once continuity walk over the midpoints gives every fluid particle
     the drho of the gathering walk, up to the order of addition, with the terms that the scene has
-    (in the two-phase scene the mass modification across the interface and the density diffusion);
-    each scene runs it by default on the CPU."""
+    (in the two-phase scene the mass modification across the interface and the density diffusion;
+    with SGS the sub-grid viscosity from the velocity gradient); each scene runs it by default on the CPU."""
     from sph_taichi.config import load_scene
     from sph_taichi.simulation import Simulation
 
@@ -390,6 +393,7 @@ def test_pair_once_continuity_walk_gives_the_gathering_walks_drho(ti64_exact, sc
 
     once()
     got = st.drho.to_numpy()[: st.n_active]
+    got_mu = st.mu_t.to_numpy()[: st.n_active] if s.sgs else None
     gather()
     want = st.drho.to_numpy()[: st.n_active]
     fluid = st.kind.to_numpy()[: st.n_active] == 0
@@ -406,18 +410,28 @@ def test_pair_once_continuity_walk_gives_the_gathering_walks_drho(ti64_exact, sc
         sel = fluid & (phase == k)
         assert sel.sum() > 50 and np.abs(want[sel]).max() > 1e-3 * s.params.phases[k].rho0
         np.testing.assert_allclose(got[sel], want[sel], rtol=0, atol=1e-10 * np.abs(want[sel]).max())
+    if s.sgs:
+        want_mu = st.mu_t.to_numpy()[: st.n_active]
+        assert want_mu[fluid].max() > 0
+        np.testing.assert_allclose(got_mu[fluid], want_mu[fluid], rtol=0, atol=1e-10 * want_mu[fluid].max())
 
 
 def test_continuity_walk_gathers_where_its_pair_once_form_lacks_a_term(ti64):
-    """The sub-grid viscosity (its velocity gradient, which the pair-once form does not sum) keeps the
-    continuity walk gathering while the momentum walk goes each pair once; density diffusion does not."""
+    """The continuity forms other than Eq. 6 (kept for the stability study) keep the continuity walk
+    gathering while the momentum walk goes each pair once; density diffusion and the sub-grid viscosity
+    do not."""
     from sph_taichi.config import load_scene
     from sph_taichi.simulation import Simulation
 
-    for sets, once in ((["numerics.sgs.enabled=true"], False), (["numerics.density_diffusion=0.1"], True)):
+    for sets, once in ((["numerics.continuity=eq5"], False), (["numerics.continuity=volume"], False),
+                       (["numerics.sgs.enabled=true", "numerics.density_diffusion=0.1"], True)):
         scene = load_scene(ROOT / "configs" / "dam_break.yaml", ["numerics.dx=0.02"] + sets)
         s = Simulation(scene).solver
         assert s.pair_once and s.continuity_once == once, sets
+        assert (s.grad_v is not None) == (once and s.sgs), sets
+        if s.grad_v is not None:  # the far ends' velocity gradients are counted with the particle fields
+            real = 4 if s.state.x.dtype == ti.f32 else 8
+            assert s.nbytes_per_particle() == s.state.nbytes_per_particle() + 4 * real
 
 
 @pytest.mark.parametrize("case", ["closed", "periodic_x"])

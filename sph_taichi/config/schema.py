@@ -357,9 +357,9 @@ class Runtime(Strict):
         "is not periodic. The sums (the acceleration, and those of particle shifting, the wall clearance "
         "and remove_escaped) are the same up to round-off (another order of addition). auto: once on "
         "the CPU where the scene allows it, gather otherwise and always on a GPU (a strip is one GPU "
-        "thread's work). With once, the continuity walk also finds each pair once where its terms allow it "
-        "(Eq. 6 with the mass modification and the density diffusion, not with the sub-grid viscosity; "
-        "summary.json's continuity_walk says which); it gathers otherwise.")
+        "thread's work). With once, the continuity walk also finds each pair once, with the continuity "
+        "form eq6 (with the mass modification, the density diffusion and the sub-grid viscosity's "
+        "velocity gradient; summary.json's continuity_walk says which walk ran); it gathers otherwise.")
 
 
 # --------------------------------------------------------------------------- render
