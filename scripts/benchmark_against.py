@@ -31,6 +31,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 QUIET = ["output.frames=false", "render=null"]
+NEEDED = ("status", "t", "steps", "n_particles", "loop_s", "particle_steps_per_s", "wall_s_per_simulated_s", "final")
 
 
 def commit(root: Path) -> str:
@@ -59,7 +60,15 @@ def run_cli(root: Path, config: str, sets: list[str]) -> dict:
         if proc.returncode != 0 or not summary.exists():
             raise RuntimeError(f"{root}: `{' '.join(cmd)}` exited with {proc.returncode}:\n"
                                f"{proc.stdout[-2000:]}\n{proc.stderr[-3000:]}")
-        return json.loads(summary.read_text())
+        s = json.loads(summary.read_text())
+        missing = [k for k in NEEDED if k not in s]
+        if missing:
+            raise RuntimeError(f"{root}: its summary.json has no {', '.join(missing)} (a checkout older than "
+                               "these keys cannot be compared)")
+        if s["status"] != "ok" or not s["particle_steps_per_s"] > 0:
+            raise RuntimeError(f"{root}: the run ended with status {s['status']} at t = {s.get('t')} s: "
+                               f"{s.get('message', '')}; a run that stopped early is not timed")
+        return s
     finally:
         shutil.rmtree(out, ignore_errors=True)
 
@@ -109,13 +118,13 @@ def main(argv=None) -> int:
     for label, root in trees:
         rs = runs[label]
         last = rs[-1]
-        exact = all(m["exact"] for m in last["final"]["mass"].values())
+        exact = all(m.get("exact", False) for m in last["final"].get("mass", {}).values())
         rates = " / ".join(f"{s['particle_steps_per_s'] / 1e6:.3f}" for s in rs)
         walls = " / ".join(f"{s['wall_s_per_simulated_s']:.1f}" for s in rs)
         lines.append(f"| {label} ({commit(root)}) | {rates} | {walls} "
                      f"| {med(label, 'particle_steps_per_s') / 1e6:.3f} | {last['steps']} | {last['n_particles']:,} "
                      f"| {last.get('pair_walk', '-')}, {last.get('continuity_walk', '-')} "
-                     f"| {last['final']['max_density_error']:.4g} | {'yes' if exact else 'no'} |")
+                     f"| {last['final'].get('max_density_error', float('nan')):.4g} | {'yes' if exact else 'no'} |")
     ratio = med("this tree", "particle_steps_per_s") / med("against", "particle_steps_per_s")
     machine = f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
     command = "python scripts/benchmark_against.py " + " ".join(argv if argv is not None else sys.argv[1:])

@@ -35,14 +35,17 @@ from _common import child_result, load_average, save_benchmark, short_machine  #
 PROBE = "probes=[{name: line, line: [[0.3, 0.005], [0.3, 0.2]], n: [40], every: 1}]"
 VARIANTS = [
     ("shipped", "configs/dam_break.yaml as shipped (artificial viscosity 0.02, no SGS, one phase, each pair once "
-     "in the momentum walk)", []),
+     "in both walks)", []),
     ("shipped (again)", "the same scene, a second simulation: the noise level", []),
-    ("momentum walk gathering", "runtime.pair_walk=gather (every pair evaluated from both ends, as before "
-     "2026-12-15)", ["runtime.pair_walk=gather"]),
+    ("walks gathering", "runtime.pair_walk=gather (both walks gather: every pair evaluated from both ends, as "
+     "before 2026-12-15 in the momentum walk and before 2026-12-17 in the continuity walk)",
+     ["runtime.pair_walk=gather"]),
     ("no artificial viscosity", "numerics.artificial_viscosity=0 (the term compiled out)",
      ["numerics.artificial_viscosity=0"]),
-    ("SGS on", "Smagorinsky sub-grid viscosity (numerics.sgs.enabled=true)", ["numerics.sgs.enabled=true"]),
-    ("density diffusion", "delta-SPH, numerics.density_diffusion=0.1", ["numerics.density_diffusion=0.1"]),
+    ("SGS on", "Smagorinsky sub-grid viscosity (numerics.sgs.enabled=true; its velocity gradient from both ends "
+     "of a pair in the continuity walk)", ["numerics.sgs.enabled=true"]),
+    ("density diffusion", "delta-SPH, numerics.density_diffusion=0.1 (one flux per pair in the continuity walk)",
+     ["numerics.density_diffusion=0.1"]),
     ("second phase (unused)", "an air phase in the table, no air particle: two-phase walls and lookups compiled in",
      ["phases.1={name: air, rho0: 1.0, mu: 1.8e-5}"]),
     ("probe line, every step", "40 probe points sampled every step", [PROBE]),
@@ -57,7 +60,7 @@ VARIANTS = [
     ("link cells 2h + 0.1h, 3x3", "numerics.link_cell_reach=1, link_cell_skin=0.1 (the cells before 2026-12-13)",
      ["numerics.link_cell_reach=1", "numerics.link_cell_skin=0.1"]),
     ("link cells h + 0.15h, 5x5", "numerics.link_cell_reach=2 (cells half as wide, the 5x5 cells around walked; "
-     "the momentum walk gathers)",
+     "both walks gather)",
      ["numerics.link_cell_reach=2"]),
 ]
 

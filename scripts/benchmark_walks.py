@@ -8,10 +8,10 @@ threads: what a walk costs, how much of it is the candidate loop, and what the s
     python scripts/benchmark_walks.py --set numerics.sgs.enabled=true --section walks_sgs
 
 The default dam break (or --config, with --set overrides) at --dx, every fluid particle jittered by
-up to 0.25 dx (the state of a developed flow) and advanced a few steps. Then each walk runs alone in a kernel, 25 calls, median:
-the continuity walk (over the midpoint positions, made once beforehand) gathering and each pair
-once, the wall pass (equation of state and the wall
-extrapolation), the momentum walk each pair once and gathering, and "candidates only", the
+up to 0.25 dx (the state of a developed flow) and advanced a few steps. Then each walk runs alone in
+a kernel, 25 calls, median: the continuity walk (over the midpoint positions, made once beforehand)
+gathering and each pair once, the wall pass (equation of state and the wall extrapolation), the
+momentum walk each pair once and gathering, and "candidates only", the
 continuity walk's loop over the cells with its distance test but a pair term that only counts
 (what the walk costs beside the pair arithmetic). Each thread count runs in its own process, and
 the processes take turns for --rounds rounds. The kernel profiler is off: it times a step's tasks
@@ -113,12 +113,25 @@ def child(dx: float, threads: int, calls: int, config: str, sets: list[str]) -> 
 
     import numpy as np
 
+    def rel_diff(got, want):
+        """Largest difference over the largest value, within each phase (the air's drho and mu_t are far
+        below the water's), the worst phase."""
+        fluid = st.kind.to_numpy() == FLUID
+        phase = st.phase.to_numpy() if s.n_phases > 1 else np.zeros(len(fluid), int)
+        worst = 0.0
+        for k in range(s.n_phases):
+            sel = fluid & (phase == k)
+            if sel.any() and np.abs(want[sel]).max() > 0:
+                worst = max(worst, float(np.abs(got - want)[sel].max() / np.abs(want[sel]).max()))
+        return worst
+
     continuity()
     want = st.drho.to_numpy()
+    want_mu = st.mu_t.to_numpy() if s.sgs else None
     continuity_once()
-    got = st.drho.to_numpy()
-    fluid = st.kind.to_numpy() == FLUID
-    diff = float(np.abs(got - want)[fluid].max() / np.abs(want[fluid]).max())
+    diff = rel_diff(st.drho.to_numpy(), want)
+    if s.sgs:
+        diff = max(diff, rel_diff(st.mu_t.to_numpy(), want_mu))
     ms = dict(zip(WALKS, (timed(continuity), timed(continuity_once), timed(candidates), timed(walls),
                           timed(momentum_once), timed(momentum_gather))))
     return {"threads": threads, "particles": int(st.n[None]), "ms": ms, "once_max_rel_diff": diff}
@@ -136,6 +149,8 @@ def main(argv=None) -> int:
     ap.add_argument("--no-doc", action="store_true")
     ap.add_argument("--child", type=int, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if any(s.split("=", 1)[0].strip() == "runtime.pair_walk" for s in args.sets):
+        ap.error("--set runtime.pair_walk: the script sets it itself (the once and the gather simulation)")
     if args.child:
         print("RESULT " + json.dumps(child(args.dx, args.child, args.calls, args.config, args.sets)))
         return 0
@@ -151,7 +166,7 @@ def main(argv=None) -> int:
             r = json.loads(line[0][7:])
             runs[threads].append(r)
             print(f"{threads} thread(s): " + ", ".join(f"{k} {v:.2f} ms" for k, v in r["ms"].items())
-                  + f"; pair-once drho within {r['once_max_rel_diff']:.1e} of the walk's", flush=True)
+                  + f"; pair-once sums within {r['once_max_rel_diff']:.1e} of the walk's", flush=True)
     n = runs[1][0]["particles"]
     med = {t: {w: statistics.median(r["ms"][w] for r in runs[t]) for w in WALKS} for t in runs}
     lines = ["| walk | 1 thread, each round [ms] | 2 threads, each round [ms] | median 1 / 2 threads [ms] "
@@ -169,9 +184,9 @@ def main(argv=None) -> int:
             f"median of {args.calls} calls; the two thread counts in their own processes, taking turns, "
             f"{args.rounds} rounds). \"Candidates only\" is the gathering continuity walk with a pair term that only counts. "
             "The pair-once continuity walk (the one the scene runs on the CPU) finds each pair once in the strips "
-            "and colours of the pair-once momentum walk and adds its terms to both ends; its drho is within "
-            f"{max(r['once_max_rel_diff'] for t in runs for r in runs[t]):.1e} (largest difference over the largest "
-            "|drho|) of the gathering walk's.\n\n"
+            "and colours of the pair-once momentum walk and adds its terms to both ends; its drho (and mu_t, with "
+            f"SGS) is within {max(r['once_max_rel_diff'] for t in runs for r in runs[t]):.1e} of the gathering "
+            "walk's (largest difference over the largest value, each phase on its own).\n\n"
             + "\n".join(lines) + "\n")
     print(text)
     out = {"date": time.strftime("%Y-%m-%d %H:%M"), "machine": machine, "command": command, "config": args.config, "sets": args.sets,
