@@ -60,7 +60,7 @@ VARIANTS = [
     ("link cells 2h + 0.1h, 3x3", "numerics.link_cell_reach=1, link_cell_skin=0.1 (the cells before 2026-12-13)",
      ["numerics.link_cell_reach=1", "numerics.link_cell_skin=0.1"]),
     ("link cells h + 0.15h, 5x5", "numerics.link_cell_reach=2 (cells half as wide, the 5x5 cells around walked; "
-     "both walks gather)",
+     "both walks each pair once, every third strip in a pass)",
      ["numerics.link_cell_reach=2"]),
 ]
 

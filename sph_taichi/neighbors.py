@@ -82,14 +82,13 @@ def make_grid_spec(dim: int, support: float, lo, hi, periodic: dict[int, tuple[f
 
 def pair_once_cells_unsupported(dim: int, periodic, reach: int) -> str | None:
     """Why the pair-once walk cannot run on link cells of this dimension, periodicity (one flag per
-    axis) and reach, or None: it walks 2D strips along an axis that is not periodic, of cells as
-    wide as the support."""
+    axis) and reach, or None: it walks 2D strips along an axis that is not periodic."""
     if dim != 2:
         return f"it is written for 2D (dim = {dim})"
     if all(periodic):
         return "it needs an axis that is not periodic"
-    if reach != 1:
-        return f"it needs link cells as wide as the support (numerics.link_cell_reach = {reach})"
+    if reach not in (1, 2):
+        return f"it walks cells of reach 1 or 2 (numerics.link_cell_reach = {reach})"
     return None
 
 
@@ -131,10 +130,12 @@ class LinkCells:
         self.spec: GridSpec | None = None
         self.pairs: list = []
         # the pair-once walk (for_each_pair_once): strips of cells along the row axis, taken in
-        # colours so that no two strips of a pass write the same particle; a periodic strip axis
-        # of odd length has its last strip in a third colour
+        # colours so that no two strips of a pass write the same particle (a strip writes itself and
+        # the reach strips above, so a colour is every (reach + 1)-th strip); on a periodic strip axis
+        # whose length is no multiple of reach + 1, the last strips have colours of their own
         self.strip_axis = self.others[0] if len(self.others) == 1 else -1
-        self.n_colours = 3 if (self.strip_axis >= 0 and self.periodic[self.strip_axis]) else 2
+        periodic_strips = self.strip_axis >= 0 and self.periodic[self.strip_axis]
+        self.n_colours = (self.reach + 1) + (self.reach if periodic_strips else 0)
 
     def set_grid(self, spec: GridSpec) -> None:
         if spec.total + 1 > self.cell_capacity:
@@ -263,10 +264,12 @@ class LinkCells:
 
     @ti.func
     def strip_colour(self, s, ns):
-        col = s % 2
-        if ti.static(self.n_colours == 3):
-            if ns % 2 == 1 and s == ns - 1:
-                col = 2
+        period = ti.static(self.reach + 1)
+        col = s % period
+        if ti.static(self.n_colours > period):  # a periodic strip axis: the remainder strips apart
+            first_rest = ns - ns % period
+            if s >= first_rest:
+                col = period + s - first_rest
         return col
 
     @ti.func
@@ -283,53 +286,56 @@ class LinkCells:
         around ``x`` still hold.
 
         A strip is a row of cells along the row axis. Particle i meets the later particles of its
-        own cell, the particles of the next cell of its row and those of the three cells of the
-        strip above (across the seam of a periodic strip axis, through the image of i, the three
-        cells around the image where the axis carries a shift): half the
-        3 x 3 stencil, so that each pair comes once. A strip writes itself and the strip above,
-        so strips of one colour (every other strip) never write the same particle and the task
-        may update j without atomics. The strips are found by their first particle, so the
-        parallel loop runs over particles (a loop over the few strips would stay on one thread).
-        Each particle's sums come in a fixed order: the results do not depend on the threads.
+        own cell, the particles of the next ``reach`` cells of its row and those of the 2 reach + 1
+        cells around its own in each of the ``reach`` strips above (across the seam of a periodic
+        strip axis, through the image of i, the cells around the image where the axis carries a
+        shift): half the (2 reach + 1)^2 stencil, so that each pair comes once. A strip writes itself
+        and the strips above, so strips of one colour (every (reach + 1)-th strip) never write the
+        same particle and the task may update j without atomics. The strips are found by their
+        first particle, so the parallel loop runs over particles (a loop over the few strips would
+        stay on one thread). Each particle's sums come in a fixed order: the results do not depend
+        on the threads.
         """
         g = self.grid[None]
         R = ti.static(self.row_axis)
         S = ti.static(self.strip_axis)
+        reach = ti.static(self.reach)
         for k in range(n[None]):
             ns = g.ncell[S]
             s = self.cell_coord(x[k])[S]
             base = s * g.stride[S]
             if k == self.cell_start[base] and self.strip_colour(s, ns) == colour:
                 ncr = g.ncell[R]
-                above = s + 1
-                has_above = above < ns
-                q_off = ti.Vector.zero(self.real, self.dim)
-                seam = False
-                if ti.static(self.periodic[S]):
-                    if above == ns:  # the strip above is the first one, across the seam
-                        above = 0
-                        has_above = True
-                        seam = True
-                        q_off[S] = -g.period[S]  # i's image in that strip's frame (moved by the shift)
-                        for b in ti.static(range(self.dim)):
-                            q_off[b] += g.shift[S, b]
-                up = above * g.stride[S]
                 for i in range(k, self.cell_start[base + ncr]):
                     xi = x[i]
                     ri = xr[i]
                     cr = self.cell_coord(xi)[R]
                     acc = owner(i)
-                    for j in range(i + 1, self.cell_start[base + ti.min(cr + 1, ncr - 1) + 1]):
+                    for j in range(i + 1, self.cell_start[base + ti.min(cr + reach, ncr - 1) + 1]):
                         task(i, j, ri - xr[j], acc)
-                    if has_above:
-                        ca = cr
-                        if ti.static(self.shifted):
-                            if seam:  # a shift need not be a whole number of cells: the cells around the image
-                                ca = self.cell_coord(xi + q_off)[R]
-                        qi = ri + q_off
-                        for j in range(self.cell_start[up + ti.max(ca - 1, 0)],
-                                       self.cell_start[up + ti.min(ca + 1, ncr - 1) + 1]):
-                            task(i, j, qi - xr[j], acc)
+                    for a in ti.static(range(1, reach + 1)):
+                        above = s + a
+                        has_above = above < ns
+                        q_off = ti.Vector.zero(self.real, self.dim)
+                        seam = False
+                        if ti.static(self.periodic[S]):
+                            if above >= ns:  # a strip at the start, across the seam
+                                above -= ns
+                                has_above = True
+                                seam = True
+                                q_off[S] = -g.period[S]  # i's image in that strip's frame (moved by the shift)
+                                for b in ti.static(range(self.dim)):
+                                    q_off[b] += g.shift[S, b]
+                        if has_above:
+                            up = above * g.stride[S]
+                            ca = cr
+                            if ti.static(self.shifted):
+                                if seam:  # a shift need not be a whole number of cells: the cells around the image
+                                    ca = self.cell_coord(xi + q_off)[R]
+                            qi = ri + q_off
+                            for j in range(self.cell_start[up + ti.max(ca - reach, 0)],
+                                           self.cell_start[up + ti.min(ca + reach, ncr - 1) + 1]):
+                                task(i, j, qi - xr[j], acc)
                     finish(i, acc)
 
     @ti.func

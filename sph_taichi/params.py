@@ -245,7 +245,7 @@ def derive(scene: Scene, stage: str | None = None) -> Params:
 
 def pair_once_unsupported(p: Params) -> str | None:
     """Why the pair-once momentum walk (runtime.pair_walk) cannot run these parameters, or None.
-    The walk needs 2D cells with a non-periodic row axis, as wide as the support; it carries every
+    The walk needs 2D cells with a non-periodic row axis (of reach 1 or 2); it carries every
     sum of the momentum walk (the acceleration, the wall fraction of remove_escaped, the wall
     clearance and particle shifting)."""
     return pair_once_cells_unsupported(p.dim, [a in p.periodic for a in range(p.dim)], p.link_cell_reach)

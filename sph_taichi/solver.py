@@ -33,8 +33,8 @@ that is cheaper than a thread-pool dispatch per task (runtime.light_passes).
 The momentum walk either gathers (every particle sums over the cells around its own, so each
 pair is evaluated from both ends) or, with runtime.pair_walk once (the CPU default where the
 scene allows it), finds each pair once and gives both ends their part: the cells are taken in
-strips, every other strip in one parallel pass (two or three passes), so that no two threads
-write the same particle and no atomics are needed. A particle's sums (the acceleration; grad C and
+strips, every (reach + 1)-th strip in one parallel pass (reach + 1 passes, up to 2 reach + 1 on a
+periodic strip axis), so that no two threads write the same particle and no atomics are needed. A particle's sums (the acceleration; grad C and
 div r of particle shifting; the wall fraction of remove_escaped) come partly from its own pairs
 and partly from those where it is the far end, added into its fields; the wall clearance's nearest
 surface point is a least distance, with ties broken by the normal, so it too does not depend on

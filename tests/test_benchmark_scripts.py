@@ -106,6 +106,19 @@ def test_pair_walk_benchmark_times_both_walks_and_writes_into_out(tmp_path):
     assert "<!-- pair_walk:begin -->" in (tmp_path / "benchmarks.md").read_text()
 
 
+def test_reach_benchmark_times_both_cell_sizes_each_pair_once_and_writes_into_out(tmp_path):
+    import json
+
+    run_script("scripts/benchmark_reach.py", "--sizes", "0.012", "--threads", "1", "--steps", "2",
+               "--rounds", "1", "--out", tmp_path)
+    (row,) = json.loads((tmp_path / "benchmark_reach.json").read_text())["results"]
+    assert row["threads"] == 1 and row["particles"] > 0
+    assert all(math.isfinite(row["ms_median"][m]) and row["ms_median"][m] > 0 for m in ("1", "2"))
+    assert row["walks_once"] == {"1": [True, True], "2": [True, True]}  # both walks each pair once, both sizes
+    assert row["cell_sizes"]["2"][1] < 0.6 * row["cell_sizes"]["1"][1]
+    assert "<!-- reach:begin -->" in (tmp_path / "benchmarks.md").read_text()
+
+
 def test_verlet_list_prototype_gives_the_cell_walks_sums(tmp_path):
     """benchmark_half_stencil.py --lists: the walks over Verlet lists and the compacted cell walks sum the
     same pairs as the cell walks (up to f32 rounding), and the lists hold the particles within 2h + skin."""

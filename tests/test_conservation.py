@@ -167,6 +167,8 @@ def test_pair_once_walk_gives_equal_and_opposite_pair_forces(ti64, momentum, shi
     ("poiseuille.yaml", ["numerics.sgs.enabled=true"], 40),
     # particle shifting: grad C and div r from both ends of a pair
     ("dam_break.yaml", ["numerics.dx=0.008", "numerics.shifting=6"], 40),
+    # half-width link cells: 5 x 5 cells gathered, or each pair once in every third strip
+    ("dam_break.yaml", ["numerics.dx=0.008", "numerics.link_cell_reach=2"], 40),
     # two phases and the wall clearance (the nearest wall surface merged from both ends); inflow,
     # outflow and the deletion of escaped air: the stepped channel's test below
     ("dam_break_obstacle_two_phase.yaml", ["numerics.dx=0.008"], 60),

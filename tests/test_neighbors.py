@@ -192,13 +192,13 @@ def test_serial_binning_gives_the_parallel_order_and_the_same_pairs(ti64, case):
     assert got_s == got_p == brute_force(x, 0.06, lo, hi, periodic)
 
 
-def pair_once_walk(x: np.ndarray, radius: float, lo, hi, periodic: dict, offset=None, cell_min=None):
+def pair_once_walk(x: np.ndarray, radius: float, lo, hi, periodic: dict, offset=None, cell_min=None, reach=1):
     """The unordered pairs (as id pairs) that LinkCells.for_each_pair_once visits within radius,
     the number of times each was visited, the strips and colours, and whether two strips of one
     colour ever touched the same particle. With ``offset``, the particles are binned at x and the pairs
     taken at x + offset (cells of ``cell_min``, wide enough for the offsets)."""
     n, dim = x.shape
-    spec, cells, xf, ids, count = binned(x, cell_min or radius, lo, hi, periodic)
+    spec, cells, xf, ids, count = binned(x, cell_min or radius, lo, hi, periodic, reach)
     xr = xf
     if offset is not None:
         xr = ti.Vector.field(dim, ti.f64, n)
@@ -246,14 +246,16 @@ def pair_once_walk(x: np.ndarray, radius: float, lo, hi, periodic: dict, offset=
     return got, spec, cells.n_colours, clash
 
 
+@pytest.mark.parametrize("reach", [1, 2])
 @pytest.mark.parametrize("case, hi_x", [("closed", 1.0), ("periodic_x", 1.0), ("periodic_x", 0.93),
                                         ("periodic_y", 0.6), ("periodic_y", 0.57),
                                         ("periodic_x_shift", 1.0), ("periodic_x_shift", 0.93)])
-def test_pair_once_walk_finds_each_pair_once_and_keeps_colours_apart(ti64, case, hi_x):
-    """The pair-once walk (runtime.pair_walk: once) visits every brute-force pair exactly once,
-    across periodic seams too (also one with a shift that is not a whole number of cells), with an
-    even and an odd number of strips on the periodic strip axis,
-    and no two strips of one colour touch the same particle (so the walk needs no atomics)."""
+def test_pair_once_walk_finds_each_pair_once_and_keeps_colours_apart(ti64, case, hi_x, reach):
+    """The pair-once walk (runtime.pair_walk: once) visits every brute-force pair exactly once, with
+    cells as wide as the support (reach 1) and half as wide (reach 2), across periodic seams too (also
+    one with a shift that is not a whole number of cells), with numbers of strips on the periodic strip
+    axis that are and are not multiples of reach + 1, and no two strips of one colour touch the same
+    particle (so the walk needs no atomics)."""
     rng = np.random.default_rng(5)
     periodic = CASES[case]
     lo, hi = np.array([0.0, 0.0]), np.array([1.0, 0.6])
@@ -263,7 +265,7 @@ def test_pair_once_walk_finds_each_pair_once_and_keeps_colours_apart(ti64, case,
         x[:, 1] = 0.1 + 0.3 * rng.random(len(x)) - 0.137 * x[:, 0] / hi_x
         lo, hi = np.array([0.0, -0.2]), np.array([hi_x, 0.6])
     radius = 0.06
-    got, spec, colours, clash = pair_once_walk(x, radius, lo, hi, periodic)
+    got, spec, colours, clash = pair_once_walk(x, radius, lo, hi, periodic, reach=reach)
     want = brute_force(x, radius, lo, hi, periodic)
     unordered = [tuple(sorted(p)) for p in got.tolist()]
     assert len(unordered) == len(set(unordered)), "a pair was visited twice"
@@ -272,17 +274,20 @@ def test_pair_once_walk_finds_each_pair_once_and_keeps_colours_apart(ti64, case,
     assert not clash
     strip_axis = 0 if case.startswith("periodic_x") else 1
     if case != "closed":
-        assert colours == 3
-        odd = spec.ncell[strip_axis] % 2 == 1
-        assert odd == (hi_x in (0.93, 0.57)), spec.ncell  # both parities are exercised
+        assert colours == 2 * reach + 1
+        rest = spec.ncell[strip_axis] % (reach + 1)
+        if reach == 1:  # an even and an odd number of strips
+            assert (rest != 0) == (hi_x in (0.93, 0.57)), spec.ncell
+        else:  # 33, 31, 20 and 19 strips: no remainder strip, one and two
+            assert rest == {1.0: 0, 0.93: 1, 0.6: 2, 0.57: 1}[hi_x], spec.ncell
     else:
-        assert colours == 2
+        assert colours == reach + 1
 
 
 def test_pair_once_walk_refuses_what_it_cannot_walk(ti64):
     assert LinkCells(2, 10, 10, ti.f64, (True, False), shifted=True).pair_once_unsupported() is None
     assert "periodic" in LinkCells(2, 10, 10, ti.f64, (True, True)).pair_once_unsupported()
-    assert "reach" in LinkCells(2, 10, 10, ti.f64, (False, False), reach=2).pair_once_unsupported()
+    assert LinkCells(2, 10, 10, ti.f64, (False, False), reach=2).pair_once_unsupported() is None
     assert "2D" in LinkCells(3, 10, 10, ti.f64, (False, False, False)).pair_once_unsupported()
 
 
@@ -310,8 +315,11 @@ def test_pair_walk_auto_rule_and_refusals(monkeypatch):
     assert not pair_once_walks("auto", dam)
     with pytest.warns(RuntimeWarning, match="one GPU thread"):
         assert pair_once_walks("once", dam)
-    with pytest.raises(ConfigError, match="runtime.pair_walk.*link_cell_reach.*got 'once'"):
-        derive(load_scene(CONFIGS / "dam_break.yaml", ["runtime.pair_walk=once", "numerics.link_cell_reach=2"]))
+    with pytest.raises(ConfigError, match="runtime.pair_walk.*not periodic.*got 'once'"):
+        derive(load_scene(CONFIGS / "poiseuille.yaml", ["runtime.pair_walk=once", "solids=[]",
+                                                         "domain.periodic=[{axis: x}, {axis: y}]"]))
+    monkeypatch.setattr(ti.lang.impl, "current_cfg", lambda: cpu)  # half-width cells walk each pair once too
+    assert pair_once_walks("auto", derive(load_scene(CONFIGS / "dam_break.yaml", ["numerics.link_cell_reach=2"])))
 
 
 def test_continuity_walk_takes_its_pairs_at_the_midpoint_positions(ti64):
@@ -434,8 +442,9 @@ def test_continuity_walk_gathers_where_its_pair_once_form_lacks_a_term(ti64):
             assert s.nbytes_per_particle() == s.state.nbytes_per_particle() + 4 * real
 
 
+@pytest.mark.parametrize("reach", [1, 2])
 @pytest.mark.parametrize("case", ["closed", "periodic_x"])
-def test_pair_once_walk_takes_its_pairs_off_the_binned_positions(ti64, case):
+def test_pair_once_walk_takes_its_pairs_off_the_binned_positions(ti64, case, reach):
     """Binned at x, pairs taken at positions moved off x by less than the skin (as the continuity walk's
     midpoints): every pair within the radius at the moved positions is visited exactly once, also where
     the first particle of a strip has moved into the next strip."""
@@ -447,7 +456,8 @@ def test_pair_once_walk_takes_its_pairs_off_the_binned_positions(ti64, case):
     offset = rng.uniform(-d, d, size=x.shape)
     offset[:, 0] = np.where(case == "closed", np.clip(x[:, 0] + offset[:, 0], lo[0], hi[0]) - x[:, 0], offset[:, 0])
     offset[:, 1] = np.clip(x[:, 1] + offset[:, 1], lo[1], hi[1]) - x[:, 1]
-    got, spec, colours, clash = pair_once_walk(x, radius, lo, hi, periodic, offset, cell_min=radius + 2 * d)
+    got, spec, colours, clash = pair_once_walk(x, radius, lo, hi, periodic, offset, cell_min=radius + 2 * d,
+                                               reach=reach)
     want = brute_force(x + offset, radius, lo, hi, periodic)
     unordered = [tuple(sorted(p)) for p in got.tolist()]
     assert len(unordered) == len(set(unordered)), "a pair was visited twice"

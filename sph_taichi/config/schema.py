@@ -295,8 +295,8 @@ class Numerics(Strict):
         1, description="Link cells per kernel support along each axis (compile-time): 1 for cells at least "
         "2h + skin wide and a walk over the 3^d cells around a particle, 2 for cells half that width and a walk "
         "over 5^d cells, which visits fewer candidates (in 2D an area of 25 (h + skin/2)^2 instead of "
-        "9 (2h + skin)^2) in more, shorter rows; in the 2D dam break the two cost the same "
-        "(docs/benchmarks.md). The pairs found are the same; only the order of the sums differs.")
+        "9 (2h + skin)^2) in more, shorter rows (docs/benchmarks.md compares the two in the 2D dam "
+        "break). The pairs found are the same; only the order of the sums differs.")
     link_cell_skin: float = Field(
         0.3, gt=0, le=1.0,
         description="Extra link cell width, in h, beyond the support 2h. The continuity walk evaluates pairs at "
@@ -351,11 +351,12 @@ class Runtime(Strict):
         "bit for bit either way; the neighbour walks are always parallel.")
     pair_walk: Literal["auto", "gather", "once"] = Field(
         "auto", description="How the momentum walk visits the neighbours. gather: every particle sums over "
-        "the 3 x 3 link cells around its own, so each pair is evaluated from both ends. once: each pair is "
-        "found once (half the stencil) and both particles get their part; the cells are taken in strips of "
-        "alternating colours, so no atomics are needed. once needs 2D, link_cell_reach 1 and an axis that "
-        "is not periodic. The sums (the acceleration, and those of particle shifting, the wall clearance "
-        "and remove_escaped) are the same up to round-off (another order of addition). auto: once on "
+        "the link cells around its own (3 x 3, or 5 x 5 with link_cell_reach 2), so each pair is evaluated "
+        "from both ends. once: each pair is found once (half the stencil) and both particles get their "
+        "part; the cells are taken in strips of alternating colours, so no atomics are needed. once needs "
+        "2D and an axis that is not periodic. The sums (the acceleration, and those of particle shifting, "
+        "the wall clearance and remove_escaped) are the same up to round-off (another order of addition). "
+        "auto: once on "
         "the CPU where the scene allows it, gather otherwise and always on a GPU (a strip is one GPU "
         "thread's work). With once, the continuity walk also finds each pair once, with the continuity "
         "form eq6 (with the mass modification, the density diffusion and the sub-grid viscosity's "
