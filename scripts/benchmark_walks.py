@@ -189,8 +189,8 @@ def main(argv=None) -> int:
             "walk's (largest difference over the largest value, each phase on its own).\n\n"
             + "\n".join(lines) + "\n")
     print(text)
-    out = {"date": time.strftime("%Y-%m-%d %H:%M"), "machine": machine, "command": command, "config": args.config, "sets": args.sets,
-           "dx": args.dx,
+    out = {"date": time.strftime("%Y-%m-%d %H:%M"), "machine": machine, "command": command, "config": args.config,
+           "sets": args.sets, "dx": args.dx,
            "particles": n, "runs": runs, "median_ms": med}
     if not args.no_doc:
         from sph_taichi.analysis import write_doc_section

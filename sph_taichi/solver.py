@@ -34,8 +34,9 @@ The momentum walk either gathers (every particle sums over the cells around its 
 pair is evaluated from both ends) or, with runtime.pair_walk once (the CPU default where the
 scene allows it), finds each pair once and gives both ends their part: the cells are taken in
 strips, every (reach + 1)-th strip in one parallel pass (reach + 1 passes, up to 2 reach + 1 on a
-periodic strip axis), so that no two threads write the same particle and no atomics are needed. A particle's sums (the acceleration; grad C and
-div r of particle shifting; the wall fraction of remove_escaped) come partly from its own pairs
+periodic strip axis), so that no two threads write the same particle and no atomics are needed.
+A particle's sums (the acceleration; grad C and div r of particle shifting; the wall fraction of
+remove_escaped) come partly from its own pairs
 and partly from those where it is the far end, added into its fields; the wall clearance's nearest
 surface point is a least distance, with ties broken by the normal, so it too does not depend on
 the order. The sums are the same up to the order of addition. The continuity walk goes each pair
