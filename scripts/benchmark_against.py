@@ -30,20 +30,10 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from _common import checkout_commit  # noqa: E402
+
 QUIET = ["output.frames=false", "render=null"]
 NEEDED = ("status", "t", "steps", "n_particles", "loop_s", "particle_steps_per_s", "wall_s_per_simulated_s", "final")
-
-
-def commit(root: Path) -> str:
-    """The checkout's commit, with + when its tracked files differ from it."""
-    try:
-        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                              cwd=root, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True,
-                               text=True, cwd=root).stdout.strip()
-        return head + ("+" if dirty else "")
-    except (OSError, subprocess.CalledProcessError):
-        return "?"
 
 
 def run_cli(root: Path, config: str, sets: list[str]) -> dict:
@@ -121,7 +111,7 @@ def main(argv=None) -> int:
         exact = all(m.get("exact", False) for m in last["final"].get("mass", {}).values())
         rates = " / ".join(f"{s['particle_steps_per_s'] / 1e6:.3f}" for s in rs)
         walls = " / ".join(f"{s['wall_s_per_simulated_s']:.1f}" for s in rs)
-        lines.append(f"| {label} ({commit(root)}) | {rates} | {walls} "
+        lines.append(f"| {label} ({checkout_commit(root)}) | {rates} | {walls} "
                      f"| {med(label, 'particle_steps_per_s') / 1e6:.3f} | {last['steps']} | {last['n_particles']:,} "
                      f"| {last.get('pair_walk', '-')}, {last.get('continuity_walk', '-')} "
                      f"| {last['final'].get('max_density_error', float('nan')):.4g} | {'yes' if exact else 'no'} |")
@@ -138,7 +128,7 @@ def main(argv=None) -> int:
     print(text)
     out = {"date": time.strftime("%Y-%m-%d %H:%M"), "machine": machine, "command": command,
            "config": args.config, "sets": sets, "ratio": ratio,
-           "trees": {label: {"path": str(root), "commit": commit(root)} for label, root in trees},
+           "trees": {label: {"path": str(root), "commit": checkout_commit(root)} for label, root in trees},
            "runs": {label: [{k: s[k] for k in ("particle_steps_per_s", "wall_s_per_simulated_s", "steps",
                                                "n_particles", "status", "loop_s")} for s in rs]
                     for label, rs in runs.items()}}

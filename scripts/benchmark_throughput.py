@@ -245,6 +245,8 @@ def table(results: list[dict], tts: dict | None) -> str:
 def against(args, tree: Path, cases, threads: list[str], common: list[str]) -> int:
     """The cases of this tree and of another checkout side by side: their child processes take
     turns, --rounds times per case, after an untimed pass of each that fills the kernel cache."""
+    from _common import checkout_commit
+
     tree = tree.resolve()
     trees = [("against", tree), ("this tree", ROOT)]
     for n, dx, prec in cases:
@@ -273,7 +275,7 @@ def against(args, tree: Path, cases, threads: list[str], common: list[str]) -> i
     for row in rows:
         for label, root in trees:
             rs = row["runs"][label]
-            name = f"{label} ({_commit(root)})"
+            name = f"{label} ({checkout_commit(root)})"
             lattice = " / ".join(f"{r['rate_median'] / 1e6:.2f}" for r in rs)
             jittered = " / ".join(f"{(r.get('rate_jittered_median') or 0) / 1e6:.2f}" for r in rs)
             lines.append(f"| {row['particles']:,} | {row['precision']} | {name} | {lattice} | {jittered} "
@@ -294,7 +296,7 @@ def against(args, tree: Path, cases, threads: list[str], common: list[str]) -> i
     Path(args.out).mkdir(parents=True, exist_ok=True)
     (Path(args.out) / "benchmark_throughput_against.json").write_text(json.dumps(
         {"date": time.strftime("%Y-%m-%d %H:%M"), "machine": machine, "command": command,
-         "trees": {label: {"path": str(root), "commit": _commit(root)} for label, root in trees}, "rows": rows},
+         "trees": {label: {"path": str(root), "commit": checkout_commit(root)} for label, root in trees}, "rows": rows},
         indent=2) + "\n")
     if not args.no_doc:
         from sph_taichi.analysis import write_doc_section
@@ -302,18 +304,6 @@ def against(args, tree: Path, cases, threads: list[str], common: list[str]) -> i
         write_doc_section(ROOT / "docs" / "benchmarks.md", "throughput_against",
                           "## Throughput side by side with another checkout\n\n" + text, "# Benchmarks\n")
     return 0
-
-
-def _commit(root: Path) -> str:
-    """The checkout's commit, with + when its tracked files differ from it."""
-    try:
-        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                              cwd=root, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True,
-                               text=True, cwd=root).stdout.strip()
-        return head + ("+" if dirty else "")
-    except (OSError, subprocess.CalledProcessError):
-        return "?"
 
 
 def main(argv=None) -> int:

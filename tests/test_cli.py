@@ -80,8 +80,8 @@ BAD = [
     (["--set", "solids.0.type=sphere"], "solids.0", "sphere"),
     (["--set", "numerics.guard.density_band=[1.1,2]"], "numerics.guard.density_band", "low < 1 < high"),
     (["--arch", "tpu"], "--arch", "tpu"),
-    (["--set", "runtime.pair_walk=once", "--set", "numerics.link_cell_reach=2"], "runtime.pair_walk",
-     "link_cell_reach = 2"),
+    (["--set", "runtime.pair_walk=once", "--set", "domain.periodic=[{axis: x}, {axis: y}]"], "runtime.pair_walk",
+     "an axis that is not periodic"),
 ]
 
 
