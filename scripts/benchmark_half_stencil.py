@@ -3,6 +3,7 @@
     python scripts/benchmark_half_stencil.py                     # 12k and 78k particles, 1 and 2 threads
     python scripts/benchmark_half_stencil.py --sizes 60x50 --threads 1 --repeats 3
     python scripts/benchmark_half_stencil.py --lists 0.3   # and the walks over Verlet lists (2h + 0.3h)
+    python scripts/benchmark_half_stencil.py --vector      # and the gather walk without a branch, vectorised
 
 Not the solver: a jittered 2D lattice (dx = 1, h = 1.3 dx, cells 2h + 0.3h, the rows of cells
 contiguous in memory as in sph_taichi.neighbors) and a pair term shaped like the momentum walk's
@@ -21,6 +22,10 @@ same sums, which the script checks. The two walks take turns; a time is the medi
 calls. Writes docs/benchmark_half_stencil.json and the `half_stencil` section of
 docs/benchmarks.md. Wall-clock: run it on an idle machine.
 
+With --vector the gather walk is also run in forms that the compiler can vectorise across the
+candidates of a row (see ``vector_walks``), each with whether the optimised LLVM IR of its kernel holds
+8-wide float vectors; the results go to docs/benchmark_vector_walk.json and the `vector_walk` section.
+
 With --lists SKIN the same walks are also run over Verlet lists (the particles within 2h + SKIN h,
 made from the cells; see ``list_walks``), with the time to make the lists, and the results go to
 docs/benchmark_verlet_list.json and the `verlet_list` section instead.
@@ -37,12 +42,20 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 
-def child(threads: int, nx: int, ny: int, repeats: int, lists: float | None = None) -> dict:
-    """The walks on one lattice; with ``lists`` (the list skin in h) also the Verlet-list walks."""
+def child(threads: int, nx: int, ny: int, repeats: int, lists: float | None = None, vector: bool = False) -> dict:
+    """The walks on one lattice; with ``lists`` (the list skin in h) also the Verlet-list walks, with
+    ``vector`` the vectorisable gather walks."""
+    import os
+    import tempfile
+
     import numpy as np
     import taichi as ti
 
-    ti.init(arch=ti.cpu, cpu_max_num_threads=threads, offline_cache=False)
+    ir_dir = None
+    if vector:  # Taichi writes each compiled module's optimised IR into the working directory
+        ir_dir = tempfile.mkdtemp(prefix="vector_walk_ir_")
+        os.chdir(ir_dir)
+    ti.init(arch=ti.cpu, cpu_max_num_threads=threads, offline_cache=False, print_kernel_llvm_ir_optimized=vector)
     dx, h = 1.0, 1.3
     support = 2.0 * h
     cell = support + 0.3 * h
@@ -145,6 +158,9 @@ def child(threads: int, nx: int, ny: int, repeats: int, lists: float | None = No
         extra, info = list_walks(x, n, cs, ncx, ncy, cell_of, row, (support + lists * h) ** 2, s2, pair,
                                  rho, repeats)
         walks.update(extra)
+    if vector:
+        extra, info = vector_walks(x, n, cs, ncx, ncy, cell_of, row, s2, pair)
+        walks.update(extra)
     for f in walks.values():
         f()
     ti.sync()
@@ -165,6 +181,11 @@ def child(threads: int, nx: int, ny: int, repeats: int, lists: float | None = No
     res = {"threads": threads, "particles": n, "ms": ms,
            "ms_median": {k: float(np.median(val)) for k, val in ms.items()},
            "max_difference": float(np.abs(af - ah).max()), "max_sum": float(np.abs(af).max())}
+    if vector:
+        sums = info.pop("sums")
+        res["vector_difference"] = {k: float(np.abs(sums[k].to_numpy() - af).max()) for k in sums}
+        res["vectorised"] = ir_vector_widths(ir_dir, list(sums))
+        info = {}
     if info:
         # a list walk must give its cell walk's sums: the same pairs in the same order
         sums = info.pop("sums")
@@ -192,6 +213,100 @@ def colour_kernel(n, ncx, ncy, dst, cell):
                     if cx < ncx and cy < ncy:
                         cell(cx, cy)
     return walk
+
+
+CHUNK = 16  # LLVM vectorises a loop of a constant trip count only from 16 iterations up
+PAD = 32  # the candidates of the vector loop's one iteration (8 lanes, interleaved 4 times)
+VECTOR_WALKS = ("vector_masked", "vector_padded", "vector_chunks", "vector_one_range")
+
+
+def vector_walks(x, n, cs, ncx, ncy, cell_of, row, s2, pair):
+    """The gather walk in four forms without a branch in the loop body (``--vector``), so that LLVM's
+    loop vectoriser can take 8 candidates at a time: the pair term is computed for every candidate and
+    multiplied by zero outside the support, for j == i and past the end of the row.
+
+    - masked: the rows' loops as in "full" (a trip count known only at run time).
+    - padded: each row's loop run on to a multiple of PAD candidates, the lanes past the row masked, so
+      that no candidate is left to the scalar remainder loop that follows the vector loop.
+    - chunks: each row in chunks of CHUNK candidates, the inner loop of a constant trip count, the
+      last chunk's surplus lanes masked (their index clamped to a particle that exists).
+    - one range: the three rows as one run of candidates, a lane's index picked from the row it
+      falls in (the loads become gathers), in chunks of CHUNK.
+    Returns the walks and their sum fields (``sums``)."""
+    import taichi as ti
+
+    out = {k: ti.Vector.field(2, ti.f32, n) for k in VECTOR_WALKS}
+
+    @ti.func
+    def lane(i, xi, j, ok):
+        """pair() of i and j, or an exact zero where the lane is off (outside the support, j == i, or
+        no candidate): a masked lane computes at a safe distance and is dropped."""
+        r = xi - x[j]
+        r2 = r.dot(r)
+        on = ok and r2 < s2 and r2 > 0.0
+        return ti.select(on, 1.0, 0.0) * pair(i, j, r, ti.select(on, r2, s2))
+
+    def make(kind):
+        dst = out[kind]
+
+        def walk():
+            for i in range(n):
+                xi = x[i]
+                cx, cy = cell_of(xi)
+                acc = ti.Vector.zero(ti.f32, 2)
+                if ti.static(kind == "vector_one_range"):
+                    los = ti.Vector.zero(ti.i32, 3)
+                    ends = ti.Vector.zero(ti.i32, 3)  # where each row ends in the run
+                    run = 0
+                    for d in ti.static(range(3)):
+                        yy = cy + d - 1
+                        lo, hi = 0, 0
+                        if 0 <= yy < ncy:
+                            lo, hi = row(cx, yy)
+                        los[d] = lo - run
+                        run += hi - lo
+                        ends[d] = run
+                    for c in range((run + CHUNK - 1) // CHUNK):
+                        for t in range(CHUNK):
+                            u = c * CHUNK + t
+                            j = ti.select(u < ends[0], los[0] + u, ti.select(u < ends[1], los[1] + u, los[2] + u))
+                            acc += lane(i, xi, ti.min(j, n - 1), u < run)
+                else:
+                    for dy in ti.static(range(-1, 2)):
+                        yy = cy + dy
+                        if 0 <= yy < ncy:
+                            lo, hi = row(cx, yy)
+                            if ti.static(kind == "vector_masked"):
+                                for j in range(lo, hi):
+                                    acc += lane(i, xi, j, True)
+                            elif ti.static(kind == "vector_padded"):
+                                for j in range(lo, lo + (hi - lo + PAD - 1) // PAD * PAD):
+                                    acc += lane(i, xi, ti.min(j, n - 1), j < hi)
+                            else:
+                                for c in range((hi - lo + CHUNK - 1) // CHUNK):
+                                    for t in range(CHUNK):
+                                        j = lo + c * CHUNK + t
+                                        acc += lane(i, xi, ti.min(j, n - 1), j < hi)
+                dst[i] = acc
+        walk.__name__ = kind  # the kernel's name in the IR that ir_vector_widths reads
+        return ti.kernel(walk)
+
+    return {k: make(k) for k in out}, {"sums": out}
+
+
+def ir_vector_widths(ir_dir: str, kernels: list[str]) -> dict:
+    """For each kernel, the float vector widths in its optimised LLVM IR and how many values of each
+    (one module, one .ll file per compiled kernel)."""
+    import re
+
+    found = {k: {} for k in kernels}
+    for path in sorted(Path(ir_dir).glob("*.ll")):
+        text = path.read_text()
+        for k in kernels:
+            if re.search(rf"define [^@]*@{k}_c\d+", text):
+                for width in re.findall(r"<(\d+) x float>", text):
+                    found[k][width] = found[k].get(width, 0) + 1
+    return {k: {w: c for w, c in sorted(v.items(), key=lambda kv: int(kv[0]))} for k, v in found.items()}
 
 
 def list_walks(x, n, cs, ncx, ncy, cell_of, row, rl2, s2, pair, rho, repeats):
@@ -445,6 +560,47 @@ particle: the offset and the entries, 4 B each.
     return 0
 
 
+def save_vector(args, argv, results, started) -> int:
+    """The section vector_walk: the vectorisable gather walks beside the branching ones."""
+    from _common import load_average, save_benchmark, short_machine
+
+    def widths(r, k):
+        w = r["vectorised"][k]
+        return ", ".join(f"{c} x {n}" for n, c in w.items() if int(n) >= 4) or "none"
+
+    rows = ["| threads | particles | gather (branch) [ms] | pair once [ms] | masked [ms] | padded to "
+            f"{PAD} [ms] | chunks of {CHUNK} [ms] | one range, chunks of {CHUNK} [ms] | vectors of 4 floats or more "
+            "in the IR: masked / padded / chunks / one range (count x width) |",
+            "|---|---|---|---|---|---|---|---|---|"]
+    for r in results:
+        m = r["ms_median"]
+        rows.append(f"| {r['threads']} | {r['particles']:,} | {m['full']:.2f} | {m['half']:.2f} | "
+                    + " | ".join(f"{m[k]:.2f}" for k in VECTOR_WALKS) + " | "
+                    + " / ".join(widths(r, k) for k in VECTOR_WALKS) + " |")
+    worst = max(max(r["vector_difference"].values()) for r in results)
+    largest = max(r["max_sum"] for r in results)
+    machine, load = short_machine(), load_average()
+    text = f"""## The gather walk without a branch: vectorised across a row (stand-alone micro-benchmark)
+
+Command: `python scripts/benchmark_half_stencil.py {' '.join(argv if argv is not None else sys.argv[1:])}`
+({time.strftime('%Y-%m-%d %H:%M')}, {machine}, load average {load:.1f} at the end, {time.time() - started:.0f} s
+in all). The lattice and pair term of the half-stencil section. "gather" and "pair once" are its two walks,
+with a branch on r < 2h. The other three compute the pair term for every candidate and multiply it by zero
+outside the support, so that the loop body has no branch and LLVM's loop vectoriser can take 8
+candidates at a time (`vector_walks` in the script): "masked" keeps the rows' loops, "padded" runs each
+row on to a multiple of {PAD} candidates (the vector loop's step) with the surplus lanes masked, "chunks"
+takes each row in chunks of {CHUNK} candidates (a constant trip count), "one range" runs the three rows as
+one range, a lane's index picked from its row (gathered loads). The last column counts the float vectors of each
+walk's optimised LLVM IR. Every vector walk gave the gather walk's sums (largest difference
+{worst:.1e}, of sums up to {largest:.1e}: f32 summed in another order). Medians of {args.repeats} calls
+per walk, the walks taking turns.
+
+{chr(10).join(rows)}
+"""
+    save_benchmark(args.out, "vector_walk", machine, results, text)
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", default="120x100,300x260", help="lattices NXxNY (default ~12k and 78k particles)")
@@ -453,11 +609,15 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=str(ROOT / "docs"))
     ap.add_argument("--lists", type=float, metavar="SKIN",
                     help="also the Verlet-list walks, lists to 2h + SKIN h (section verlet_list)")
+    ap.add_argument("--vector", action="store_true",
+                    help="also the gather walk in vectorisable forms (section vector_walk)")
     ap.add_argument("--child", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.vector and args.lists is not None:
+        ap.error("--vector and --lists write different sections: give one of them")
     if args.child:
         t, nx, ny = (int(v) for v in args.child.split(","))
-        print("RESULT " + json.dumps(child(t, nx, ny, args.repeats, args.lists)))
+        print("RESULT " + json.dumps(child(t, nx, ny, args.repeats, args.lists, args.vector)))
         return 0
     from _common import child_result, load_average, save_benchmark, short_machine
 
@@ -467,7 +627,8 @@ def main(argv=None) -> int:
         for size in args.sizes.split(","):
             nx, ny = (int(v) for v in size.split("x"))
             r, stderr = child_result([sys.executable, __file__, "--child", f"{t},{nx},{ny}", "--repeats",
-                                      str(args.repeats)] + ([] if args.lists is None else ["--lists", str(args.lists)]))
+                                      str(args.repeats)] + ([] if args.lists is None else ["--lists", str(args.lists)])
+                                     + (["--vector"] if args.vector else []))
             if r is None:
                 print(f"{t} threads, {size}: failed\n{stderr[-2000:]}", file=sys.stderr)
                 return 1
@@ -478,6 +639,8 @@ def main(argv=None) -> int:
                   f"{r['max_sum']:.2e}", flush=True)
     if args.lists is not None:
         return save_lists(args, argv, results, started)
+    if args.vector:
+        return save_vector(args, argv, results, started)
     rows = ["| threads | particles | full walk [ms] | half walk [ms] | half / full | max difference of the sums |",
             "|---|---|---|---|---|---|"]
     for r in results:

@@ -137,6 +137,23 @@ def test_verlet_list_prototype_gives_the_cell_walks_sums(tmp_path):
     assert not (tmp_path / "benchmark_half_stencil.json").exists()
 
 
+def test_vector_walks_give_the_gather_walks_sums_and_read_their_ir(tmp_path):
+    """benchmark_half_stencil.py --vector: the branch-free gather walks sum the same pairs as the walk with
+    the branch (up to f32 rounding: a lane past a row's end or beyond 2h must add nothing), and the IR of
+    each was found, with the widths of its float vectors."""
+    import json
+
+    run_script("scripts/benchmark_half_stencil.py", "--sizes", "30x20", "--threads", "1", "--repeats", "1",
+               "--vector", "--out", tmp_path)
+    (row,) = json.loads((tmp_path / "benchmark_vector_walk.json").read_text())["results"]
+    walks = {"vector_masked", "vector_padded", "vector_chunks", "vector_one_range"}
+    assert set(row["vector_difference"]) == walks and set(row["vectorised"]) == walks
+    assert max(row["vector_difference"].values()) < 1e-5 * row["max_sum"]
+    assert all(row["vectorised"][k] for k in walks), row["vectorised"]  # each kernel's IR was read
+    assert "<!-- vector_walk:begin -->" in (tmp_path / "benchmarks.md").read_text()
+    assert not (tmp_path / "benchmark_half_stencil.json").exists()
+
+
 def test_half_stencil_walk_gives_the_full_walks_sums(tmp_path):
     import json
 
