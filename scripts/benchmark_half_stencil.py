@@ -46,6 +46,7 @@ def child(threads: int, nx: int, ny: int, repeats: int, lists: float | None = No
     """The walks on one lattice; with ``lists`` (the list skin in h) also the Verlet-list walks, with
     ``vector`` the vectorisable gather walks."""
     import os
+    import shutil
     import tempfile
 
     import numpy as np
@@ -185,6 +186,7 @@ def child(threads: int, nx: int, ny: int, repeats: int, lists: float | None = No
         sums = info.pop("sums")
         res["vector_difference"] = {k: float(np.abs(sums[k].to_numpy() - af).max()) for k in sums}
         res["vectorised"] = ir_vector_widths(ir_dir, list(sums))
+        shutil.rmtree(ir_dir, ignore_errors=True)
         info = {}
     if info:
         # a list walk must give its cell walk's sums: the same pairs in the same order
@@ -216,7 +218,7 @@ def colour_kernel(n, ncx, ncy, dst, cell):
 
 
 CHUNK = 16  # LLVM vectorises a loop of a constant trip count only from 16 iterations up
-PAD = 32  # the candidates of the vector loop's one iteration (8 lanes, interleaved 4 times)
+PAD = 32  # a multiple of the vector loop's step (8 lanes, interleaved by LLVM's choice)
 VECTOR_WALKS = ("vector_masked", "vector_padded", "vector_chunks", "vector_one_range")
 
 
