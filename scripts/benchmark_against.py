@@ -3,6 +3,7 @@
     python scripts/benchmark_against.py --against /tmp/base --config dam_break_obstacle_two_phase.yaml \\
         --set numerics.t_end=0.1 --rounds 3 --threads 2
     python scripts/benchmark_against.py --against /tmp/base --config two_layer.yaml --set numerics.t_end=0.2 --no-doc
+    python scripts/benchmark_against.py --against /tmp/base --config dam_break.yaml --cold --set numerics.t_end=0.01
 
 Each run is `python -m sph_taichi CONFIG --set ...` in the checkout's own folder (its own code and its
 own copy of the config), without frames or rendering, into a temporary folder that is removed after
@@ -10,7 +11,10 @@ its summary.json is read. The two checkouts take turns, --rounds runs each, afte
 each that fills its kernel cache. The numbers come from summary.json: the stepping loop's wall time per
 simulated second and particle-steps per second (compilation and setup are outside the loop), the
 steps, and the end state (maximum density error, whether each phase's mass is exact), so that a
-faster run that changed the flow shows it. Prints a table; writes benchmark_<section>.json into --out
+faster run that changed the flow shows it, and the set-up time before the loop (loading or compiling the
+kernels, building the particles). With --cold every run starts from an empty kernel cache of its own
+(TI_OFFLINE_CACHE_FILE_PATH, removed after the run) and there is no untimed run: the set-up time is then
+mostly the compilation of the scene's kernels. Prints a table; writes benchmark_<section>.json into --out
 (default docs/) and, unless --no-doc, the section of docs/benchmarks.md (--section, default
 against_<config stem>). A run that fails stops the comparison with its output (exit code 1).
 """
@@ -36,8 +40,9 @@ QUIET = ["output.frames=false", "render=null"]
 NEEDED = ("status", "t", "steps", "n_particles", "loop_s", "particle_steps_per_s", "wall_s_per_simulated_s", "final")
 
 
-def run_cli(root: Path, config: str, sets: list[str]) -> dict:
-    """One run of the CLI of checkout ``root``; its summary.json, or a RuntimeError with its output."""
+def run_cli(root: Path, config: str, sets: list[str], cold: bool = False) -> dict:
+    """One run of the CLI of checkout ``root``; its summary.json, or a RuntimeError with its output. ``cold``:
+    in an empty kernel cache of its own."""
     out = Path(tempfile.mkdtemp(prefix="sph_against_"))
     try:
         cmd = [sys.executable, "-m", "sph_taichi", str(root / "configs" / config), "--out", str(out / "run"),
@@ -45,6 +50,8 @@ def run_cli(root: Path, config: str, sets: list[str]) -> dict:
         for s in QUIET + sets:
             cmd += ["--set", s]
         env = dict(os.environ, PYTHONPATH=str(root))  # that checkout's package, whatever is installed
+        if cold:
+            env["TI_OFFLINE_CACHE_FILE_PATH"] = str(out / "kernel_cache")
         proc = subprocess.run(cmd, capture_output=True, text=True, cwd=root, env=env)
         summary = out / "run" / "summary.json"
         if proc.returncode != 0 or not summary.exists():
@@ -74,6 +81,8 @@ def main(argv=None) -> int:
     ap.add_argument("--section", default=None, help="docs section and JSON name (default against_<config stem>)")
     ap.add_argument("--out", type=Path, default=ROOT / "docs", help="folder of the JSON (default docs/)")
     ap.add_argument("--no-doc", action="store_true", help="leave docs/benchmarks.md alone")
+    ap.add_argument("--cold", action="store_true",
+                    help="every run from an empty kernel cache (its set-up time is then the compilation)")
     args = ap.parse_args(argv)
     other = args.against.resolve()
     if not (other / "configs" / args.config).exists():
@@ -86,33 +95,37 @@ def main(argv=None) -> int:
     started = time.time()
     runs = {label: [] for label, _ in trees}
     try:
-        for _, root in trees:  # fill each checkout's kernel cache
-            run_cli(root, args.config, sets)
+        if not args.cold:
+            for _, root in trees:  # fill each checkout's kernel cache
+                run_cli(root, args.config, sets)
         for k in range(args.rounds):
             for label, root in trees:
-                s = run_cli(root, args.config, sets)
+                s = run_cli(root, args.config, sets, args.cold)
                 runs[label].append(s)
                 print(f"round {k + 1}, {label}: {s['particle_steps_per_s'] / 1e6:.3f} M particle-steps/s, "
                       f"{s['wall_s_per_simulated_s']:.1f} wall s per simulated s, {s['steps']} steps, "
-                      f"status {s['status']}", flush=True)
+                      f"set-up {s.get('setup_s', float('nan')):.1f} s, status {s['status']}", flush=True)
     except RuntimeError as e:
         print(f"benchmark_against.py: {e}", file=sys.stderr)
         return 1
 
     def med(label, key):
-        return statistics.median(s[key] for s in runs[label])
+        return statistics.median(s.get(key, float("nan")) for s in runs[label])
 
     lines = ["| tree | particle-steps/s, each round [M] | wall s per simulated s, each round | median [M/s] "
-             "| steps | particles at the end | walks (pair, continuity) | max density error | masses exact |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "| set-up, each round [s] | steps | particles at the end | walks (pair, continuity) | max density error "
+             "| masses exact |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for label, root in trees:
         rs = runs[label]
         last = rs[-1]
         exact = all(m.get("exact", False) for m in last["final"].get("mass", {}).values())
         rates = " / ".join(f"{s['particle_steps_per_s'] / 1e6:.3f}" for s in rs)
         walls = " / ".join(f"{s['wall_s_per_simulated_s']:.1f}" for s in rs)
+        setups = " / ".join(f"{s.get('setup_s', float('nan')):.1f}" for s in rs)
         lines.append(f"| {label} ({checkout_commit(root)}) | {rates} | {walls} "
-                     f"| {med(label, 'particle_steps_per_s') / 1e6:.3f} | {last['steps']} | {last['n_particles']:,} "
+                     f"| {med(label, 'particle_steps_per_s') / 1e6:.3f} | {setups} | {last['steps']} "
+                     f"| {last['n_particles']:,} "
                      f"| {last.get('pair_walk', '-')}, {last.get('continuity_walk', '-')} "
                      f"| {last['final'].get('max_density_error', float('nan')):.4g} | {'yes' if exact else 'no'} |")
     ratio = med("this tree", "particle_steps_per_s") / med("against", "particle_steps_per_s")
@@ -121,16 +134,19 @@ def main(argv=None) -> int:
     text = (f"## configs/{args.config} side by side with another checkout\n\n"
             f"Command: `{command.strip()}` ({time.strftime('%Y-%m-%d %H:%M')}, {machine}, "
             f"{time.time() - started:.0f} s in all). The real CLI of each checkout with "
-            f"{', '.join(f'`{s}`' for s in QUIET + sets)}; the checkouts take turns, {args.rounds} runs each after "
-            "an untimed one each; the numbers are summary.json's (the stepping loop only).\n\n"
+            f"{', '.join(f'`{s}`' for s in QUIET + sets)}; the checkouts take turns, {args.rounds} runs each "
+            + ("from an empty kernel cache each (the set-up time is mostly compiling the kernels)"
+               if args.cold else "after an untimed one each (the kernels load from the cache)")
+            + "; the numbers are summary.json's (the stepping loop, and the set-up before it).\n\n"
             + "\n".join(lines)
-            + f"\n\nThis tree against the other, median particle-steps per second: {ratio:.2f} x.\n")
+            + f"\n\nThis tree against the other, median particle-steps per second: {ratio:.2f} x; median set-up "
+              f"{med('this tree', 'setup_s'):.1f} against {med('against', 'setup_s'):.1f} s.\n")
     print(text)
     out = {"date": time.strftime("%Y-%m-%d %H:%M"), "machine": machine, "command": command,
-           "config": args.config, "sets": sets, "ratio": ratio,
+           "config": args.config, "sets": sets, "ratio": ratio, "cold": args.cold,
            "trees": {label: {"path": str(root), "commit": checkout_commit(root)} for label, root in trees},
-           "runs": {label: [{k: s[k] for k in ("particle_steps_per_s", "wall_s_per_simulated_s", "steps",
-                                               "n_particles", "status", "loop_s")} for s in rs]
+           "runs": {label: [{k: s.get(k) for k in ("particle_steps_per_s", "wall_s_per_simulated_s", "steps",
+                                                   "n_particles", "status", "loop_s", "setup_s")} for s in rs]
                     for label, rs in runs.items()}}
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / f"benchmark_{section}.json").write_text(json.dumps(out, indent=2) + "\n")

@@ -98,7 +98,8 @@ def cmd_run(argv: list[str]) -> int:
     from .runtime import init_taichi
 
     rt = init_taichi(scene.runtime.arch, params.precision, scene.runtime.threads, scene.runtime.offline_cache,
-                     fast_math=scene.runtime.fast_math)
+                     fast_math=scene.runtime.fast_math,
+                     advanced_optimization=scene.runtime.advanced_optimization)
     from .output.run_folder import RunFolder
     from .simulation import Simulation
 

@@ -22,7 +22,7 @@ def _arch_name(arch) -> str:
 
 def init_taichi(arch: str = "cpu", precision: str = "f32", threads: int | None = None,
                 offline_cache: bool = True, debug: bool = False, fast_math: bool = True,
-                fresh: bool = False) -> dict:
+                fresh: bool = False, advanced_optimization: bool = False) -> dict:
     """Initialise Taichi once per (arch, precision, threads, fast_math); return what is running.
 
     ``fresh`` starts a new Taichi program even if the settings are those running. The offline
@@ -35,18 +35,22 @@ def init_taichi(arch: str = "cpu", precision: str = "f32", threads: int | None =
     the IEEE order of its source, so two builds that differ only in compiled-out code give
     bit-identical results (with it on they agree to round-off only).
 
+    ``advanced_optimization`` runs Taichi's advanced IR passes before LLVM's. Off (the default), a
+    scene's kernels compile 3 to 4 times faster and the step runs as fast (docs/benchmarks.md, section
+    compile); LLVM's optimisation runs either way.
+
     ``gpu`` picks the best available GPU backend and falls back to the CPU with a warning.
     Re-initialising with other settings resets Taichi (fields and kernels are lost), so a
     process keeps one setting unless it asks for another.
     """
     global _current
     want = {"arch": arch, "precision": precision, "threads": threads, "offline_cache": offline_cache,
-            "debug": debug, "fast_math": fast_math}
+            "debug": debug, "fast_math": fast_math, "advanced_optimization": advanced_optimization}
     if _current is not None and _current["requested"] == want and not fresh:
         return _current
     fp = ti.f32 if precision == "f32" else ti.f64
     kwargs = dict(default_fp=fp, offline_cache=offline_cache, debug=debug, fast_math=fast_math,
-                  random_seed=0)
+                  advanced_optimization=advanced_optimization, random_seed=0)
     if threads:
         kwargs["cpu_max_num_threads"] = int(threads)
     if offline_cache and "TI_OFFLINE_CACHE_MAX_SIZE_OF_FILES" not in os.environ:
@@ -64,7 +68,7 @@ def init_taichi(arch: str = "cpu", precision: str = "f32", threads: int | None =
 
 
 def ensure_taichi(arch: str = "cpu", precision: str = "f32", threads: int | None = None,
-                  offline_cache: bool = True, fast_math: bool = True) -> dict:
+                  offline_cache: bool = True, fast_math: bool = True, advanced_optimization: bool = False) -> dict:
     """Start Taichi if it is not running, or restart it if its precision differs from
     ``precision`` (fields are typed by it). A running backend and thread count are kept."""
     if _current is not None and _current["precision"] == precision:
@@ -73,7 +77,9 @@ def ensure_taichi(arch: str = "cpu", precision: str = "f32", threads: int | None
         req = _current["requested"]
         arch, threads, offline_cache = req["arch"], req["threads"], req["offline_cache"]
         fast_math = req["fast_math"]
-    return init_taichi(arch, precision, threads, offline_cache, fast_math=fast_math)
+        advanced_optimization = req["advanced_optimization"]
+    return init_taichi(arch, precision, threads, offline_cache, fast_math=fast_math,
+                       advanced_optimization=advanced_optimization)
 
 
 _libc = None

@@ -29,7 +29,8 @@ class Simulation:
         self.stage_index = 0
         self.params = params or derive(scene, self.stages[0][1])
         ensure_taichi(scene.runtime.arch, self.params.precision, scene.runtime.threads, scene.runtime.offline_cache,
-                      fast_math=scene.runtime.fast_math)
+                      fast_math=scene.runtime.fast_math,
+                      advanced_optimization=scene.runtime.advanced_optimization)
         particles = particles if particles is not None else build_particles(scene, self.params)
         self.n_initial = len(particles)
         self.masses = np.array([p.mass for p in self.params.phases])

@@ -420,6 +420,21 @@ def test_cli_against_another_tree_takes_turns_and_writes_into_out(tmp_path):
     assert (ROOT / "docs" / "benchmarks.md").read_text() == shipped
 
 
+def test_cli_against_cold_runs_each_from_an_empty_kernel_cache(tmp_path):
+    """benchmark_against.py --cold: no untimed run, every run compiles into a kernel cache of its own, and the
+    set-up times (then mostly compilation) are in the table and the JSON."""
+    import json
+
+    out = run_script("scripts/benchmark_against.py", "--against", ROOT, "--config", "hydrostatic.yaml",
+                     "--set", "numerics.dx=0.05", "--set", "numerics.t_end=0.01", "--rounds", "1", "--threads", "1",
+                     "--cold", "--out", tmp_path, "--no-doc")
+    assert "from an empty kernel cache each" in out and "median set-up" in out
+    data = json.loads((tmp_path / "benchmark_against_hydrostatic.json").read_text())
+    assert data["cold"] is True
+    for runs in data["runs"].values():
+        assert len(runs) == 1 and runs[0]["setup_s"] > 0
+
+
 def test_cli_against_stops_with_the_failing_runs_message(tmp_path):
     """A run that the CLI refuses ends the comparison with exit code 1 and the CLI's own message."""
     proc = subprocess.run([sys.executable, "scripts/benchmark_against.py", "--against", str(ROOT), "--config",

@@ -341,6 +341,10 @@ class Runtime(Strict):
     fast_math: bool = Field(True, description="Let the compiler reorder floating-point operations (faster); "
                             "false keeps the IEEE order, so builds that differ only in compiled-out code "
                             "(e.g. an unused second phase) give bit-identical results.")
+    advanced_optimization: bool = Field(
+        False, description="Taichi's advanced IR optimisations (ti.init's advanced_optimization). Off, the kernels "
+        "of a scene compile about 3 to 4 times faster on the CPU, and LLVM's own optimisation still runs; the "
+        "step ran as fast either way in the side-by-side runs of docs/benchmarks.md (section compile).")
     light_passes: Literal["auto", "serial", "parallel"] = Field(
         "auto", description="How the light per-particle passes of a step run (binning, reorder, equation of "
         "state, kicks): serial on the calling thread, or as parallel tasks, each of which costs a thread-pool "
