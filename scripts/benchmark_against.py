@@ -4,19 +4,25 @@
         --set numerics.t_end=0.1 --rounds 3 --threads 2
     python scripts/benchmark_against.py --against /tmp/base --config two_layer.yaml --set numerics.t_end=0.2 --no-doc
     python scripts/benchmark_against.py --against /tmp/base --config dam_break.yaml --cold --set numerics.t_end=0.01
+    python scripts/benchmark_against.py --against . --config dam_break.yaml --this-set runtime.fast_math=false
 
 Each run is `python -m sph_taichi CONFIG --set ...` in the checkout's own folder (its own code and its
 own copy of the config), without frames or rendering, into a temporary folder that is removed after
 its summary.json is read. The two checkouts take turns, --rounds runs each, after one untimed run of
 each that fills its kernel cache. The numbers come from summary.json: the stepping loop's wall time per
-simulated second and particle-steps per second (compilation and setup are outside the loop), the
-steps, and the end state (maximum density error, whether each phase's mass is exact), so that a
-faster run that changed the flow shows it, and the set-up time before the loop (loading or compiling the
-kernels, building the particles). With --cold every run starts from an empty kernel cache of its own
-(TI_OFFLINE_CACHE_FILE_PATH, removed after the run) and there is no untimed run: the set-up time is then
-mostly the compilation of the scene's kernels. Prints a table; writes benchmark_<section>.json into --out
-(default docs/) and, unless --no-doc, the section of docs/benchmarks.md (--section, default
-against_<config stem>). A run that fails stops the comparison with its output (exit code 1).
+simulated second and particle-steps per second (the set-up is outside the loop, and the step kernel
+loads from the filled cache at the first step), the steps, the end state (maximum density error,
+whether each phase's mass is exact), so that a faster run that changed the flow shows it, and the
+set-up time before the loop (loading or compiling the set-up's kernels, building the particles).
+
+With --cold every run starts from an empty kernel cache of its own (TI_OFFLINE_CACHE_FILE_PATH, removed
+after the run) and there is no untimed run: the set-up and the loop then include compiling the scene's
+kernels (the step kernel compiles at the first step). --this-set overrides a key for this tree's runs
+only, so that with --against . one checkout compares two settings through its CLI.
+
+Prints a table; writes benchmark_<section>.json into --out (default docs/) and, unless --no-doc, the
+section of docs/benchmarks.md (--section, default against_<config stem>). A run that fails stops the
+comparison with its output (exit code 1).
 """
 
 import argparse
@@ -76,6 +82,8 @@ def main(argv=None) -> int:
     ap.add_argument("--config", required=True, help="a shipped config (configs/), the same name in both trees")
     ap.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                     help="config override for both trees (repeatable)")
+    ap.add_argument("--this-set", dest="this_sets", action="append", default=[], metavar="KEY=VALUE",
+                    help="config override for this tree's runs only (repeatable)")
     ap.add_argument("--threads", type=int, default=None, help="runtime.threads (default: the config's)")
     ap.add_argument("--rounds", type=int, default=3, help="timed runs per checkout, taking turns")
     ap.add_argument("--section", default=None, help="docs section and JSON name (default against_<config stem>)")
@@ -92,15 +100,16 @@ def main(argv=None) -> int:
     sets = list(args.sets) + ([f"runtime.threads={args.threads}"] if args.threads else [])
     section = args.section or "against_" + Path(args.config).stem
     trees = [("against", other), ("this tree", ROOT)]
+    tree_sets = {"against": sets, "this tree": sets + list(args.this_sets)}
     started = time.time()
     runs = {label: [] for label, _ in trees}
     try:
         if not args.cold:
-            for _, root in trees:  # fill each checkout's kernel cache
-                run_cli(root, args.config, sets)
+            for label, root in trees:  # fill each checkout's kernel cache
+                run_cli(root, args.config, tree_sets[label])
         for k in range(args.rounds):
             for label, root in trees:
-                s = run_cli(root, args.config, sets, args.cold)
+                s = run_cli(root, args.config, tree_sets[label], args.cold)
                 runs[label].append(s)
                 print(f"round {k + 1}, {label}: {s['particle_steps_per_s'] / 1e6:.3f} M particle-steps/s, "
                       f"{s['wall_s_per_simulated_s']:.1f} wall s per simulated s, {s['steps']} steps, "
@@ -111,6 +120,9 @@ def main(argv=None) -> int:
 
     def med(label, key):
         return statistics.median(s.get(key, float("nan")) for s in runs[label])
+
+    def total(label):
+        return statistics.median(s.get("setup_s", float("nan")) + s["loop_s"] for s in runs[label])
 
     lines = ["| tree | particle-steps/s, each round [M] | wall s per simulated s, each round | median [M/s] "
              "| set-up, each round [s] | steps | particles at the end | walks (pair, continuity) | max density error "
@@ -134,16 +146,20 @@ def main(argv=None) -> int:
     text = (f"## configs/{args.config} side by side with another checkout\n\n"
             f"Command: `{command.strip()}` ({time.strftime('%Y-%m-%d %H:%M')}, {machine}, "
             f"{time.time() - started:.0f} s in all). The real CLI of each checkout with "
-            f"{', '.join(f'`{s}`' for s in QUIET + sets)}; the checkouts take turns, {args.rounds} runs each "
-            + ("from an empty kernel cache each (the set-up time is mostly compiling the kernels)"
+            f"{', '.join(f'`{s}`' for s in QUIET + sets)}"
+            + (f" and, for this tree only, {', '.join(f'`{s}`' for s in args.this_sets)}" if args.this_sets else "")
+            + f"; the checkouts take turns, {args.rounds} runs each "
+            + ("from an empty kernel cache each (set-up and loop include compiling the kernels)"
                if args.cold else "after an untimed one each (the kernels load from the cache)")
             + "; the numbers are summary.json's (the stepping loop, and the set-up before it).\n\n"
             + "\n".join(lines)
             + f"\n\nThis tree against the other, median particle-steps per second: {ratio:.2f} x; median set-up "
-              f"{med('this tree', 'setup_s'):.1f} against {med('against', 'setup_s'):.1f} s.\n")
+              f"{med('this tree', 'setup_s'):.1f} against {med('against', 'setup_s'):.1f} s"
+            + (f"; set-up and loop (the step kernel compiles at the first step) {total('this tree'):.1f} against "
+               f"{total('against'):.1f} s" if args.cold else "") + ".\n")
     print(text)
     out = {"date": time.strftime("%Y-%m-%d %H:%M"), "machine": machine, "command": command,
-           "config": args.config, "sets": sets, "ratio": ratio, "cold": args.cold,
+           "config": args.config, "sets": sets, "this_sets": args.this_sets, "ratio": ratio, "cold": args.cold,
            "trees": {label: {"path": str(root), "commit": checkout_commit(root)} for label, root in trees},
            "runs": {label: [{k: s.get(k) for k in ("particle_steps_per_s", "wall_s_per_simulated_s", "steps",
                                                    "n_particles", "status", "loop_s", "setup_s")} for s in rs]

@@ -22,7 +22,7 @@ def _arch_name(arch) -> str:
 
 def init_taichi(arch: str = "cpu", precision: str = "f32", threads: int | None = None,
                 offline_cache: bool = True, debug: bool = False, fast_math: bool = True,
-                fresh: bool = False, advanced_optimization: bool = False) -> dict:
+                fresh: bool = False, advanced_optimization: bool | None = None) -> dict:
     """Initialise Taichi once per (arch, precision, threads, fast_math); return what is running.
 
     ``fresh`` starts a new Taichi program even if the settings are those running. The offline
@@ -35,8 +35,9 @@ def init_taichi(arch: str = "cpu", precision: str = "f32", threads: int | None =
     the IEEE order of its source, so two builds that differ only in compiled-out code give
     bit-identical results (with it on they agree to round-off only).
 
-    ``advanced_optimization`` runs Taichi's advanced IR passes before LLVM's. Off (the default), a
-    scene's kernels compile 3 to 4 times faster and the step runs as fast (docs/benchmarks.md, section
+    ``advanced_optimization`` runs Taichi's advanced IR passes before LLVM's; None leaves it to Taichi
+    (on, or TI_ADVANCED_OPTIMIZATION from the environment, which the test suite sets to 0). Off, kernels
+    compile in about half the time and the step runs about 9 % slower (docs/benchmarks.md, section
     compile); LLVM's optimisation runs either way.
 
     ``gpu`` picks the best available GPU backend and falls back to the CPU with a warning.
@@ -50,7 +51,9 @@ def init_taichi(arch: str = "cpu", precision: str = "f32", threads: int | None =
         return _current
     fp = ti.f32 if precision == "f32" else ti.f64
     kwargs = dict(default_fp=fp, offline_cache=offline_cache, debug=debug, fast_math=fast_math,
-                  advanced_optimization=advanced_optimization, random_seed=0)
+                  random_seed=0)
+    if advanced_optimization is not None:
+        kwargs["advanced_optimization"] = bool(advanced_optimization)
     if threads:
         kwargs["cpu_max_num_threads"] = int(threads)
     if offline_cache and "TI_OFFLINE_CACHE_MAX_SIZE_OF_FILES" not in os.environ:
@@ -68,7 +71,8 @@ def init_taichi(arch: str = "cpu", precision: str = "f32", threads: int | None =
 
 
 def ensure_taichi(arch: str = "cpu", precision: str = "f32", threads: int | None = None,
-                  offline_cache: bool = True, fast_math: bool = True, advanced_optimization: bool = False) -> dict:
+                  offline_cache: bool = True, fast_math: bool = True,
+                  advanced_optimization: bool | None = None) -> dict:
     """Start Taichi if it is not running, or restart it if its precision differs from
     ``precision`` (fields are typed by it). A running backend and thread count are kept."""
     if _current is not None and _current["precision"] == precision:

@@ -422,15 +422,16 @@ def test_cli_against_another_tree_takes_turns_and_writes_into_out(tmp_path):
 
 def test_cli_against_cold_runs_each_from_an_empty_kernel_cache(tmp_path):
     """benchmark_against.py --cold: no untimed run, every run compiles into a kernel cache of its own, and the
-    set-up times (then mostly compilation) are in the table and the JSON."""
+    set-up times are in the table and the JSON; --this-set reaches this tree's runs only."""
     import json
 
     out = run_script("scripts/benchmark_against.py", "--against", ROOT, "--config", "hydrostatic.yaml",
                      "--set", "numerics.dx=0.05", "--set", "numerics.t_end=0.01", "--rounds", "1", "--threads", "1",
-                     "--cold", "--out", tmp_path, "--no-doc")
+                     "--cold", "--this-set", "runtime.advanced_optimization=true", "--out", tmp_path, "--no-doc")
     assert "from an empty kernel cache each" in out and "median set-up" in out
+    assert "for this tree only, `runtime.advanced_optimization=true`" in out
     data = json.loads((tmp_path / "benchmark_against_hydrostatic.json").read_text())
-    assert data["cold"] is True
+    assert data["cold"] is True and data["this_sets"] == ["runtime.advanced_optimization=true"]
     for runs in data["runs"].values():
         assert len(runs) == 1 and runs[0]["setup_s"] > 0
 

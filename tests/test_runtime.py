@@ -22,21 +22,25 @@ def test_offline_cache_limit_can_be_set_from_the_environment(monkeypatch):
     assert ti.lang.impl.current_cfg().offline_cache_max_size_of_files == 1536 << 20  # (a C int: at most 2 GiB)
 
 
-def test_advanced_ir_optimisation_is_off_unless_the_scene_asks_for_it():
-    """runtime.advanced_optimization reaches ti.init: off by default (the kernels compile several times faster,
-    docs/benchmarks.md section compile), on where the scene sets it, and a scene's Simulation keeps the
-    running setting (as it keeps the backend and the threads)."""
+def test_advanced_ir_optimisation_follows_the_scene_or_else_the_environment(monkeypatch):
+    """runtime.advanced_optimization reaches ti.init; null leaves it to TI_ADVANCED_OPTIMIZATION (which the test
+    suite sets to 0) or to Taichi's default (on); a scene's Simulation keeps the running setting, as it keeps the
+    backend and the threads."""
     from sph_taichi.config import load_scene
     from sph_taichi.runtime import ensure_taichi, init_taichi
 
     from conftest import CONFIGS
 
+    scene = load_scene(CONFIGS / "hydrostatic.yaml", check_geometry=False)
+    assert scene.runtime.advanced_optimization is None
+    init_taichi("cpu", "f32", fresh=True, advanced_optimization=scene.runtime.advanced_optimization)
+    assert ti.lang.impl.current_cfg().advanced_optimization is False  # the suite's environment
+    monkeypatch.delenv("TI_ADVANCED_OPTIMIZATION")
     init_taichi("cpu", "f32", fresh=True)
-    assert ti.lang.impl.current_cfg().advanced_optimization is False
+    assert ti.lang.impl.current_cfg().advanced_optimization is True  # Taichi's default
+    monkeypatch.setenv("TI_ADVANCED_OPTIMIZATION", "0")
     scene = load_scene(CONFIGS / "hydrostatic.yaml", ["runtime.advanced_optimization=true"], check_geometry=False)
-    assert scene.runtime.advanced_optimization is True
-    init_taichi("cpu", "f32", advanced_optimization=scene.runtime.advanced_optimization)
+    init_taichi("cpu", "f32", fresh=True, advanced_optimization=scene.runtime.advanced_optimization)
+    assert ti.lang.impl.current_cfg().advanced_optimization is True  # the scene's setting wins
+    ensure_taichi("cpu", "f64")  # a restart for another precision keeps it
     assert ti.lang.impl.current_cfg().advanced_optimization is True
-    ensure_taichi("cpu", "f64")  # a restart for another precision keeps the setting
-    assert ti.lang.impl.current_cfg().advanced_optimization is True
-    assert load_scene(CONFIGS / "hydrostatic.yaml", check_geometry=False).runtime.advanced_optimization is False

@@ -341,10 +341,12 @@ class Runtime(Strict):
     fast_math: bool = Field(True, description="Let the compiler reorder floating-point operations (faster); "
                             "false keeps the IEEE order, so builds that differ only in compiled-out code "
                             "(e.g. an unused second phase) give bit-identical results.")
-    advanced_optimization: bool = Field(
-        False, description="Taichi's advanced IR optimisations (ti.init's advanced_optimization). Off, the kernels "
-        "of a scene compile about 3 to 4 times faster on the CPU, and LLVM's own optimisation still runs; the "
-        "step ran as fast either way in the side-by-side runs of docs/benchmarks.md (section compile).")
+    advanced_optimization: Optional[bool] = Field(
+        None, description="Taichi's advanced IR optimisation passes (ti.init's advanced_optimization). null: "
+        "Taichi's default (on), unless the environment variable TI_ADVANCED_OPTIMIZATION says otherwise (the test "
+        "suite sets it to 0). Off, the kernels of a new structure compile in about half the time, and the step "
+        "runs about 9 % slower (docs/benchmarks.md, section compile): for short runs that compile more than they "
+        "step.")
     light_passes: Literal["auto", "serial", "parallel"] = Field(
         "auto", description="How the light per-particle passes of a step run (binning, reorder, equation of "
         "state, kicks): serial on the calling thread, or as parallel tasks, each of which costs a thread-pool "
