@@ -135,7 +135,8 @@ def main(argv=None) -> int:
         rates = " / ".join(f"{s['particle_steps_per_s'] / 1e6:.3f}" for s in rs)
         walls = " / ".join(f"{s['wall_s_per_simulated_s']:.1f}" for s in rs)
         setups = " / ".join(f"{s.get('setup_s', float('nan')):.1f}" for s in rs)
-        lines.append(f"| {label} ({checkout_commit(root)}) | {rates} | {walls} "
+        extra = ", " + ", ".join(f"`{x}`" for x in args.this_sets) if label == "this tree" and args.this_sets else ""
+        lines.append(f"| {label} ({checkout_commit(root)}{extra}) | {rates} | {walls} "
                      f"| {med(label, 'particle_steps_per_s') / 1e6:.3f} | {setups} | {last['steps']} "
                      f"| {last['n_particles']:,} "
                      f"| {last.get('pair_walk', '-')}, {last.get('continuity_walk', '-')} "
