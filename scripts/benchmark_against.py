@@ -64,6 +64,9 @@ def run_cli(root: Path, config: str, sets: list[str], cold: bool = False) -> dic
             raise RuntimeError(f"{root}: `{' '.join(cmd)}` exited with {proc.returncode}:\n"
                                f"{proc.stdout[-2000:]}\n{proc.stderr[-3000:]}")
         s = json.loads(summary.read_text())
+        if cold:  # what the run compiled into its own cache (none: the variable did not reach it)
+            cache = out / "kernel_cache"
+            s["kernel_cache_files"] = sum(1 for f in cache.rglob("*") if f.is_file()) if cache.exists() else 0
         missing = [k for k in NEEDED if k not in s]
         if missing:
             raise RuntimeError(f"{root}: its summary.json has no {', '.join(missing)} (a checkout older than "
@@ -103,13 +106,16 @@ def main(argv=None) -> int:
     tree_sets = {"against": sets, "this tree": sets + list(args.this_sets)}
     started = time.time()
     runs = {label: [] for label, _ in trees}
+    cli_runs = 0
     try:
         if not args.cold:
             for label, root in trees:  # fill each checkout's kernel cache
                 run_cli(root, args.config, tree_sets[label])
+                cli_runs += 1
         for k in range(args.rounds):
             for label, root in trees:
                 s = run_cli(root, args.config, tree_sets[label], args.cold)
+                cli_runs += 1
                 runs[label].append(s)
                 print(f"round {k + 1}, {label}: {s['particle_steps_per_s'] / 1e6:.3f} M particle-steps/s, "
                       f"{s['wall_s_per_simulated_s']:.1f} wall s per simulated s, {s['steps']} steps, "
@@ -144,7 +150,9 @@ def main(argv=None) -> int:
     ratio = med("this tree", "particle_steps_per_s") / med("against", "particle_steps_per_s")
     machine = f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
     command = "python scripts/benchmark_against.py " + " ".join(argv if argv is not None else sys.argv[1:])
-    text = (f"## configs/{args.config} side by side with another checkout\n\n"
+    heading = ("two settings of this checkout side by side" if other == ROOT.resolve()
+               else "side by side with another checkout")
+    text = (f"## configs/{args.config}: {heading}\n\n"
             f"Command: `{command.strip()}` ({time.strftime('%Y-%m-%d %H:%M')}, {machine}, "
             f"{time.time() - started:.0f} s in all). The real CLI of each checkout with "
             f"{', '.join(f'`{s}`' for s in QUIET + sets)}"
@@ -161,9 +169,11 @@ def main(argv=None) -> int:
     print(text)
     out = {"date": time.strftime("%Y-%m-%d %H:%M"), "machine": machine, "command": command,
            "config": args.config, "sets": sets, "this_sets": args.this_sets, "ratio": ratio, "cold": args.cold,
+           "cli_runs": cli_runs,
            "trees": {label: {"path": str(root), "commit": checkout_commit(root)} for label, root in trees},
            "runs": {label: [{k: s.get(k) for k in ("particle_steps_per_s", "wall_s_per_simulated_s", "steps",
-                                                   "n_particles", "status", "loop_s", "setup_s")} for s in rs]
+                                                   "n_particles", "status", "loop_s", "setup_s", "pair_walk",
+                                                   "continuity_walk", "kernel_cache_files")} for s in rs]
                     for label, rs in runs.items()}}
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / f"benchmark_{section}.json").write_text(json.dumps(out, indent=2) + "\n")

@@ -587,7 +587,7 @@ def save_vector(args, argv, results, started) -> int:
 Command: `python scripts/benchmark_half_stencil.py {' '.join(argv if argv is not None else sys.argv[1:])}`
 ({time.strftime('%Y-%m-%d %H:%M')}, {machine}, load average {load:.1f} at the end, {time.time() - started:.0f} s
 in all). The lattice and pair term of the half-stencil section. "gather" and "pair once" are its two walks,
-with a branch on r < 2h. The other three compute the pair term for every candidate and multiply it by zero
+with a branch on r < 2h. The other four compute the pair term for every candidate and multiply it by zero
 outside the support, so that the loop body has no branch and LLVM's loop vectoriser can take 8
 candidates at a time (`vector_walks` in the script): "masked" keeps the rows' loops, "padded" runs each
 row on to a multiple of {PAD} candidates (the vector loop's step) with the surplus lanes masked, "chunks"

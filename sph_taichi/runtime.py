@@ -37,7 +37,7 @@ def init_taichi(arch: str = "cpu", precision: str = "f32", threads: int | None =
 
     ``advanced_optimization`` runs Taichi's advanced IR passes before LLVM's; None leaves it to Taichi
     (on, or TI_ADVANCED_OPTIMIZATION from the environment, which the test suite sets to 0). Off, kernels
-    compile in about half the time and the step runs about 9 % slower (docs/benchmarks.md, section
+    compile in about half the time and the step takes 10 to 12 % longer (docs/benchmarks.md, section
     compile); LLVM's optimisation runs either way.
 
     ``gpu`` picks the best available GPU backend and falls back to the CPU with a warning.

@@ -149,7 +149,9 @@ def test_vector_walks_give_the_gather_walks_sums_and_read_their_ir(tmp_path):
     walks = {"vector_masked", "vector_padded", "vector_chunks", "vector_one_range"}
     assert set(row["vector_difference"]) == walks and set(row["vectorised"]) == walks
     assert max(row["vector_difference"].values()) < 1e-5 * row["max_sum"]
-    assert all(row["vectorised"][k] for k in walks), row["vectorised"]  # each kernel's IR was read
+    # each kernel's IR was read, and LLVM's loop vectoriser took the candidates 4 or more at a time (the
+    # x and y of one pair make 2-wide vectors whether or not the loop is vectorised)
+    assert all(max(int(w) for w in row["vectorised"][k]) >= 4 for k in walks), row["vectorised"]
     assert "<!-- vector_walk:begin -->" in (tmp_path / "benchmarks.md").read_text()
     assert not (tmp_path / "benchmark_half_stencil.json").exists()
 
@@ -427,13 +429,17 @@ def test_cli_against_cold_runs_each_from_an_empty_kernel_cache(tmp_path):
 
     out = run_script("scripts/benchmark_against.py", "--against", ROOT, "--config", "hydrostatic.yaml",
                      "--set", "numerics.dx=0.05", "--set", "numerics.t_end=0.01", "--rounds", "1", "--threads", "1",
-                     "--cold", "--this-set", "runtime.advanced_optimization=true", "--out", tmp_path, "--no-doc")
-    assert "from an empty kernel cache each" in out and "median set-up" in out
-    assert "for this tree only, `runtime.advanced_optimization=true`" in out
+                     "--cold", "--this-set", "runtime.pair_walk=gather", "--out", tmp_path, "--no-doc")
+    assert "two settings of this checkout side by side" in out
+    (row,) = [line for line in out.splitlines() if line.startswith("| this tree (")]
+    assert "`runtime.pair_walk=gather`" in row  # the row names what this tree's runs changed
     data = json.loads((tmp_path / "benchmark_against_hydrostatic.json").read_text())
-    assert data["cold"] is True and data["this_sets"] == ["runtime.advanced_optimization=true"]
-    for runs in data["runs"].values():
-        assert len(runs) == 1 and runs[0]["setup_s"] > 0
+    assert data["cli_runs"] == 2  # one timed run per tree, no untimed run to fill a cache
+    (other,), (this,) = data["runs"]["against"], data["runs"]["this tree"]
+    assert this["pair_walk"] == "gather" and other["pair_walk"] == "once"  # --this-set reached this tree only
+    for r in (other, this):
+        # each run compiled into a cache of its own: the variable reached the CLI's Taichi
+        assert r["kernel_cache_files"] > 0 and r["setup_s"] > 0
 
 
 def test_cli_against_stops_with_the_failing_runs_message(tmp_path):

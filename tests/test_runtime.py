@@ -31,10 +31,11 @@ def test_advanced_ir_optimisation_follows_the_scene_or_else_the_environment(monk
 
     from conftest import CONFIGS
 
+    monkeypatch.setenv("TI_ADVANCED_OPTIMIZATION", "0")  # the suite's environment, whatever the shell's
     scene = load_scene(CONFIGS / "hydrostatic.yaml", check_geometry=False)
     assert scene.runtime.advanced_optimization is None
     init_taichi("cpu", "f32", fresh=True, advanced_optimization=scene.runtime.advanced_optimization)
-    assert ti.lang.impl.current_cfg().advanced_optimization is False  # the suite's environment
+    assert ti.lang.impl.current_cfg().advanced_optimization is False  # the environment's setting
     monkeypatch.delenv("TI_ADVANCED_OPTIMIZATION")
     init_taichi("cpu", "f32", fresh=True)
     assert ti.lang.impl.current_cfg().advanced_optimization is True  # Taichi's default
@@ -44,3 +45,5 @@ def test_advanced_ir_optimisation_follows_the_scene_or_else_the_environment(monk
     assert ti.lang.impl.current_cfg().advanced_optimization is True  # the scene's setting wins
     ensure_taichi("cpu", "f64")  # a restart for another precision keeps it
     assert ti.lang.impl.current_cfg().advanced_optimization is True
+    init_taichi("cpu", "f32", fresh=True)  # leave the suite's setting to the tests after this one
+    assert ti.lang.impl.current_cfg().advanced_optimization is False

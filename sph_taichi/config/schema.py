@@ -345,7 +345,7 @@ class Runtime(Strict):
         None, description="Taichi's advanced IR optimisation passes (ti.init's advanced_optimization). null: "
         "Taichi's default (on), unless the environment variable TI_ADVANCED_OPTIMIZATION says otherwise (the test "
         "suite sets it to 0). Off, the kernels of a new structure compile in about half the time, and the step "
-        "runs about 9 % slower (docs/benchmarks.md, section compile): for short runs that compile more than they "
+        "takes 10 to 12 % longer (docs/benchmarks.md, section compile): for short runs that compile more than they "
         "step.")
     light_passes: Literal["auto", "serial", "parallel"] = Field(
         "auto", description="How the light per-particle passes of a step run (binning, reorder, equation of "
