@@ -912,7 +912,7 @@ class Solver:
         return out
 
     # the pair-once momentum walk (runtime.pair_walk: once): every pair of neighbours is found once
-    # and both ends get their part, computed by the same pair functions as in the gather walk
+    # and both ends get their part: the same terms as in the gather walk, the viscous ones shared (_momentum_both)
     @ti.func
     def _momentum_once_task(self, i, j, r, acc: ti.template()):
         r2 = r.dot(r)
@@ -930,24 +930,21 @@ class Solver:
 
     @ti.func
     def _momentum_both(self, acc: ti.template(), j, r, r2):
-        """Both ends of a pair of moving particles (no wall): the pair functions of the gather walk,
-        for a and, with the roles swapped, for b, side by side so that the compiler shares what
-        they have in common (the kernel gradient, mu_ab, v_ab . r_ab, ...)."""
+        """Both ends of a pair of moving particles (no wall): the pressure term of the gather walk for a
+        and, with the roles swapped, for b (the paper's form is not antisymmetric); the viscosity and
+        the artificial viscosity from one scalar C, m_b C grad W for a and -m_a C grad W for b
+        (terms.viscous_pair_scalar: the momentum walk 0.79 to 0.96 of its time on one thread,
+        docs/benchmarks.md, section momentum_shared)."""
         s = self.state
         gradW = self.grad_w(acc, r, r2)
         m_b, rho_b, p_b, mu_b, _, _ = self._neighbour(acc, j)  # j is no wall here
         v_ab = acc.v - s.v[j]
         fa = self.pressure_term(acc.m, m_b, acc.rho, rho_b, acc.p, p_b, gradW)
         fb = self.pressure_term(m_b, acc.m, rho_b, acc.rho, p_b, acc.p, -gradW)
-        fa += terms.viscous_kajtar_monaghan(m_b, acc.rho, rho_b, acc.mu, mu_b, v_ab, r, r2,
-                                            acc.h, acc.eta2h2, acc.c_mu, gradW)
-        fb += terms.viscous_kajtar_monaghan(acc.m, rho_b, acc.rho, mu_b, acc.mu, -v_ab, -r, r2,
-                                            acc.h, acc.eta2h2, acc.c_mu, -gradW)
-        if ti.static(self.av):
-            fa += terms.artificial_viscosity_monaghan(m_b, acc.rho, rho_b, v_ab, r, r2,
-                                                      acc.alpha_c0_h, acc.eta2h2, gradW)
-            fb += terms.artificial_viscosity_monaghan(acc.m, rho_b, acc.rho, -v_ab, -r, r2,
-                                                      acc.alpha_c0_h, acc.eta2h2, -gradW)
+        c = terms.viscous_pair_scalar(acc.rho, rho_b, acc.mu, mu_b, v_ab.dot(r), r2, acc.h, acc.eta2h2,
+                                      acc.c_mu, acc.alpha_c0_h, self.av)
+        fa += (m_b * c) * gradW
+        fb -= (acc.m * c) * gradW
         acc.a += fa
         s.a[j] = s.a[j] + fb  # no atomics: the strip colours keep j to one thread
         if ti.static(self.shift):

@@ -84,3 +84,55 @@ def test_the_key_reaches_the_parameters_and_defaults_to_on():
     from sph_taichi.config.schema import Numerics
 
     assert Numerics.model_fields["artificial_viscosity_walls"].default is True
+
+
+@pytest.mark.parametrize("av", [False, True])
+def test_the_pair_once_walks_shared_scalar_gives_both_ends_viscous_terms(ti64, av):
+    """terms.viscous_pair_scalar: m_b C grad_a W_ab and -m_a C grad_a W_ab are, for a and for b, what the
+    Kajtar-Monaghan viscosity and the artificial viscosity give from each end of the pair (random pairs of
+    two phases, approaching and separating, mu = 0 at one end for some)."""
+    import taichi as ti
+
+    from sph_taichi.physics import terms
+
+    rng = np.random.default_rng(11)
+    n = 200
+    cols = {k: ti.field(ti.f64, n) for k in ("m_a", "m_b", "rho_a", "rho_b", "mu_a", "mu_b")}
+    vals = {"m_a": rng.uniform(0.01, 1, n), "m_b": rng.uniform(0.01, 1, n), "rho_a": rng.uniform(1, 1000, n),
+            "rho_b": rng.uniform(1, 1000, n), "mu_a": rng.uniform(0, 1e-3, n), "mu_b": rng.uniform(0, 2e-5, n)}
+    vals["mu_a"][::7] = 0.0
+    vals["mu_b"][::7] = 0.0  # no viscous coupling at all
+    for k, f in cols.items():
+        f.from_numpy(vals[k])
+    r = ti.Vector.field(2, ti.f64, n)
+    v = ti.Vector.field(2, ti.f64, n)
+    r.from_numpy(rng.uniform(-0.02, 0.02, (n, 2)))
+    v.from_numpy(rng.normal(size=(n, 2)))
+    got = ti.Vector.field(4, ti.f64, n)
+    want = ti.Vector.field(4, ti.f64, n)
+    h, eta2h2, c_mu, alpha_c0_h = 0.013, 0.01 * 0.013**2, 8.0, 0.02 * 30.0 * 0.013
+
+    @ti.kernel
+    def run():
+        for k in range(n):
+            m_a, m_b, rho_a, rho_b = cols["m_a"][k], cols["m_b"][k], cols["rho_a"][k], cols["rho_b"][k]
+            mu_a, mu_b = cols["mu_a"][k], cols["mu_b"][k]
+            rr, vv = r[k], v[k]
+            r2 = rr.dot(rr)
+            gradW = rr * (1.0 + r2)  # any vector along r
+            c = terms.viscous_pair_scalar(rho_a, rho_b, mu_a, mu_b, vv.dot(rr), r2, h, eta2h2, c_mu, alpha_c0_h, av)
+            fa = (m_b * c) * gradW
+            fb = -(m_a * c) * gradW
+            got[k] = ti.Vector([fa[0], fa[1], fb[0], fb[1]])
+            ga = terms.viscous_kajtar_monaghan(m_b, rho_a, rho_b, mu_a, mu_b, vv, rr, r2, h, eta2h2, c_mu, gradW)
+            gb = terms.viscous_kajtar_monaghan(m_a, rho_b, rho_a, mu_b, mu_a, -vv, -rr, r2, h, eta2h2, c_mu, -gradW)
+            if ti.static(av):
+                ga += terms.artificial_viscosity_monaghan(m_b, rho_a, rho_b, vv, rr, r2, alpha_c0_h, eta2h2, gradW)
+                gb += terms.artificial_viscosity_monaghan(m_a, rho_b, rho_a, -vv, -rr, r2, alpha_c0_h, eta2h2,
+                                                          -gradW)
+            want[k] = ti.Vector([ga[0], ga[1], gb[0], gb[1]])
+
+    run()
+    g, w = got.to_numpy(), want.to_numpy()
+    assert np.abs(w).max() > 0 and np.any(w[:, 0] == 0.0)
+    np.testing.assert_allclose(g, w, rtol=1e-12, atol=1e-14 * np.abs(w).max())

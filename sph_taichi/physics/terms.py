@@ -95,6 +95,21 @@ def artificial_viscosity_monaghan(m_b, rho_a, rho_b, v_ab, r_ab, r2, alpha_c0_h,
     return -m_b * pi_ab * gradW
 
 
+@ti.func
+def viscous_pair_scalar(rho_a, rho_b, mu_a, mu_b, vr, r2, h, eta2h2, c_mu, alpha_c0_h, av: ti.template()):
+    """The scalar C of a pair of moving particles such that the Kajtar-Monaghan viscosity (Eq. 9) and,
+    with ``av``, the artificial viscosity give a the acceleration m_b C grad_a W_ab and b the
+    acceleration -m_a C grad_a W_ab (vr = v_ab . r_ab; C is symmetric in a and b): the two terms
+    above, for both ends of the pair at once."""
+    c = 0.0 * vr
+    s = mu_a + mu_b
+    if s > 0.0:
+        c = c_mu * (mu_a * mu_b / s) * vr / (rho_a * rho_b * h * ti.sqrt(r2 + eta2h2))
+    if ti.static(av):
+        c += alpha_c0_h * ti.min(vr, 0.0) / (0.5 * (rho_a + rho_b) * (r2 + eta2h2))
+    return c
+
+
 # ---------------------------------------------------------------- density diffusion
 @ti.func
 def density_diffusion(delta_c0_h, V_b, rho_a, rho_b, drho_hydro_ab, r_ab, r2, eta2h2, gradW):
