@@ -66,47 +66,51 @@ PRESSURE_TERMS = {"paper": pressure_paper, "textbook": pressure_textbook, "volum
 
 # ---------------------------------------------------------------- viscosity
 @ti.func
-def viscous_kajtar_monaghan(m_b, rho_a, rho_b, mu_a, mu_b, v_ab, r_ab, r2, h, eta2h2, c_mu, gradW):
-    """-(m_b/rho_a) Pi_ab grad_a W_ab with Pi_ab of Eq. 9:
+def kajtar_monaghan_scalar(rho_a, rho_b, mu_a, mu_b, vr, r2, h, eta2h2, c_mu):
+    """C of Eq. 9 with -(m_b/rho_a) Pi_ab grad_a W_ab = m_b C grad_a W_ab, where
 
     Pi_ab = -C_mu (mu_a mu_b)/(rho_b (mu_a + mu_b)) (v_ab . r_ab) / (h sqrt(r^2 + 0.01 h^2)),
-    mu including the sub-grid part. C_mu is derived in kernels.viscosity_coefficient.
-    The same term is used with every pressure form, so formulations differ only in the
-    pressure and continuity terms.
-    """
-    out = gradW * 0.0
+    so C = C_mu mu_ab (v_ab . r_ab) / (rho_a rho_b h sqrt(r^2 + 0.01 h^2)), symmetric in a and b
+    (vr = v_ab . r_ab); mu includes the sub-grid part; C_mu is derived in kernels.viscosity_coefficient."""
+    c = 0.0 * vr
     s = mu_a + mu_b
     if s > 0.0:
-        mu_ab = mu_a * mu_b / s
-        pi_ab = -c_mu * mu_ab / rho_b * v_ab.dot(r_ab) / (h * ti.sqrt(r2 + eta2h2))
-        out = -(m_b / rho_a) * pi_ab * gradW
-    return out
+        c = c_mu * (mu_a * mu_b / s) * vr / (rho_a * rho_b * h * ti.sqrt(r2 + eta2h2))
+    return c
+
+
+@ti.func
+def artificial_viscosity_scalar(rho_a, rho_b, vr, r2, alpha_c0_h, eta2h2):
+    """C of Monaghan's (1992) artificial viscosity, -m_b Pi_ab grad_a W_ab = m_b C grad_a W_ab with
+    Pi_ab = -alpha c0 h (v_ab . r_ab) / (rho_ab (r^2 + 0.01 h^2)), rho_ab = (rho_a + rho_b)/2, for
+    approaching pairs (v_ab . r_ab < 0) only; symmetric in a and b."""
+    # min(vr, 0) rather than a branch: whether a pair approaches is random in a disordered
+    # cloud, and a mispredicted branch costs more than the few operations it would skip
+    return alpha_c0_h * ti.min(vr, 0.0) / (0.5 * (rho_a + rho_b) * (r2 + eta2h2))
+
+
+@ti.func
+def viscous_kajtar_monaghan(m_b, rho_a, rho_b, mu_a, mu_b, v_ab, r_ab, r2, h, eta2h2, c_mu, gradW):
+    """-(m_b/rho_a) Pi_ab grad_a W_ab with Pi_ab of Eq. 9 (kajtar_monaghan_scalar). The same term is
+    used with every pressure form, so formulations differ only in the pressure and continuity terms."""
+    return (m_b * kajtar_monaghan_scalar(rho_a, rho_b, mu_a, mu_b, v_ab.dot(r_ab), r2, h, eta2h2, c_mu)) * gradW
 
 
 @ti.func
 def artificial_viscosity_monaghan(m_b, rho_a, rho_b, v_ab, r_ab, r2, alpha_c0_h, eta2h2, gradW):
-    """Monaghan (1992) artificial viscosity, -m_b Pi_ab grad_a W_ab with
-    Pi_ab = -alpha c0 h (v_ab . r_ab) / (rho_ab (r^2 + 0.01 h^2)), rho_ab = (rho_a + rho_b)/2,
-    for approaching pairs (v_ab . r_ab < 0) only."""
-    # min(vr, 0) rather than a branch: whether a pair approaches is random in a disordered
-    # cloud, and a mispredicted branch costs more than the few operations it would skip
-    vr = ti.min(v_ab.dot(r_ab), 0.0)
-    pi_ab = -alpha_c0_h * vr / (0.5 * (rho_a + rho_b) * (r2 + eta2h2))
-    return -m_b * pi_ab * gradW
+    """Monaghan (1992) artificial viscosity, -m_b Pi_ab grad_a W_ab (artificial_viscosity_scalar)."""
+    return (m_b * artificial_viscosity_scalar(rho_a, rho_b, v_ab.dot(r_ab), r2, alpha_c0_h, eta2h2)) * gradW
 
 
 @ti.func
 def viscous_pair_scalar(rho_a, rho_b, mu_a, mu_b, vr, r2, h, eta2h2, c_mu, alpha_c0_h, av: ti.template()):
     """The scalar C of a pair of moving particles such that the Kajtar-Monaghan viscosity (Eq. 9) and,
     with ``av``, the artificial viscosity give a the acceleration m_b C grad_a W_ab and b the
-    acceleration -m_a C grad_a W_ab (vr = v_ab . r_ab; C is symmetric in a and b): the two terms
-    above, for both ends of the pair at once."""
-    c = 0.0 * vr
-    s = mu_a + mu_b
-    if s > 0.0:
-        c = c_mu * (mu_a * mu_b / s) * vr / (rho_a * rho_b * h * ti.sqrt(r2 + eta2h2))
+    acceleration -m_a C grad_a W_ab (vr = v_ab . r_ab; both scalars are symmetric in a and b): the two
+    terms above, for both ends of the pair at once."""
+    c = kajtar_monaghan_scalar(rho_a, rho_b, mu_a, mu_b, vr, r2, h, eta2h2, c_mu)
     if ti.static(av):
-        c += alpha_c0_h * ti.min(vr, 0.0) / (0.5 * (rho_a + rho_b) * (r2 + eta2h2))
+        c += artificial_viscosity_scalar(rho_a, rho_b, vr, r2, alpha_c0_h, eta2h2)
     return c
 
 
