@@ -873,6 +873,12 @@ def batch_run_count(b: dict, rows: list[dict], n_batches: int) -> int:
                for r in rows)
 
 
+def other_work(batch: dict) -> bool:
+    """Whether the load average says something beside the batch ran: before it, any load over 0.5; at
+    its end, over the batch's own runs (one single-threaded process per job) plus 0.5."""
+    return batch["load_start"] > 0.5 or batch["load_end"] > batch.get("jobs", 1) + 0.5
+
+
 def report(rows, cases, quick, meta, links, doc_dir: Path, csv_name: str, ref: dict | None = None) -> str:
     from _common import markdown_table
 
@@ -885,8 +891,7 @@ def report(rows, cases, quick, meta, links, doc_dir: Path, csv_name: str, ref: d
                    f"{n_b} runs, {b['jobs']} at a time, one Taichi CPU thread per run)."),
                   (f"Machine: {b['machine']}; load average {b['load_start']:.2f} at the start and "
                    f"{b['load_end']:.2f} at the end"
-                   + (" (other work was running: wall times are indicative)." if max(b["load_start"], b["load_end"])
-                      > 0.5 else ".")),
+                   + (" (other work was running: wall times are indicative)." if other_work(b) else ".")),
                   f"Backends: {', '.join(b['arches'])}.", ""]
     lines += [
              "Every run is a fresh process. `loop` is the wall time of the time loop; it includes loading the "

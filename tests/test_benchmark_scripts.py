@@ -450,3 +450,16 @@ def test_cli_against_stops_with_the_failing_runs_message(tmp_path):
     assert proc.returncode == 1
     assert "exited with 2" in proc.stderr and "numerics.dx" in proc.stderr and "Traceback" not in proc.stderr
     assert not list(tmp_path.iterdir())
+
+
+def test_matrix_report_flags_other_work_from_the_load_average_beyond_its_own_runs():
+    """The load average at the end counts the batch's own runs (one single-threaded process per job):
+    only load beyond them, or any load before the batch started, marks its wall times as indicative."""
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import benchmark
+
+    assert not benchmark.other_work({"load_start": 0.36, "load_end": 1.00, "jobs": 1})
+    assert benchmark.other_work({"load_start": 0.36, "load_end": 1.70, "jobs": 1})
+    assert not benchmark.other_work({"load_start": 0.2, "load_end": 2.3, "jobs": 2})
+    assert benchmark.other_work({"load_start": 0.2, "load_end": 2.7, "jobs": 2})
+    assert benchmark.other_work({"load_start": 0.9, "load_end": 0.9, "jobs": 1})
