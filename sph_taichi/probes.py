@@ -161,7 +161,8 @@ class ProbeSet:
         for p in self.probes:
             with open(folder / f"{p.spec.name}.csv", "w", newline="") as fh:
                 w = csv.writer(fh)
-                w.writerow(["t", "point"] + [f"{a}" for a in axes] + [f"u_{a}" for a in axes] + ["rho", "sigma", "sigma_wall"])
+                w.writerow(["t", "point"] + [f"{a}" for a in axes] + [f"u_{a}" for a in axes]
+                           + ["rho", "sigma", "sigma_wall"])
                 for t, vals in zip(p.times, p.samples):
                     for k in range(len(p.points)):
                         w.writerow([f"{t:.8g}", k] + [f"{c:.8g}" for c in p.points[k]]
@@ -170,11 +171,13 @@ class ProbeSet:
             with open(folder / f"{p.spec.name}_mean.csv", "w", newline="") as fh:
                 w = csv.writer(fh)
                 head = ["point"] + list(axes) + [f"mean_u_{a}" for a in axes] + ["mean_rho"] \
-                    + [f"rms_u_{a}" for a in axes] + ["uv", "sigma_wall"] + (["air_concentration"] if "C" in m else []) \
+                    + [f"rms_u_{a}" for a in axes] + ["uv", "sigma_wall"] \
+                    + (["air_concentration"] if "C" in m else []) \
                     + ["samples"]
                 w.writerow(head)
                 for k in range(len(p.points)):
-                    row = [k] + list(p.points[k]) + list(m["u"][k]) + [m["rho"][k]] + list(m["rms"][k]) + [m["uv"][k], m["sigma_wall"][k]]
+                    row = ([k] + list(p.points[k]) + list(m["u"][k]) + [m["rho"][k]] + list(m["rms"][k])
+                           + [m["uv"][k], m["sigma_wall"][k]])
                     if "C" in m:
                         row.append(m["C"][k])
                     w.writerow([row[0]] + [f"{c:.8g}" for c in row[1:]] + [p.count])

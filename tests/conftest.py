@@ -10,8 +10,9 @@ import sph_taichi  # noqa: F401  (sets Taichi's quiet start-up defaults)
 
 # Taichi's advanced IR passes took most of the time of compiling a scene's kernels; the tests' scenes are tiny,
 # so they compile more than they step: from an empty kernel cache a test of a stage switch took 34 s without those
-# passes and 133 s with them, and the whole suite 25.5 min (docs/benchmarks.md, section compile). The environment reaches every Taichi the tests start,
-# the CLI and script runs in subprocesses too; runtime.advanced_optimization: null leaves it to this variable.
+# passes and 133 s with them, and the whole suite 25.5 min (docs/benchmarks.md, section compile). The environment
+# reaches every Taichi the tests start, the CLI and script runs in subprocesses too; runtime.advanced_optimization:
+# null leaves it to this variable.
 os.environ.setdefault("TI_ADVANCED_OPTIMIZATION", "0")
 
 ROOT = Path(__file__).resolve().parent.parent

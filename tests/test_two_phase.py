@@ -273,8 +273,9 @@ def test_far_air_is_pruned_and_counted_and_air_near_water_is_kept(ti32):
     numerics = {"dx": 0.01, "t_end": 1.0, "u_ref": 1.4, "max_steps": 1, "momentum": "hu_adams",
                 "mass_modification": "light"}
     scene = small_tank(1.0, 1.8e-5, numerics, fluids=(WATER_LAYER,),
-                       air={"phase": "air", "band_h": 0, "boxes": [{"min": AIR_LAYER["min"], "size": AIR_LAYER["size"]}], "prune_every": 1,
-                            "prune_beyond_h": 2.0})
+                       air={"phase": "air", "band_h": 0,
+                            "boxes": [{"min": AIR_LAYER["min"], "size": AIR_LAYER["size"]}],
+                            "prune_every": 1, "prune_beyond_h": 2.0})
     sim = Simulation(scene)
     before = sim.snapshot()
     summary = sim.run(progress=False)
