@@ -15,6 +15,47 @@ import sph_taichi  # noqa: F401  (sets Taichi's quiet start-up defaults)
 # null leaves it to this variable.
 os.environ.setdefault("TI_ADVANCED_OPTIMIZATION", "0")
 
+# A worker holds about 0.3 GB, and up to about 0.8 GB with the CLI or script processes a test starts (resident
+# sets sampled during a run of the suite on two workers): -n auto allows 1.5 GB of available memory per worker.
+WORKER_BYTES = 1.5e9
+
+
+def _usable_cores() -> int:
+    """The cores this process may run on, also under a cgroup CPU quota (which os.cpu_count and the affinity
+    mask do not see)."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    try:
+        quota, period = Path("/sys/fs/cgroup/cpu.max").read_text().split()[:2]
+        if quota != "max":
+            cores = min(cores, max(1, -(-int(quota) // int(period))))
+    except (OSError, ValueError):
+        pass
+    return max(1, cores)
+
+
+def _available_bytes() -> float | None:
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                return float(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_xdist_auto_num_workers(config):
+    """-n auto (pyproject.toml): one worker per usable core, as many as the available memory holds at
+    WORKER_BYTES each. PYTEST_XDIST_AUTO_NUM_WORKERS, where set, decides instead (pytest-xdist reads it)."""
+    if os.environ.get("PYTEST_XDIST_AUTO_NUM_WORKERS"):
+        return None
+    workers = _usable_cores()
+    avail = _available_bytes()
+    if avail is not None:
+        workers = min(workers, max(1, int(avail // WORKER_BYTES)))
+    return workers
+
+
 ROOT = Path(__file__).resolve().parent.parent
 CONFIGS = ROOT / "configs"
 DATA = ROOT.parent / "shared" / "data"
