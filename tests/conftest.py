@@ -15,8 +15,9 @@ import sph_taichi  # noqa: F401  (sets Taichi's quiet start-up defaults)
 # null leaves it to this variable.
 os.environ.setdefault("TI_ADVANCED_OPTIMIZATION", "0")
 
-# A worker holds about 0.3 GB, and up to about 0.8 GB with the CLI or script processes a test starts (resident
-# sets sampled during a run of the suite on two workers): -n auto allows 1.5 GB of available memory per worker.
+# A worker's resident set grew to about 0.6 GB, and a test's CLI or script processes add up to about 0.35 GB
+# each (sampled every 5 s during a run of the suite on two workers): -n auto allows 1.5 GB of available memory
+# per worker.
 WORKER_BYTES = 1.5e9
 
 
