@@ -44,7 +44,7 @@ def _available_bytes() -> float | None:
     return None
 
 
-@pytest.hookimpl(tryfirst=True)
+@pytest.hookimpl(tryfirst=True, optionalhook=True)  # optional: pytest-xdist may be absent or off
 def pytest_xdist_auto_num_workers(config):
     """-n auto (pyproject.toml): one worker per usable core, as many as the available memory holds at
     WORKER_BYTES each. PYTEST_XDIST_AUTO_NUM_WORKERS, where set, decides instead (pytest-xdist reads it)."""

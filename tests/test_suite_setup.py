@@ -25,3 +25,16 @@ def test_usable_cores_are_at_least_one_and_at_most_the_affinity_mask():
 
     n = conftest._usable_cores()
     assert 1 <= n <= len(os.sched_getaffinity(0))
+
+
+def test_the_suite_also_runs_without_pytest_xdist():
+    """conftest's worker hook is optional: with the plugin off (and -n out of addopts) the tests still load."""
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-m", "pytest", "-p", "no:xdist", "-o", "addopts=", "-q",
+                           "-p", "no:cacheprovider", f"{conftest.ROOT / 'tests' / 'test_suite_setup.py'}::"
+                           "test_auto_workers_leave_the_environment_variable_to_pytest_xdist"],
+                          capture_output=True, text=True, cwd=conftest.ROOT, timeout=120)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    assert "1 passed" in proc.stdout
