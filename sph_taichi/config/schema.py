@@ -264,8 +264,7 @@ class Numerics(Strict):
         "Fickian shifting toward where particles are sparse (Lind et al. 2012) with the anti-clustering term and "
         "the global speed scale U of the delta+-SPH of Sun et al. (2017), U the largest speed of the step before "
         "(A = 4 is their shift of CFL Ma (2h)^2 when dt = CFL h / c0). Density and velocity are not corrected. "
-        "Near a free surface or another phase the support is incomplete and "
-        "the shift fades out: it is scaled by "
+        "Near a free surface or another phase the support is incomplete and the shift fades out: it is scaled by "
         "2 (div r - d + 1/2), clipped to [0, 1], with div r = -sum_b V_b r_ab . grad_a W_ab (d in the interior, "
         "about d/2 at a free surface). In the Taylor-Green vortex (docs/benchmarks.md) A = 6 keeps the decay "
         "within a few per cent where the unshifted lattice clusters along the strain and decays 2-6x too fast.")
