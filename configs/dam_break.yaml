@@ -21,7 +21,10 @@ fluids:
     size: [0.146, 0.292]
 numerics:
   dx: 0.002
-  h_over_dx: 1.3
+  # h/dx 1.2 rather than 1.3: the front's error against the converged a/dx = 292 front falls from
+  # 0.84 to 0.53 % at this dx (1.29 to 0.73 % at a/dx = 40) in the same wall time, fewer neighbours
+  # paying for 8 % more steps (docs/benchmarks.md, h_over_dx)
+  h_over_dx: 1.2
   # acoustic step limit dt <= cfl h/(c0 + |v|max): 0.6 gives the front error of 0.2 in a third
   # of the steps (docs/benchmarks.md, time to solution); runs to 1 s are stable at 0.8 as well
   cfl: 0.6
