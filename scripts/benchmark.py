@@ -594,6 +594,27 @@ def front_lags(sel: list[dict], ref: dict) -> list[dict]:
     return out
 
 
+def mean_lag_dx(run: dict, ref: dict) -> float:
+    """One run's mean of (Z - Z_ref) a/dx over the reference's times, at any h/dx (negative: behind it);
+    nan if its front did not span those times."""
+    front = found_front(run)
+    if front is None or front[0].min() > ref["T"].min() or front[0].max() < ref["T"].max():
+        return math.nan
+    return float(np.mean((np.interp(ref["T"], *front) - ref["Z"]) * run["res"]))
+
+
+def run_fronts(pool, todo: list[dict], ref: dict | None, describe) -> list[dict]:
+    """The dam-break runs of a study outside the matrix, in ``pool``: each record with its error_ref and
+    lag_dx (nan without a reference), ``describe(record)`` printed as each run ends."""
+    rows = []
+    for rec in pool.imap(run_one, todo):
+        rec["error_ref"] = reference_error(rec, ref) if ref is not None else math.nan
+        rec["lag_dx"] = mean_lag_dx(rec, ref) if ref is not None else math.nan
+        rows.append(rec)
+        print(describe(rec), flush=True)
+    return rows
+
+
 def attach_reference_errors(rows: list[dict], ref: dict | None) -> None:
     for r in rows:
         if r["case"] == "dam_break":

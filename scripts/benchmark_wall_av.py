@@ -52,15 +52,6 @@ def specs(resolutions, all_options: bool = False) -> list[dict]:
     return [{**s, "variant": name, "overrides": extra} for s in base for name, extra in VARIANTS.items()]
 
 
-def lag_dx(run: dict, ref: dict) -> float:
-    """Mean of (Z - Z_ref) a/dx over the reference's times: how many particle spacings the front
-    trails (benchmark.front_lags for this one run; nan if it did not reach every reference time)."""
-    import benchmark
-
-    lags = benchmark.front_lags([run], ref)
-    return lags[0]["mean"] if lags else float("nan")
-
-
 def main(argv=None) -> int:
     import benchmark
     from _common import load_average, markdown_table, save_benchmark, short_machine
@@ -80,14 +71,10 @@ def main(argv=None) -> int:
     shipped = shipped_variant(todo[0])
     ref = benchmark.load_reference(Path(args.out))
     started = time.time()
-    rows = []
     with mp.get_context("spawn").Pool(args.jobs, maxtasksperchild=1) as pool:
-        for rec in pool.imap(benchmark.run_one, todo):
-            rec["error_ref"] = benchmark.reference_error(rec, ref) if ref is not None else float("nan")
-            rec["lag_dx"] = lag_dx(rec, ref) if ref is not None else float("nan")
-            rows.append(rec)
-            print(f"a/dx = {rec['res']:g}, {rec['variant']}: {rec['status']}, error {benchmark.fmt(rec['error'])}, "
-                  f"error_ref {benchmark.fmt(rec['error_ref'])}, lag {rec['lag_dx']:+.2f} dx", flush=True)
+        rows = benchmark.run_fronts(
+            pool, todo, ref, lambda rec: f"a/dx = {rec['res']:g}, {rec['variant']}: {rec['status']}, error "
+            f"{benchmark.fmt(rec['error'])}, error_ref {benchmark.fmt(rec['error_ref'])}, lag {rec['lag_dx']:+.2f} dx")
     if args.all_options:
         rows.sort(key=lambda r: (r["res"], benchmark.label(r)))
     table = markdown_table(

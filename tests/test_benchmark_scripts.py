@@ -463,3 +463,49 @@ def test_matrix_report_flags_other_work_from_the_load_average_beyond_its_own_run
     assert not benchmark.other_work({"load_start": 0.2, "load_end": 2.3, "jobs": 2})
     assert benchmark.other_work({"load_start": 0.2, "load_end": 2.7, "jobs": 2})
     assert benchmark.other_work({"load_start": 0.9, "load_end": 0.9, "jobs": 1})
+
+
+def test_spacing_stats_count_the_water_particles_in_close_pairs():
+    import numpy as np
+
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import benchmark_h_over_dx as study
+
+    dx = 0.01
+    g = np.stack(np.meshgrid(np.arange(10), np.arange(10), indexing="ij"), -1).reshape(-1, 2) * dx
+    x = g.astype(float).copy()
+    x[0] = x[1] + [0.0, -0.3 * dx]  # one particle moved to 0.3 dx below its neighbour
+    kind = np.zeros(len(x), dtype=np.int32)
+    walls = np.array([[-dx, 0.0], [-dx, 0.35 * dx]])  # walls are not water: their pair is not counted
+    snap = {"x": np.concatenate([x, walls]), "kind": np.concatenate([kind, [1, 1]])}
+    got = study.spacing_stats(snap, dx)
+    assert got["close"] == 2 / 100
+    assert abs(got["median"] - 1.0) < 1e-12
+    lattice = study.spacing_stats({"x": g.astype(float), "kind": kind}, dx)
+    assert lattice["close"] == 0.0 and abs(lattice["p1"] - 1.0) < 1e-12
+
+
+def test_h_over_dx_study_marks_the_config_value_shipped_and_writes_into_out(tmp_path):
+    import json
+    import shutil
+
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import benchmark_h_over_dx as study
+
+    ship = study.config_h_over_dx()
+    rows = study.specs([ship, ship + 0.1], ["cubic_spline", "wendland_c2"], [10])
+    assert [(r["kernel"], r["h_over_dx"], r["default"]) for r in rows] == [
+        ("cubic_spline", ship, True), ("wendland_c2", ship, False),
+        ("cubic_spline", ship + 0.1, False), ("wendland_c2", ship + 0.1, False)]
+    shutil.copy(ROOT / "docs" / "dam_break_reference.json", tmp_path)
+    out = run_script("scripts/benchmark_h_over_dx.py", "--h", ship, "--kernels", "cubic_spline", "--res", 10,
+                     "--pairing-res", 10, "--out", tmp_path)
+    data = json.loads((tmp_path / "benchmark_h_over_dx.json").read_text())["results"]
+    (front,), (pairing,) = data["fronts"], data["pairing"]
+    assert front["status"] == "ok" and front["h_over_dx"] == ship
+    assert 0 < front["error_ref"] < 0.5 and -10 < front["lag_dx"] < 0  # a coarse front trails the converged one
+    assert [s["t"] for s in pairing["spacing"]] == [0.0, 0.1, 0.2, 0.3]
+    assert pairing["spacing"][0]["close"] == 0.0  # the initial lattice
+    assert all(0.0 <= s["close"] <= 1.0 and 0.0 < s["p1"] <= 1.0 for s in pairing["spacing"])
+    assert "(shipped)" in out and (tmp_path / "images" / "benchmark_h_over_dx.png").exists()
+    assert "## The smoothing length" in (tmp_path / "benchmarks.md").read_text()

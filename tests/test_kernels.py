@@ -122,7 +122,7 @@ def test_viscosity_coefficient_derivation():
 def test_viscous_operator_on_a_lattice():
     """Eq. 9 with the derived C_mu applied to u = y^2 e_x on a lattice gives nu * laplacian(u)
     = 2 nu: to 0.1 % at h/dx = 1.5; at 1.3 the lattice sum is 3.3 % low (the discretisation
-    error that the Poiseuille test sees)."""
+    error that the Poiseuille test sees), at 1.2 (configs/dam_break.yaml) 9.7 % low."""
     c_mu = viscosity_coefficient(CubicSpline, 2)
 
     def ratio(hdx):
@@ -142,3 +142,4 @@ def test_viscous_operator_on_a_lattice():
 
     assert ratio(1.5) == pytest.approx(1.0, abs=1e-3)
     assert ratio(1.3) == pytest.approx(0.967, abs=2e-3)
+    assert ratio(1.2) == pytest.approx(0.903, abs=2e-3)
