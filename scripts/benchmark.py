@@ -978,8 +978,8 @@ def main(argv=None) -> int:
     ap.add_argument("--kernels", nargs="+", choices=list(KERNELS), help="only these kernels")
     ap.add_argument("--precisions", nargs="+", choices=list(PRECISIONS), help="only these precisions")
     ap.add_argument("--h-over-dx", type=float, default=None,
-                    help="run at this h/dx instead of each config's own (1.3; 1.5 for poiseuille); with --merge "
-                         "the runs at other h/dx stay")
+                    help="run at this h/dx instead of each config's own (1.3; 1.2 for the dam break, 1.5 for "
+                         "poiseuille); with --merge the runs at other h/dx stay")
     ap.add_argument("--merge", action="store_true",
                     help="keep the other cases' runs of the earlier JSON in --out (the matrix run case by case)")
     ap.add_argument("--report-only", action="store_true",

@@ -14,7 +14,8 @@ Two parts, each run a process of its own with one Taichi thread, one at a time, 
   percentile of the nearest spacing.
 
 Writes the `h_over_dx` section of docs/benchmarks.md, docs/benchmark_h_over_dx.json and
-docs/images/benchmark_h_over_dx.png.
+docs/images/benchmark_h_over_dx.png; with --set (a control: the same runs with other settings) the
+`h_over_dx_set` section and files of that name.
 """
 from __future__ import annotations
 
@@ -39,16 +40,17 @@ def config_h_over_dx() -> float:
     return float(load_scene(ROOT / "configs" / "dam_break.yaml", []).numerics.h_over_dx)
 
 
-def specs(hs, kernels, resolutions) -> list[dict]:
-    """The matrix's dam-break runs with the shipped momentum form in f32, for each kernel, at each h/dx."""
+def specs(hs, kernels, resolutions, overrides=()) -> list[dict]:
+    """The matrix's dam-break runs with the shipped momentum form in f32, for each kernel, at each h/dx
+    (``overrides``: config overrides of every run, e.g. a control with another artificial viscosity)."""
     import benchmark
 
     base = [s for s in benchmark.plan(["dam_break"], False, ["cpu"])
             if s["momentum"] == benchmark.SHIPPED_MOMENTUM["dam_break"] and s["precision"] == "f32"
             and s["kernel"] in kernels and s["res"] in resolutions]
     ship = config_h_over_dx()
-    return [{**s, "h_over_dx": h, "default": s["default"] and abs(h - ship) < 1e-9}
-            for h in hs for s in base]
+    return [{**s, "h_over_dx": h, "default": s["default"] and abs(h - ship) < 1e-9 and not overrides,
+             "overrides": list(overrides)} for h in hs for s in base]
 
 
 def spacing_stats(snap: dict, dx: float) -> dict:
@@ -90,7 +92,7 @@ def run_label(r: dict) -> str:
     return f"{'cubic' if r['kernel'] == 'cubic_spline' else 'wendland'}, h = {r['h_over_dx']:g} dx"
 
 
-def figure(rows, pairs, out: Path) -> str:
+def figure(rows, pairs, out: Path, name: str) -> str:
     from _common import plt
 
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.2))
@@ -115,9 +117,9 @@ def figure(rows, pairs, out: Path) -> str:
     fig.tight_layout()
     images = out / "images"
     images.mkdir(parents=True, exist_ok=True)
-    fig.savefig(images / "benchmark_h_over_dx.png", dpi=110)
+    fig.savefig(images / f"benchmark_{name}.png", dpi=110)
     plt.close(fig)
-    return "images/benchmark_h_over_dx.png"
+    return f"images/benchmark_{name}.png"
 
 
 def main(argv=None) -> int:
@@ -131,12 +133,18 @@ def main(argv=None) -> int:
     ap.add_argument("--pairing-res", type=float, default=73, help="a/dx of the pairing runs (one of the matrix's)")
     ap.add_argument("--jobs", type=int, default=1, help="runs at a time (one Taichi thread each)")
     ap.add_argument("--out", default=str(ROOT / "docs"), help="folder of benchmarks.md and the JSON")
+    ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                    help="a config override for every run (repeatable), e.g. numerics.artificial_viscosity=0.0185")
     args = ap.parse_args(argv)
     if any(h <= 0 for h in args.h):
         print(f"benchmark_h_over_dx.py: --h must be positive, got {args.h}", file=sys.stderr)
         return 2
-    todo = specs(args.h, args.kernels, args.res)
-    pair_todo = specs(args.h, args.kernels, [args.pairing_res])
+    bad = [o for o in args.overrides if "=" not in o]
+    if bad:
+        print(f"benchmark_h_over_dx.py: --set takes KEY=VALUE, got {bad[0]!r}", file=sys.stderr)
+        return 2
+    todo = specs(args.h, args.kernels, args.res, args.overrides)
+    pair_todo = specs(args.h, args.kernels, [args.pairing_res], args.overrides)
     if not todo or not pair_todo:
         print(f"benchmark_h_over_dx.py: the matrix's dam break has no resolution among --res {args.res} "
               f"or --pairing-res {args.pairing_res}", file=sys.stderr)
@@ -160,7 +168,7 @@ def main(argv=None) -> int:
         r.pop("front_Z", None)
     rows.sort(key=lambda r: (r["res"], r["kernel"], r["h_over_dx"]))
     ship = config_h_over_dx()
-    mark = lambda r: " (shipped)" if r["kernel"] == "cubic_spline" and abs(r["h_over_dx"] - ship) < 1e-9 else ""  # noqa: E731
+    mark = lambda r: " (shipped)" if r["default"] else ""  # noqa: E731
     front_table = markdown_table(
         ["a/dx", "kernel, h/dx", "status", "steps", "run [s]", "error (Martin and Moyce, best shift)", "error_ref",
          "mean lag behind the reference [dx]"],
@@ -176,16 +184,19 @@ def main(argv=None) -> int:
          + [f"{100 * s['close']:.1f} %" for s in p["spacing"] if s["t"] > 0]
          + [f"{s['p1']:.2f}" for s in p["spacing"] if s["t"] > 0]
          for p in pairs])
-    image = figure(rows, pairs, out)
+    name = "h_over_dx_set" if args.overrides else "h_over_dx"  # a control run keeps the plain study's section
+    image = figure(rows, pairs, out, name)
     where = (f"the reference front of `{benchmark.REF_FILE}` (a/dx = {ref['res']:g}, made with "
              f"{benchmark.walls_text(ref)})") if ref is not None else "no reference front (error_ref is nan)"
+    with_sets = (" with " + ", ".join(f"`{o}`" for o in args.overrides)) if args.overrides else ""
     text = f"""## The smoothing length: h/dx against the front's error and the pairing (dam break)
 
 Command: `python scripts/benchmark_h_over_dx.py {' '.join(argv if argv is not None else sys.argv[1:])}`
 ({time.strftime('%Y-%m-%d %H:%M')}, {short_machine()}, load average {load_start:.1f} at the start and
 {load_average():.1f} at the end, {time.time() - started:.0f} s in all, {args.jobs} run(s) at a time).
 `configs/dam_break.yaml` (h/dx = {ship:g} as shipped) with the matrix's dam break (the paper's momentum form,
-f32, t_end = 0.3 s) at each h/dx, each run a process of its own, one Taichi thread; error_ref against {where}.
+f32, t_end = 0.3 s) at each h/dx{with_sets}, each run a process of its own, one Taichi thread; error_ref against
+{where}.
 run: the time loop after its first output interval (as in the matrix). The lag is the mean over the
 reference's times of (Z - Z_ref) a/dx: negative behind it.
 
@@ -199,7 +210,7 @@ The water's spacing at a/dx = {args.pairing_res:g} (the same runs to t = {PAIRIN
 
 ![h/dx against the front's error and the pairing]({image})
 """
-    save_benchmark(out, "h_over_dx", short_machine(), {"fronts": rows, "pairing": pairs}, text)
+    save_benchmark(out, name, short_machine(), {"fronts": rows, "pairing": pairs, "overrides": args.overrides}, text)
     return 0
 
 

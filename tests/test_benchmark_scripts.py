@@ -497,6 +497,8 @@ def test_h_over_dx_study_marks_the_config_value_shipped_and_writes_into_out(tmp_
     assert [(r["kernel"], r["h_over_dx"], r["default"]) for r in rows] == [
         ("cubic_spline", ship, True), ("wendland_c2", ship, False),
         ("cubic_spline", ship + 0.1, False), ("wendland_c2", ship + 0.1, False)]
+    control = study.specs([ship], ["cubic_spline"], [10], ["numerics.artificial_viscosity=0.01"])
+    assert [(r["default"], r["overrides"]) for r in control] == [(False, ["numerics.artificial_viscosity=0.01"])]
     shutil.copy(ROOT / "docs" / "dam_break_reference.json", tmp_path)
     out = run_script("scripts/benchmark_h_over_dx.py", "--h", ship, "--kernels", "cubic_spline", "--res", 10,
                      "--pairing-res", 10, "--out", tmp_path)
