@@ -2,6 +2,7 @@
 
     python scripts/benchmark_h_over_dx.py                          # h/dx 1.1 1.2 1.3 1.5, a/dx 10 20 40 73
     python scripts/benchmark_h_over_dx.py --h 1.2 1.3 --res 10 --pairing-res 10 --out /tmp/h
+    python scripts/benchmark_h_over_dx.py --pairing-config dam_break_obstacle.yaml --h 1.2 1.3   # pairing only
 
 Two parts, each run a process of its own with one Taichi thread, one at a time, as in scripts/benchmark.py:
 
@@ -53,15 +54,19 @@ def specs(hs, kernels, resolutions, overrides=()) -> list[dict]:
              "overrides": list(overrides)} for h in hs for s in base]
 
 
-def spacing_stats(snap: dict, dx: float) -> dict:
-    """Share of the water particles with another within CLOSE dx, and the 1st percentile and median of the
-    nearest spacing over dx (spacings beyond dx count as dx: the search looks one cell of dx around)."""
+def spacing_stats(snap: dict, dx: float, phase: int | None = None) -> dict:
+    """Share of the fluid particles (of ``phase`` only, if given) with another of them within CLOSE dx, and
+    the 1st percentile and median of the nearest spacing over dx (spacings beyond dx count as dx: the
+    search looks one cell of dx around)."""
     import numpy as np
 
     from sph_taichi.analysis import nearest_neighbours
     from sph_taichi.state import FLUID
 
-    x = snap["x"][snap["kind"] == FLUID]
+    keep = snap["kind"] == FLUID
+    if phase is not None:
+        keep &= snap["phase"] == phase
+    x = snap["x"][keep]
     dist, _ = nearest_neighbours(x, dx)
     s = np.minimum(dist / dx, 1.0)
     return {"close": float(np.mean(s < CLOSE)), "p1": float(np.percentile(s, 1)), "median": float(np.median(s))}
@@ -76,13 +81,20 @@ def pairing_run(spec: dict) -> dict:
     from sph_taichi.simulation import Simulation
 
     spec = {**spec, "t_end": PAIRING_TIMES[-1]}
-    scene = load_scene(ROOT / "configs" / "dam_break.yaml",
-                       benchmark.common_overrides(spec) + [f"output.interval={PAIRING_TIMES[0]!r}"])
+    if spec.get("config"):  # another shipped scene: its own dx, momentum form and precision
+        sets = [*spec["overrides"], f"numerics.h_over_dx={spec['h_over_dx']!r}", f"numerics.kernel={spec['kernel']}",
+                f"numerics.t_end={spec['t_end']!r}", "runtime.threads=1", "output.frames=false"]
+        scene = load_scene(ROOT / "configs" / spec["config"], sets + [f"output.interval={PAIRING_TIMES[0]!r}"])
+    else:
+        scene = load_scene(ROOT / "configs" / "dam_break.yaml",
+                           benchmark.common_overrides(spec) + [f"output.interval={PAIRING_TIMES[0]!r}"])
     sim = Simulation(scene)
+    rho0 = [ph.rho0 for ph in sim.params.phases]
+    heavy = rho0.index(max(rho0)) if len(rho0) > 1 else None  # the water of a two-phase scene
     seen = []
 
     def observe(sim, snap):
-        seen.append({"t": round(sim.t, 6), **spacing_stats(snap, sim.params.dx)})
+        seen.append({"t": round(sim.t, 6), **spacing_stats(snap, sim.params.dx, heavy)})
 
     summary = sim.run(progress=False, observers=(observe,))
     return {**spec, "status": summary["status"], "steps": summary["steps"], "spacing": seen}
@@ -122,6 +134,59 @@ def figure(rows, pairs, out: Path, name: str) -> str:
     return f"images/benchmark_{name}.png"
 
 
+def pairing_table(pairs) -> str:
+    from _common import markdown_table
+
+    times = [s["t"] for s in pairs[0]["spacing"] if s["t"] > 0] if pairs else []  # t = 0: the lattice
+    return markdown_table(
+        ["kernel, h/dx", "status"] + [f"within {CLOSE:g} dx, t = {t:g} s" for t in times]
+        + [f"1st percentile of the spacing, t = {t:g} s [dx]" for t in times],
+        [[run_label(p) + (" (shipped)" if p["default"] else ""), p["status"]]
+         + [f"{100 * s['close']:.1f} %" for s in p["spacing"] if s["t"] > 0]
+         + [f"{s['p1']:.2f}" for s in p["spacing"] if s["t"] > 0]
+         for p in pairs])
+
+
+def pairing_only(args, argv) -> int:
+    """The pairing part in another shipped scene (--pairing-config), written to section h_over_dx_<name>."""
+    from _common import load_average, save_benchmark, short_machine
+    from sph_taichi.config import load_scene
+
+    path = ROOT / "configs" / args.pairing_config
+    if not path.is_file():
+        print(f"benchmark_h_over_dx.py: --pairing-config {args.pairing_config!r} is not a file in configs/",
+              file=sys.stderr)
+        return 2
+    base = load_scene(path, list(args.overrides)).numerics
+    todo = [{"config": args.pairing_config, "kernel": k, "h_over_dx": h, "overrides": list(args.overrides),
+             "default": k == base.kernel and abs(h - base.h_over_dx) < 1e-9 and not args.overrides}
+            for h in args.h for k in args.kernels]
+    started = time.time()
+    load_start = load_average()
+    with mp.get_context("spawn").Pool(args.jobs, maxtasksperchild=1) as pool:
+        pairs = []
+        for rec in pool.imap(pairing_run, todo):
+            pairs.append(rec)
+            print(f"pairing, {run_label(rec)}: " + ", ".join(f"t = {s['t']:g} s {100 * s['close']:.1f} %"
+                                                            for s in rec["spacing"]), flush=True)
+    pairs.sort(key=lambda r: (r["kernel"], r["h_over_dx"]))
+    name = "h_over_dx_" + Path(args.pairing_config).stem
+    with_sets = (" with " + ", ".join(f"`{o}`" for o in args.overrides)) if args.overrides else ""
+    text = f"""## The smoothing length: the pairing in configs/{args.pairing_config}
+
+Command: `python scripts/benchmark_h_over_dx.py {' '.join(argv if argv is not None else sys.argv[1:])}`
+({time.strftime('%Y-%m-%d %H:%M')}, {short_machine()}, load average {load_start:.1f} at the start and
+{load_average():.1f} at the end, {time.time() - started:.0f} s in all, {args.jobs} run(s) at a time).
+`configs/{args.pairing_config}` at its own dx ({base.dx:g} m) and options{with_sets}, at each h/dx and kernel, to
+t = {PAIRING_TIMES[-1]:g} s, one Taichi thread: the share of the water particles whose nearest other water
+particle is within {CLOSE:g} dx, and the first percentile of that nearest spacing (1 on the initial lattice).
+
+{pairing_table(pairs)}
+"""
+    save_benchmark(Path(args.out), name, short_machine(), {"pairing": pairs, "overrides": args.overrides}, text)
+    return 0
+
+
 def main(argv=None) -> int:
     import benchmark
     from _common import load_average, markdown_table, save_benchmark, short_machine
@@ -135,6 +200,9 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=str(ROOT / "docs"), help="folder of benchmarks.md and the JSON")
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                     help="a config override for every run (repeatable), e.g. numerics.artificial_viscosity=0.0185")
+    ap.add_argument("--pairing-config", default=None, metavar="NAME.yaml",
+                    help="only the pairing part, in this shipped scene at its own dx and options (section "
+                         "h_over_dx_<name>); the water of a two-phase scene is its heaviest phase")
     args = ap.parse_args(argv)
     if any(h <= 0 for h in args.h):
         print(f"benchmark_h_over_dx.py: --h must be positive, got {args.h}", file=sys.stderr)
@@ -143,6 +211,8 @@ def main(argv=None) -> int:
     if bad:
         print(f"benchmark_h_over_dx.py: --set takes KEY=VALUE, got {bad[0]!r}", file=sys.stderr)
         return 2
+    if args.pairing_config:
+        return pairing_only(args, argv)
     todo = specs(args.h, args.kernels, args.res, args.overrides)
     pair_todo = specs(args.h, args.kernels, [args.pairing_res], args.overrides)
     if not todo or not pair_todo:
@@ -176,14 +246,7 @@ def main(argv=None) -> int:
           benchmark.fmt(r.get("run_s"), ".2f"), benchmark.fmt(r["error"]), benchmark.fmt(r["error_ref"]),
           f"{r['lag_dx']:+.2f}"] for r in rows])
     pairs.sort(key=lambda r: (r["kernel"], r["h_over_dx"]))
-    times = [s["t"] for s in pairs[0]["spacing"] if s["t"] > 0] if pairs else []  # t = 0: the lattice
-    pair_table = markdown_table(
-        ["kernel, h/dx", "status"] + [f"within {CLOSE:g} dx, t = {t:g} s" for t in times]
-        + [f"1st percentile of the spacing, t = {t:g} s [dx]" for t in times],
-        [[run_label(p) + mark(p), p["status"]]
-         + [f"{100 * s['close']:.1f} %" for s in p["spacing"] if s["t"] > 0]
-         + [f"{s['p1']:.2f}" for s in p["spacing"] if s["t"] > 0]
-         for p in pairs])
+    pair_table = pairing_table(pairs)
     name = "h_over_dx_set" if args.overrides else "h_over_dx"  # a control run keeps the plain study's section
     image = figure(rows, pairs, out, name)
     where = (f"the reference front of `{benchmark.REF_FILE}` (a/dx = {ref['res']:g}, made with "

@@ -483,6 +483,24 @@ def test_spacing_stats_count_the_water_particles_in_close_pairs():
     assert abs(got["median"] - 1.0) < 1e-12
     lattice = study.spacing_stats({"x": g.astype(float), "kind": kind}, dx)
     assert lattice["close"] == 0.0 and abs(lattice["p1"] - 1.0) < 1e-12
+    phase = np.zeros(len(x), dtype=np.int32)
+    phase[0] = 1  # the moved particle is air: the water has no close pair left
+    water = study.spacing_stats({"x": x, "kind": kind, "phase": phase}, dx, phase=0)
+    assert water["close"] == 0.0
+
+
+def test_h_over_dx_pairing_in_another_scene_writes_its_own_section(tmp_path):
+    import json
+
+    out = run_script("scripts/benchmark_h_over_dx.py", "--pairing-config", "dam_break_obstacle.yaml", "--h", 1.3,
+                     "--kernels", "cubic_spline", "--set", "numerics.dx=0.02", "--out", tmp_path)
+    (rec,) = json.loads((tmp_path / "benchmark_h_over_dx_dam_break_obstacle.json").read_text())["results"]["pairing"]
+    assert rec["status"] == "ok" and rec["config"] == "dam_break_obstacle.yaml" and rec["default"] is False
+    assert [s["t"] for s in rec["spacing"]] == [0.0, 0.1, 0.2, 0.3]
+    assert "`configs/dam_break_obstacle.yaml` at its own dx (0.02 m)" in out
+    code = subprocess.run([sys.executable, "scripts/benchmark_h_over_dx.py", "--pairing-config", "nothing.yaml",
+                           "--out", tmp_path], capture_output=True, text=True, cwd=ROOT).returncode
+    assert code == 2
 
 
 def test_h_over_dx_study_marks_the_config_value_shipped_and_writes_into_out(tmp_path):
