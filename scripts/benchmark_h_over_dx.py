@@ -72,6 +72,12 @@ def spacing_stats(snap: dict, dx: float, phase: int | None = None) -> dict:
     return {"close": float(np.mean(s < CLOSE)), "p1": float(np.percentile(s, 1)), "median": float(np.median(s))}
 
 
+def scene_sets(spec: dict) -> list[str]:
+    """The overrides of a pairing run in another shipped scene (no run folder, so nothing is written)."""
+    return [*spec["overrides"], f"numerics.h_over_dx={spec['h_over_dx']!r}", f"numerics.kernel={spec['kernel']}",
+            f"numerics.t_end={PAIRING_TIMES[-1]!r}", "runtime.threads=1", f"output.interval={PAIRING_TIMES[0]!r}"]
+
+
 def pairing_run(spec: dict) -> dict:
     """One run to the last of PAIRING_TIMES with the spacing statistics at each of them."""
     import sph_taichi  # noqa: F401  (quiet Taichi start-up)
@@ -82,9 +88,7 @@ def pairing_run(spec: dict) -> dict:
 
     spec = {**spec, "t_end": PAIRING_TIMES[-1]}
     if spec.get("config"):  # another shipped scene: its own dx, momentum form and precision
-        sets = [*spec["overrides"], f"numerics.h_over_dx={spec['h_over_dx']!r}", f"numerics.kernel={spec['kernel']}",
-                f"numerics.t_end={spec['t_end']!r}", "runtime.threads=1", "output.frames=false"]
-        scene = load_scene(ROOT / "configs" / spec["config"], sets + [f"output.interval={PAIRING_TIMES[0]!r}"])
+        scene = load_scene(ROOT / "configs" / spec["config"], scene_sets(spec))
     else:
         scene = load_scene(ROOT / "configs" / "dam_break.yaml",
                            benchmark.common_overrides(spec) + [f"output.interval={PAIRING_TIMES[0]!r}"])
@@ -157,10 +161,18 @@ def pairing_only(args, argv) -> int:
         print(f"benchmark_h_over_dx.py: --pairing-config {args.pairing_config!r} is not a file in configs/",
               file=sys.stderr)
         return 2
-    base = load_scene(path, list(args.overrides)).numerics
-    todo = [{"config": args.pairing_config, "kernel": k, "h_over_dx": h, "overrides": list(args.overrides),
-             "default": k == base.kernel and abs(h - base.h_over_dx) < 1e-9 and not args.overrides}
-            for h in args.h for k in args.kernels]
+    from sph_taichi.config.loader import ConfigError
+
+    try:
+        base = load_scene(path, list(args.overrides)).numerics
+        todo = [{"config": args.pairing_config, "kernel": k, "h_over_dx": h, "overrides": list(args.overrides),
+                 "default": k == base.kernel and abs(h - base.h_over_dx) < 1e-9 and not args.overrides}
+                for h in args.h for k in args.kernels]
+        for spec in todo:  # every run's scene checked here, before any process starts
+            load_scene(path, scene_sets(spec))
+    except ConfigError as exc:
+        print(f"benchmark_h_over_dx.py: {exc}", file=sys.stderr)
+        return 2
     started = time.time()
     load_start = load_average()
     with mp.get_context("spawn").Pool(args.jobs, maxtasksperchild=1) as pool:
