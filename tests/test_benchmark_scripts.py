@@ -501,8 +501,9 @@ def test_h_over_dx_pairing_in_another_scene_writes_its_own_section(tmp_path):
     code = subprocess.run([sys.executable, "scripts/benchmark_h_over_dx.py", "--pairing-config", "nothing.yaml",
                            "--out", tmp_path], capture_output=True, text=True, cwd=ROOT).returncode
     assert code == 2
-    bad = subprocess.run([sys.executable, "scripts/benchmark_h_over_dx.py", "--pairing-config", "dam_break_obstacle.yaml",
-                          "--set", "numerics.dx=-1", "--out", tmp_path], capture_output=True, text=True, cwd=ROOT)
+    bad = subprocess.run([sys.executable, "scripts/benchmark_h_over_dx.py", "--pairing-config",
+                          "dam_break_obstacle.yaml", "--set", "numerics.dx=-1", "--out", tmp_path],
+                         capture_output=True, text=True, cwd=ROOT)
     assert bad.returncode == 2 and "numerics.dx" in bad.stderr and "Traceback" not in bad.stderr
 
 
