@@ -306,6 +306,11 @@ def against(args, tree: Path, cases, threads: list[str], common: list[str]) -> i
     return 0
 
 
+def h_text(results) -> str:
+    """The h/dx of the sized runs, as the config gave it (one value, or all of them if they differ)."""
+    return " / ".join(f"{h:g}" for h in sorted({round(r["h_over_dx"], 6) for r in results})) or "?"
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", default="20000,80000,300000")
@@ -374,7 +379,8 @@ def main(argv=None) -> int:
 
     text = table(results, tts)
     text += (f"\nMeasured {out['date']} on {machine} (CPU backend, all cores) by `{out['command'].strip()}`; "
-             f"h/dx = 1.3, cells 2h + {Numerics.model_fields['link_cell_skin'].default:g}h (the default), one step = "
+             f"h/dx = {h_text(results)} (configs/dam_break.yaml), "
+             f"cells 2h + {Numerics.model_fields['link_cell_skin'].default:g}h (the default), one step = "
              f"two neighbour walks (continuity, then momentum, each pair once with the default "
              f"runtime.pair_walk auto) and the wall pass. "
              f"The first rate is the dam break's first steps, particles still on their lattice; the jittered "

@@ -533,3 +533,11 @@ def test_h_over_dx_study_marks_the_config_value_shipped_and_writes_into_out(tmp_
     assert all(0.0 <= s["close"] <= 1.0 and 0.0 < s["p1"] <= 1.0 for s in pairing["spacing"])
     assert "(shipped)" in out and (tmp_path / "images" / "benchmark_h_over_dx.png").exists()
     assert "## The smoothing length" in (tmp_path / "benchmarks.md").read_text()
+
+
+def test_throughput_text_names_the_h_over_dx_its_runs_had():
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import benchmark_throughput
+
+    assert benchmark_throughput.h_text([{"h_over_dx": 1.2}, {"h_over_dx": 1.2 + 1e-12}]) == "1.2"
+    assert benchmark_throughput.h_text([{"h_over_dx": 1.3}, {"h_over_dx": 1.2}]) == "1.2 / 1.3"
