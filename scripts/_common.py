@@ -171,8 +171,8 @@ def publish(args, name: str, text: str, table: str):
 
 def jitter_fluid(solver, amount: float, seed: int = 0) -> None:
     """Move every fluid particle off its lattice by a uniform random offset of up to amount dx per
-    axis (fixed seed), then recompute the state the first kick needs: the same particles in the
-    state of a developed flow, for timing."""
+    axis (fixed seed), then recompute the state the first kick needs: for timing, the same particles
+    in the state of a developed flow; with a small amount, a perturbed start of the same scene."""
     import numpy as np
 
     state = solver.state

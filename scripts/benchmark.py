@@ -278,6 +278,10 @@ def run_dam_break(spec, clock):
         fronts.append(surge_front(snap, sim.params.dx))
 
     sim = Simulation(scene)
+    if spec.get("jitter"):  # a perturbed start (scripts/benchmark_repeats.py): the spread of a set's error
+        from _common import jitter_fluid
+
+        jitter_fluid(sim.solver, spec["jitter"], spec.get("seed", 0))
     summary = sim.run(progress=False, observers=(clock, observe))
     scale = math.sqrt(2 * 9.81 / A_DAM)
     # the front history, for the error against the reference front (error_ref, set in the report)

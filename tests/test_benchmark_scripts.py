@@ -541,3 +541,49 @@ def test_throughput_text_names_the_h_over_dx_its_runs_had():
 
     assert benchmark_throughput.h_text([{"h_over_dx": 1.2}, {"h_over_dx": 1.2 + 1e-12}]) == "1.2"
     assert benchmark_throughput.h_text([{"h_over_dx": 1.3}, {"h_over_dx": 1.2}]) == "1.2 / 1.3"
+
+
+def test_repeats_dominance_needs_more_than_the_spread_of_the_starts():
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import benchmark_repeats as rep
+
+    def s(err, sd, run, n=3):
+        return {"error_ref": err, "error_ref_sd": sd, "error_ref_n": n, "run_s": run}
+
+    ship = s(0.0053, 0.0010, 30.0)
+    # lower mean error, same time, but within twice the standard error of the difference: not dominated
+    assert not rep.dominates(s(0.0040, 0.0010, 30.0), ship)
+    # lower by more than twice that standard error at the same time: dominated
+    assert rep.dominates(s(0.0020, 0.0002, 30.0), ship)
+    # the same error, clearly faster: dominated; clearly slower and better: not
+    assert rep.dominates(s(0.0053, 0.0010, 20.0), ship)
+    assert not rep.dominates(s(0.0020, 0.0002, 40.0), ship)
+    # one start has no spread: no verdict against it
+    assert not rep.dominates(s(0.0020, float("nan"), 20.0, n=1), ship)
+    assert rep.mean_sd([1.0, 3.0, float("nan")]) == (2.0, 2.0 ** 0.5, 2)
+
+
+def test_repeats_perturbed_start_changes_the_front_and_writes_its_section(tmp_path):
+    import json
+    import shutil
+
+    shutil.copy(ROOT / "docs" / "dam_break_reference.json", tmp_path)
+    out = run_script("scripts/benchmark_repeats.py", "--res", 10, "--repeats", 2, "--momenta", "paper",
+                     "--kernels", "cubic_spline", "--precisions", "f32", "--jobs", 1, "--out", tmp_path)
+    data = json.loads((tmp_path / "benchmark_repeats.json").read_text())["results"]
+    lattice, perturbed = sorted(data["runs"], key=lambda r: r["seed"])
+    assert (lattice["seed"], lattice["jitter"], perturbed["seed"], perturbed["jitter"]) == (0, 0.0, 1, 0.01)
+    assert lattice["status"] == perturbed["status"] == "ok"
+    # the perturbation reaches the run: its front differs, by less than the coarse run's own error
+    assert lattice["error_ref"] != perturbed["error_ref"]
+    assert abs(lattice["error_ref"] - perturbed["error_ref"]) < 0.5 * lattice["error_ref"]
+    (one,) = data["sets"]
+    assert one["default"] and one["ok"] == 2
+    assert abs(one["error_ref"] - 0.5 * (lattice["error_ref"] + perturbed["error_ref"])) < 1e-12
+    assert one["error_ref_lattice"] == lattice["error_ref"]
+    assert "no set dominates it" in out  # the only set
+    assert "## The dam-break matrix from several starts" in (tmp_path / "benchmarks.md").read_text()
+    assert (tmp_path / "images" / "benchmark_repeats.png").exists()
+    bad = subprocess.run([sys.executable, "scripts/benchmark_repeats.py", "--repeats", "1", "--out", tmp_path],
+                         capture_output=True, text=True, cwd=ROOT)
+    assert bad.returncode == 2 and "--repeats" in bad.stderr and "Traceback" not in bad.stderr
