@@ -20,18 +20,29 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "scripts"))
 sys.path.insert(0, str(ROOT))
 
 from sph_taichi.analysis import front_error, read_reference_csv, surge_front, write_doc_section  # noqa: E402
 
 A = 0.146
 OBSTACLE_X = 0.292
+PAIRING_TIMES = (0.2, 0.6, 1.0)  # s: the water's close pairs (the pairing instability) at these outputs
 INTRO = "# Validation\n\nMeasured by the scripts named in each section; every number comes from their runs.\n"
 
 
 def water_only(snap):
     keep = (snap["kind"] == 0) & (snap["phase"] == 0)
     return {k: v[keep] for k, v in snap.items()}
+
+
+def note_pairing(pairing: dict, t: float, snap: dict, dx: float) -> None:
+    """At the outputs of PAIRING_TIMES: the share of the water with another water particle within 0.5 dx."""
+    for when in PAIRING_TIMES:
+        if abs(t - when) < 1e-3 and when not in pairing:
+            from benchmark_h_over_dx import spacing_stats
+
+            pairing[when] = spacing_stats(snap, dx, phase=0)["close"]
 
 
 def run_case(config: str, overrides: list[str], out: Path, stills: list[float]):
@@ -42,11 +53,12 @@ def run_case(config: str, overrides: list[str], out: Path, stills: list[float]):
 
     scene = load_scene(ROOT / "configs" / config, overrides)
     sim = Simulation(scene)
-    times, fronts = [], []
+    times, fronts, pairing = [], [], {}
 
     def observe(s, snap):
         times.append(s.t)
         fronts.append(surge_front(water_only(snap), s.params.dx))
+        note_pairing(pairing, s.t, snap, s.params.dx)
 
     from sph_taichi.config.loader import scene_to_dict
 
@@ -56,6 +68,7 @@ def run_case(config: str, overrides: list[str], out: Path, stills: list[float]):
     summary = sim.run(folder, progress=False, observers=(observe,))
     summary["wall_total_s"] = time.perf_counter() - t0
     folder.write_summary(summary)  # what a CLI run keeps: the deletions by reason among it
+    summary["pairing"] = pairing
     try:
         render_folder(out, overrides=["render.output=null", "render.stills=[" + ",".join(map(str, stills)) + "]"],
                       quiet=True)
@@ -73,7 +86,7 @@ def reuse_case(config: str, overrides: list[str], out: Path):
     from sph_taichi.params import derive
 
     params = derive(load_scene(ROOT / "configs" / config, overrides))
-    times, fronts, n_air = [], [], 0
+    times, fronts, n_air, pairing = [], [], 0, {}
     for k, (t, path) in enumerate(read_pvd(out / "series.pvd")):
         frame = read_frame(path)
         snap = {"x": frame["points"][:, :2], "kind": frame["kind"], "phase": frame["phase"]}
@@ -81,12 +94,13 @@ def reuse_case(config: str, overrides: list[str], out: Path):
             n_air = int(np.sum((snap["kind"] == 0) & (snap["phase"] == 1)))
         times.append(t)
         fronts.append(surge_front(water_only(snap), params.dx))
+        note_pairing(pairing, t, snap, params.dx)
     diag = read_csv(out / "diagnostics.csv")
     status = "unstable" if (out / "unstable.vtp").is_file() else "ok"
     water = [float(m) for m in diag["mass_water"]]
     summary = {"status": status, "t": float(diag["t"][-1]), "steps": int(float(diag["step"][-1])),
                "loop_s": float(diag["wall_s"][-1]), "n_particles": int(max(float(n) for n in diag["n_active"])),
-               "final": {"mass": {"water": {"exact": max(water) == min(water)}}}}
+               "final": {"mass": {"water": {"exact": max(water) == min(water)}}}, "pairing": pairing}
     return summary, np.array(times), np.array(fronts), n_air, params
 
 
@@ -181,7 +195,9 @@ def main(argv=None) -> int:
                      rel if label != "single phase" else 0.0, mass["water"]["exact"],
                      f"{100 * air_removed / n_air:.1f} % ({100 * air_change:+.1f} % of the air mass)" if n_air else "-",
                      summary["n_particles"],
-                     summary["loop_s"]))
+                     summary["loop_s"],
+                     " / ".join(f"{100 * summary['pairing'][w]:.1f}" if w in summary["pairing"] else "-"
+                                for w in PAIRING_TIMES)))
         ax.plot(t * np.sqrt(2 * 9.81 / A), front / A, label=label)
     ax.axhline(OBSTACLE_X / A, color="grey", lw=0.8, ls=":")
     ax.set_xlabel("T = t sqrt(2g/a)")
@@ -203,12 +219,15 @@ def main(argv=None) -> int:
              + (f" {args.remark}" if args.remark else ""), "",
              "Dam break with the Koshizuka obstacle: the water front before the obstacle (Z <= 2) against Martin "
              "and Moyce's Table 2 (RMS relative error of Z, unshifted and with the best time shift, shift > 0: "
-             "SPH ahead), and against the single-phase run (RMS relative difference of the front):", "",
+             "SPH ahead), and against the single-phase run (RMS relative difference of the front). Water in close "
+             "pairs: the share of the water particles with another water particle within 0.5 dx, the pairing "
+             "of the cubic spline (docs/benchmarks.md, section h_over_dx):", "",
              "| run | status | t reached | front RMS | shifted RMS | shift | vs single phase | water mass exact "
-             "| air deleted | particles | wall s |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| air deleted | particles | wall s | water in close pairs at t = "
+             + " / ".join(f"{w:g}" for w in PAIRING_TIMES) + " s [%] |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r[0]} | {r[1]} | {r[2]:.3f} | {r[3]:.3f} | {r[4]:.3f} | {r[5]:+.2f} | {r[6]:.3f} | "
-                     f"{r[7]} | {r[8]} | {r[9]:,} | {r[10]:.0f} |")
+                     f"{r[7]} | {r[8]} | {r[9]:,} | {r[10]:.0f} | {r[11]} |")
     if reasons:
         lines += ["", "Air particles deleted (`guard.remove_escaped`), by reason: " + "; ".join(
             f"{label}: " + ", ".join(f"{k} {v}" for k, v in why.items()) for label, why in reasons.items())

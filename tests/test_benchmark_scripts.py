@@ -587,3 +587,26 @@ def test_repeats_perturbed_start_changes_the_front_and_writes_its_section(tmp_pa
     bad = subprocess.run([sys.executable, "scripts/benchmark_repeats.py", "--repeats", "1", "--out", tmp_path],
                          capture_output=True, text=True, cwd=ROOT)
     assert bad.returncode == 2 and "--repeats" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_two_phase_validation_counts_the_water_pairs_at_its_times_only():
+    import numpy as np
+
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import validate_two_phase as v
+
+    dx = 0.01
+    g = np.arange(10) * dx
+    x = np.stack(np.meshgrid(g, g), axis=-1).reshape(-1, 2)
+    x[1] = x[0] + [0.2 * dx, 0.0]  # one close pair of water particles
+    phase = np.zeros(len(x), dtype=np.int32)
+    phase[50:] = 1  # the air half: not counted
+    snap = {"x": x, "kind": np.zeros(len(x), dtype=np.int32), "phase": phase}
+    pairing = {}
+    v.note_pairing(pairing, 0.1, snap, dx)  # not one of the times
+    assert pairing == {}
+    v.note_pairing(pairing, 0.2 + 1e-9, snap, dx)
+    assert pairing == {0.2: 2 / 50}
+    x[1] = x[0] + [dx, 0.0]
+    v.note_pairing(pairing, 0.2 + 4e-4, snap, dx)  # the first output at that time is kept
+    assert pairing == {0.2: 2 / 50}
