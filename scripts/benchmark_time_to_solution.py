@@ -35,7 +35,10 @@ from sph_taichi.analysis import data_path, front_error, read_reference_csv, surg
 
 A = 0.146
 VARIANTS = [
-    ("settings before 2026-12-13 (cfl 0.2, cells 2h + 0.1h)", ["numerics.cfl=0.2", "numerics.link_cell_skin=0.1"]),
+    # the config of ef8b429 (the start of the speed work): every shipped setting changed since then
+    ("settings before 2026-12-13 (cfl 0.2, cells 2h + 0.1h, h = 1.3 dx, walls in the artificial viscosity)",
+     ["numerics.cfl=0.2", "numerics.link_cell_skin=0.1", "numerics.h_over_dx=1.3",
+      "numerics.artificial_viscosity_walls=true"]),
     ("cfl 0.2", ["numerics.cfl=0.2"]),
     ("cfl 0.4", ["numerics.cfl=0.4"]),
     ("shipped (cfl 0.6, c0 = 10 u_ref)", []),
