@@ -86,18 +86,18 @@ def difference_se(a: dict, b: dict, key: str = "error_ref") -> float:
     return math.sqrt(sum(terms)) if all(math.isfinite(t) for t in terms) else math.nan
 
 
-def dominates(o: dict, s: dict) -> bool:
-    """Set o dominates set s: no worse in mean run time (within TIE) and mean error_ref (within twice the
-    standard error of their difference), and clearly better in one of the two."""
+def dominates(o: dict, s: dict, key: str = "error_ref") -> bool:
+    """Set o dominates set s: no worse in mean run time (within TIE) and mean error ``key`` (within twice
+    the standard error of their difference), and clearly better in one of the two."""
     import benchmark
 
-    if o is s or not all(math.isfinite(x) for x in (o["error_ref"], s["error_ref"], o["run_s"], s["run_s"])):
+    if o is s or not all(math.isfinite(x) for x in (o[key], s[key], o["run_s"], s["run_s"])):
         return False
-    se = difference_se(o, s)
+    se = difference_se(o, s, key)
     if not math.isfinite(se):
         return False
-    no_worse = o["run_s"] <= s["run_s"] * (1 + benchmark.TIE) and o["error_ref"] <= s["error_ref"] + 2 * se
-    better = o["run_s"] < s["run_s"] * (1 - benchmark.TIE) or o["error_ref"] < s["error_ref"] - 2 * se
+    no_worse = o["run_s"] <= s["run_s"] * (1 + benchmark.TIE) and o[key] <= s[key] + 2 * se
+    better = o["run_s"] < s["run_s"] * (1 - benchmark.TIE) or o[key] < s[key] - 2 * se
     return no_worse and better
 
 
@@ -105,8 +105,12 @@ def set_label(r: dict) -> str:
     return f"{r['momentum']}/{'wendland' if r['kernel'] == 'wendland_c2' else 'cubic'}/{r['precision']}"
 
 
-def verdicts(sets: list[dict]) -> list[str]:
-    """Per a/dx: whether the shipped set is dominated, and by which sets."""
+ERRORS = {"error_ref": "error_ref", "error": "the Martin and Moyce error"}
+
+
+def verdicts(sets: list[dict], key: str = "error_ref") -> list[str]:
+    """Per a/dx: whether the shipped set is dominated in run time and error ``key``, and by which sets."""
+    name = ERRORS[key]
     lines = []
     for res in sorted({s["res"] for s in sets}):
         here = [s for s in sets if s["res"] == res]
@@ -115,18 +119,18 @@ def verdicts(sets: list[dict]) -> list[str]:
             lines.append(f"- a/dx = {res:g}: the shipped set was not among the runs.")
             continue
         s = ship[0]
-        by = [o for o in here if dominates(o, s)]
-        best = min((o for o in here if math.isfinite(o["error_ref"])), key=lambda o: o["error_ref"], default=None)
-        head = (f"- a/dx = {res:g}: the shipped set {set_label(s)} has error_ref {100 * s['error_ref']:.2f} "
-                f"+- {100 * s['error_ref_sd']:.2f} % in {s['run_s']:.1f} s")
+        by = [o for o in here if dominates(o, s, key)]
+        best = min((o for o in here if math.isfinite(o[key])), key=lambda o: o[key], default=None)
+        head = (f"- a/dx = {res:g}: the shipped set {set_label(s)} has {name} {100 * s[key]:.2f} "
+                f"+- {100 * s[key + '_sd']:.2f} % in {s['run_s']:.1f} s")
         if by:
             lines.append(head + "; dominated by " + "; ".join(
-                f"{set_label(o)} ({100 * o['error_ref']:.2f} +- {100 * o['error_ref_sd']:.2f} % in {o['run_s']:.1f} s)"
+                f"{set_label(o)} ({100 * o[key]:.2f} +- {100 * o[key + '_sd']:.2f} % in {o['run_s']:.1f} s)"
                 for o in by) + ".")
         else:
             lines.append(head + "; no set dominates it" + (
-                f" (lowest mean error_ref: {set_label(best)}, {100 * best['error_ref']:.2f} % in {best['run_s']:.1f} s)"
-                if best is not None and best is not s else "") + ".")
+                f" (lowest mean: {set_label(best)}, {100 * best[key]:.2f} % in {best['run_s']:.1f} s)"
+                if best is not None and best is not s else " (the lowest mean of all sets)") + ".")
     return lines
 
 
@@ -173,7 +177,43 @@ def figure(sets: list[dict], out: Path) -> str:
     return f"images/benchmark_{NAME}.png"
 
 
+def report(out: Path, rows: list[dict], meta: dict) -> str:
+    """The section from the runs and the run's own record (command, date, load, time, jobs, starts, jitter);
+    writes the figure into ``out``/images."""
+    import benchmark
+
+    ref = benchmark.load_reference(out)
+    sets = summarise(rows)
+    image = figure(sets, out)
+    where = (f"the reference front of `{benchmark.REF_FILE}` (a/dx = {ref['res']:g}, made with "
+             f"{benchmark.walls_text(ref)})") if ref is not None else "no reference front (error_ref is nan)"
+    verdict = "\n\n".join("\n".join(verdicts(sets, key)) for key in ERRORS)
+    return f"""## The dam-break matrix from several starts: each set's error with its spread
+
+Command: `{meta['command']}`
+({meta['date']}, {meta['machine']}, load average {meta['load_start']:.1f} at the start and
+{meta['load_end']:.1f} at the end, {meta['elapsed_s']:.0f} s in all, {meta['jobs']} run(s) at a time).
+The matrix's dam break (`configs/dam_break.yaml`, t_end = 0.3 s, one Taichi thread, a process per run),
+each option set {meta['repeats']} times: start 0 from the lattice as in the matrix, the others with every water
+particle moved by up to {meta['jitter_dx']:g} dx per axis (uniform, seed = the start's number). error_ref against
+{where}. Mean +- sample standard deviation over the starts; run: the time loop after its first
+output interval (as in the matrix).
+
+{table(sets)}
+
+Is the shipped set dominated? (no worse in mean run time within {100 * benchmark.TIE:g} % and in the mean
+error within twice the standard error of the difference, and clearly better in one of them; first for
+error_ref, then for the Martin and Moyce error)
+
+{verdict}
+
+![error_ref against run time with the spread of the starts]({image})
+"""
+
+
 def main(argv=None) -> int:
+    import json
+
     import benchmark
     from _common import load_average, save_benchmark, short_machine
 
@@ -186,7 +226,19 @@ def main(argv=None) -> int:
     ap.add_argument("--kernels", nargs="+", choices=benchmark.KERNELS, default=None)
     ap.add_argument("--precisions", nargs="+", choices=benchmark.PRECISIONS, default=None)
     ap.add_argument("--out", default=str(ROOT / "docs"), help="folder of benchmarks.md and the JSON")
+    ap.add_argument("--report-only", action="store_true",
+                    help="rewrite the section and the figure from the JSON of an earlier run in --out")
     args = ap.parse_args(argv)
+    out = Path(args.out)
+    if args.report_only:
+        path = out / f"benchmark_{NAME}.json"
+        if not path.is_file():
+            print(f"benchmark_repeats.py: --report-only needs {path}, which does not exist", file=sys.stderr)
+            return 2
+        data = json.loads(path.read_text())["results"]
+        text = report(out, data["runs"], data["meta"])
+        save_benchmark(out, NAME, data["meta"]["machine"], {**data, "sets": summarise(data["runs"])}, text)
+        return 0
     if args.repeats < 2:
         print(f"benchmark_repeats.py: --repeats must be at least 2 for a spread, got {args.repeats}", file=sys.stderr)
         return 2
@@ -201,7 +253,6 @@ def main(argv=None) -> int:
         print(f"benchmark_repeats.py: the matrix's dam break has no run at --res {args.res} with these options "
               f"(its a/dx: {list(benchmark.CASES['dam_break']['full'])})", file=sys.stderr)
         return 2
-    out = Path(args.out)
     ref = benchmark.load_reference(out)
     started = time.time()
     load_start = load_average()
@@ -213,34 +264,12 @@ def main(argv=None) -> int:
     for r in rows:  # the front histories are long: the JSON keeps what the tables show
         r.pop("front_T", None)
         r.pop("front_Z", None)
-    sets = summarise(rows)
-    image = figure(sets, out)
-    where = (f"the reference front of `{benchmark.REF_FILE}` (a/dx = {ref['res']:g}, made with "
-             f"{benchmark.walls_text(ref)})") if ref is not None else "no reference front (error_ref is nan)"
-    verdict = "\n".join(verdicts(sets))
-    text = f"""## The dam-break matrix from several starts: each set's error with its spread
-
-Command: `python scripts/benchmark_repeats.py {' '.join(argv if argv is not None else sys.argv[1:])}`
-({time.strftime('%Y-%m-%d %H:%M')}, {short_machine()}, load average {load_start:.1f} at the start and
-{load_average():.1f} at the end, {time.time() - started:.0f} s in all, {args.jobs} run(s) at a time).
-The matrix's dam break (`configs/dam_break.yaml`, t_end = 0.3 s, one Taichi thread, a process per run),
-each option set {args.repeats} times: start 0 from the lattice as in the matrix, the others with every water
-particle moved by up to {args.jitter:g} dx per axis (uniform, seed = the start's number). error_ref against
-{where}. Mean +- sample standard deviation over the starts; run: the time loop after its first
-output interval (as in the matrix).
-
-{table(sets)}
-
-Is the shipped set dominated? (no worse in mean run time within {100 * benchmark.TIE:g} % and in mean
-error_ref within twice the standard error of the difference, and clearly better in one of them)
-
-{verdict}
-
-![error_ref against run time with the spread of the starts]({image})
-"""
-    save_benchmark(out, NAME, short_machine(), {"runs": rows, "sets": sets, "jitter_dx": args.jitter,
-                                                "repeats": args.repeats}, text)
-    print(verdict)
+    meta = {"command": "python scripts/benchmark_repeats.py " + " ".join(argv if argv is not None else sys.argv[1:]),
+            "date": time.strftime("%Y-%m-%d %H:%M"), "machine": short_machine(), "load_start": load_start,
+            "load_end": load_average(), "elapsed_s": time.time() - started, "jobs": args.jobs,
+            "repeats": args.repeats, "jitter_dx": args.jitter}
+    text = report(out, rows, meta)
+    save_benchmark(out, NAME, short_machine(), {"runs": rows, "sets": summarise(rows), "meta": meta}, text)
     return 0
 
 

@@ -581,9 +581,15 @@ def test_repeats_perturbed_start_changes_the_front_and_writes_its_section(tmp_pa
     assert one["default"] and one["ok"] == 2
     assert abs(one["error_ref"] - 0.5 * (lattice["error_ref"] + perturbed["error_ref"])) < 1e-12
     assert one["error_ref_lattice"] == lattice["error_ref"]
-    assert "no set dominates it" in out  # the only set
-    assert "## The dam-break matrix from several starts" in (tmp_path / "benchmarks.md").read_text()
+    assert "no set dominates it (the lowest mean of all sets)" in out  # the only set
+    assert "the Martin and Moyce error" in out
+    section = (tmp_path / "benchmarks.md").read_text()
+    assert "## The dam-break matrix from several starts" in section
     assert (tmp_path / "images" / "benchmark_repeats.png").exists()
+    assert data["meta"]["repeats"] == 2 and data["meta"]["command"].startswith("python scripts/benchmark_repeats.py")
+    (tmp_path / "benchmarks.md").unlink()  # the section again from the JSON alone
+    run_script("scripts/benchmark_repeats.py", "--report-only", "--out", tmp_path)
+    assert (tmp_path / "benchmarks.md").read_text() == section
     bad = subprocess.run([sys.executable, "scripts/benchmark_repeats.py", "--repeats", "1", "--out", tmp_path],
                          capture_output=True, text=True, cwd=ROOT)
     assert bad.returncode == 2 and "--repeats" in bad.stderr and "Traceback" not in bad.stderr
