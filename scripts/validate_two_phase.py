@@ -152,6 +152,11 @@ def main(argv=None) -> int:
 
     # the front before the obstacle (Z <= 2, T <= about 1.7)
     t_single, f_single = results["single phase"][1], results["single phase"][2]
+    import benchmark
+
+    # before the obstacle the column falls as in the dam break: its converged front (a/dx = 292) applies
+    ref = benchmark.load_reference(ROOT / "docs")
+    scale = np.sqrt(2 * 9.81 / A)
     rows = []
     reasons = {}
     contacts = {}  # wall contacts per phase, from the summary.json each run folder keeps
@@ -169,6 +174,8 @@ def main(argv=None) -> int:
         before = t < t[hit[0]] if hit.size else np.ones_like(t, bool)
         T_last = t[before].max() * np.sqrt(2 * 9.81 / A) if before.any() else 0.0
         err = front_error(t[before], front[before], A, table=table, t_range=(0.8, min(3.3, T_last)))
+        err_ref = benchmark.reference_error({"status": "ok", "front_T": list(t[before] * scale),
+                                             "front_Z": list(front[before] / A)}, ref) if ref else float("nan")
         common = t[(t <= t[before].max())]
         diff = np.interp(common, t, front) - np.interp(common, t_single, f_single)
         rel = float(np.sqrt(np.mean((diff / np.maximum(np.interp(common, t_single, f_single), 1e-9)) ** 2)))
@@ -191,7 +198,7 @@ def main(argv=None) -> int:
             air_mass = [float(m) for m in diag["mass_air"]]
             fastest[label] = (max(float(v) for v in diag["max_speed"]), params.c0)
             air_change = (air_mass[-1] - air_mass[0]) / air_mass[0]
-        rows.append((label, summary["status"], summary["t"], err["rms"], err["rms_shifted"], err["shift"],
+        rows.append((label, summary["status"], summary["t"], err["rms"], err["rms_shifted"], err["shift"], err_ref,
                      rel if label != "single phase" else 0.0, mass["water"]["exact"],
                      f"{100 * air_removed / n_air:.1f} % ({100 * air_change:+.1f} % of the air mass)" if n_air else "-",
                      summary["n_particles"],
@@ -199,6 +206,8 @@ def main(argv=None) -> int:
                      " / ".join(f"{100 * summary['pairing'][w]:.1f}" if w in summary["pairing"] else "-"
                                 for w in PAIRING_TIMES)))
         ax.plot(t * np.sqrt(2 * 9.81 / A), front / A, label=label)
+    if ref:
+        ax.plot(ref["T"], ref["Z"], "k--", lw=0.8, label=f"dam break without obstacle, a/dx = {ref['res']:g}")
     ax.axhline(OBSTACLE_X / A, color="grey", lw=0.8, ls=":")
     ax.set_xlabel("T = t sqrt(2g/a)")
     ax.set_ylabel("Z = front / a")
@@ -219,15 +228,19 @@ def main(argv=None) -> int:
              + (f" {args.remark}" if args.remark else ""), "",
              "Dam break with the Koshizuka obstacle: the water front before the obstacle (Z <= 2) against Martin "
              "and Moyce's Table 2 (RMS relative error of Z, unshifted and with the best time shift, shift > 0: "
-             "SPH ahead), and against the single-phase run (RMS relative difference of the front). Water in close "
+             "SPH ahead), against the converged front of the dam break without the obstacle (RMS relative "
+             "difference of Z over its times before the obstacle, docs/" + benchmark.REF_FILE
+             + (f", a/dx = {ref['res']:g}" if ref else ", absent: nan") + "; the column and tank floor are the same up "
+             "to the obstacle) and against the single-phase run (RMS relative difference of the front). Water in close "
              "pairs: the share of the water particles with another water particle within 0.5 dx, the pairing "
              "of the cubic spline (docs/benchmarks.md, section h_over_dx):", "",
-             "| run | status | t reached | front RMS | shifted RMS | shift | vs single phase | water mass exact "
+             "| run | status | t reached | front RMS | shifted RMS | shift | vs the converged front | vs single phase "
+             "| water mass exact "
              "| air deleted | particles | wall s | water in close pairs at t = "
-             + " / ".join(f"{w:g}" for w in PAIRING_TIMES) + " s [%] |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             + " / ".join(f"{w:g}" for w in PAIRING_TIMES) + " s [%] |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        lines.append(f"| {r[0]} | {r[1]} | {r[2]:.3f} | {r[3]:.3f} | {r[4]:.3f} | {r[5]:+.2f} | {r[6]:.3f} | "
-                     f"{r[7]} | {r[8]} | {r[9]:,} | {r[10]:.0f} | {r[11]} |")
+        lines.append(f"| {r[0]} | {r[1]} | {r[2]:.3f} | {r[3]:.3f} | {r[4]:.3f} | {r[5]:+.2f} | {r[6]:.4f} | "
+                     f"{r[7]:.3f} | {r[8]} | {r[9]} | {r[10]:,} | {r[11]:.0f} | {r[12]} |")
     if reasons:
         lines += ["", "Air particles deleted (`guard.remove_escaped`), by reason: " + "; ".join(
             f"{label}: " + ", ".join(f"{k} {v}" for k, v in why.items()) for label, why in reasons.items())
