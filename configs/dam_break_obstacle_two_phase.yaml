@@ -40,6 +40,10 @@ air:
       size: [0.438, 0.03]
 numerics:
   dx: 0.002
+  # h/dx 1.2 rather than 1.3: at 1.3 the cubic spline pairs the water (4 to 17 % of it within 0.5 dx of
+  # another water particle to t = 0.3 s; 1.2: 0 to 3.8 %), and at dx = 4 mm the front before the obstacle
+  # is 2.5 instead of 3.2 % off the dam break's converged front at 1000:1 (docs/validation.md, two_phase)
+  h_over_dx: 1.2
   momentum: hu_adams
   mass_modification: light
   density_diffusion: 0.1

@@ -230,8 +230,9 @@ def main(argv=None) -> int:
              "and Moyce's Table 2 (RMS relative error of Z, unshifted and with the best time shift, shift > 0: "
              "SPH ahead), against the converged front of the dam break without the obstacle (RMS relative "
              "difference of Z over its times before the obstacle, docs/" + benchmark.REF_FILE
-             + (f", a/dx = {ref['res']:g}" if ref else ", absent: nan") + "; the column and tank floor are the same up "
-             "to the obstacle) and against the single-phase run (RMS relative difference of the front). Water in close "
+             + (f", a/dx = {ref['res']:g}, made with {benchmark.walls_text(ref)}" if ref else ", absent: nan")
+             + "; the column and tank floor are the same up to the obstacle, and a scene that keeps its walls in "
+             "the artificial viscosity adds their friction to this difference) and against the single-phase run (RMS relative difference of the front). Water in close "
              "pairs: the share of the water particles with another water particle within 0.5 dx, the pairing "
              "of the cubic spline (docs/benchmarks.md, section h_over_dx):", "",
              "| run | status | t reached | front RMS | shifted RMS | shift | vs the converged front | vs single phase "

@@ -226,9 +226,9 @@ class Numerics(Strict):
         description="Smoothing length over spacing; support is 2h. With the cubic spline, particles pair from "
                     "about 1.3 up where the flow squeezes them: in the dam break's collapse 17 to 27 % of the water "
                     "had another particle within 0.5 dx at 1.3, 0.2 to 2.3 % at 1.2 (docs/benchmarks.md, section "
-                    "h_over_dx). configs/dam_break.yaml sets 1.2. Below 1.5 the lattice sum of the viscous term "
-                    "(Eq. 9) falls short of its continuum value (3.3 % at 1.3, 9.7 % at 1.2), so viscous flows "
-                    "want 1.5 (configs/poiseuille.yaml).")
+                    "h_over_dx). configs/dam_break.yaml and the two-phase obstacle scene set 1.2. Below 1.5 the "
+                    "lattice sum of the viscous term (Eq. 9) falls short of its continuum value (3.3 % at 1.3, "
+                    "9.7 % at 1.2), so viscous flows want 1.5 (configs/poiseuille.yaml).")
     kernel: Literal["cubic_spline", "wendland_c2"] = Field(
         "cubic_spline", description="Smoothing kernel: the paper's cubic spline (Eq. 12) or Wendland C2.")
     continuity: Literal["eq6", "eq5", "volume"] = Field(
