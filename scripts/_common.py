@@ -145,6 +145,15 @@ def header(title: str, started: float) -> str:
             f"({took / 60:.1f} min in all).\nMachine: {machine()}.\n")
 
 
+def save_benchmark_figure(fig, out, name: str) -> str:
+    """Save ``fig`` as <out>/images/benchmark_<name>.png (110 dpi) and close it; return the link from benchmarks.md."""
+    images = Path(out) / "images"
+    images.mkdir(parents=True, exist_ok=True)
+    fig.savefig(images / f"benchmark_{name}.png", dpi=110)
+    plt.close(fig)
+    return f"images/benchmark_{name}.png"
+
+
 def save_figure(fig, args, name: str) -> str:
     """Save under the images folder at 100 dpi; return the link relative to the doc
     (nothing is saved with --no-doc)."""

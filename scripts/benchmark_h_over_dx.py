@@ -109,7 +109,7 @@ def run_label(r: dict) -> str:
 
 
 def figure(rows, pairs, out: Path, name: str) -> str:
-    from _common import plt
+    from _common import plt, save_benchmark_figure
 
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.2))
     for key in sorted({(r["kernel"], r["h_over_dx"]) for r in rows}):
@@ -131,11 +131,7 @@ def figure(rows, pairs, out: Path, name: str) -> str:
     ax2.set_title(f"pairing at a/dx = {pairs[0]['res']:g}" if pairs else "pairing")
     ax2.legend(fontsize=7)
     fig.tight_layout()
-    images = out / "images"
-    images.mkdir(parents=True, exist_ok=True)
-    fig.savefig(images / f"benchmark_{name}.png", dpi=110)
-    plt.close(fig)
-    return f"images/benchmark_{name}.png"
+    return save_benchmark_figure(fig, out, name)
 
 
 def pairing_table(pairs) -> str:

@@ -153,7 +153,7 @@ def table(sets: list[dict]) -> str:
 
 
 def figure(sets: list[dict], out: Path) -> str:
-    from _common import plt
+    from _common import plt, save_benchmark_figure
 
     resolutions = sorted({s["res"] for s in sets})
     fig, axes = plt.subplots(1, len(resolutions), figsize=(5.5 * len(resolutions), 4.2), squeeze=False)
@@ -170,11 +170,7 @@ def figure(sets: list[dict], out: Path) -> str:
         ax.set_ylabel("error_ref, mean +- sd [%]")
         ax.set_title(f"a/dx = {res:g} (red: shipped; blue f32, green f64)")
     fig.tight_layout()
-    images = out / "images"
-    images.mkdir(parents=True, exist_ok=True)
-    fig.savefig(images / f"benchmark_{NAME}.png", dpi=110)
-    plt.close(fig)
-    return f"images/benchmark_{NAME}.png"
+    return save_benchmark_figure(fig, out, NAME)
 
 
 def report(out: Path, rows: list[dict], meta: dict) -> str:

@@ -232,13 +232,14 @@ def main(argv=None) -> int:
              "difference of Z over its times before the obstacle, docs/" + benchmark.REF_FILE
              + (f", a/dx = {ref['res']:g}, made with {benchmark.walls_text(ref)}" if ref else ", absent: nan")
              + "; the column and tank floor are the same up to the obstacle, and a scene that keeps its walls in "
-             "the artificial viscosity adds their friction to this difference) and against the single-phase run (RMS relative difference of the front). Water in close "
+             "the artificial viscosity adds their friction to this difference) and against the single-phase run "
+             "(RMS relative difference of the front). Water in close "
              "pairs: the share of the water particles with another water particle within 0.5 dx, the pairing "
              "of the cubic spline (docs/benchmarks.md, section h_over_dx):", "",
              "| run | status | t reached | front RMS | shifted RMS | shift | vs the converged front | vs single phase "
              "| water mass exact "
              "| air deleted | particles | wall s | water in close pairs at t = "
-             + " / ".join(f"{w:g}" for w in PAIRING_TIMES) + " s [%] |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             + " / ".join(f"{w:g}" for w in PAIRING_TIMES) + " s [%] |", "|" + "---|" * 13]
     for r in rows:
         lines.append(f"| {r[0]} | {r[1]} | {r[2]:.3f} | {r[3]:.3f} | {r[4]:.3f} | {r[5]:+.2f} | {r[6]:.4f} | "
                      f"{r[7]:.3f} | {r[8]} | {r[9]} | {r[10]:,} | {r[11]:.0f} | {r[12]} |")
