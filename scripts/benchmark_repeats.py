@@ -36,13 +36,13 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "scripts"))
 sys.path.insert(0, str(ROOT))
 
+import benchmark  # noqa: E402
+
 NAME = "repeats"
 
 
 def specs(resolutions, repeats: int, jitter: float, momenta, kernels, precisions) -> list[dict]:
     """The matrix's dam-break runs at ``resolutions``, each set ``repeats`` times (start 0 from the lattice)."""
-    import benchmark
-
     base = [s for s in benchmark.plan(["dam_break"], False, ["cpu"])
             if s["res"] in resolutions and (not momenta or s["momentum"] in momenta)
             and (not kernels or s["kernel"] in kernels) and (not precisions or s["precision"] in precisions)]
@@ -69,7 +69,7 @@ def summarise(rows: list[dict]) -> list[dict]:
     out = []
     for key, runs in sorted(groups.items()):
         ok = [r for r in runs if r.get("status") == "ok"]
-        rec = {"res": key[0], "momentum": key[1], "kernel": key[2], "precision": key[3],
+        rec = {"res": key[0], "momentum": key[1], "kernel": key[2], "precision": key[3], "arch": runs[0]["arch"],
                "default": bool(runs[0]["default"]), "starts": len(runs), "ok": len(ok)}
         for name in ("error_ref", "error", "run_s"):
             m, sd, n = mean_sd([r.get(name) for r in ok])
@@ -89,8 +89,6 @@ def difference_se(a: dict, b: dict, key: str = "error_ref") -> float:
 def dominates(o: dict, s: dict, key: str = "error_ref") -> bool:
     """Set o dominates set s: no worse in mean run time (within TIE) and mean error ``key`` (within twice
     the standard error of their difference), and clearly better in one of the two."""
-    import benchmark
-
     if o is s or not all(math.isfinite(x) for x in (o[key], s[key], o["run_s"], s["run_s"])):
         return False
     se = difference_se(o, s, key)
@@ -99,10 +97,6 @@ def dominates(o: dict, s: dict, key: str = "error_ref") -> bool:
     no_worse = o["run_s"] <= s["run_s"] * (1 + benchmark.TIE) and o[key] <= s[key] + 2 * se
     better = o["run_s"] < s["run_s"] * (1 - benchmark.TIE) or o[key] < s[key] - 2 * se
     return no_worse and better
-
-
-def set_label(r: dict) -> str:
-    return f"{r['momentum']}/{'wendland' if r['kernel'] == 'wendland_c2' else 'cubic'}/{r['precision']}"
 
 
 ERRORS = {"error_ref": "error_ref", "error": "the Martin and Moyce error"}
@@ -121,15 +115,15 @@ def verdicts(sets: list[dict], key: str = "error_ref") -> list[str]:
         s = ship[0]
         by = [o for o in here if dominates(o, s, key)]
         best = min((o for o in here if math.isfinite(o[key])), key=lambda o: o[key], default=None)
-        head = (f"- a/dx = {res:g}: the shipped set {set_label(s)} has {name} {100 * s[key]:.2f} "
+        head = (f"- a/dx = {res:g}: the shipped set {benchmark.label(s)} has {name} {100 * s[key]:.2f} "
                 f"+- {100 * s[key + '_sd']:.2f} % in {s['run_s']:.1f} s")
         if by:
             lines.append(head + "; dominated by " + "; ".join(
-                f"{set_label(o)} ({100 * o[key]:.2f} +- {100 * o[key + '_sd']:.2f} % in {o['run_s']:.1f} s)"
+                f"{benchmark.label(o)} ({100 * o[key]:.2f} +- {100 * o[key + '_sd']:.2f} % in {o['run_s']:.1f} s)"
                 for o in by) + ".")
         else:
             lines.append(head + "; no set dominates it" + (
-                f" (lowest mean: {set_label(best)}, {100 * best[key]:.2f} % in {best['run_s']:.1f} s)"
+                f" (lowest mean: {benchmark.label(best)}, {100 * best[key]:.2f} % in {best['run_s']:.1f} s)"
                 if best is not None and best is not s else " (the lowest mean of all sets)") + ".")
     return lines
 
@@ -146,7 +140,7 @@ def table(sets: list[dict]) -> str:
     return markdown_table(
         ["a/dx", "set", "starts ok", "error_ref [%]", "error_ref, lattice start [%]",
          "Martin and Moyce, best shift [%]", "run [s]"],
-        [[f"{r['res']:g}", set_label(r) + (" (shipped)" if r["default"] else ""), f"{r['ok']} / {r['starts']}",
+        [[f"{r['res']:g}", benchmark.label(r) + (" (shipped)" if r["default"] else ""), f"{r['ok']} / {r['starts']}",
           pm(r, "error_ref"),
           f"{100 * r['error_ref_lattice']:.2f}" if math.isfinite(r["error_ref_lattice"]) else "-",
           pm(r, "error"), pm(r, "run_s", 1.0, ".1f")] for r in sets])
@@ -164,7 +158,7 @@ def figure(sets: list[dict], out: Path) -> str:
             ax.errorbar(s["run_s"], 100 * s["error_ref"], xerr=s["run_s_sd"] if math.isfinite(s["run_s_sd"]) else None,
                         yerr=100 * s["error_ref_sd"] if math.isfinite(s["error_ref_sd"]) else None,
                         capsize=2, ls="none", **style)
-            ax.annotate(set_label(s), (s["run_s"], 100 * s["error_ref"]), fontsize=6, xytext=(3, 2),
+            ax.annotate(benchmark.label(s), (s["run_s"], 100 * s["error_ref"]), fontsize=6, xytext=(3, 2),
                         textcoords="offset points")
         ax.set_xlabel("run time, mean over the starts [s]")
         ax.set_ylabel("error_ref, mean +- sd [%]")
@@ -176,8 +170,6 @@ def figure(sets: list[dict], out: Path) -> str:
 def report(out: Path, rows: list[dict], meta: dict) -> str:
     """The section from the runs and the run's own record (command, date, load, time, jobs, starts, jitter);
     writes the figure into ``out``/images."""
-    import benchmark
-
     ref = benchmark.load_reference(out)
     sets = summarise(rows)
     image = figure(sets, out)
@@ -210,7 +202,6 @@ error_ref, then for the Martin and Moyce error)
 def main(argv=None) -> int:
     import json
 
-    import benchmark
     from _common import load_average, save_benchmark, short_machine
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -254,7 +245,7 @@ def main(argv=None) -> int:
     load_start = load_average()
     with mp.get_context("spawn").Pool(args.jobs, maxtasksperchild=1) as pool:
         rows = benchmark.run_fronts(
-            pool, todo, ref, lambda rec: f"a/dx = {rec['res']:g}, {set_label(rec)}, start {rec['seed']}: "
+            pool, todo, ref, lambda rec: f"a/dx = {rec['res']:g}, {benchmark.label(rec)}, start {rec['seed']}: "
             f"{rec['status']}, {rec.get('run_s', 0):.1f} s, error {benchmark.fmt(rec['error'])}, "
             f"error_ref {benchmark.fmt(rec['error_ref'])}")
     for r in rows:  # the front histories are long: the JSON keeps what the tables show

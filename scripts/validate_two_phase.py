@@ -156,7 +156,7 @@ def main(argv=None) -> int:
 
     # before the obstacle the column falls as in the dam break: its converged front (a/dx = 292) applies
     ref = benchmark.load_reference(ROOT / "docs")
-    scale = np.sqrt(2 * 9.81 / A)
+    scale = np.sqrt(2 * 9.81 / A)  # T = t scale
     rows = []
     reasons = {}
     contacts = {}  # wall contacts per phase, from the summary.json each run folder keeps
@@ -172,7 +172,7 @@ def main(argv=None) -> int:
         # until the front reaches the obstacle's face (within 2 dx): after that it stands there
         hit = np.nonzero(front >= OBSTACLE_X - 2 * params.dx)[0]
         before = t < t[hit[0]] if hit.size else np.ones_like(t, bool)
-        T_last = t[before].max() * np.sqrt(2 * 9.81 / A) if before.any() else 0.0
+        T_last = t[before].max() * scale if before.any() else 0.0
         err = front_error(t[before], front[before], A, table=table, t_range=(0.8, min(3.3, T_last)))
         err_ref = benchmark.reference_error({"status": "ok", "front_T": list(t[before] * scale),
                                              "front_Z": list(front[before] / A)}, ref) if ref else float("nan")
@@ -205,7 +205,7 @@ def main(argv=None) -> int:
                      summary["loop_s"],
                      " / ".join(f"{100 * summary['pairing'][w]:.1f}" if w in summary["pairing"] else "-"
                                 for w in PAIRING_TIMES)))
-        ax.plot(t * np.sqrt(2 * 9.81 / A), front / A, label=label)
+        ax.plot(t * scale, front / A, label=label)
     if ref:
         ax.plot(ref["T"], ref["Z"], "k--", lw=0.8, label=f"dam break without obstacle, a/dx = {ref['res']:g}")
     ax.axhline(OBSTACLE_X / A, color="grey", lw=0.8, ls=":")
