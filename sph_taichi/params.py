@@ -82,6 +82,7 @@ class Params:
     light_passes: str = "auto"     # runtime.light_passes: serial, parallel or auto (Solver decides)
     pair_walk: str = "auto"        # runtime.pair_walk: gather, once or auto (Solver decides)
     artificial_viscosity_walls: bool = True  # numerics.artificial_viscosity_walls: fluid-wall pairs in it
+    wall_separation: str = "stretch"  # numerics.wall_separation: or "free" (Eq. 6 without separating wall pairs in tension)
     air_refill: dict | None = None  # {"every": N steps, "phase": index, "lo": [...], "hi": [...]} or None
     air_prune: dict | None = None   # {"every": N steps, "phase": index, "beyond": distance in m} or None
 
@@ -222,6 +223,7 @@ def derive(scene: Scene, stage: str | None = None) -> Params:
         continuity=num.continuity, momentum=num.momentum, sgs=num.sgs.enabled, sgs_cs=num.sgs.cs,
         artificial_viscosity=num.artificial_viscosity,
         artificial_viscosity_walls=num.artificial_viscosity_walls,
+        wall_separation=num.wall_separation,
         density_diffusion=num.density_diffusion,
         mass_modification=num.mass_modification, background_pressure=num.background_pressure,
         cfl=num.cfl, cfl_force=num.cfl_force, cfl_viscous=num.cfl_viscous,

@@ -158,6 +158,7 @@ class Solver:
         self.sgs = params.sgs
         self.av = params.artificial_viscosity > 0.0
         self.av_walls = params.artificial_viscosity_walls  # fluid-wall pairs too (compile-time)
+        self.wall_free = params.wall_separation == "free" and bool(np.any(particles.kind == WALL))
         self.mass_mod = params.mass_modification if self.n_phases > 1 else "none"
         self.remove_escaped = tuple(params.remove_escaped)
         # deleted light particles per phase and reason (REMOVAL_REASONS): driven into a wall layer,
@@ -507,6 +508,18 @@ class Solver:
             self._continuity_pair(acc, j, self.state.v[j], r, r2)  # v_b zero for (static) walls
 
     @ti.func
+    def _wall_stretches(self, wall, p_fluid, d, p_floor):
+        """Whether a pair enters Eq. 6 (numerics.wall_separation): always, except with 'free' a wall pair
+        whose ends move apart (d = v_ab . grad_a W_ab < 0) while the fluid end is in tension (p < p_b). A wall
+        pushes and never pulls in the momentum sum, so nothing would stop such a particle's density falling
+        by the wall's whole share of its support as it leaves the wall (about half of rho0 from a plane wall)."""
+        out = True
+        if ti.static(self.wall_free):
+            if wall and d < 0.0 and p_fluid < p_floor:
+                out = False
+        return out
+
+    @ti.func
     def _continuity_pair(self, acc: ti.template(), j, v_b, rm, r2):
         m_b, rho_b, p_b, mu_b, wall, visc = self._neighbour(acc, j)
         gradW = self.grad_w(acc, rm, r2)
@@ -514,12 +527,13 @@ class Solver:
         if ti.static(self.mass_mod != "none"):
             if not wall and self.phase_of(j) != acc.k:
                 m_c = self._cross_phase_mass(acc.rho, m_b, rho_b)
-        if ti.static(self.continuity == "eq6"):
-            acc.drho += terms.continuity_eq6(m_c, acc.v - v_b, gradW)
-        elif ti.static(self.continuity == "eq5"):
-            acc.drho += terms.continuity_eq5(m_c, v_b, gradW)
-        else:
-            acc.drho += terms.continuity_volume(acc.rho, m_b / rho_b, acc.v - v_b, gradW)
+        if self._wall_stretches(wall, acc.p, (acc.v - v_b).dot(gradW), acc.p_floor):
+            if ti.static(self.continuity == "eq6"):
+                acc.drho += terms.continuity_eq6(m_c, acc.v - v_b, gradW)
+            elif ti.static(self.continuity == "eq5"):
+                acc.drho += terms.continuity_eq5(m_c, v_b, gradW)
+            else:
+                acc.drho += terms.continuity_volume(acc.rho, m_b / rho_b, acc.v - v_b, gradW)
         if ti.static(self.dd):
             same = not wall
             if ti.static(self.n_phases > 1):
@@ -567,6 +581,12 @@ class Solver:
             if fi or fj:
                 gradW = self.grad_w(acc, r, r2)
                 d = (acc.v - s.v[j]).dot(gradW)  # the same from b: both signs turn
+                if ti.static(self.wall_free):
+                    if not (fi and fj):  # one end is not fluid: a wall, or an inflow or outflow particle
+                        is_wall = s.kind[i] == WALL or s.kind[j] == WALL
+                        p_fluid = ti.select(fi, acc.p, s.p[j])
+                        if not self._wall_stretches(is_wall, p_fluid, d, acc.p_floor):
+                            d = 0.0
                 kj = self.phase_of(j)
                 if ti.static(self.mass_mod == "none" and not self.dd and not self.sgs):
                     # Eq. 6 alone: each mass looked up only for the end that moves (looking up both

@@ -1,6 +1,7 @@
 """The short-range wall force (numerics.wall_repulsion): its size, its reach, and that it stops a
 particle the wall pressure lets through."""
 import numpy as np
+import pytest
 
 from sph_taichi.config import scene_from_dict
 from sph_taichi.params import derive
@@ -255,3 +256,46 @@ def test_clearance_survives_the_stage_switch(ti32):
     np.testing.assert_allclose(sd, sd_ref, atol=1e-4 * sim.params.dx)
     np.testing.assert_allclose(normal, n_ref, atol=1e-4)
     assert np.all(sd < 0)
+
+
+def leave_the_floor(separation: str, pair_walk: str, v0: float = 1.0):
+    """One water particle 0.5 dx above the floor moving straight up at v0, without gravity: its density
+    once it is beyond the floor's support."""
+    scene = scene_from_dict({
+        "dim": 2, "domain": {"min": [0, 0], "max": [0.16, 0.16]}, "gravity": [0.0, 0.0],
+        "phases": [{"name": "water", "rho0": 1000.0, "mu": 1e-3}],
+        "solids": [{"type": "tank", "min": [0, 0], "size": [0.16, 0.16]}],
+        "fluids": [{"phase": "water", "min": [0.07, 0.0], "size": [0.01, 0.01]}],
+        "numerics": {"dx": 0.01, "t_end": 1.0, "u_ref": 1.0, "precision": "f64", "artificial_viscosity": 0.0,
+                     "wall_separation": separation},
+        "runtime": {"pair_walk": pair_walk},
+    })
+    params = derive(scene)
+    particles = build_particles(scene, params)
+    i = np.flatnonzero(particles.kind == FLUID)
+    assert i.size == 1
+    particles.v[i[0]] = [0.0, v0]
+    sim = Simulation(scene, params, particles)
+    rho = []
+    while True:
+        dt, _ = sim.solver.next_dt()
+        sim.solver.step(dt)
+        snap = sim.snapshot()
+        k = np.flatnonzero(snap["kind"] == FLUID)[0]
+        rho.append(float(snap["rho"][k]))
+        if snap["x"][k][1] > 0.5 * params.dx + params.support + params.dx:  # clear of the floor's support
+            return np.array(rho) / 1000.0, snap["v"][k]
+
+
+@pytest.mark.parametrize("pair_walk", ["gather", "once"])
+def test_a_particle_leaving_a_wall_in_tension_keeps_its_density_with_wall_separation_free(ti64, pair_walk):
+    stretch, v_stretch = leave_the_floor("stretch", pair_walk)
+    free, v_free = leave_the_floor("free", pair_walk)
+    # Eq. 6 as it stands: the floor's share of the support goes with it (0.789 rho0 here; nothing pulls it
+    # back, since wall pairs never pull in the momentum sum)
+    assert stretch[-1] < 0.85
+    # free: the floor stretches it only while its pressure is not below zero, i.e. in its first step
+    # (taken at rho0), and after it the density stays where that step left it
+    assert stretch[0] == pytest.approx(free[0], rel=1e-12) and free[0] > 0.98
+    assert free.min() > free[0] - 1e-4
+    assert v_free[1] > 0.5  # it did leave

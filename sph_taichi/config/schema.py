@@ -253,6 +253,16 @@ class Numerics(Strict):
         "physical no-slip viscosity (Eq. 9 with the mirrored velocity) stays. Compiled out when false. "
         "configs/dam_break.yaml sets false; the other shipped configs keep the default (the obstacle scenes "
         "and the 8 cm stepped channel, run both ways, gained nothing against their data: docs/validation.md).")
+    wall_separation: Literal["stretch", "free"] = Field(
+        "stretch", description="How a fluid particle that moves away from a wall changes its density in the "
+        "continuity sum. stretch: Eq. 6 as for any pair, so a particle leaving a wall loses the wall's share of its "
+        "support (0.21 rho0 for a lone particle half a spacing above a plane floor at h/dx 1.3, tests/test_walls.py; "
+        "more where fluid also leaves it), and since the wall pairs of the momentum sum never pull (pressures "
+        "floored at the background pressure) only its fluid neighbours can hold it back. free: "
+        "a wall pair whose ends move apart while the fluid end is in tension (p below the background pressure) "
+        "is left out of the continuity sum, so the wall neither pulls nor stretches it; a detaching particle "
+        "keeps at least the density of zero pressure, less what its fluid neighbours take. Compiled out with "
+        "stretch (docs/validation.md, section two_phase).")
     mass_modification: Literal["none", "cross", "light"] = Field(
         "none", description="Mass in cross-phase pairs of the continuity sum: none (m_b), cross (rho_a V_b "
         "for every cross-phase pair, physics.md's minimal reading of the paper), or light (min(m_b, "
