@@ -30,7 +30,8 @@ numerics:
   # h/dx stays 1.3 although the cubic spline pairs here (22 to 27 % of the water with another particle
   # within 0.5 dx in the collapse; 1.2: 0.4 to 4.8 %): at 1.2 a film particle leaving the far wall
   # expanded to 0.498 rho0 and stopped the run at t = 0.347 s, and density diffusion 0.1 got it to 1 s
-  # only with free-surface densities down to 0.515 rho0 (docs/validation.md, two_phase)
+  # only with free-surface densities down to 0.515 rho0; numerics.wall_separation: free got it to 1 s but
+  # moved the front ahead of the converged one (docs/validation.md, two_phase)
   h_over_dx: 1.3
   t_end: 1.0
 output:

@@ -258,11 +258,13 @@ class Numerics(Strict):
         "continuity sum. stretch: Eq. 6 as for any pair, so a particle leaving a wall loses the wall's share of its "
         "support (0.21 rho0 for a lone particle half a spacing above a plane floor at h/dx 1.3, tests/test_walls.py; "
         "more where fluid also leaves it), and since the wall pairs of the momentum sum never pull (pressures "
-        "floored at the background pressure) only its fluid neighbours can hold it back. free: "
-        "a wall pair whose ends move apart while the fluid end is in tension (p below the background pressure) "
-        "is left out of the continuity sum, so the wall neither pulls nor stretches it; a detaching particle "
-        "keeps at least the density of zero pressure, less what its fluid neighbours take. Compiled out with "
-        "stretch (docs/validation.md, section two_phase).")
+        "floored at the background pressure) only its fluid neighbours can hold it back. free: a wall pair whose "
+        "ends move apart while the fluid end is in tension (p below the background pressure) is left out of the "
+        "continuity sum, so a detaching particle keeps the density of zero pressure. It is not consistent: near a "
+        "wall the pairs that approach still count and those that part do not, and in the dam break (h/dx 1.2) the "
+        "front ran 1.9 and 3.9 dx ahead of the converged front at a/dx = 40 and 73 (error_ref 2.1 and 2.3 % "
+        "against 0.73 and 0.53 %). No shipped config uses it (docs/validation.md, section two_phase). Compiled "
+        "out with stretch.")
     mass_modification: Literal["none", "cross", "light"] = Field(
         "none", description="Mass in cross-phase pairs of the continuity sum: none (m_b), cross (rho_a V_b "
         "for every cross-phase pair, physics.md's minimal reading of the paper), or light (min(m_b, "
