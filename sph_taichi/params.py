@@ -82,7 +82,7 @@ class Params:
     light_passes: str = "auto"     # runtime.light_passes: serial, parallel or auto (Solver decides)
     pair_walk: str = "auto"        # runtime.pair_walk: gather, once or auto (Solver decides)
     artificial_viscosity_walls: bool = True  # numerics.artificial_viscosity_walls: fluid-wall pairs in it
-    wall_separation: str = "stretch"  # numerics.wall_separation: or "free" (Eq. 6 without separating wall pairs in tension)
+    wall_separation: str = "stretch"  # numerics.wall_separation, or "free" (no parting wall pairs in tension)
     air_refill: dict | None = None  # {"every": N steps, "phase": index, "lo": [...], "hi": [...]} or None
     air_prune: dict | None = None   # {"every": N steps, "phase": index, "beyond": distance in m} or None
 
