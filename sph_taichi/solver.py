@@ -511,8 +511,10 @@ class Solver:
     def _wall_stretches(self, wall, p_fluid, d, p_floor):
         """Whether a pair enters Eq. 6 (numerics.wall_separation): always, except with 'free' a wall pair
         whose ends move apart (d = v_ab . grad_a W_ab < 0) while the fluid end is in tension (p < p_b). A wall
-        pushes and never pulls in the momentum sum, so nothing would stop such a particle's density falling
-        by the wall's whole share of its support as it leaves the wall (about half of rho0 from a plane wall)."""
+        pushes and never pulls in the momentum sum, so only fluid neighbours stop such a particle's density
+        falling by the wall's share of its support as it leaves the wall (0.21 rho0 for a lone particle leaving
+        a floor, tests/test_walls.py). One-sided, and so not consistent: it biases flows along walls
+        (docs/validation.md).
         out = True
         if ti.static(self.wall_free):
             if wall and d < 0.0 and p_fluid < p_floor:
