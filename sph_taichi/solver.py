@@ -514,7 +514,7 @@ class Solver:
         pushes and never pulls in the momentum sum, so only fluid neighbours stop such a particle's density
         falling by the wall's share of its support as it leaves the wall (0.21 rho0 for a lone particle leaving
         a floor, tests/test_walls.py). One-sided, and so not consistent: it biases flows along walls
-        (docs/validation.md).
+        (docs/validation.md)."""
         out = True
         if ti.static(self.wall_free):
             if wall and d < 0.0 and p_fluid < p_floor:
