@@ -508,18 +508,14 @@ class Solver:
             self._continuity_pair(acc, j, self.state.v[j], r, r2)  # v_b zero for (static) walls
 
     @ti.func
-    def _wall_stretches(self, wall, p_fluid, d, p_floor):
-        """Whether a pair enters Eq. 6 (numerics.wall_separation): always, except with 'free' a wall pair
-        whose ends move apart (d = v_ab . grad_a W_ab < 0) while the fluid end is in tension (p < p_b). A wall
-        pushes and never pulls in the momentum sum, so only fluid neighbours stop such a particle's density
-        falling by the wall's share of its support as it leaves the wall (0.21 rho0 for a lone particle leaving
-        a floor, tests/test_walls.py). One-sided, and so not consistent: it biases flows along walls
-        (docs/validation.md)."""
-        out = True
-        if ti.static(self.wall_free):
-            if wall and d < 0.0 and p_fluid < p_floor:
-                out = False
-        return out
+    def _parts_in_tension(self, wall, p_fluid, d, p_floor):
+        """numerics.wall_separation free: whether a pair stays out of Eq. 6, i.e. a wall pair whose ends move
+        apart (d = v_ab . grad_a W_ab < 0) while the fluid end is in tension (p < p_b). A wall pushes and never
+        pulls in the momentum sum, so only fluid neighbours stop such a particle's density falling by the
+        wall's share of its support as it leaves the wall (0.21 rho0 for a lone particle leaving a floor,
+        tests/test_walls.py). One-sided, and so not consistent: it biases flows along walls
+        (docs/validation.md). Called only where ti.static(self.wall_free)."""
+        return wall and d < 0.0 and p_fluid < p_floor
 
     @ti.func
     def _continuity_pair(self, acc: ti.template(), j, v_b, rm, r2):
@@ -529,7 +525,10 @@ class Solver:
         if ti.static(self.mass_mod != "none"):
             if not wall and self.phase_of(j) != acc.k:
                 m_c = self._cross_phase_mass(acc.rho, m_b, rho_b)
-        if self._wall_stretches(wall, acc.p, (acc.v - v_b).dot(gradW), acc.p_floor):
+        enters = True
+        if ti.static(self.wall_free):
+            enters = not self._parts_in_tension(wall, acc.p, (acc.v - v_b).dot(gradW), acc.p_floor)
+        if enters:
             if ti.static(self.continuity == "eq6"):
                 acc.drho += terms.continuity_eq6(m_c, acc.v - v_b, gradW)
             elif ti.static(self.continuity == "eq5"):
@@ -587,7 +586,7 @@ class Solver:
                     if not (fi and fj):  # one end is not fluid: a wall, or an inflow or outflow particle
                         is_wall = s.kind[i] == WALL or s.kind[j] == WALL
                         p_fluid = ti.select(fi, acc.p, s.p[j])
-                        if not self._wall_stretches(is_wall, p_fluid, d, acc.p_floor):
+                        if self._parts_in_tension(is_wall, p_fluid, d, acc.p_floor):
                             d = 0.0
                 kj = self.phase_of(j)
                 if ti.static(self.mass_mod == "none" and not self.dd and not self.sgs):
