@@ -82,7 +82,9 @@ class Params:
     light_passes: str = "auto"     # runtime.light_passes: serial, parallel or auto (Solver decides)
     pair_walk: str = "auto"        # runtime.pair_walk: gather, once or auto (Solver decides)
     artificial_viscosity_walls: bool = True  # numerics.artificial_viscosity_walls: fluid-wall pairs in it
-    wall_separation: str = "stretch"  # numerics.wall_separation, or "free" (no parting wall pairs in tension)
+    wall_separation: str = "stretch"  # numerics.wall_separation, "free" (no parting wall pairs in tension) or
+    # "isolated" (free only below the fluid share numerics.isolated_share)
+    isolated_share: float = 0.5
     air_refill: dict | None = None  # {"every": N steps, "phase": index, "lo": [...], "hi": [...]} or None
     air_prune: dict | None = None   # {"every": N steps, "phase": index, "beyond": distance in m} or None
 
@@ -224,6 +226,7 @@ def derive(scene: Scene, stage: str | None = None) -> Params:
         artificial_viscosity=num.artificial_viscosity,
         artificial_viscosity_walls=num.artificial_viscosity_walls,
         wall_separation=num.wall_separation,
+        isolated_share=num.isolated_share,
         density_diffusion=num.density_diffusion,
         mass_modification=num.mass_modification, background_pressure=num.background_pressure,
         cfl=num.cfl, cfl_force=num.cfl_force, cfl_viscous=num.cfl_viscous,

@@ -158,7 +158,11 @@ class Solver:
         self.sgs = params.sgs
         self.av = params.artificial_viscosity > 0.0
         self.av_walls = params.artificial_viscosity_walls  # fluid-wall pairs too (compile-time)
-        self.wall_free = params.wall_separation == "free" and bool(np.any(particles.kind == WALL))
+        any_wall = bool(np.any(particles.kind == WALL))
+        # numerics.wall_separation: free (every fluid particle) or isolated (only those whose fluid share of
+        # the kernel support, from the momentum walk of the step before, is below numerics.isolated_share)
+        self.wall_free = params.wall_separation in ("free", "isolated") and any_wall
+        self.wall_isolated = params.wall_separation == "isolated" and any_wall
         self.mass_mod = params.mass_modification if self.n_phases > 1 else "none"
         self.remove_escaped = tuple(params.remove_escaped)
         # deleted light particles per phase and reason (REMOVAL_REASONS): driven into a wall layer,
@@ -204,7 +208,7 @@ class Solver:
 
         self.serial_light = serial_light_passes(params.light_passes, self.capacity)
         self.state = ParticleState(dim, self.capacity, real, self.n_phases, sgs=self.sgs, clearance=self.clear,
-                                   shifting=self.shift)
+                                   shifting=self.shift, fluid_share=self.wall_isolated)
         lo = np.minimum(particles.x.min(axis=0), params.domain_lo) if n else np.array(params.domain_lo)
         hi = np.maximum(particles.x.max(axis=0), params.domain_hi) if n else np.array(params.domain_hi)
         self.cell_min = params.support + params.link_cell_skin * params.h
@@ -242,7 +246,7 @@ class Solver:
              "p_b": real, "dt": real, "skin": real, "c0": real,
              "alpha_c0_h": real, "delta_c0_h": real, "inv_c02": real, "dx": real,
              "in_x0": real, "in_x1": real, "out_x0": real, "out_x1": real, "rep2": real, "clear": real,
-             "shift_Ah": real, "shift_u": real},
+             "shift_Ah": real, "shift_u": real, "isolated_share": real},
             shape=())
         self.ph = ti.Struct.field(
             {"rho0": real, "mass": real, "B": real, "gamma": real, "inv_gamma": real, "mu": real,
@@ -291,6 +295,7 @@ class Solver:
         m.rep2 = (P.wall_repulsion * P.dx) ** 2
         m.clear = P.wall_clearance * P.dx
         m.shift_Ah = P.shifting * P.h
+        m.isolated_share = P.isolated_share
         if P.inflow is not None:
             m.in_x0, m.in_x1 = P.inflow["lo"][0], P.inflow["hi"][0]
         if P.outflow is not None:
@@ -388,7 +393,24 @@ class Solver:
                          # wall clearance: distance to the solid's surface and the normal there
                          sd=BIG, nrm=zero, half_dx=0.5 * P.dx,
                          # particle shifting: grad C and div r over the own phase and the walls
-                         grad_c=zero, div_r=0.0, inv_w_dx=1.0 / self.kernel.f(P.dx * P.inv_h))
+                         grad_c=zero, div_r=0.0, inv_w_dx=1.0 / self.kernel.f(P.dx * P.inv_h),
+                         # numerics.wall_separation isolated: the fluid share of the support being summed
+                         # (momentum walk) and the one of the step before (continuity walk)
+                         fluid_share=0.0, share=self._share_of(i), isolated_share=P.isolated_share)
+
+    @ti.func
+    def _share_of(self, i):
+        """Particle i's fluid share of the kernel support from the last momentum walk (wall_separation
+        isolated), 1 where it is not kept."""
+        out = ti.cast(1.0, self.real)
+        if ti.static(self.wall_isolated):
+            out = self.state.fluid_share[i]
+        return out
+
+    @ti.func
+    def _self_share(self, i):
+        """Particle i's own part of its fluid share of the support, V_a W(0)."""
+        return self.ph[self.phase_of(i)].mass / self.state.rho[i] * self.prm[None].alpha * self.kernel.f(0.0)
 
     @ti.func
     def _own_like(self, acc: ti.template(), j):
@@ -408,6 +430,9 @@ class Solver:
         out.m = self.ph[k].mass
         out.a = ti.Vector.zero(self.real, self.dim)
         out.wall_fraction = 0.0
+        if ti.static(self.wall_isolated):
+            out.fluid_share = 0.0
+            out.share = s.fluid_share[j]
         if ti.static(self.clear):
             out.sd = BIG
             out.nrm = ti.Vector.zero(self.real, self.dim)
@@ -508,14 +533,20 @@ class Solver:
             self._continuity_pair(acc, j, self.state.v[j], r, r2)  # v_b zero for (static) walls
 
     @ti.func
-    def _parts_in_tension(self, wall, p_fluid, d, p_floor):
+    def _parts_in_tension(self, wall, p_fluid, d, p_floor, share, isolated_share):
         """numerics.wall_separation free: whether a pair stays out of Eq. 6, i.e. a wall pair whose ends move
         apart (d = v_ab . grad_a W_ab < 0) while the fluid end is in tension (p < p_b). A wall pushes and never
         pulls in the momentum sum, so only fluid neighbours stop such a particle's density falling by the
         wall's share of its support as it leaves the wall (0.21 rho0 for a lone particle leaving a floor,
         tests/test_walls.py). One-sided, and so not consistent: it biases flows along walls
-        (docs/validation.md). Called only where ti.static(self.wall_free)."""
-        return wall and d < 0.0 and p_fluid < p_floor
+        (docs/validation.md). With isolated, only for a fluid end whose fluid share of the support (the
+        last momentum walk's sum_b V_b W_ab over its fluid neighbours and itself) is below
+        numerics.isolated_share: a drop or a film with few neighbours, not the bulk along a wall.
+        Called only where ti.static(self.wall_free)."""
+        out = wall and d < 0.0 and p_fluid < p_floor
+        if ti.static(self.wall_isolated):
+            out = out and share < isolated_share
+        return out
 
     @ti.func
     def _continuity_pair(self, acc: ti.template(), j, v_b, rm, r2):
@@ -527,7 +558,8 @@ class Solver:
                 m_c = self._cross_phase_mass(acc.rho, m_b, rho_b)
         enters = True
         if ti.static(self.wall_free):
-            enters = not self._parts_in_tension(wall, acc.p, (acc.v - v_b).dot(gradW), acc.p_floor)
+            enters = not self._parts_in_tension(wall, acc.p, (acc.v - v_b).dot(gradW), acc.p_floor, acc.share,
+                                                acc.isolated_share)
         if enters:
             if ti.static(self.continuity == "eq6"):
                 acc.drho += terms.continuity_eq6(m_c, acc.v - v_b, gradW)
@@ -586,7 +618,10 @@ class Solver:
                     if not (fi and fj):  # one end is not fluid: a wall, or an inflow or outflow particle
                         is_wall = s.kind[i] == WALL or s.kind[j] == WALL
                         p_fluid = ti.select(fi, acc.p, s.p[j])
-                        if self._parts_in_tension(is_wall, p_fluid, d, acc.p_floor):
+                        share = acc.share
+                        if ti.static(self.wall_isolated):
+                            share = ti.select(fi, acc.share, s.fluid_share[j])
+                        if self._parts_in_tension(is_wall, p_fluid, d, acc.p_floor, share, acc.isolated_share):
                             d = 0.0
                 kj = self.phase_of(j)
                 if ti.static(self.mass_mod == "none" and not self.dd and not self.sgs):
@@ -864,6 +899,9 @@ class Solver:
         if ti.static(self.escape_test):
             if wall:
                 acc.wall_fraction += acc.volume * acc.alpha_g * self.kernel.f(ti.sqrt(r2) * acc.inv_h) * acc.h
+        if ti.static(self.wall_isolated):
+            if not wall:  # any fluid, inflow or outflow neighbour, of any phase
+                acc.fluid_share += m_b / rho_b * acc.alpha_g * acc.h * self.kernel.f(ti.sqrt(r2) * acc.inv_h)
 
     @ti.func
     def _clearance_pair(self, acc: ti.template(), j, r):
@@ -981,6 +1019,10 @@ class Solver:
                 acc.div_r -= V_b * rg
                 s.grad_c[j] = s.grad_c[j] - V_a * g
                 self.div_r[j] = self.div_r[j] - V_a * rg
+        if ti.static(self.wall_isolated):  # V_b W_ab to a's fluid share, V_a W_ab to b's
+            w = acc.alpha_g * acc.h * self.kernel.f(ti.sqrt(r2) * acc.inv_h)
+            acc.fluid_share += m_b / rho_b * w
+            s.fluid_share[j] = s.fluid_share[j] + acc.m / acc.rho * w
 
     @ti.func
     def _add_sums(self, i, acc: ti.template()):
@@ -990,6 +1032,8 @@ class Solver:
         s.a[i] = s.a[i] + acc.a
         if ti.static(self.escape_test):
             self.wall_frac[i] = self.wall_frac[i] + acc.wall_fraction
+        if ti.static(self.wall_isolated):
+            s.fluid_share[i] = s.fluid_share[i] + acc.fluid_share
         if ti.static(self.clear):
             if self._nearer(acc.sd, acc.nrm, s.wall_sd[i], s.wall_n[i]):
                 s.wall_sd[i] = acc.sd
@@ -1013,6 +1057,8 @@ class Solver:
                 s.a[i] = g
                 if ti.static(self.escape_test):
                     self.wall_frac[i] = 0.0
+                if ti.static(self.wall_isolated):
+                    s.fluid_share[i] = self._self_share(i)
                 if ti.static(self.clear):
                     s.wall_sd[i] = BIG
                     s.wall_n[i] = ti.Vector.zero(self.real, self.dim)
@@ -1058,6 +1104,8 @@ class Solver:
                 acc = self._own(i)
                 self.cells.for_each_neighbor(i, s.x[i], s.x, self._momentum_task, acc)
                 s.a[i] = acc.a + g
+                if ti.static(self.wall_isolated):
+                    s.fluid_share[i] = self._self_share(i) + acc.fluid_share
                 if ti.static(self.clear):
                     s.wall_sd[i] = acc.sd
                     s.wall_n[i] = acc.nrm

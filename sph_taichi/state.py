@@ -52,12 +52,13 @@ class ParticleState:
     v_ghost  for no-slip wall particles: the mirrored velocity the viscous terms see
     phase, kind, slip, id   integer tags
     mu_t     sub-grid viscosity (only with SGS)
+    fluid_share  sum_b V_b W_ab over the fluid neighbours and itself (only with wall_separation isolated)
     rho_w, p_w, v_ghost_k   wall density, pressure and mirror velocity as seen by each phase
              (only with more than one phase)
     """
 
     def __init__(self, dim: int, capacity: int, real, n_phases: int, *, sgs: bool = False,
-                 clearance: bool = False, shifting: bool = False):
+                 clearance: bool = False, shifting: bool = False, fluid_share: bool = False):
         self.dim = dim
         self.capacity = capacity
         self.real = real
@@ -84,6 +85,9 @@ class ParticleState:
         # particle shifting: grad C, faded out near a free surface, from the momentum walk to the
         # kick of the same step (not reordered: it never outlives a binning)
         self.grad_c = vec() if shifting else None
+        # numerics.wall_separation isolated: sum_b V_b W_ab over a fluid particle's fluid neighbours and
+        # itself, from the momentum walk to the next step's continuity walk (so it is reordered)
+        self.fluid_share = sca() if fluid_share else None
         # fields that persist across the reorder, each with a scratch twin; the continuity walk
         # runs before the wall pass, so the wall values it reads must move with their particles.
         # The acceleration does not: the first kick reads it before the binning and the momentum
@@ -95,6 +99,8 @@ class ParticleState:
             persistent += [self.rho_w, self.v_ghost_k] if sgs else [self.rho_w]
         if clearance:
             persistent += [self.wall_sd, self.wall_n]
+        if fluid_share:
+            persistent.append(self.fluid_share)
         # one scratch field per field type, shared by every field of that type: the reorder
         # permutes the fields one after another through it
         scratch = {}
@@ -163,6 +169,8 @@ class ParticleState:
             put(self.rho_w, np.zeros((n, self.n_phases)), real_np, (self.n_phases,))
             put(self.p_w, np.zeros((n, self.n_phases)), real_np, (self.n_phases,))
             put(self.v_ghost_k, np.zeros((n, self.n_phases, self.dim)), real_np, (self.n_phases, self.dim))
+        if self.fluid_share is not None:  # not isolated until a momentum walk has summed it
+            put(self.fluid_share, np.ones(n), real_np)
         if self.wall_sd is not None:
             if "wall_sdf" not in arrays:
                 raise ValueError("wall clearance is on but the particle set carries no wall surface frame")

@@ -258,14 +258,15 @@ def test_clearance_survives_the_stage_switch(ti32):
     assert np.all(sd < 0)
 
 
-def leave_the_floor(separation: str, pair_walk: str, v0: float = 1.0):
-    """One water particle 0.5 dx above the floor moving straight up at v0, without gravity: its density
-    once it is beyond the floor's support."""
+def leave_the_floor(separation: str, pair_walk: str, v0: float = 1.0, size: int = 1):
+    """A size x size block of water particles, the lowest row 0.5 dx above the floor, moving straight up at
+    v0 without gravity: the densities of its particles (in id order) at every step until all are beyond the
+    floor's support, and the velocity of the first one then."""
     scene = scene_from_dict({
         "dim": 2, "domain": {"min": [0, 0], "max": [0.16, 0.16]}, "gravity": [0.0, 0.0],
         "phases": [{"name": "water", "rho0": 1000.0, "mu": 1e-3}],
         "solids": [{"type": "tank", "min": [0, 0], "size": [0.16, 0.16]}],
-        "fluids": [{"phase": "water", "min": [0.07, 0.0], "size": [0.01, 0.01]}],
+        "fluids": [{"phase": "water", "min": [0.07, 0.0], "size": [0.01 * size, 0.01 * size]}],
         "numerics": {"dx": 0.01, "t_end": 1.0, "u_ref": 1.0, "precision": "f64", "artificial_viscosity": 0.0,
                      "wall_separation": separation},
         "runtime": {"pair_walk": pair_walk},
@@ -273,24 +274,26 @@ def leave_the_floor(separation: str, pair_walk: str, v0: float = 1.0):
     params = derive(scene)
     particles = build_particles(scene, params)
     i = np.flatnonzero(particles.kind == FLUID)
-    assert i.size == 1
-    particles.v[i[0]] = [0.0, v0]
+    assert i.size == size * size
+    particles.v[i] = [0.0, v0]
     sim = Simulation(scene, params, particles)
     rho = []
     while True:
         dt, _ = sim.solver.next_dt()
         sim.solver.step(dt)
         snap = sim.snapshot()
-        k = np.flatnonzero(snap["kind"] == FLUID)[0]
-        rho.append(float(snap["rho"][k]))
-        if snap["x"][k][1] > 0.5 * params.dx + params.support + params.dx:  # clear of the floor's support
-            return np.array(rho) / 1000.0, snap["v"][k]
+        k = np.flatnonzero(snap["kind"] == FLUID)
+        k = k[np.argsort(snap["id"][k])]
+        rho.append(snap["rho"][k].astype(np.float64))
+        if snap["x"][k, 1].min() > 0.5 * params.dx + params.support + params.dx:  # clear of the floor's support
+            return np.array(rho) / 1000.0, snap["v"][k[0]]
 
 
 @pytest.mark.parametrize("pair_walk", ["gather", "once"])
 def test_a_particle_leaving_a_wall_in_tension_keeps_its_density_with_wall_separation_free(ti64, pair_walk):
     stretch, v_stretch = leave_the_floor("stretch", pair_walk)
     free, v_free = leave_the_floor("free", pair_walk)
+    stretch, free = stretch[:, 0], free[:, 0]
     # Eq. 6 as it stands: the floor's share of the support goes with it (0.789 rho0 here; nothing pulls it
     # back, since wall pairs never pull in the momentum sum)
     assert stretch[-1] < 0.85
@@ -299,3 +302,17 @@ def test_a_particle_leaving_a_wall_in_tension_keeps_its_density_with_wall_separa
     assert stretch[0] == pytest.approx(free[0], rel=1e-12) and free[0] > 0.98
     assert free.min() > free[0] - 1e-4
     assert v_free[1] > 0.5  # it did leave
+
+
+@pytest.mark.parametrize("pair_walk", ["gather", "once"])
+def test_wall_separation_isolated_frees_a_lone_particle_and_leaves_a_block_to_eq6(ti64, pair_walk):
+    # a lone particle (fluid share 0.32 at h/dx 1.2, below numerics.isolated_share 0.5) is freed as with free
+    lone, _ = leave_the_floor("isolated", pair_walk)
+    lone_free, _ = leave_the_floor("free", pair_walk)
+    np.testing.assert_allclose(lone, lone_free, rtol=1e-12)
+    # a 3 x 3 block (shares 0.6 to 0.95) is not: Eq. 6 as with stretch, while free keeps its density
+    block, _ = leave_the_floor("isolated", pair_walk, size=3)
+    block_stretch, _ = leave_the_floor("stretch", pair_walk, size=3)
+    block_free, _ = leave_the_floor("free", pair_walk, size=3)
+    np.testing.assert_allclose(block, block_stretch, rtol=1e-12)
+    assert block_stretch.min() < 0.9 < block_free.min()  # 0.856 and 0.989 (its lowest row as it parts)

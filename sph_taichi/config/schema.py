@@ -253,7 +253,7 @@ class Numerics(Strict):
         "physical no-slip viscosity (Eq. 9 with the mirrored velocity) stays. Compiled out when false. "
         "configs/dam_break.yaml sets false; the other shipped configs keep the default (the obstacle scenes "
         "and the 8 cm stepped channel, run both ways, gained nothing against their data: docs/validation.md).")
-    wall_separation: Literal["stretch", "free"] = Field(
+    wall_separation: Literal["stretch", "free", "isolated"] = Field(
         "stretch", description="How a fluid particle that moves away from a wall changes its density in the "
         "continuity sum. stretch: Eq. 6 as for any pair, so a particle leaving a wall loses the wall's share of its "
         "support (0.21 rho0 for a lone particle half a spacing above a plane floor at h/dx 1.3, tests/test_walls.py; "
@@ -263,8 +263,15 @@ class Numerics(Strict):
         "continuity sum, so a detaching particle keeps the density of zero pressure. It is not consistent: near a "
         "wall the pairs that approach still count and those that part do not, and in the dam break (h/dx 1.2) the "
         "front ran 1.9 and 3.9 dx ahead of the converged front at a/dx = 40 and 73 (error_ref 2.1 and 2.3 % "
-        "against 0.73 and 0.53 %). No shipped config uses it (docs/validation.md, section two_phase). Compiled "
-        "out with stretch.")
+        "against 0.73 and 0.53 %). No shipped config uses it (docs/validation.md, section two_phase). isolated: "
+        "free only for a particle whose fluid share of the support (sum of V_b W_ab over its fluid neighbours and "
+        "itself, from the step before) is below numerics.isolated_share: drops and films with few neighbours, "
+        "not the bulk along a wall. Compiled out with stretch.")
+    isolated_share: float = Field(
+        0.5, gt=0.0, lt=1.0, description="With numerics.wall_separation isolated: the fluid share of the kernel "
+        "support below which a particle counts as isolated (1 in the bulk; at h/dx 1.2 with the cubic spline "
+        "0.32 for a lone particle, 0.44 for a pair and about 0.57 in a film one particle thick). Not used "
+        "otherwise.")
     mass_modification: Literal["none", "cross", "light"] = Field(
         "none", description="Mass in cross-phase pairs of the continuity sum: none (m_b), cross (rho_a V_b "
         "for every cross-phase pair, physics.md's minimal reading of the paper), or light (min(m_b, "
