@@ -27,12 +27,13 @@ fluids:
     size: [0.146, 0.292]
 numerics:
   dx: 0.002
-  # h/dx stays 1.3 although the cubic spline pairs here (22 to 27 % of the water with another particle
-  # within 0.5 dx in the collapse; 1.2: 0.4 to 4.8 %): at 1.2 a film particle leaving the far wall
-  # expanded to 0.498 rho0 and stopped the run at t = 0.347 s, and density diffusion 0.1 got it to 1 s
-  # only with free-surface densities down to 0.515 rho0; numerics.wall_separation: free got it to 1 s but
-  # moved the front ahead of the converged one (docs/validation.md, two_phase)
-  h_over_dx: 1.3
+  # h/dx 1.2 as in the dam break (1.3 pairs here: 22 to 27 % of the water with another particle within
+  # 0.5 dx in the collapse; 1.2: 0.4 to 4.8 %). At 1.2 a film particle leaving the far wall lost the wall's
+  # share of its support through Eq. 6 and stopped the run at t = 0.347 s (0.498 rho0); wall_separation
+  # isolated leaves parting wall pairs out of Eq. 6 for such particles only (fluid share of the support
+  # below 0.5), and the front before the obstacle is the same as with Eq. 6 (docs/validation.md, two_phase)
+  h_over_dx: 1.2
+  wall_separation: isolated
   t_end: 1.0
 output:
   interval: 0.02
