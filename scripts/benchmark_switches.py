@@ -56,6 +56,10 @@ VARIANTS = [
     ("particle shifting", "numerics.shifting=6 (concentration gradient in the momentum walk, shift after the kick; "
      "its sums from both ends of a pair)",
      ["numerics.shifting=6"]),
+    ("wall separation free", "numerics.wall_separation=free (a test per wall pair in the continuity walk)",
+     ["numerics.wall_separation=free"]),
+    ("wall separation isolated", "numerics.wall_separation=isolated (as free, and the fluid share of the support "
+     "summed in the momentum walk, from both ends of a pair)", ["numerics.wall_separation=isolated"]),
     ("f64", "numerics.precision=f64", ["numerics.precision=f64"]),
     ("link cells 2h + 0.1h, 3x3", "numerics.link_cell_reach=1, link_cell_skin=0.1 (the cells before 2026-12-13)",
      ["numerics.link_cell_reach=1", "numerics.link_cell_skin=0.1"]),

@@ -226,7 +226,8 @@ class Numerics(Strict):
         description="Smoothing length over spacing; support is 2h. With the cubic spline, particles pair from "
                     "about 1.3 up where the flow squeezes them: in the dam break's collapse 17 to 27 % of the water "
                     "had another particle within 0.5 dx at 1.3, 0.2 to 2.3 % at 1.2 (docs/benchmarks.md, section "
-                    "h_over_dx). configs/dam_break.yaml and the two-phase obstacle scene set 1.2. Below 1.5 the "
+                    "h_over_dx). configs/dam_break.yaml and both obstacle scenes set 1.2 (the single-phase one with "
+                    "numerics.wall_separation isolated). Below 1.5 the "
                     "lattice sum of the viscous term (Eq. 9) falls short of its continuum value (3.3 % at 1.3, "
                     "9.7 % at 1.2), so viscous flows want 1.5 (configs/poiseuille.yaml).")
     kernel: Literal["cubic_spline", "wendland_c2"] = Field(
@@ -266,7 +267,10 @@ class Numerics(Strict):
         "against 0.73 and 0.53 %). No shipped config uses it (docs/validation.md, section two_phase). isolated: "
         "free only for a particle whose fluid share of the support (sum of V_b W_ab over its fluid neighbours and "
         "itself, from the step before) is below numerics.isolated_share: drops and films with few neighbours, "
-        "not the bulk along a wall. Compiled out with stretch.")
+        "not the bulk along a wall. In the dam break it gives the front of stretch (error_ref 0.731 and 0.526 % "
+        "against 0.730 and 0.526 % at a/dx = 40 and 73), and it lets configs/dam_break_obstacle.yaml run at h/dx "
+        "1.2, which sets it. Compiled out with stretch; with isolated the momentum walk also sums the fluid "
+        "share (one more kernel value per pair, 4 bytes per particle).")
     isolated_share: float = Field(
         0.5, gt=0.0, lt=1.0, description="With numerics.wall_separation isolated: the fluid share of the kernel "
         "support below which a particle counts as isolated (1 in the bulk; at h/dx 1.2 with the cubic spline "
