@@ -1228,6 +1228,8 @@ class Solver:
                         s.kind[slot] = ti.cast(INFLOW, ti.u8)
                         s.slip[slot] = ti.cast(0, ti.u8)
                         s.id[slot] = ti.atomic_add(self.next_id[None], 1)
+                        if ti.static(self.wall_isolated):
+                            s.fluid_share[slot] = 1.0  # not isolated until a momentum walk has summed it
             self.row_cursor[r] = c
 
     # ------------------------------------------------------------------ air refill
@@ -1278,6 +1280,8 @@ class Solver:
                     s.drho[slot] = 0.0
                     if ti.static(self.sgs):
                         s.mu_t[slot] = 0.0
+                    if ti.static(self.wall_isolated):
+                        s.fluid_share[slot] = 1.0  # as for a loaded particle
                     s.phase[slot] = ti.cast(k, ti.u8)
                     s.kind[slot] = ti.cast(FLUID, ti.u8)
                     s.slip[slot] = ti.cast(0, ti.u8)
