@@ -339,6 +339,11 @@ class Solver:
         return r * (acc.alpha_g * self.kernel.df(rl * acc.inv_h) / rl)
 
     @ti.func
+    def w(self, acc: ti.template(), r2):
+        """W_ab for |x_a - x_b|^2 = r2, from a walk's per-particle constants."""
+        return acc.alpha_g * acc.h * self.kernel.f(ti.sqrt(r2) * acc.inv_h)
+
+    @ti.func
     def wall_density(self, j, k):
         """Density of wall particle j as seen by a fluid particle of phase k."""
         out = self.state.rho[j]
@@ -901,7 +906,7 @@ class Solver:
                 acc.wall_fraction += acc.volume * acc.alpha_g * self.kernel.f(ti.sqrt(r2) * acc.inv_h) * acc.h
         if ti.static(self.wall_isolated):
             if not wall:  # any fluid, inflow or outflow neighbour, of any phase
-                acc.fluid_share += m_b / rho_b * acc.alpha_g * acc.h * self.kernel.f(ti.sqrt(r2) * acc.inv_h)
+                acc.fluid_share += m_b / rho_b * self.w(acc, r2)
 
     @ti.func
     def _clearance_pair(self, acc: ti.template(), j, r):
@@ -1020,7 +1025,7 @@ class Solver:
                 s.grad_c[j] = s.grad_c[j] - V_a * g
                 self.div_r[j] = self.div_r[j] - V_a * rg
         if ti.static(self.wall_isolated):  # V_b W_ab to a's fluid share, V_a W_ab to b's
-            w = acc.alpha_g * acc.h * self.kernel.f(ti.sqrt(r2) * acc.inv_h)
+            w = self.w(acc, r2)
             acc.fluid_share += m_b / rho_b * w
             s.fluid_share[j] = s.fluid_share[j] + acc.m / acc.rho * w
 
