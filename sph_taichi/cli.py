@@ -107,7 +107,8 @@ def cmd_run(argv: list[str]) -> int:
     started = time.strftime("%Y-%m-%dT%H:%M:%S")
     folder.write_config(scene_to_dict(scene))
     info = {"scene": name, "config_file": str(args.config), "overrides": overrides, "started": started,
-            "sph_taichi": __version__, "taichi": rt["taichi"], "python": platform.python_version(),
+            "sph_taichi": __version__, "taichi": rt["taichi"],
+            "taichi_frontend": "light" if rt["light_frontend"] else "taichi", "python": platform.python_version(),
             "backend": rt["arch"], "requested_arch": scene.runtime.arch, "threads": rt["threads"],
             "counts": counts, **params.to_dict()}
     folder.write_params(info)

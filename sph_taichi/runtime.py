@@ -1,4 +1,4 @@
-"""Taichi start-up: backend, precision, CPU threads and the offline kernel cache."""
+"""Taichi start-up: backend, precision, CPU threads, the offline kernel cache and a lighter kernel front end."""
 import contextlib
 import io
 import os
@@ -14,6 +14,62 @@ _current: dict | None = None
 # evicted kernels it needed again and recompiled them (tens of seconds each). 1 GiB holds them all;
 # TI_OFFLINE_CACHE_MAX_SIZE_OF_FILES (bytes) overrides it.
 OFFLINE_CACHE_MAX_BYTES = 1 << 30
+
+
+# Taichi's Python front end turns every kernel into IR when a program first calls it, also when the compiled
+# kernel then loads from the offline cache. Two of its habits took a third of that time (a simulation of the
+# test suite's lone-particle scene: 4.0 s to build and step, 2.7 s without them; docs/benchmarks.md, section
+# frontend):
+# - for every statement and expression node it writes an error-message excerpt, the source line with a
+#   caret line under the node's columns wrapped at 80 characters (ASTTransformerContext.get_pos_info), although
+#   the excerpt is read only if that node fails to compile;
+# - it reads and tokenises a ti.func's source file again at every call site it inlines (kernel_impl's
+#   getsourcelines), some 770 times for the 25 kernels of that scene.
+# The light front end writes the excerpt as file, line, function and source line, without the caret line, and
+# reads each function's source once per process. The IR, and so the kernels and the offline cache's keys, are
+# the same (a scene's kernels compiled with Taichi's front end load from the cache with this one). A debug
+# start-up (init_taichi(debug=True)) keeps Taichi's own front end, carets and all. Only for the Taichi minor version it
+# was written against; with any other the front end is left as it is.
+_FRONTEND_TAICHI = (1, 7)
+_frontend_originals: dict = {}
+_sources: dict = {}
+
+
+def _short_pos_info(ctx, node) -> str:
+    """Taichi's error-message excerpt of an AST node without its caret line."""
+    return (f'File "{ctx.file}", line {node.lineno + ctx.lineno_offset}, in {ctx.func.func.__name__}:\n'
+            f"{ctx.src[node.lineno - 1]}\n")
+
+
+def _sourcelines_once(func):
+    """inspect.getsourcelines(func) through Taichi's wrapper, read once per function and process."""
+    try:
+        lines, start = _sources[func]
+    except KeyError:
+        lines, start = _sources[func] = _frontend_originals["getsourcelines"](func)
+    except TypeError:  # an unhashable callable: not kept
+        return _frontend_originals["getsourcelines"](func)
+    return list(lines), start
+
+
+def light_frontend(on: bool) -> bool:
+    """Install (on) or remove the light kernel front end; return whether it is installed."""
+    try:
+        from taichi.lang import kernel_impl
+        from taichi.lang.ast import ast_transformer_utils
+        ctx_class = ast_transformer_utils.ASTTransformerContext
+        ctx_class.get_pos_info  # noqa: B018  (both must exist as written against)
+        kernel_impl.getsourcelines  # noqa: B018
+    except (ImportError, AttributeError):
+        return False
+    if tuple(ti.__version__[:2]) != _FRONTEND_TAICHI:
+        return False
+    if not _frontend_originals:
+        _frontend_originals["get_pos_info"] = ctx_class.get_pos_info
+        _frontend_originals["getsourcelines"] = kernel_impl.getsourcelines
+    ctx_class.get_pos_info = _short_pos_info if on else _frontend_originals["get_pos_info"]
+    kernel_impl.getsourcelines = _sourcelines_once if on else _frontend_originals["getsourcelines"]
+    return on
 
 
 def _arch_name(arch) -> str:
@@ -40,6 +96,9 @@ def init_taichi(arch: str = "cpu", precision: str = "f32", threads: int | None =
     compile in about half the time and the step takes 10 to 12 % longer (docs/benchmarks.md, section
     compile); LLVM's optimisation runs either way.
 
+    Outside ``debug`` the kernels go through the light front end (``light_frontend``): the same IR, with
+    shorter error-message excerpts, made in two thirds of the time.
+
     ``gpu`` picks the best available GPU backend and falls back to the CPU with a warning.
     Re-initialising with other settings resets Taichi (fields and kernels are lost), so a
     process keeps one setting unless it asks for another.
@@ -59,6 +118,7 @@ def init_taichi(arch: str = "cpu", precision: str = "f32", threads: int | None =
     if offline_cache and "TI_OFFLINE_CACHE_MAX_SIZE_OF_FILES" not in os.environ:
         kwargs["offline_cache_max_size_of_files"] = OFFLINE_CACHE_MAX_BYTES
     target = getattr(ti, ARCHES[arch])
+    frontend = light_frontend(not debug)
     with contextlib.redirect_stdout(io.StringIO()):  # Taichi prints its start-up line
         ti.init(arch=target, **kwargs)
     running = _arch_name(ti.lang.impl.current_cfg().arch)
@@ -66,7 +126,8 @@ def init_taichi(arch: str = "cpu", precision: str = "f32", threads: int | None =
         warnings.warn(f"runtime.arch = {arch!r}: no usable GPU backend found, running on the CPU",
                       RuntimeWarning, stacklevel=2)
     _current = {"requested": want, "arch": running, "precision": precision,
-                "threads": threads or os.cpu_count(), "taichi": ".".join(map(str, ti.__version__))}
+                "threads": threads or os.cpu_count(), "taichi": ".".join(map(str, ti.__version__)),
+                "light_frontend": frontend}
     return _current
 
 

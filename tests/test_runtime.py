@@ -1,4 +1,5 @@
 """Taichi start-up settings that the runs depend on."""
+import pytest
 import taichi as ti
 
 
@@ -47,3 +48,68 @@ def test_advanced_ir_optimisation_follows_the_scene_or_else_the_environment(monk
     assert ti.lang.impl.current_cfg().advanced_optimization is True
     init_taichi("cpu", "f32", fresh=True)  # leave the suite's setting to the tests after this one
     assert ti.lang.impl.current_cfg().advanced_optimization is False
+
+
+@ti.func
+def _half(x):
+    return 0.5 * x
+
+
+@ti.kernel
+def _halves(a: ti.types.ndarray(), out: ti.types.ndarray()):
+    for i in a:
+        out[i] = _half(a[i]) + _half(_half(a[i]))
+
+
+@ti.kernel
+def _broken(a: ti.types.ndarray()):
+    for i in a:
+        a[i] = _half(no_such_name)  # noqa: F821
+
+
+def _cache_files(folder):
+    return sorted(p.name for p in folder.rglob("*") if p.is_file())
+
+
+def test_light_frontend_builds_the_kernels_that_taichis_front_end_builds(tmp_path, monkeypatch):
+    """The light front end (shorter error excerpts, each source read once) makes the same IR: a kernel that
+    Taichi's own front end compiled into an empty offline cache loads from it, and nothing is added."""
+    import numpy as np
+
+    from sph_taichi.runtime import init_taichi, light_frontend
+
+    monkeypatch.setenv("TI_OFFLINE_CACHE_FILE_PATH", str(tmp_path / "cache"))
+    a = np.arange(8, dtype=np.float32)
+    out = np.zeros_like(a)
+    assert init_taichi("cpu", "f32", fresh=True)["light_frontend"]
+    assert not light_frontend(False)  # Taichi's own front end for the first build
+    _halves(a, out)
+    np.testing.assert_array_equal(out, 0.75 * a)
+    init_taichi("cpu", "f32", fresh=True)  # a new program (the cache written), the light front end again
+    taichis = _cache_files(tmp_path / "cache")
+    assert taichis
+    out[:] = 0
+    _halves(a, out)
+    np.testing.assert_array_equal(out, 0.75 * a)
+    init_taichi("cpu", "f32", fresh=True)
+    assert _cache_files(tmp_path / "cache") == taichis
+
+
+def test_light_frontend_errors_name_file_line_and_source_and_debug_keeps_taichis_carets():
+    import numpy as np
+
+    from sph_taichi.runtime import init_taichi
+
+    line = next(i for i, text in enumerate(open(__file__), 1) if "_half(no_such_name)" in text)
+    a = np.zeros(4, dtype=np.float32)
+    messages = {}
+    for debug in (False, True):
+        rt = init_taichi("cpu", "f32", fresh=True, debug=debug)
+        assert rt["light_frontend"] is not debug
+        with pytest.raises(ti.TaichiCompilationError) as err:
+            _broken(a)
+        messages[debug] = str(err.value)
+        assert f'test_runtime.py", line {line}, in _broken' in messages[debug]
+        assert "a[i] = _half(no_such_name)" in messages[debug] and "no_such_name" in messages[debug]
+    assert "^" not in messages[False] and "^^^" in messages[True]  # Taichi's caret line only in debug
+    init_taichi("cpu", "f32", fresh=True)  # leave the light front end to the tests after this one
