@@ -3,6 +3,7 @@ import contextlib
 import io
 import os
 import warnings
+import weakref
 
 import taichi as ti
 
@@ -32,7 +33,7 @@ OFFLINE_CACHE_MAX_BYTES = 1 << 30
 # was written against; with any other the front end is left as it is.
 _FRONTEND_TAICHI = (1, 7)
 _frontend_originals: dict = {}
-_sources: dict = {}
+_sources: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()  # kernels made in closures may go
 
 
 def _short_pos_info(ctx, node) -> str:
@@ -47,7 +48,7 @@ def _sourcelines_once(func):
         lines, start = _sources[func]
     except KeyError:
         lines, start = _sources[func] = _frontend_originals["getsourcelines"](func)
-    except TypeError:  # an unhashable callable: not kept
+    except TypeError:  # a callable that is unhashable or takes no weak reference: not kept
         return _frontend_originals["getsourcelines"](func)
     return list(lines), start
 
