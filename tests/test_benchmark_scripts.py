@@ -616,3 +616,25 @@ def test_two_phase_validation_counts_the_water_pairs_at_its_times_only():
     x[1] = x[0] + [dx, 0.0]
     v.note_pairing(pairing, 0.2 + 4e-4, snap, dx)  # the first output at that time is kept
     assert pairing == {0.2: 2 / 50}
+
+
+def test_stepped_channel_terminal_reports_every_window_and_reuses_its_runs(tmp_path):
+    """stepped_channel_terminal.py for a few hundredths of a second: a probe per window in the run's config,
+    a table row per window, the same table again from --reuse without running, and bad windows exit 2."""
+    import yaml
+
+    args = ["--runs", tmp_path, "--t-end", "0.03", "--windows", "0.01:0.02,0.02:0.03", "--interval", "0.01",
+            "--variant", "shipped=", "--no-doc"]
+    out = run_script("scripts/stepped_channel_terminal.py", *args)
+    config = yaml.safe_load((tmp_path / "shipped" / "config.yaml").read_text())
+    assert [p["average"] for p in config["probes"]] == [[0.01, 0.02], [0.02, 0.03]]
+    assert config["numerics"]["t_end"] == 0.03 and config["render"] is None
+    rows = [line for line in out.splitlines() if line.startswith("| shipped |")]
+    assert [r.split(" | ")[1] for r in rows] == ["0.01 to 0.02", "0.02 to 0.03"]
+    assert "status ok, t = 0.03 s" in out and "(Ohtsu 0.180)" in out
+    again = run_script("scripts/stepped_channel_terminal.py", *args, "--reuse")
+    assert [line for line in again.splitlines() if line.startswith("| shipped |")] == rows
+    assert "shipped: " not in again.split("##")[0]  # no run announced
+    proc = subprocess.run([sys.executable, "scripts/stepped_channel_terminal.py", "--runs", tmp_path, "--windows",
+                           "3:2"], capture_output=True, text=True, cwd=ROOT)
+    assert proc.returncode == 2 and "--windows '3:2'" in proc.stderr

@@ -1,0 +1,200 @@
+"""The periodic stepped channel run long: does its flow reach a terminal state, and with what friction?
+
+    python scripts/stepped_channel_terminal.py --runs $TMPDIR/sct            # both variants to t = 10 s
+    python scripts/stepped_channel_terminal.py --runs $TMPDIR/sct --reuse    # analyse the run folders there
+    python scripts/stepped_channel_terminal.py --runs $TMPDIR/sct --t-end 0.4 --windows 0.1:0.2,0.2:0.4 --no-doc
+
+The config (default stepped_channel_d080) runs through the CLI to --t-end with one probe per averaging
+window (the config's probe line, each probe with its own window), frames every --interval and no rendering.
+Each variant runs it with its overrides: by default the shipped config and the air refill off
+(`--variant norefill=air.refill_every=null`; a label given twice collects both overrides).
+
+For each window, from the mean air concentration along the probe line as validate_stepped_channel.py
+measures it: dw/dc, Y90/dc and Ce (dc from the inflow's discharge), the discharge q through the line, the
+clear-water velocity U = q / dw and the friction factor that uniform flow with that U and dw would have,
+f = 8 g dw sin(theta) / U^2 (Ohtsu et al. 2004 give f for quasi-uniform skimming flow), the kinetic energy
+at the window's ends (level in a terminal state) and the air share of the step cavities. Writes the
+stepped_channel_terminal section of docs/validation.md and docs/images/stepped_channel_terminal.png
+(kinetic energy and cavity air against time), unless --no-doc.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import shlex
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "scripts"))
+
+import validate_stepped_channel as vsc  # noqa: E402
+from _common import plt  # noqa: E402
+from sph_taichi.analysis import write_doc_section  # noqa: E402
+
+SECTION = "stepped_channel_terminal"
+DEFAULT_VARIANTS = ("shipped=", "norefill=air.refill_every=null")
+
+
+def parse(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--config", default="stepped_channel_d080", help="a shipped stepped-channel config (stem)")
+    ap.add_argument("--runs", type=Path, required=True, help="folder of the run folders (one per variant)")
+    ap.add_argument("--reuse", action="store_true", help="analyse the run folders in --runs, do not run")
+    ap.add_argument("--t-end", type=float, default=10.0, help="simulated seconds (default 10)")
+    ap.add_argument("--windows", default="2.5:4,5.5:7,8.5:10", help="averaging windows T0:T1, comma-separated")
+    ap.add_argument("--interval", type=float, default=0.05, help="output interval of the frames [s]")
+    ap.add_argument("--variant", action="append", default=None, metavar="LABEL=KEY=VALUE",
+                    help="a run with an override (LABEL= for none); default: " + ", ".join(DEFAULT_VARIANTS))
+    ap.add_argument("--no-doc", action="store_true", help="print the table, write neither docs nor the figure")
+    args = ap.parse_args(argv)
+    raw = args.windows
+    try:
+        args.windows = [tuple(float(t) for t in w.split(":")) for w in raw.split(",")]
+        assert all(len(w) == 2 and 0 <= w[0] < w[1] <= args.t_end for w in args.windows)
+    except (ValueError, AssertionError):
+        ap.error(f"--windows {raw!r}: give T0:T1 pairs with 0 <= T0 < T1 <= --t-end, comma-separated")
+    variants: dict[str, list[str]] = {}
+    for item in args.variant or DEFAULT_VARIANTS:
+        label, sep, override = item.partition("=")
+        if not sep or not label:
+            ap.error(f"--variant {item!r}: give LABEL=KEY=VALUE or LABEL=")
+        variants.setdefault(label, []).extend([override] if override else [])
+    args.variants = variants
+    return args
+
+
+def write_config(args, path: Path) -> None:
+    config = yaml.safe_load((ROOT / "configs" / f"{args.config}.yaml").read_text())
+    probe = config["probes"][0]
+    config["probes"] = [dict(probe, name=f"{probe['name']}_{k}", average=list(w)) for k, w in enumerate(args.windows)]
+    config["numerics"]["t_end"] = args.t_end
+    config["output"]["interval"] = args.interval
+    config["render"] = None
+    path.write_text(yaml.safe_dump(config, sort_keys=False))
+
+
+def run_variant(args, label: str, overrides: list[str]) -> None:
+    cfg = args.runs / f"{label}.yaml"
+    write_config(args, cfg)
+    cmd = [sys.executable, "-m", "sph_taichi", str(cfg), "--out", str(args.runs / label), "--quiet"]
+    for s in overrides:
+        cmd += ["--set", s]
+    print(f"{label}: {shlex.join(cmd[1:])}", flush=True)
+    if subprocess.call(cmd, cwd=ROOT) != 0:
+        print(f"{label}: the run did not finish; analysing what it kept", flush=True)
+
+
+def analyse(label: str, out: Path) -> dict:
+    config = yaml.safe_load((out / "config.yaml").read_text())
+    summary = json.loads((out / "summary.json").read_text())
+    geo = vsc.steps_geometry(config)
+    inflow = config["boundaries"]["inflow"]
+    q_in = inflow["velocity"] * inflow["depth"]
+    dc = (q_in * q_in / vsc.G) ** (1.0 / 3.0)
+    d = vsc.diagnostics(out / "diagnostics.csv")
+    cav = vsc.cavity_air(out, geo)
+    rows = []
+    for probe in config["probes"]:
+        w = probe["average"]
+        mean = out / "probes" / f"{probe['name']}_mean.csv"
+        row = {"window": w, "ke": [float(np.interp(t, d["t"], d["kinetic_energy"])) for t in w]}
+        if mean.is_file() and d["t"][-1] >= w[1]:
+            m = vsc.read_mean(mean)
+            pm = vsc.profile_measures(m, geo)
+            above = pm["yp"] >= 0.0
+            q = vsc.integrate((1.0 - pm["C"][above]) * m["mean_u_x"][above], m["y"][above])
+            U = q / pm["dw"] if pm["dw"] > 0 else math.nan
+            row.update(dw=pm["dw"], Y90=pm["Y90"], Ce=pm["Ce"], q=q, U=U,
+                       f=8.0 * vsc.G * pm["dw"] * math.sin(pm["theta"]) / U ** 2 if U > 0 else math.nan)
+        sel = (cav["t"] >= w[0]) & (cav["t"] <= w[1])
+        row["cavity_air"] = float(np.nanmean(cav["air"][sel])) if sel.any() else math.nan
+        rows.append(row)
+    params = json.loads((out / "params.json").read_text())
+    return {"label": label, "scene": params.get("scene", ""), "summary": summary, "q_in": q_in, "dc": dc,
+            "S_dc": geo["S"] / dc, "rows": rows, "t": d["t"], "ke": d["kinetic_energy"],
+            "cav_t": cav["t"], "cav_air": cav["air"], "overrides": params.get("overrides", [])}
+
+
+def report(results: list[dict], command: str, figure: str | None) -> str:
+    corr = vsc.correlation(results[0]["S_dc"]) or {}
+    ref = lambda k: f" (Ohtsu {corr[k]:.3f})" if k in corr else ""  # noqa: E731
+    r0 = results[0]
+    lines = [f"## Stepped channel: the periodic flow run long ({r0['scene']})", "",
+             f"Command: `{command}` ({time.strftime('%Y-%m-%d')}). q in = {r0['q_in']:.4f} m^2/s, "
+             f"dc = {r0['dc']:.4f} m, S/dc = {r0['S_dc']:.3f}. U = q / dw is the clear-water velocity through "
+             "the probe line and f = 8 g dw sin(theta) / U^2 the friction factor of uniform flow at that U "
+             "and dw.", "",
+             f"| run | window [s] | dw/dc{ref('dw_over_dc')} | Y90/dc{ref('Y90_over_dc')} | Ce{ref('Ce')} | "
+             f"q / q in | U [m/s] | f{ref('f')} | kinetic energy at the window's ends [J/m] | air in the cavities |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    fmt = lambda v, f="{:.3f}": "-" if v is None or not math.isfinite(v) else f.format(v)  # noqa: E731
+    for r in results:
+        for row in r["rows"]:
+            lines.append(
+                f"| {r['label']} | {row['window'][0]:g} to {row['window'][1]:g} | "
+                f"{fmt(row.get('dw', math.nan) / r['dc'])} | {fmt(row.get('Y90', math.nan) / r['dc'])} | "
+                f"{fmt(row.get('Ce'))} | {fmt(row.get('q', math.nan) / r['q_in'], '{:.2f}')} | "
+                f"{fmt(row.get('U'), '{:.2f}')} | {fmt(row.get('f'), '{:.4f}')} | "
+                f"{row['ke'][0]:.1f} / {row['ke'][1]:.1f} | {fmt(100 * row['cavity_air'], '{:.1f}')} % |")
+    lines.append("")
+    for r in results:
+        s = r["summary"]
+        over = ", ".join(f"`{o}`" for o in r["overrides"]) or "none"
+        lines.append(f"- {r['label']} (overrides {over}): status {s.get('status')}, t = {s.get('t', math.nan):.3g} s, "
+                     f"{s.get('steps', 0):,} steps, loop {s.get('loop_s', math.nan):.0f} s.")
+    if figure:
+        lines += ["", f"![kinetic energy and cavity air]({figure})"]
+    return "\n".join(lines) + "\n"
+
+
+def plot(results: list[dict], path: Path) -> None:
+    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 3.8))
+    for r in results:
+        a.plot(r["t"], r["ke"], label=r["label"])
+        b.plot(r["cav_t"], 100 * np.asarray(r["cav_air"]), label=r["label"])
+    a.set(xlabel="t [s]", ylabel="kinetic energy [J/m]", title="kinetic energy")
+    b.set(xlabel="t [s]", ylabel="air share of the cavities [%]", title="air in the step cavities")
+    for ax in (a, b):
+        ax.grid(alpha=0.3)
+        ax.legend()
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    args = parse(argv)
+    args.runs.mkdir(parents=True, exist_ok=True)
+    results = []
+    for label, overrides in args.variants.items():
+        if not args.reuse:
+            run_variant(args, label, overrides)
+        out = args.runs / label
+        if not (out / "summary.json").is_file():
+            print(f"{label}: no run folder at {out}; skipped")
+            continue
+        results.append(analyse(label, out))
+    if not results:
+        sys.exit("nothing to analyse")
+    command = "python scripts/stepped_channel_terminal.py " + shlex.join(sys.argv[1:] if argv is None else argv)
+    figure = None
+    if not args.no_doc:
+        plot(results, ROOT / "docs" / "images" / "stepped_channel_terminal.png")
+        figure = "images/stepped_channel_terminal.png"
+    text = report(results, command.strip(), figure)
+    print(text)
+    if not args.no_doc:
+        print("wrote", write_doc_section(ROOT / "docs" / "validation.md", SECTION, text, vsc.INTRO))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
