@@ -118,7 +118,7 @@ def analyse(label: str, out: Path) -> dict:
         rows.append(row)
     params = json.loads((out / "params.json").read_text())
     return {"label": label, "scene": params.get("scene", ""), "summary": summary, "q_in": q_in, "dc": dc,
-            "S_dc": geo["S"] / dc, "rows": rows, "t": d["t"], "ke": d["kinetic_energy"],
+            "S": geo["S"], "S_dc": geo["S"] / dc, "rows": rows, "t": d["t"], "ke": d["kinetic_energy"],
             "cav_t": cav["t"], "cav_air": cav["air"], "overrides": params.get("overrides", [])}
 
 
@@ -143,6 +143,23 @@ def report(results: list[dict], command: str, figure: str | None) -> str:
                 f"{fmt(row.get('Ce'))} | {fmt(row.get('q', math.nan) / r['q_in'], '{:.2f}')} | "
                 f"{fmt(row.get('U'), '{:.2f}')} | {fmt(row.get('f'), '{:.4f}')} | "
                 f"{row['ke'][0]:.1f} / {row['ke'][1]:.1f} | {fmt(100 * row['cavity_air'], '{:.1f}')} % |")
+    lines += ["", "The same windows against the flow's own discharge: dc_q = (q^2 / g)^(1/3) from q through the probe "
+              "line, and Ohtsu's correlations at S/dc_q (the periodic period sets its discharge by the water it holds "
+              "and its friction, not by the inflow's).", "",
+              "| run | window [s] | dc_q [m] | S/dc_q | dw/dc_q (Ohtsu) | Y90/dc_q (Ohtsu) | Ce (Ohtsu) | f (Ohtsu) |",
+              "|---|---|---|---|---|---|---|---|"]
+    for r in results:
+        for row in r["rows"]:
+            q = row.get("q", math.nan)
+            if not (q > 0):
+                continue
+            dcq = (q * q / vsc.G) ** (1.0 / 3.0)
+            c = vsc.correlation(r["S"] / dcq) or {}
+            both = lambda v, k, f="{:.3f}": f"{fmt(v, f)} ({fmt(c.get(k), f)})"  # noqa: E731
+            lines.append(f"| {r['label']} | {row['window'][0]:g} to {row['window'][1]:g} | {dcq:.4f} | "
+                         f"{r['S'] / dcq:.3f} | {both(row['dw'] / dcq, 'dw_over_dc')} | "
+                         f"{both(row['Y90'] / dcq, 'Y90_over_dc')} | {both(row['Ce'], 'Ce')} | "
+                         f"{both(row['f'], 'f', '{:.4f}')} |")
     lines.append("")
     for r in results:
         s = r["summary"]
