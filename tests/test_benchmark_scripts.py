@@ -629,11 +629,13 @@ def test_stepped_channel_terminal_reports_every_window_and_reuses_its_runs(tmp_p
     config = yaml.safe_load((tmp_path / "shipped" / "config.yaml").read_text())
     assert [p["average"] for p in config["probes"]] == [[0.01, 0.02], [0.02, 0.03]]
     assert config["numerics"]["t_end"] == 0.03 and config["render"] is None
-    rows = [line for line in out.splitlines() if line.startswith("| shipped |")]
+    first = out.split("The same windows against the flow's own discharge")[0]  # the table at the inflow's dc
+    rows = [line for line in first.splitlines() if line.startswith("| shipped |")]
     assert [r.split(" | ")[1] for r in rows] == ["0.01 to 0.02", "0.02 to 0.03"]
     assert "status ok, t = 0.03 s" in out and "(Ohtsu 0.180)" in out
     again = run_script("scripts/stepped_channel_terminal.py", *args, "--reuse")
-    assert [line for line in again.splitlines() if line.startswith("| shipped |")] == rows
+    assert [line for line in again.splitlines() if line.startswith("| shipped |")] == [
+        line for line in out.splitlines() if line.startswith("| shipped |")]
     assert "shipped: " not in again.split("##")[0]  # no run announced
     proc = subprocess.run([sys.executable, "scripts/stepped_channel_terminal.py", "--runs", tmp_path, "--windows",
                            "3:2"], capture_output=True, text=True, cwd=ROOT)
