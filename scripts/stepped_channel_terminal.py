@@ -14,8 +14,8 @@ measures it: dw/dc, Y90/dc and Ce (dc from the inflow's discharge), the discharg
 clear-water velocity U = q / dw and the friction factor that uniform flow with that U and dw would have,
 f = 8 g dw sin(theta) / U^2 (Ohtsu et al. 2004 give f for quasi-uniform skimming flow), the kinetic energy
 at the window's ends (level in a terminal state) and the air share of the step cavities. Writes the
-stepped_channel_terminal section of docs/validation.md and docs/images/stepped_channel_terminal.png
-(kinetic energy and cavity air against time), unless --no-doc.
+stepped_channel_terminal section of docs/validation.md (--section) and docs/images/<section>.png (kinetic
+energy and cavity air against time), unless --no-doc.
 """
 from __future__ import annotations
 
@@ -52,6 +52,7 @@ def parse(argv=None):
     ap.add_argument("--interval", type=float, default=0.05, help="output interval of the frames [s]")
     ap.add_argument("--variant", action="append", default=None, metavar="LABEL=KEY=VALUE",
                     help="a run with an override (LABEL= for none); default: " + ", ".join(DEFAULT_VARIANTS))
+    ap.add_argument("--section", default=SECTION, help=f"docs section and figure name (default {SECTION})")
     ap.add_argument("--no-doc", action="store_true", help="print the table, write neither docs nor the figure")
     args = ap.parse_args(argv)
     raw = args.windows
@@ -204,12 +205,12 @@ def main(argv=None) -> int:
     command = "python scripts/stepped_channel_terminal.py " + shlex.join(sys.argv[1:] if argv is None else argv)
     figure = None
     if not args.no_doc:
-        plot(results, ROOT / "docs" / "images" / "stepped_channel_terminal.png")
-        figure = "images/stepped_channel_terminal.png"
+        plot(results, ROOT / "docs" / "images" / f"{args.section}.png")
+        figure = f"images/{args.section}.png"
     text = report(results, command.strip(), figure)
     print(text)
     if not args.no_doc:
-        print("wrote", write_doc_section(ROOT / "docs" / "validation.md", SECTION, text, vsc.INTRO))
+        print("wrote", write_doc_section(ROOT / "docs" / "validation.md", args.section, text, vsc.INTRO))
     return 0
 
 
