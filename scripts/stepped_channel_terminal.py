@@ -58,8 +58,9 @@ def parse(argv=None):
     raw = args.windows
     try:
         args.windows = [tuple(float(t) for t in w.split(":")) for w in raw.split(",")]
-        assert all(len(w) == 2 and 0 <= w[0] < w[1] <= args.t_end for w in args.windows)
-    except (ValueError, AssertionError):
+    except ValueError:
+        args.windows = []
+    if not args.windows or not all(len(w) == 2 and 0 <= w[0] < w[1] <= args.t_end for w in args.windows):
         ap.error(f"--windows {raw!r}: give T0:T1 pairs with 0 <= T0 < T1 <= --t-end, comma-separated")
     variants: dict[str, list[str]] = {}
     for item in args.variant or DEFAULT_VARIANTS:
@@ -96,9 +97,8 @@ def analyse(label: str, out: Path) -> dict:
     config = yaml.safe_load((out / "config.yaml").read_text())
     summary = json.loads((out / "summary.json").read_text())
     geo = vsc.steps_geometry(config)
-    inflow = config["boundaries"]["inflow"]
-    q_in = inflow["velocity"] * inflow["depth"]
-    dc = (q_in * q_in / vsc.G) ** (1.0 / 3.0)
+    q_in = vsc.inflow_discharge(config)
+    dc = vsc.critical_depth(q_in)
     d = vsc.diagnostics(out / "diagnostics.csv")
     cav = vsc.cavity_air(out, geo)
     rows = []
@@ -109,8 +109,7 @@ def analyse(label: str, out: Path) -> dict:
         if mean.is_file() and d["t"][-1] >= w[1]:
             m = vsc.read_mean(mean)
             pm = vsc.profile_measures(m, geo)
-            above = pm["yp"] >= 0.0
-            q = vsc.integrate((1.0 - pm["C"][above]) * m["mean_u_x"][above], m["y"][above])
+            q = vsc.probe_discharge(m, pm)
             U = q / pm["dw"] if pm["dw"] > 0 else math.nan
             row.update(dw=pm["dw"], Y90=pm["Y90"], Ce=pm["Ce"], q=q, U=U,
                        f=8.0 * vsc.G * pm["dw"] * math.sin(pm["theta"]) / U ** 2 if U > 0 else math.nan)
@@ -154,7 +153,7 @@ def report(results: list[dict], command: str, figure: str | None) -> str:
             q = row.get("q", math.nan)
             if not (q > 0):
                 continue
-            dcq = (q * q / vsc.G) ** (1.0 / 3.0)
+            dcq = vsc.critical_depth(q)
             c = vsc.correlation(r["S"] / dcq) or {}
             both = lambda v, k, f="{:.3f}": f"{fmt(v, f)} ({fmt(c.get(k), f)})"  # noqa: E731
             lines.append(f"| {r['label']} | {row['window'][0]:g} to {row['window'][1]:g} | {dcq:.4f} | "

@@ -107,6 +107,24 @@ def profile_measures(m: dict, geo: dict) -> dict:
     return {"theta": theta, "yp": yp, "C": C, "Y90": float(Y90), "dw": dw, "Ce": 1.0 - dw / float(Y90)}
 
 
+def inflow_discharge(config: dict) -> float:
+    """The inflow's unit discharge q = U d [m^2/s]."""
+    inflow = config["boundaries"]["inflow"]
+    return inflow["velocity"] * inflow["depth"]
+
+
+def critical_depth(q: float) -> float:
+    """dc = (q^2 / g)^(1/3) of a unit discharge q."""
+    return (q * q / G) ** (1.0 / 3.0)
+
+
+def probe_discharge(m: dict, pm: dict) -> float:
+    """The unit discharge through the probe line above the pseudo-bottom: the water share (1 - C) times the
+    mean horizontal velocity, from the mean csv ``m`` and its profile_measures ``pm``."""
+    above = pm["yp"] >= 0.0
+    return integrate((1.0 - pm["C"][above]) * m["mean_u_x"][above], m["y"][above])
+
+
 def integrate(y, x) -> float:
     """Trapezoidal integral (numpy 2 renamed trapz to trapezoid)."""
     rule = getattr(np, "trapezoid", None) or np.trapz
@@ -165,9 +183,8 @@ def analyse(name: str, out: Path, wall: float | None) -> dict:
     config = yaml.safe_load((out / "config.yaml").read_text())
     summary = json.loads((out / "summary.json").read_text())
     geo = steps_geometry(config)
-    inflow = config["boundaries"]["inflow"]
-    q = inflow["velocity"] * inflow["depth"]
-    dc = (q * q / G) ** (1.0 / 3.0)
+    q = inflow_discharge(config)
+    dc = critical_depth(q)
     res = {"name": name, "out": out, "summary": summary, "geo": geo, "q": q, "dc": dc, "S_dc": geo["S"] / dc,
            "wall": wall if wall is not None else summary.get("setup_s", 0.0) + summary.get("loop_s", math.nan)}
     mean_path = out / "probes" / "step_centre_mean.csv"
@@ -175,11 +192,9 @@ def analyse(name: str, out: Path, wall: float | None) -> dict:
         m = read_mean(mean_path)
         res["mean"] = m
         res.update(profile_measures(m, geo))
-        # discharge through the vertical line: water share times the mean horizontal velocity
-        above = res["yp"] >= 0.0
-        res["q_probe"] = integrate((1.0 - res["C"][above]) * m["mean_u_x"][above], m["y"][above])
+        res["q_probe"] = probe_discharge(m, res)
         res["samples"] = int(m["samples"][0])
-        res["dc_probe"] = (res["q_probe"] ** 2 / G) ** (1.0 / 3.0) if res["q_probe"] > 0 else math.nan
+        res["dc_probe"] = critical_depth(res["q_probe"]) if res["q_probe"] > 0 else math.nan
     d = diagnostics(out / "diagnostics.csv")
     res["diag"] = d
     per = d["stage"] == "periodic"
