@@ -59,8 +59,14 @@ def describe(params, counts: dict) -> list[str]:
                      f"B = {ph.B:.4g} Pa, m = {ph.mass:.4g} kg, fluid particles {counts.get('fluid_' + ph.name, 0)}")
     lines.append(f"  dt limits: acoustic {P.dt_acoustic:.3g} s, force {P.dt_force:.3g} s, viscous "
                  f"{P.dt_viscous:.3g} s -> {P.dt_initial:.3g} s ({P.dt_governing} governs)")
+    sgs = "off"
+    if P.sgs:
+        sgs = f"on (Cs = {P.sgs_cs:g}"
+        if P.sgs_mixing_length is not None:
+            sgs += f", mixing length min(kappa d, {P.sgs_mixing_length:g} m) near solids, kappa = {P.sgs_kappa:g}"
+        sgs += ")"
     lines.append(f"  formulation: continuity {P.continuity}, momentum {P.momentum}, SGS "
-                 f"{'on (Cs = %g)' % P.sgs_cs if P.sgs else 'off'}, artificial viscosity alpha = "
+                 f"{sgs}, artificial viscosity alpha = "
                  f"{P.artificial_viscosity:g}, density diffusion delta = {P.density_diffusion:g}"
                  + (f", particle shifting A = {P.shifting:g}" if P.shifting > 0 else ""))
     lines.append(f"  wall layers {P.wall_layers}; t_end = {P.t_end:g} s, output every {P.output_interval:g} s; "

@@ -50,6 +50,8 @@ class Params:
     momentum: str
     sgs: bool
     sgs_cs: float
+    sgs_mixing_length: float | None  # the cap of Prandtl's kappa d near solids [m]; None: Cs dx only
+    sgs_kappa: float
     artificial_viscosity: float
     density_diffusion: float
     mass_modification: str
@@ -223,6 +225,7 @@ def derive(scene: Scene, stage: str | None = None) -> Params:
         c0=c0, c0_source=source, u_ref=u_ref, phases=phases, gravity=g,
         wall_layers=layers, wall_thickness=layers * dx,
         continuity=num.continuity, momentum=num.momentum, sgs=num.sgs.enabled, sgs_cs=num.sgs.cs,
+        sgs_mixing_length=num.sgs.mixing_length, sgs_kappa=num.sgs.kappa,
         artificial_viscosity=num.artificial_viscosity,
         artificial_viscosity_walls=num.artificial_viscosity_walls,
         wall_separation=num.wall_separation,

@@ -12,7 +12,7 @@ from .config.schema import Scene
 from .output.run_folder import RunFolder
 from .output.vtk import frame_arrays
 from .params import Params, derive, stages_of
-from .scene.build import ParticleSet, attach_surface_frame, build_particles, solids_of
+from .scene.build import ParticleSet, attach_geometry, build_particles, solids_of
 from .runtime import release_free_memory
 from .solver import REMOVAL_REASONS, CapacityExceeded, Solver, Unstable
 from .state import FLUID, WALL
@@ -142,8 +142,7 @@ class Simulation:
         n_before = int(np.sum(snap["kind"] == FLUID))
         particles = ParticleSet(x=x[keep], v=snap["v"][keep], rho=snap["rho"][keep], phase=snap["phase"][keep],
                                 kind=snap["kind"][keep], slip=snap["slip"][keep], id=snap["id"][keep])
-        if params.wall_clearance > 0.0:
-            attach_surface_frame(particles, solids_of(self.scene, params), params.dx)
+        attach_geometry(particles, solids_of(self.scene, params), params)
         solver = Solver(params, particles)
         solver.t, solver.steps = old.t, old.steps
         solver.next_id[None] = int(old.next_id[None])

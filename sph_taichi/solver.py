@@ -229,6 +229,18 @@ class Solver:
         self.continuity_once = self.pair_once and self.continuity == "eq6"
         self.grad_v = (ti.Matrix.field(self.dim, self.dim, real, shape=self.capacity)
                        if (self.continuity_once and self.sgs) else None)
+        # numerics.sgs.mixing_length: the sub-grid length grows as kappa d away from the solids, d from a
+        # raster of the distance to their surfaces made at set-up (scene.build.attach_geometry)
+        self.mixing = self.sgs and params.sgs_mixing_length is not None
+        self.wall_dist = None
+        if self.mixing:
+            raster = particles.wall_distance
+            if raster is None:
+                raise ValueError("numerics.sgs.mixing_length needs the particle set's wall distance raster "
+                                 "(scene.build.attach_geometry makes it)")
+            self.wall_dist = ti.field(real, shape=raster.values.shape)
+            self.wall_dist.from_numpy(np.asarray(raster.values, dtype=np.float64 if real == ti.f64 else np.float32))
+            self.wall_dist_raster = raster
         self.escape_test = len(self.remove_escaped) > 0 and self.has_walls
         # the pair-once walk writes the wall fraction of remove_escaped and the div r of particle shifting
         # from both ends of a pair, so they are fields (the other sums have fields already)
@@ -246,7 +258,8 @@ class Solver:
              "p_b": real, "dt": real, "skin": real, "c0": real,
              "alpha_c0_h": real, "delta_c0_h": real, "inv_c02": real, "dx": real,
              "in_x0": real, "in_x1": real, "out_x0": real, "out_x1": real, "rep2": real, "clear": real,
-             "shift_Ah": real, "shift_u": real, "isolated_share": real},
+             "shift_Ah": real, "shift_u": real, "isolated_share": real,
+             "ml_max": real, "kappa": real, "wd_origin": vec, "wd_inv": real},
             shape=())
         self.ph = ti.Struct.field(
             {"rho0": real, "mass": real, "B": real, "gamma": real, "inv_gamma": real, "mu": real,
@@ -277,6 +290,11 @@ class Solver:
         m.c_mu = P.c_mu
         m.eta2h2 = (0.1 * P.h) ** 2
         m.cs_dx2 = (P.sgs_cs * P.dx) ** 2
+        if self.mixing:
+            m.ml_max = P.sgs_mixing_length
+            m.kappa = P.sgs_kappa
+            m.wd_origin = list(self.wall_dist_raster.origin)
+            m.wd_inv = 1.0 / self.wall_dist_raster.spacing
         m.gravity = list(P.gravity)
         lo = np.array(P.domain_lo, float) - P.domain_margin
         hi = np.array(P.domain_hi, float) + P.domain_margin
@@ -701,6 +719,36 @@ class Solver:
         return V, v, visc
 
     @ti.func
+    def _wall_distance(self, x):
+        """The distance to the nearest solid surface at x: (bi/tri)linear in the raster, clamped at its edges."""
+        P = self.prm[None]
+        g = (x - P.wd_origin) * P.wd_inv
+        base = ti.Vector.zero(ti.i32, self.dim)
+        f = ti.Vector.zero(self.real, self.dim)
+        for a in ti.static(range(self.dim)):
+            n = self.wall_dist.shape[a]
+            base[a] = ti.min(ti.max(ti.cast(ti.floor(g[a]), ti.i32), 0), n - 2)
+            f[a] = ti.min(ti.max(g[a] - base[a], 0.0), 1.0)
+        d = ti.cast(0.0, self.real)
+        for c in ti.static(ti.grouped(ti.ndrange(*([2] * self.dim)))):
+            w = ti.cast(1.0, self.real)
+            for a in ti.static(range(self.dim)):
+                w *= f[a] if c[a] == 1 else 1.0 - f[a]
+            d += w * self.wall_dist[base + c]
+        return d
+
+    @ti.func
+    def _sgs_length2(self, x):
+        """l^2 of the sub-grid viscosity at x: (Cs dx)^2, or with numerics.sgs.mixing_length
+        max(Cs dx, min(kappa d, mixing_length))^2, d the distance to the nearest solid surface."""
+        P = self.prm[None]
+        l2 = P.cs_dx2
+        if ti.static(self.mixing):
+            lm = ti.min(P.kappa * self._wall_distance(x), P.ml_max)
+            l2 = ti.max(l2, lm * lm)
+        return l2
+
+    @ti.func
     def _continuity_once_finish(self, i, acc: ti.template()):
         if self.state.kind[i] == FLUID:
             self.state.drho[i] = self.state.drho[i] + acc.drho
@@ -720,11 +768,10 @@ class Solver:
             self.cells.for_each_pair_once(colour, s.n, s.x, self._own, self._continuity_once_task,
                                           self._continuity_once_finish, s.x_mid)
         if ti.static(self.sgs):
-            P = self.prm[None]
             ti.loop_config(serialize=self.serial_light)
             for i in range(s.n[None]):
                 if s.kind[i] == FLUID:
-                    s.mu_t[i] = terms.smagorinsky_mu_t(s.rho[i], P.cs_dx2, self.grad_v[i])
+                    s.mu_t[i] = terms.smagorinsky_mu_t(s.rho[i], self._sgs_length2(s.x[i]), self.grad_v[i])
 
     @ti.func
     def _continuity(self):
@@ -736,14 +783,13 @@ class Solver:
     @ti.func
     def _continuity_gather(self):
         s = self.state
-        P = self.prm[None]
         for i in range(s.n[None]):
             if s.kind[i] == FLUID:
                 acc = self._own(i)
                 self.cells.for_each_neighbor(i, s.x_mid[i], s.x_mid, self._continuity_task, acc)
                 s.drho[i] = acc.drho
                 if ti.static(self.sgs):
-                    s.mu_t[i] = terms.smagorinsky_mu_t(acc.rho, P.cs_dx2, acc.gv)
+                    s.mu_t[i] = terms.smagorinsky_mu_t(acc.rho, self._sgs_length2(s.x[i]), acc.gv)
 
     @ti.func
     def _wall_task(self, i, j, r, acc: ti.template()):

@@ -80,6 +80,9 @@ BAD = [
     (["--set", "solids.0.type=sphere"], "solids.0", "sphere"),
     (["--set", "numerics.guard.density_band=[1.1,2]"], "numerics.guard.density_band", "low < 1 < high"),
     (["--arch", "tpu"], "--arch", "tpu"),
+    (["--set", "numerics.sgs.mixing_length=0.003"], "numerics.sgs.mixing_length", "numerics.sgs.enabled: true"),
+    (["--set", "numerics.sgs.enabled=true", "--set", "numerics.sgs.mixing_length=-1"], "numerics.sgs.mixing_length",
+     "greater than 0"),
     (["--set", "runtime.pair_walk=once", "--set", "domain.periodic=[{axis: x}, {axis: y}]"], "runtime.pair_walk",
      "an axis that is not periodic"),
 ]

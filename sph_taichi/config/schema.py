@@ -204,6 +204,15 @@ class Sgs(Strict):
     enabled: bool = Field(False, description="Smagorinsky sub-grid viscosity mu_t = rho (Cs dx)^2 |S| "
                           "(compiled out when false).")
     cs: float = Field(0.12, gt=0, le=0.5, description="Smagorinsky constant Cs.")
+    mixing_length: float | None = Field(
+        None, gt=0, description="Prandtl's mixing length near the solids, in m: the length in mu_t becomes "
+        "l = max(Cs dx, min(kappa d, mixing_length)), d the distance to the nearest solid surface, so that "
+        "the unresolved near-wall turbulence of a coarse run is modelled (the paper's sub-grid model of the "
+        "flow near solid boundaries, its ref. 14, is not given). This value is the cap of l away from the "
+        "walls; Escudier's 0.09 delta for a turbulent boundary layer of thickness delta is the usual choice. "
+        "Needs enabled: true and at least one solid. Null: l = Cs dx everywhere.")
+    kappa: float = Field(0.41, gt=0, le=1.0, description="von Karman constant in the mixing length kappa d "
+                         "(used only with mixing_length).")
 
 
 class Guard(Strict):

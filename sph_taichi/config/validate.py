@@ -91,6 +91,14 @@ def _structure_problems(scene: Scene) -> list[str]:
                     if b != "xyz".index(p.axis):
                         out.append(f"domain.periodic.{i}.shift: a shift along another periodic axis is not "
                                    f"supported (got {p.shift!r})")
+    sgs = scene.numerics.sgs
+    if sgs.mixing_length is not None:
+        if not sgs.enabled:
+            out.append(f"numerics.sgs.mixing_length: the mixing length is part of the sub-grid viscosity; set "
+                       f"numerics.sgs.enabled: true or leave mixing_length out (got {sgs.mixing_length!r})")
+        if not scene.solids:
+            out.append(f"numerics.sgs.mixing_length: the mixing length is measured from solid surfaces and the "
+                       f"scene has no solids (got {sgs.mixing_length!r})")
     for i, name in enumerate(scene.numerics.guard.remove_escaped):
         if name not in names:
             out.append(f"numerics.guard.remove_escaped.{i}: no phase of that name; phases are {names} (got {name!r})")

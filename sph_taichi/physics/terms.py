@@ -135,7 +135,8 @@ def velocity_gradient(V_b, v_ab, gradW):
 
 
 @ti.func
-def smagorinsky_mu_t(rho_a, cs_dx2, grad_v):
-    """mu_t = rho (Cs dx)^2 |S|, |S| = sqrt(2 S:S), S = (grad v + grad v^T)/2."""
+def smagorinsky_mu_t(rho_a, l2, grad_v):
+    """mu_t = rho l^2 |S|, |S| = sqrt(2 S:S), S = (grad v + grad v^T)/2; l = Cs dx (Smagorinsky), or a
+    mixing length near walls (numerics.sgs.mixing_length)."""
     S = 0.5 * (grad_v + grad_v.transpose())
-    return rho_a * cs_dx2 * ti.sqrt(2.0 * (S * S).sum())
+    return rho_a * l2 * ti.sqrt(2.0 * (S * S).sum())

@@ -17,6 +17,16 @@ from .expr import evaluate
 from .geometry import box_sdf, grid_points, lattice_1d, make_solid
 
 
+@dataclass(frozen=True)
+class DistanceRaster:
+    """Distance to the nearest wetted solid surface (0 inside a solid) at the nodes
+    origin + spacing * index; ``values`` has one axis per dimension."""
+
+    origin: tuple[float, ...]
+    spacing: float
+    values: np.ndarray
+
+
 @dataclass
 class ParticleSet:
     x: np.ndarray
@@ -31,6 +41,8 @@ class ParticleSet:
     # and the unit outward normal there (zeros for fluid); used by numerics.wall_clearance
     wall_sdf: np.ndarray | None = None
     wall_normal: np.ndarray | None = None
+    # the distance to the nearest solid surface on a raster over the set (numerics.sgs.mixing_length)
+    wall_distance: DistanceRaster | None = None
 
     def arrays(self) -> dict[str, np.ndarray]:
         out = dict(x=self.x, v=self.v, rho=self.rho, phase=self.phase, kind=self.kind, slip=self.slip,
@@ -62,15 +74,47 @@ def min_solid_distance(solids, points: np.ndarray) -> np.ndarray:
     return d
 
 
+def surface_distance(solids, points: np.ndarray) -> np.ndarray:
+    """Signed distance of each point to the wetted surface of the solids (negative inside)."""
+    d = np.full(len(points), np.inf)
+    for s in solids:
+        d = np.minimum(d, s.surface_sdf(points))
+    return d
+
+
+def wall_distance_raster(solids, points: np.ndarray, margin: float, spacing: float) -> DistanceRaster:
+    """The distance to the nearest wetted solid surface (0 inside the solids) on nodes ``spacing``
+    apart over the bounding box of ``points`` widened by ``margin``; looked up by bilinear
+    interpolation and clamped at the box's edges (the distance field is 1-Lipschitz, so a node
+    spacing of dx keeps the interpolation's error below dx / 8 away from corners)."""
+    lo = points.min(axis=0) - margin
+    hi = points.max(axis=0) + margin
+    axes = [lo[a] + spacing * np.arange(int(np.ceil((hi[a] - lo[a]) / spacing)) + 1) for a in range(len(lo))]
+    nodes = grid_points(axes)
+    d = np.full(len(nodes), np.inf)
+    for s in solids:  # a tank's open sides are no surface
+        wetted = getattr(s, "wetted_distance", None)
+        d = np.minimum(d, wetted(nodes) if wetted else np.abs(s.surface_sdf(nodes)))
+    d[min_solid_distance(solids, nodes) < 0.0] = 0.0
+    return DistanceRaster(tuple(float(v) for v in lo), float(spacing), d.reshape([len(ax) for ax in axes]))
+
+
+def attach_geometry(particles: ParticleSet, solids, params: Params) -> None:
+    """What the solver needs of the solids beyond the wall particles: the wall particles' surface frame
+    (numerics.wall_clearance) and the distance raster of the mixing length (numerics.sgs.mixing_length)."""
+    if params.wall_clearance > 0.0 and np.any(particles.kind == WALL):
+        attach_surface_frame(particles, solids, params.dx)
+    if params.sgs and params.sgs_mixing_length is not None:
+        particles.wall_distance = wall_distance_raster(solids, np.asarray(particles.x, float), params.support,
+                                                       params.dx)
+
+
 def surface_frame(solids, points: np.ndarray, dx: float) -> tuple[np.ndarray, np.ndarray]:
     """Signed distance of each point to the wetted surface of the solids (negative inside) and
     the unit normal of that distance field (pointing out of the solid), by central differences.
     Where two faces are equally near (a corner), the normal is their bisector."""
     def field(p):
-        d = np.full(len(p), np.inf)
-        for s in solids:
-            d = np.minimum(d, s.surface_sdf(p))
-        return d
+        return surface_distance(solids, p)
 
     sd = field(points)
     dim = points.shape[1]
@@ -326,8 +370,7 @@ def build_particles(scene: Scene, params: Params) -> ParticleSet:
     slip = np.concatenate([np.zeros(n_fluid, int)] + wall_slip).astype(np.uint8)
     out = ParticleSet(x=x, v=v, rho=rho, phase=phase, kind=kind, slip=slip, id=np.arange(n, dtype=np.int32),
                       inflow_rows=rows)
-    if params.wall_clearance > 0.0 and n_wall:
-        attach_surface_frame(out, solids, dx)
+    attach_geometry(out, solids, params)
     return out
 
 

@@ -93,6 +93,17 @@ class Tank:
         """Signed distance to the inner faces (the outer faces touch no fluid)."""
         return -box_sdf(points, self.lo, self.hi)
 
+    def wetted_distance(self, points):
+        """Distance to the nearest closed inner face (an open side is no surface; inf if all are open)."""
+        points = np.asarray(points, float)
+        d = np.full(len(points), np.inf)
+        for (a, side), closed in self.closed.items():
+            if closed:
+                q = np.clip(points, self.lo, self.hi)  # the nearest point of that face
+                q[:, a] = self.lo[a] if side < 0 else self.hi[a]
+                d = np.minimum(d, np.linalg.norm(points - q, axis=1))
+        return d
+
     def bbox(self, thickness: float):
         return self.outer(thickness)
 

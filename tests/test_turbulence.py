@@ -1,0 +1,85 @@
+"""The sub-grid viscosity's mixing length near solids (numerics.sgs.mixing_length): the distance
+raster it reads, and mu_t against the Smagorinsky viscosity of the same velocity field."""
+from pathlib import Path
+
+import numpy as np
+import pytest
+import taichi as ti
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_wall_distance_raster_gives_the_height_above_the_treads_and_zero_inside_the_steps():
+    from sph_taichi.config import load_scene
+    from sph_taichi.params import derive
+    from sph_taichi.scene.build import solids_of, wall_distance_raster
+
+    scene = load_scene(ROOT / "configs" / "stepped_channel_d080.yaml", ["numerics.dx=0.0125"])
+    params = derive(scene)
+    solids = solids_of(scene, params)
+    pts = np.array([[0.0875, -0.05], [0.10, 0.0]])  # on the first tread below the riser's top, on the top step
+    r = wall_distance_raster(solids, pts, 0.1, 0.005)
+    assert r.values.ndim == 2 and r.values.min() == 0.0
+    # nodes above the middle of the first tread (y = -0.05 from x = 0 to 0.175): the height above it,
+    # while the riser at x = 0 and the next step's edge are farther away
+    ix = round((0.0875 - r.origin[0]) / r.spacing)
+    for y in (-0.04, -0.03, -0.02):
+        iy = round((y - r.origin[1]) / r.spacing)
+        node = np.array(r.origin) + r.spacing * np.array([ix, iy])
+        assert abs(node[1] - y) < 1e-9
+        assert r.values[ix, iy] == pytest.approx(y + 0.05, abs=1e-9)
+    # inside the solid below the tread: clipped at 0
+    iy = round((-0.07 - r.origin[1]) / r.spacing)
+    assert r.values[ix, iy] == 0.0
+
+
+def _shear_mu_t(sets):
+    from sph_taichi.config import load_scene
+    from sph_taichi.simulation import Simulation
+
+    scene = load_scene(ROOT / "configs" / "poiseuille.yaml",
+                       ["numerics.sgs.enabled=true", "numerics.precision=f64"] + sets)
+    sim = Simulation(scene)
+    s = sim.solver
+    st = s.state
+    n = st.n_active
+    x = st.x.to_numpy()[:n]
+    kind = st.kind.to_numpy()[:n]
+    v = np.zeros_like(x)
+    fluid = kind == 0
+    L = 1.0e-3
+    v[fluid, 0] = 1e-3 * np.sin(np.pi * x[fluid, 1] / L)  # a shear that vanishes only at the centre line
+    st.v.from_numpy(np.concatenate([v, np.zeros((st.v.shape[0] - n, 2))]))
+    m = s.prm[None]
+    m.dt = 0.0
+    s.prm[None] = m
+
+    @ti.kernel
+    def continuity():
+        s._midpoints()
+        s._continuity()
+
+    continuity()
+    return s, x, fluid, st.mu_t.to_numpy()[:n]
+
+
+def test_mixing_length_scales_the_smagorinsky_viscosity_by_the_distance_to_the_plates(ti64_exact):
+    """Same particles, same velocity field: mu_t with the mixing length is the Smagorinsky mu_t times
+    max(Cs dx, min(kappa d, cap))^2 / (Cs dx)^2, d the distance to the nearer plate."""
+    cap = 1.0e-4  # kappa d reaches it at d = 0.24 mm, inside the 1 mm channel
+    s0, x, fluid, mu0 = _shear_mu_t([])
+    s1, x1, fluid1, mu1 = _shear_mu_t([f"numerics.sgs.mixing_length={cap}"])
+    assert not s0.mixing and s1.mixing
+    np.testing.assert_array_equal(x, x1)
+    P = s1.params
+    d = np.minimum(x[:, 1], 1.0e-3 - x[:, 1])
+    cs_dx = P.sgs_cs * P.dx
+    want = np.maximum(cs_dx, np.minimum(P.sgs_kappa * d, cap)) ** 2 / cs_dx**2
+    sel = fluid & (mu0 > 1e-3 * mu0[fluid].max())  # away from the centre line, where |S| -> 0
+    assert sel.sum() > 50
+    np.testing.assert_allclose(mu1[sel] / mu0[sel], want[sel], rtol=1e-9)
+    # both regimes are present: kappa d near the plates and the cap in the middle (the Smagorinsky floor
+    # is not reached: the first particles lie dx / 2 off the plates, kappa dx / 2 = 0.2 dx > Cs dx)
+    capped = np.isclose(want, (cap / cs_dx) ** 2, rtol=1e-12)
+    assert (capped & sel).sum() > 20
+    assert (sel & ~capped & (want > 1.0)).sum() > 20
