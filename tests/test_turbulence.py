@@ -83,3 +83,46 @@ def test_mixing_length_scales_the_smagorinsky_viscosity_by_the_distance_to_the_p
     capped = np.isclose(want, (cap / cs_dx) ** 2, rtol=1e-12)
     assert (capped & sel).sum() > 20
     assert (sel & ~capped & (want > 1.0)).sum() > 20
+
+
+def test_mixing_length_follows_the_stepped_channel_into_its_periodic_stage(ti64):
+    """The solver of each stage gets the distance raster (the periodic stage's solver is made from the
+    particles of the main region): at the fluid particles it gives the distance to the chute's profile."""
+    from sph_taichi.config import load_scene
+    from sph_taichi.scene.build import solids_of, surface_distance
+    from sph_taichi.simulation import Simulation
+
+    scene = load_scene(ROOT / "configs" / "stepped_channel_d080.yaml", [
+        "numerics.dx=0.0125", "numerics.t_end=0.01", "output.interval=0.01", "render=null",
+        "numerics.sgs.enabled=true", "numerics.sgs.mixing_length=0.0045",
+        "boundaries.stages=[{t: 0.0, mode: open}, {t: 0.005, mode: periodic}]"])
+    sim = Simulation(scene)
+    assert sim.solver.mixing
+    summary = sim.run(progress=False)
+    s = sim.solver
+    assert summary["status"] == "ok" and s.cells.shifted and s.mixing  # the periodic stage's solver
+    st = s.state
+    n = st.n_active
+    fluid = st.kind.to_numpy()[:n] == 0
+    x = st.x.to_numpy()[:n][fluid]
+    out = ti.field(ti.f64, shape=len(x))
+    xs = ti.Vector.field(2, ti.f64, shape=len(x))
+    xs.from_numpy(x)
+
+    @ti.kernel
+    def lookup():
+        for i in range(out.shape[0]):
+            out[i] = s._wall_distance(xs[i])
+
+    lookup()
+    want = np.maximum(surface_distance(solids_of(scene, s.params), x), 0.0)
+    assert len(x) > 100 and want.max() > 0.05
+    # bilinear: exact where the distance is linear over a cell (above a tread or beside a riser), and
+    # within sqrt(2) / 2 node spacings where the nearest feature changes (corners)
+    err = np.abs(out.to_numpy() - want)
+    spacing = s.wall_dist_raster.spacing
+    assert spacing == 0.5 * s.params.dx
+    assert (err < 1e-6 * spacing).mean() > 0.5
+    assert err.max() <= 0.5 * np.sqrt(2.0) * spacing
+    mu_t = st.mu_t.to_numpy()[:n][fluid]
+    assert np.isfinite(mu_t).all() and (mu_t > 0).mean() > 0.9

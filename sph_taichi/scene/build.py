@@ -84,9 +84,10 @@ def surface_distance(solids, points: np.ndarray) -> np.ndarray:
 
 def wall_distance_raster(solids, points: np.ndarray, margin: float, spacing: float) -> DistanceRaster:
     """The distance to the nearest wetted solid surface (0 inside the solids) on nodes ``spacing``
-    apart over the bounding box of ``points`` widened by ``margin``; looked up by bilinear
-    interpolation and clamped at the box's edges (the distance field is 1-Lipschitz, so a node
-    spacing of dx keeps the interpolation's error below dx / 8 away from corners)."""
+    apart over the bounding box of ``points`` widened by ``margin``; looked up by (bi)linear
+    interpolation and clamped at the box's edges. The interpolation is exact where the distance is
+    linear over a cell (a plane face) and, since the distance is 1-Lipschitz, off by at most
+    sqrt(dim) / 2 spacings anywhere (at corners, where the nearest feature changes)."""
     lo = points.min(axis=0) - margin
     hi = points.max(axis=0) + margin
     axes = [lo[a] + spacing * np.arange(int(np.ceil((hi[a] - lo[a]) / spacing)) + 1) for a in range(len(lo))]
@@ -106,7 +107,7 @@ def attach_geometry(particles: ParticleSet, solids, params: Params) -> None:
         attach_surface_frame(particles, solids, params.dx)
     if params.sgs and params.sgs_mixing_length is not None:
         particles.wall_distance = wall_distance_raster(solids, np.asarray(particles.x, float), params.support,
-                                                       params.dx)
+                                                       0.5 * params.dx)
 
 
 def surface_frame(solids, points: np.ndarray, dx: float) -> tuple[np.ndarray, np.ndarray]:
