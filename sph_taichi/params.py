@@ -87,7 +87,7 @@ class Params:
     wall_separation: str = "stretch"  # numerics.wall_separation, "free" (no parting wall pairs in tension) or
     # "isolated" (free only below the fluid share numerics.isolated_share)
     isolated_share: float = 0.5
-    air_refill: dict | None = None  # {"every": N steps, "phase": index, "near_air": bool, "lo": [...], "hi": [...]}
+    air_refill: dict | None = None  # {"every": N steps, "phase": index, "lo": [...], "hi": [...]} or None
     air_prune: dict | None = None   # {"every": N steps, "phase": index, "beyond": distance in m} or None
 
     @property
@@ -195,7 +195,6 @@ def derive(scene: Scene, stage: str | None = None) -> Params:
     if scene.air is not None and scene.air.refill_every is not None:
         names = [p.name for p in scene.phases]
         air_refill = {"every": int(scene.air.refill_every), "phase": names.index(scene.air.phase),
-                      "near_air": scene.air.refill_near == "air",
                       "lo": list(lo), "hi": list(hi)}  # the main region only: the regions set their own particles
     air_prune = None
     if scene.air is not None and scene.air.prune_every is not None:

@@ -174,7 +174,6 @@ class Solver:
             self.node_shape = tuple(max(int(round((R["hi"][a] - R["lo"][a]) / params.dx)), 1) for a in range(dim))
             self.node_lo = tuple(float(v) for v in R["lo"])
             self.refill_phase = int(R["phase"])
-            self.refill_near_air = bool(R["near_air"])  # air.refill_near (compile-time)
         self.prune = params.air_prune is not None and len(params.phases) > 1
         if self.prune:  # far air deleted (air.prune_every): cells that hold water, and the reach in cells
             if any(any(v != 0.0 for v in params.periodic[a]) for a in params.periodic):
@@ -1299,15 +1298,13 @@ class Solver:
                 acc.sv += s.v[j] * w
                 if self.phase_of(j) != self.refill_phase:
                     acc.water += 1
-                else:
-                    acc.air += 1
 
     @ti.kernel
     def _refill(self) -> ti.i32:
         """A new air particle on every free node (no particle closer than 0.9 dx) with water in its
-        support (and air too with air.refill_near air): velocity and pressure are the Shepard averages
-        of its fluid neighbours, density from the air's Tait law. One serial pass over the nodes, so
-        slots, ids and the order of the arrays are the same in every run."""
+        support: velocity and pressure are the Shepard averages of its fluid neighbours, density
+        from the air's Tait law. One serial pass over the nodes, so slots, ids and the order of the
+        arrays are the same in every run."""
         s = self.state
         P = self.prm[None]
         k = ti.static(self.refill_phase)
@@ -1318,14 +1315,10 @@ class Solver:
             q = ti.Vector.zero(self.real, self.dim)
             for d in ti.static(range(self.dim)):
                 q[d] = self.node_lo[d] + (ti.cast(node[d], self.real) + 0.5) * P.dx
-            acc = ti.Struct(dmin2=BIG, water=0, air=0, sw=0.0, sp=0.0,
-                            sv=ti.Vector.zero(self.real, self.dim), support2=P.support2, alpha=P.alpha,
-                            inv_h=P.inv_h)
+            acc = ti.Struct(dmin2=BIG, water=0, sw=0.0, sp=0.0, sv=ti.Vector.zero(self.real, self.dim),
+                            support2=P.support2, alpha=P.alpha, inv_h=P.inv_h)
             self.cells.for_each_neighbor(-1, q, s.x, self._refill_task, acc)
-            near = acc.water > 0
-            if ti.static(self.refill_near_air):
-                near = near and acc.air > 0  # air.refill_near air: next to air too
-            if near and acc.sw > 0.0 and acc.dmin2 >= (0.9 * P.dx) ** 2 and not full:
+            if acc.water > 0 and acc.sw > 0.0 and acc.dmin2 >= (0.9 * P.dx) ** 2 and not full:
                 slot = s.n[None]
                 if slot < self.capacity:
                     s.n[None] = slot + 1

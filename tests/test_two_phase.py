@@ -197,37 +197,11 @@ def test_pair_once_walk_sums_the_wall_fraction_from_both_ends(ti64):
     np.testing.assert_allclose(got[moving], want, rtol=1e-10, atol=1e-12)
 
 
-def refill_tank(every, near="water"):
-    air = {"phase": "air", "band_h": 1.0, "refill_every": every}
-    if near != "water":
-        air["refill_near"] = near
+def refill_tank(every):
     return small_tank(1.0, 1.8e-5, {"dx": 0.01, "t_end": 1.0, "u_ref": 1.4, "max_steps": 2, "momentum": "hu_adams",
                                      "mass_modification": "light", "density_diffusion": 0.1,
                                      "guard": {"remove_escaped": ["air"]}},
-                      fluids=(WATER_LAYER,), air=air)
-
-
-def _hole_and_one_refill(near="water"):
-    """The refill tank with a 3 x 3 hole in its water (more than 2h below the air band), one step."""
-    from sph_taichi.scene.build import ParticleSet
-
-    scene = refill_tank(1, near)
-    params = derive(scene)
-    particles = build_particles(scene, params)
-    water = (particles.kind == FLUID) & (particles.phase == 0)
-    hole = water & (np.abs(particles.x[:, 0] - 0.105) < 0.016) & (np.abs(particles.x[:, 1] - 0.055) < 0.016)
-    assert hole.sum() == 9
-    keep = ~hole
-    keys = ("x", "v", "rho", "phase", "kind", "slip", "id")
-    particles = ParticleSet(**{k: getattr(particles, k)[keep] for k in keys})
-    sim = Simulation(scene, params, particles)
-    before = sim.snapshot()
-    sim.solver.step(sim.solver.next_dt()[0])
-    return sim, before
-
-
-def _in_hole(x):
-    return (np.abs(x[:, 0] - 0.105) < 0.016) & (np.abs(x[:, 1] - 0.055) < 0.016)
+                      fluids=(WATER_LAYER,), air={"phase": "air", "band_h": 1.0, "refill_every": every})
 
 
 def test_air_refill_fills_voids_and_the_band_and_nothing_else(ti32):
@@ -236,7 +210,25 @@ def test_air_refill_fills_voids_and_the_band_and_nothing_else(ti32):
     ids, compact arrays, and counts that match the diagnostics; a second run repeats it exactly."""
     from scipy.spatial import cKDTree
 
-    sim, before = _hole_and_one_refill()
+    def run():
+        scene = refill_tank(1)
+        params = derive(scene)
+        particles = build_particles(scene, params)
+        water = (particles.kind == FLUID) & (particles.phase == 0)
+        hole = water & (np.abs(particles.x[:, 0] - 0.105) < 0.016) & (np.abs(particles.x[:, 1] - 0.055) < 0.016)
+        assert hole.sum() == 9
+        keep = ~hole
+        from sph_taichi.scene.build import ParticleSet
+
+        particles = ParticleSet(**{k: getattr(particles, k)[keep] for k in
+                                   ("x", "v", "rho", "phase", "kind", "slip", "id")})
+        n_air0 = int(np.sum((particles.kind == FLUID) & (particles.phase == 1)))
+        sim = Simulation(scene, params, particles)
+        before = sim.snapshot()
+        sim.solver.step(sim.solver.next_dt()[0])
+        return sim, before, n_air0
+
+    sim, before, n_air0 = run()
     snap = sim.snapshot()
     dx, h = sim.params.dx, sim.params.h
     assert sim.solver.state.n_active == len(snap["x"])  # compact: the active range holds them all
@@ -247,7 +239,8 @@ def test_air_refill_fills_voids_and_the_band_and_nothing_else(ti32):
     assert snap["id"][new].min() > before["id"].max()
     # the hole is filled: its 9 nodes carry air now
     xn = snap["x"][new]
-    assert _in_hole(xn).sum() == 9
+    in_hole = (np.abs(xn[:, 0] - 0.105) < 0.016) & (np.abs(xn[:, 1] - 0.055) < 0.016)
+    assert in_hole.sum() == 9
     # every new particle had water within 2h and no particle closer than 0.9 dx when it was placed
     old = cKDTree(before["x"])
     assert old.query(xn)[0].min() >= 0.9 * dx * (1 - 1e-5)
@@ -257,29 +250,9 @@ def test_air_refill_fills_voids_and_the_band_and_nothing_else(ti32):
     assert np.all((xn > 0) & (xn < 0.2))
     assert len(np.unique(np.round(xn / dx, 3), axis=0)) == len(xn)
     # determinism: the same particles in the same order
-    sim2, _ = _hole_and_one_refill()
+    sim2, _, _ = run()
     snap2 = sim2.snapshot()
     assert np.array_equal(snap["id"], snap2["id"]) and np.array_equal(snap["x"], snap2["x"])
-
-
-def test_air_refill_near_air_leaves_a_void_inside_the_water_empty(ti32):
-    """air.refill_near air: the same hole, more than 2h from any air, gets no air; the free nodes by
-    the air band still do, each with air as well as water within 2h of it."""
-    from scipy.spatial import cKDTree
-
-    sim, before = _hole_and_one_refill("air")
-    assert sim.solver.refill_near_air
-    snap = sim.snapshot()
-    xn = snap["x"][~np.isin(snap["id"], before["id"])]
-    h = sim.params.h
-    air = cKDTree(before["x"][(before["kind"] == FLUID) & (before["phase"] == 1)])
-    assert air.query(np.array([[0.105, 0.055]]))[0].min() > 2 * h + 0.016  # the hole is far from the air
-    assert len(xn) > 0 and _in_hole(xn).sum() == 0
-    water = cKDTree(before["x"][(before["kind"] == FLUID) & (before["phase"] == 0)])
-    assert water.query(xn)[0].max() < 2 * h and air.query(xn)[0].max() < 2 * h
-    # and the default fills the hole and more nodes than this
-    sim_w, before_w = _hole_and_one_refill()
-    assert sim_w.solver.added > len(xn)
 
 
 def test_air_refill_is_counted_in_the_diagnostics_and_off_by_default(ti32):

@@ -189,11 +189,6 @@ class Air(Strict):
         "wall or fluid, closer than 0.9 dx: the band then follows the water surface as it moves, and voids "
         "opening in the water fill with air instead of staying empty. Adds air mass (counted as "
         "added_<air> in diagnostics.csv). Null: the air placed at the start is all there is.")
-    refill_near: Literal["water", "air"] = Field(
-        "water", description="Which free nodes refill_every fills. water: every free node with water within 2h "
-        "(as above). air: only those with air as well as water within 2h, so air enters where air already is "
-        "and a void that opens inside the water, away from any air (the core of a cavity vortex), stays empty "
-        "instead of becoming an air pocket.")
     prune_every: Optional[int] = Field(
         None, ge=1, description="Every N steps, delete the air particles that have drifted far from any water: "
         "those with no water in the link cells within prune_beyond_h h of their own cell (cells are about "

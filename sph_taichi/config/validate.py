@@ -135,9 +135,6 @@ def _structure_problems(scene: Scene) -> list[str]:
         for i, b in enumerate(air.boxes):
             if any(v <= 0 for v in b.size):
                 out.append(f"air.boxes.{i}.size: every edge must be positive (got {b.size!r})")
-        if air.refill_near != "water" and air.refill_every is None:
-            out.append(f"air.refill_near: chooses the nodes that refill_every fills, and refill_every is null "
-                       f"(got {air.refill_near!r})")
         if air.prune_every is not None:
             for i, p in enumerate(scene.domain.periodic):
                 if p.shift is not None and any(v != 0 for v in p.shift):
