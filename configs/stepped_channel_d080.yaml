@@ -74,7 +74,7 @@ probes:
     average: [2.5, 4.0]
 numerics:
   # the periodic flow's terminal friction is a tenth of skimming flow's (f = 0.013 against Ohtsu's 0.13);
-  # sgs: {enabled: true, mixing_length: 0.0045} with air.refill_every: null gives 0.103, 0.6 of it, still
+  # sgs: {enabled: true, mixing_length: 0.0045} with air.refill_every: null gives 0.097, 0.56 of it, still
   # not converged in dx (docs/validation.md, section stepped_channel_mixing)
   dx: 0.005
   u_ref: 2.5                  # the quasi-uniform speed q / dw is about 2 m/s

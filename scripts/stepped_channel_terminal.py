@@ -172,15 +172,17 @@ def report(results: list[dict], command: str, figure: str | None) -> str:
 
 
 def plot(results: list[dict], path: Path) -> None:
-    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 3.8))
-    for r in results:
-        a.plot(r["t"], r["ke"], label=r["label"])
-        b.plot(r["cav_t"], 100 * np.asarray(r["cav_air"]), label=r["label"])
+    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.2))
+    for i, r in enumerate(results):
+        # the colour cycle has 10 colours: further runs take them again with another line style
+        style = dict(label=r["label"], color=f"C{i % 10}", linestyle=("-", "--", ":")[i // 10 % 3])
+        a.plot(r["t"], r["ke"], **style)
+        b.plot(r["cav_t"], 100 * np.asarray(r["cav_air"]), **style)
     a.set(xlabel="t [s]", ylabel="kinetic energy [J/m]", title="kinetic energy")
     b.set(xlabel="t [s]", ylabel="air share of the cavities [%]", title="air in the step cavities")
     for ax in (a, b):
         ax.grid(alpha=0.3)
-        ax.legend()
+    b.legend(loc="center left", bbox_to_anchor=(1.02, 0.5), fontsize="small")
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)

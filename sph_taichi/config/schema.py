@@ -212,7 +212,7 @@ class Sgs(Strict):
         "walls; Escudier's 0.09 delta for a turbulent boundary layer of thickness delta is the usual choice. "
         "Needs enabled: true and at least one solid. Null: l = Cs dx everywhere. In the 8 cm stepped channel, "
         "4.5 mm (0.09 of Ohtsu's Y90) with air.refill_every null raised the terminal friction factor from 0.013 "
-        "to 0.103 (Ohtsu 0.17), not yet converged in dx; no shipped config sets it (docs/validation.md, section "
+        "to 0.097 (Ohtsu 0.17), not yet converged in dx; no shipped config sets it (docs/validation.md, section "
         "stepped_channel_mixing).")
     kappa: float = Field(0.41, gt=0, le=1.0, description="von Karman constant in the mixing length kappa d "
                          "(used only with mixing_length).")
