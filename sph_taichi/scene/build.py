@@ -114,24 +114,21 @@ def surface_frame(solids, points: np.ndarray, dx: float) -> tuple[np.ndarray, np
     """Signed distance of each point to the wetted surface of the solids (negative inside) and
     the unit normal of that distance field (pointing out of the solid), by central differences.
     Where two faces are equally near (a corner), the normal is their bisector."""
-    def field(p):
-        return surface_distance(solids, p)
-
-    sd = field(points)
+    sd = surface_distance(solids, points)
     dim = points.shape[1]
     grad = np.zeros_like(points, dtype=float)
     eps = 1e-3 * dx
     for a in range(dim):
         e = np.zeros(dim)
         e[a] = eps
-        grad[:, a] = (field(points + e) - field(points - e)) / (2 * eps)
+        grad[:, a] = (surface_distance(solids, points + e) - surface_distance(solids, points - e)) / (2 * eps)
     norm = np.linalg.norm(grad, axis=1)
     tie = norm < 1e-6  # midway between two opposite faces: either will do, take the forward one
     if np.any(tie):
         for a in range(dim):
             e = np.zeros(dim)
             e[a] = eps
-            grad[tie, a] = (field(points[tie] + e) - sd[tie]) / eps
+            grad[tie, a] = (surface_distance(solids, points[tie] + e) - sd[tie]) / eps
         norm = np.linalg.norm(grad, axis=1)
     bad = norm < 1e-6
     if np.any(bad):
