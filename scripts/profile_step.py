@@ -58,6 +58,11 @@ def main(argv=None) -> int:
 
     def measure(sim):
         s = sim.solver
+        if not s.serial_light:  # the light passes would be parallel tasks beside the walks
+            print("profile_step.py: runtime.light_passes runs the light passes in parallel here, so the kernel's "
+                  "parallel tasks are not the walks alone: profile with --set runtime.light_passes=serial",
+                  file=sys.stderr)
+            raise SystemExit(2)
         for _ in range(5):
             dt, _ = s.next_dt()
             s.step(dt)
@@ -69,12 +74,22 @@ def main(argv=None) -> int:
             s.step(dt)
         ti.sync()
         ms = (time.perf_counter() - t0) / args.steps * 1e3
-        return ms, task_times(), s.t
+        return ms, task_times(s), s.t
 
-    def task_times():
-        """ms per step of the walks: the parallel (range-for) tasks of the step kernel in the order
-        the kernel offloads them, which is the continuity walk, the wall walk, then the momentum
-        walk's passes (one task gathering, two or three colour passes with runtime.pair_walk once)."""
+    def walk_tasks(solver) -> list[str]:
+        """The walk each parallel (range-for) task of the step kernel belongs to, in the order the
+        kernel offloads them: the outlet's walk (if any), the continuity walk (one task gathering,
+        one per colour when it goes each pair once), the wall walk, then the momentum walk (likewise).
+        The light passes are serial tasks while runtime.light_passes runs them serially."""
+        colours = solver.cells.n_colours
+        names = ["outlet"] if solver.out_extrapolate else []
+        names += ["continuity"] * (colours if solver.continuity_once else 1)
+        names += ["walls"] if solver.has_walls else []
+        names += ["momentum"] * (colours if solver.pair_once else 1)
+        return names
+
+    def task_times(solver):
+        """ms per step of each walk, from Taichi's kernel profiler."""
         import re
 
         from taichi.profiler import kernel_profiler as kp
@@ -82,14 +97,22 @@ def main(argv=None) -> int:
         prof = kp.get_default_kernel_profiler()
         prof._update_records()
         prof._count_statistics()
-        walks = []
+        tasks = []
         for name, r in prof._statistical_results.items():
             m = re.match(r"_step_.*_kernel_(\d+)_range_for$", name)
             if m:
-                walks.append((int(m.group(1)), r.total_time / args.steps))
-        walks = [t for _, t in sorted(walks)]
-        return {"continuity": walks[0], "walls": walks[1], "momentum": sum(walks[2:]),
-                "momentum_tasks": len(walks) - 2}
+                tasks.append((int(m.group(1)), r.total_time / args.steps))
+        names = walk_tasks(solver)
+        if len(tasks) != len(names):
+            print(f"profile_step.py: the step kernel has {len(tasks)} parallel tasks where its walks make "
+                  f"{len(names)} ({', '.join(names)}); with runtime.light_passes parallel the light passes are "
+                  "parallel tasks too: profile with --set runtime.light_passes=serial", file=sys.stderr)
+            raise SystemExit(2)
+        out = {"continuity": 0.0, "walls": 0.0, "momentum": 0.0, "outlet": 0.0}
+        for (_, t), name in zip(sorted(tasks), names):
+            out[name] += t
+        out["tasks"] = {k: names.count(k) for k in ("continuity", "momentum")}
+        return out
 
     rows = []
     sim = fresh()
@@ -109,14 +132,16 @@ def main(argv=None) -> int:
              f"Command: `python scripts/profile_step.py {' '.join(argv if argv is not None else sys.argv[1:])}`"
              f" ({time.strftime('%Y-%m-%d %H:%M')}, {platform.machine()}, {os.cpu_count()} cores, "
              f"{args.threads} thread(s); configs/dam_break.yaml, {n:,} particles, f32, {args.steps} steps per state). "
-             f"The walks are the step kernel's parallel tasks (the momentum walk in "
-             f"{rows[0][3]['momentum_tasks']} task(s): runtime.pair_walk "
-             f"{'once' if sim.solver.pair_once else 'gather'}).", "",
+             f"The walks are the step kernel's parallel tasks (the continuity walk in "
+             f"{rows[0][3]['tasks']['continuity']} and the momentum walk in {rows[0][3]['tasks']['momentum']} "
+             f"task(s): runtime.pair_walk {'once' if sim.solver.pair_once else 'gather'}); the rest is the "
+             "light passes (kick, drift, binning, equation of state).", "",
              "| state | t | ms per step | momentum walk | continuity walk | wall walk | rest |",
              "|---|---|---|---|---|---|---|"]
     for label, t, ms, tasks in rows:
         a, b, c = tasks["momentum"], tasks["continuity"], tasks["walls"]
-        lines.append(f"| {label} | {t:.4f} s | {ms:.2f} | {a:.2f} ms | {b:.2f} ms | {c:.2f} ms | {ms - a - b - c:.2f} ms |")
+        lines.append(f"| {label} | {t:.4f} s | {ms:.2f} | {a:.2f} ms | {b:.2f} ms | {c:.2f} ms "
+                     f"| {ms - a - b - c:.2f} ms |")
     base, jit, late = rows[0][2], rows[1][2], rows[2][2]
     lines += ["", f"A step costs {jit / base:.2f} times as much once the same particles are off their lattice, and "
               f"{late / base:.2f} times after the collapse. Whether a candidate in the cells around a particle lies "

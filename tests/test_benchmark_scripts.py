@@ -5,6 +5,8 @@ import math
 import subprocess
 import sys
 
+import pytest
+
 from conftest import ROOT
 
 
@@ -70,9 +72,15 @@ def test_stress_quick_smallest_run_writes_into_out(tmp_path):
     assert "<!-- stress_quick:begin -->" in (tmp_path / "stability.md").read_text()
 
 
-def test_profile_step_times_the_three_states_and_leaves_docs_alone():
+@pytest.mark.parametrize("walk, tasks", [("once", "in 2 and the momentum walk in 2"),
+                                         ("gather", "in 1 and the momentum walk in 1")])
+def test_profile_step_times_the_three_states_and_leaves_docs_alone(walk, tasks):
+    """Each walk's time is the sum of its own tasks: the script counts them from the solver's walks
+    and stops where the kernel has other parallel tasks (parallel light passes)."""
     before = (ROOT / "docs" / "benchmarks.md").read_text()
-    out = run_script("scripts/profile_step.py", "--steps", "3", "--t-late", "0.001", "--no-doc")
+    out = run_script("scripts/profile_step.py", "--steps", "3", "--t-late", "0.001", "--no-doc",
+                     "--set", f"runtime.pair_walk={walk}")
+    assert f"(the continuity walk {tasks} task(s): runtime.pair_walk {walk})" in out
     rows = [line for line in out.splitlines() if line.startswith("| ") and " s | " in line]
     assert [r.split(" | ")[0] for r in rows] == ["| on the lattice (first steps)", "| jittered by up to 0.25 dx",
                                                  "| developed (after t = 0.001 s)"]
@@ -81,6 +89,13 @@ def test_profile_step_times_the_three_states_and_leaves_docs_alone():
         ms, momentum, continuity, walls = (float(c.split()[0]) for c in cells[2:6])
         assert momentum > 0 and continuity > 0 and walls > 0 and momentum + continuity + walls < ms
     assert (ROOT / "docs" / "benchmarks.md").read_text() == before
+
+
+def test_profile_step_refuses_a_kernel_whose_tasks_it_cannot_attribute():
+    r = subprocess.run([sys.executable, "scripts/profile_step.py", "--steps", "1", "--t-late", "0.001", "--no-doc",
+                        "--set", "runtime.light_passes=parallel"], cwd=ROOT, capture_output=True, text=True)
+    assert r.returncode == 2, r.stderr
+    assert "--set runtime.light_passes=serial" in r.stderr and "Traceback" not in r.stderr
 
 
 def test_light_passes_benchmark_times_both_modes_and_writes_into_out(tmp_path):
