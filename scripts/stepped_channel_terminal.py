@@ -115,11 +115,13 @@ def analyse(label: str, out: Path) -> dict:
                        f=8.0 * vsc.G * pm["dw"] * math.sin(pm["theta"]) / U ** 2 if U > 0 else math.nan)
         sel = (cav["t"] >= w[0]) & (cav["t"] <= w[1])
         row["cavity_air"] = float(np.nanmean(cav["air"][sel])) if sel.any() else math.nan
+        row["cavity_empty"] = float(np.nanmean(cav["empty"][sel])) if sel.any() else math.nan
         rows.append(row)
     params = json.loads((out / "params.json").read_text())
     return {"label": label, "scene": params.get("scene", ""), "summary": summary, "q_in": q_in, "dc": dc,
             "S": geo["S"], "S_dc": geo["S"] / dc, "rows": rows, "t": d["t"], "ke": d["kinetic_energy"],
-            "cav_t": cav["t"], "cav_air": cav["air"], "overrides": params.get("overrides", [])}
+            "cav_t": cav["t"], "cav_air": cav["air"], "cav_empty": cav["empty"],
+            "overrides": params.get("overrides", [])}
 
 
 def report(results: list[dict], command: str, figure: str | None) -> str:
@@ -130,10 +132,14 @@ def report(results: list[dict], command: str, figure: str | None) -> str:
              f"Command: `{command}` ({time.strftime('%Y-%m-%d')}). q in = {r0['q_in']:.4f} m^2/s, "
              f"dc = {r0['dc']:.4f} m, S/dc = {r0['S_dc']:.3f}. U = q / dw is the clear-water velocity through "
              "the probe line and f = 8 g dw sin(theta) / U^2 the friction factor of uniform flow at that U "
-             "and dw.", "",
+             "and dw. \"Air in the cavities\" is the air's share of the fluid volume in the step cavities "
+             "below the pseudo-bottom, \"cavities empty\" the share of their area that no particle fills "
+             "(voids, neither water nor air: 1 - the particles' volume m / rho over the cavities' area, within a few "
+             "per cent of 0 while they are full, either way).", "",
              f"| run | window [s] | dw/dc{ref('dw_over_dc')} | Y90/dc{ref('Y90_over_dc')} | Ce{ref('Ce')} | "
-             f"q / q in | U [m/s] | f{ref('f')} | kinetic energy at the window's ends [J/m] | air in the cavities |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             f"q / q in | U [m/s] | f{ref('f')} | kinetic energy at the window's ends [J/m] | air in the cavities | "
+             "cavities empty |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     fmt = lambda v, f="{:.3f}": "-" if v is None or not math.isfinite(v) else f.format(v)  # noqa: E731
     for r in results:
         for row in r["rows"]:
@@ -142,7 +148,8 @@ def report(results: list[dict], command: str, figure: str | None) -> str:
                 f"{fmt(row.get('dw', math.nan) / r['dc'])} | {fmt(row.get('Y90', math.nan) / r['dc'])} | "
                 f"{fmt(row.get('Ce'))} | {fmt(row.get('q', math.nan) / r['q_in'], '{:.2f}')} | "
                 f"{fmt(row.get('U'), '{:.2f}')} | {fmt(row.get('f'), '{:.4f}')} | "
-                f"{row['ke'][0]:.1f} / {row['ke'][1]:.1f} | {fmt(100 * row['cavity_air'], '{:.1f}')} % |")
+                f"{row['ke'][0]:.1f} / {row['ke'][1]:.1f} | {fmt(100 * row['cavity_air'], '{:.1f}')} % | "
+                f"{fmt(100 * row['cavity_empty'], '{:.1f}')} % |")
     lines += ["", "The same windows against the flow's own discharge: dc_q = (q^2 / g)^(1/3) from q through the probe "
               "line, and Ohtsu's correlations at S/dc_q (the periodic period sets its discharge by the water it holds "
               "and its friction, not by the inflow's).", "",
@@ -167,22 +174,24 @@ def report(results: list[dict], command: str, figure: str | None) -> str:
         lines.append(f"- {r['label']} (overrides {over}): status {s.get('status')}, t = {s.get('t', math.nan):.3g} s, "
                      f"{s.get('steps', 0):,} steps, loop {s.get('loop_s', math.nan):.0f} s.")
     if figure:
-        lines += ["", f"![kinetic energy and cavity air]({figure})"]
+        lines += ["", f"![kinetic energy, cavity air and empty cavity space]({figure})"]
     return "\n".join(lines) + "\n"
 
 
 def plot(results: list[dict], path: Path) -> None:
-    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.2))
+    fig, (a, b, c) = plt.subplots(1, 3, figsize=(15, 4.2))
     for i, r in enumerate(results):
         # the colour cycle has 10 colours: further runs take them again with another line style
         style = dict(label=r["label"], color=f"C{i % 10}", linestyle=("-", "--", ":")[i // 10 % 3])
         a.plot(r["t"], r["ke"], **style)
         b.plot(r["cav_t"], 100 * np.asarray(r["cav_air"]), **style)
+        c.plot(r["cav_t"], 100 * np.asarray(r["cav_empty"]), **style)
     a.set(xlabel="t [s]", ylabel="kinetic energy [J/m]", title="kinetic energy")
     b.set(xlabel="t [s]", ylabel="air share of the cavities [%]", title="air in the step cavities")
-    for ax in (a, b):
+    c.set(xlabel="t [s]", ylabel="area no particle fills [%]", title="empty space in the step cavities")
+    for ax in (a, b, c):
         ax.grid(alpha=0.3)
-    b.legend(loc="center left", bbox_to_anchor=(1.02, 0.5), fontsize="small")
+    c.legend(loc="center left", bbox_to_anchor=(1.02, 0.5), fontsize="small")
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)

@@ -85,7 +85,9 @@ def steps_geometry(config: dict) -> dict:
 
 
 def profile_measures(m: dict, geo: dict) -> dict:
-    """Y90, dw and Ce along the probe line from the mean concentration."""
+    """Y90, dw and Ce along the probe line from the mean concentration. Y90 is the first C = 0.9 crossing
+    above the water: air that sits at the pseudo-bottom itself (a pocket over a cavity, C >= 0.9 at the
+    line's lowest points) is below the water, not its surface, and counts in dw with its 1 - C."""
     S, tread = geo["S"], geo["l"]
     theta = math.atan(S / tread)
     x0 = float(m["x"][0])
@@ -95,8 +97,10 @@ def profile_measures(m: dict, geo: dict) -> dict:
     C = np.clip(m["air_concentration"], 0.0, 1.0)
     above = yp >= 0.0
     yp_a, C_a = yp[above], C[above]
+    water = np.nonzero(C_a < 0.9)[0]
     k = np.nonzero(C_a >= 0.9)[0]
-    if k.size == 0 or k[0] == 0:
+    k = k[k > water[0]] if water.size else k[:0]
+    if k.size == 0:
         return {"theta": theta, "yp": yp, "C": C, "Y90": math.nan, "dw": math.nan, "Ce": math.nan}
     j = k[0]
     # linear interpolation of the C = 0.9 crossing between points j-1 and j
@@ -142,12 +146,15 @@ def correlation(S_over_dc: float) -> dict | None:
 def cavity_air(out: Path, geo: dict, n_cavities: int = 2) -> dict[str, np.ndarray]:
     """Air share of the fluid volume (V = m / rho) in the step cavities of the main region, frame by
     frame: cavity k is the triangle between riser k, its tread and the pseudo-bottom through the step
-    edges, (x0 + k l, y0 - k S), (x0 + k l, y0 - (k + 1) S), (x0 + (k + 1) l, y0 - (k + 1) S)."""
+    edges, (x0 + k l, y0 - k S), (x0 + k l, y0 - (k + 1) S), (x0 + (k + 1) l, y0 - (k + 1) S).
+    "empty" is the share of the triangles' area that no particle's volume fills (a void, which holds
+    neither water nor air): 1 - (fluid volume) / (n_cavities S l / 2); near 0 while they are full."""
     from sph_taichi.output.vtk import read_frame, read_pvd
 
     S, tread = geo["S"], geo["l"]
     x0, y0 = geo["origin"]
-    times, share = [], []
+    area = n_cavities * 0.5 * S * tread
+    times, share, empty = [], [], []
     for t, path in read_pvd(out / "series.pvd"):
         f = read_frame(path)
         x, y = f["points"][:, 0], f["points"][:, 1]
@@ -162,7 +169,8 @@ def cavity_air(out: Path, geo: dict, n_cavities: int = 2) -> dict[str, np.ndarra
         v_air = float(vol[inside & (f["phase"] == 1)].sum())
         times.append(t)
         share.append(v_air / v_all if v_all > 0 else math.nan)
-    return {"t": np.array(times), "air": np.array(share)}
+        empty.append(1.0 - v_all / area)
+    return {"t": np.array(times), "air": np.array(share), "empty": np.array(empty)}
 
 
 def diagnostics(path: Path) -> dict[str, np.ndarray]:

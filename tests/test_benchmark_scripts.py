@@ -648,6 +648,10 @@ def test_stepped_channel_terminal_reports_every_window_and_reuses_its_runs(tmp_p
     rows = [line for line in first.splitlines() if line.startswith("| shipped |")]
     assert [r.split(" | ")[1] for r in rows] == ["0.01 to 0.02", "0.02 to 0.03"]
     assert "status ok, t = 0.03 s" in out and "(Ohtsu 0.180)" in out
+    # the cavities start full of air: the particles' volume fills their area, so next to nothing is empty
+    assert first.split("| air in the cavities | ")[1].startswith("cavities empty |")
+    empty = [float(r.split(" | ")[-1].rstrip(" %|")) for r in rows]
+    assert all(abs(e) < 3.0 for e in empty), empty
     again = run_script("scripts/stepped_channel_terminal.py", *args, "--reuse")
     assert [line for line in again.splitlines() if line.startswith("| shipped |")] == [
         line for line in out.splitlines() if line.startswith("| shipped |")]
@@ -655,3 +659,29 @@ def test_stepped_channel_terminal_reports_every_window_and_reuses_its_runs(tmp_p
     proc = subprocess.run([sys.executable, "scripts/stepped_channel_terminal.py", "--runs", tmp_path, "--windows",
                            "3:2"], capture_output=True, text=True, cwd=ROOT)
     assert proc.returncode == 2 and "--windows '3:2'" in proc.stderr
+
+
+def test_stepped_channel_profile_measures_take_y90_above_the_water_not_at_an_air_pocket_below_it():
+    """Air over a cavity at the pseudo-bottom (C >= 0.9 at the line's lowest points) is not the surface:
+    Y90 is the crossing above the water, and a line that is air from the bottom up has none."""
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import numpy as np
+    import validate_stepped_channel as vsc
+
+    geo = {"S": 0.05, "l": 0.175, "origin": [0.0, 0.0]}
+    cos = math.cos(math.atan(0.05 / 0.175))
+    yp = np.linspace(0.0, 0.2, 41)  # 5 mm apart along the normal to the pseudo-bottom
+    C = np.where(yp < 0.1, 0.0, np.minimum(1.0, (yp - 0.1) / 0.02))  # water to 0.1, C = 0.9 at 0.118
+    plain = {"x": np.zeros_like(yp), "y": yp / cos, "air_concentration": C}
+    pm = vsc.profile_measures(plain, geo)
+    assert pm["Y90"] == pytest.approx(0.118) and pm["dw"] == pytest.approx(0.1 + 0.018 * 0.55, rel=1e-6)
+
+    pocket = dict(plain, air_concentration=np.where(yp <= 0.005, 0.95, C))  # air in the lowest 5 mm
+    pp = vsc.profile_measures(pocket, geo)
+    assert pp["Y90"] == pytest.approx(0.118)
+    # the pocket's air is not water: 0.95 over 5 mm and its linear fall to 0 over the next 5 mm
+    assert pp["dw"] == pytest.approx(pm["dw"] - 0.95 * 0.0075, rel=1e-6)
+    assert pp["Ce"] > pm["Ce"]
+
+    air = dict(plain, air_concentration=np.ones_like(yp))
+    assert math.isnan(vsc.profile_measures(air, geo)["Y90"])
