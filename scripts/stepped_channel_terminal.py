@@ -134,8 +134,9 @@ def report(results: list[dict], command: str, figure: str | None) -> str:
              "the probe line and f = 8 g dw sin(theta) / U^2 the friction factor of uniform flow at that U "
              "and dw. \"Air in the cavities\" is the air's share of the fluid volume in the step cavities "
              "below the pseudo-bottom, \"cavities empty\" the share of their area that no particle fills "
-             "(voids, neither water nor air: 1 - the particles' volume m / rho over the cavities' area, within a few "
-             "per cent of 0 while they are full, either way).", "",
+             "(voids, neither water nor air: 1 - the particles' volume m / rho over the cavities' area; within a few "
+             "per cent of 0 while water fills them; below 0 where the particles' m / rho add up to more than the "
+             "space they take, as seen while the cavities hold air).", "",
              f"| run | window [s] | dw/dc{ref('dw_over_dc')} | Y90/dc{ref('Y90_over_dc')} | Ce{ref('Ce')} | "
              f"q / q in | U [m/s] | f{ref('f')} | kinetic energy at the window's ends [J/m] | air in the cavities | "
              "cavities empty |",

@@ -148,7 +148,9 @@ def cavity_air(out: Path, geo: dict, n_cavities: int = 2) -> dict[str, np.ndarra
     frame: cavity k is the triangle between riser k, its tread and the pseudo-bottom through the step
     edges, (x0 + k l, y0 - k S), (x0 + k l, y0 - (k + 1) S), (x0 + (k + 1) l, y0 - (k + 1) S).
     "empty" is the share of the triangles' area that no particle's volume fills (a void, which holds
-    neither water nor air): 1 - (fluid volume) / (n_cavities S l / 2); near 0 while they are full."""
+    neither water nor air): 1 - (fluid volume) / (n_cavities S l / 2); near 0 while water fills them,
+    below 0 where the particles' m / rho add up to more than the space they take (seen while the
+    cavities hold air)."""
     from sph_taichi.output.vtk import read_frame, read_pvd
 
     S, tread = geo["S"], geo["l"]
