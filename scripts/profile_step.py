@@ -105,8 +105,8 @@ def main(argv=None) -> int:
         names = walk_tasks(solver)
         if len(tasks) != len(names):
             print(f"profile_step.py: the step kernel has {len(tasks)} parallel tasks where its walks make "
-                  f"{len(names)} ({', '.join(names)}); with runtime.light_passes parallel the light passes are "
-                  "parallel tasks too: profile with --set runtime.light_passes=serial", file=sys.stderr)
+                  f"{len(names)} ({', '.join(names)}): walk_tasks does not know this kernel's walks",
+                  file=sys.stderr)
             raise SystemExit(2)
         out = {"continuity": 0.0, "walls": 0.0, "momentum": 0.0, "outlet": 0.0}
         for (_, t), name in zip(sorted(tasks), names):

@@ -114,8 +114,8 @@ def analyse(label: str, out: Path) -> dict:
             row.update(dw=pm["dw"], Y90=pm["Y90"], Ce=pm["Ce"], q=q, U=U,
                        f=8.0 * vsc.G * pm["dw"] * math.sin(pm["theta"]) / U ** 2 if U > 0 else math.nan)
         sel = (cav["t"] >= w[0]) & (cav["t"] <= w[1])
-        row["cavity_air"] = float(np.nanmean(cav["air"][sel])) if sel.any() else math.nan
-        row["cavity_empty"] = float(np.nanmean(cav["empty"][sel])) if sel.any() else math.nan
+        for key in ("air", "empty"):
+            row[f"cavity_{key}"] = float(np.nanmean(cav[key][sel])) if sel.any() else math.nan
         rows.append(row)
     params = json.loads((out / "params.json").read_text())
     return {"label": label, "scene": params.get("scene", ""), "summary": summary, "q_in": q_in, "dc": dc,
