@@ -81,6 +81,9 @@ class Params:
     wall_repulsion_scaling: str = "acceleration"  # or "pressure": D scaled by rho0_max / rho0_k
     link_cell_reach: int = 1       # link cells per support (1: 3^d cells walked, 2: 5^d)
     link_cell_skin: float = 0.3    # extra link cell width in h
+    integrator: str = "midpoint"   # numerics.integrator: midpoint (two walks) or verlet (one walk)
+    verlet_steps: int | None = None  # numerics.verlet_steps: an Euler step every this many (verlet; None: the first)
+    verlet_filter: float = 0.05    # numerics.verlet_filter: the Robert-Asselin filter's nu (verlet)
     light_passes: str = "auto"     # runtime.light_passes: serial, parallel or auto (Solver decides)
     pair_walk: str = "auto"        # runtime.pair_walk: gather, once or auto (Solver decides)
     artificial_viscosity_walls: bool = True  # numerics.artificial_viscosity_walls: fluid-wall pairs in it
@@ -239,11 +242,17 @@ def derive(scene: Scene, stage: str | None = None) -> Params:
         stage=stage, inflow=inflow, outflow=outflow, capacity=num.capacity, wall_repulsion=num.wall_repulsion,
         shifting=num.shifting, wall_repulsion_scaling=num.wall_repulsion_scaling, wall_clearance=num.wall_clearance,
         air_refill=air_refill, air_prune=air_prune, link_cell_reach=num.link_cell_reach,
-        link_cell_skin=num.link_cell_skin,
+        link_cell_skin=num.link_cell_skin, integrator=num.integrator, verlet_steps=num.verlet_steps,
+        verlet_filter=num.verlet_filter,
         light_passes=scene.runtime.light_passes, pair_walk=scene.runtime.pair_walk,
         density_band=band, domain_margin=num.guard.domain_margin_h * h,
         remove_escaped=tuple(sorted({[p.name for p in scene.phases].index(n) for n in num.guard.remove_escaped})),
     )
+    if params.integrator == "verlet":
+        why = verlet_unsupported(params)
+        if why is not None:
+            raise ConfigError([f"numerics.integrator: 'verlet' cannot run this scene: {why}; use 'midpoint' "
+                               f"(got 'verlet')"])
     if params.pair_walk == "once":
         why = pair_once_unsupported(params)
         if why is not None:
@@ -258,3 +267,28 @@ def pair_once_unsupported(p: Params) -> str | None:
     sum of the momentum walk (the acceleration, the wall fraction of remove_escaped, the wall
     clearance and particle shifting)."""
     return pair_once_cells_unsupported(p.dim, [a in p.periodic for a in range(p.dim)], p.link_cell_reach)
+
+
+def verlet_unsupported(p: Params) -> str | None:
+    """Why numerics.integrator verlet (both rates from one pair-once walk) cannot run these parameters, or
+    None. The fused walk carries Eq. 6 with the mass modification, and the momentum walk's terms other than
+    particle shifting and the wall clearance (whose moves the Taylor step of the positions does not take); the
+    sub-grid viscosity needs its velocity gradient before the momentum sum, the wall separation rules the fluid
+    share of the step before, and the inflow and outflow regions move their particles as prescribed. The
+    density diffusion would run, but the leapfrog lets a diffusion term grow."""
+    if p.pair_walk == "gather":
+        return "it needs the pair-once walk (runtime.pair_walk is 'gather')"
+    why = pair_once_unsupported(p)
+    if why is not None:
+        return f"it needs the pair-once walk, and {why}"
+    if p.continuity != "eq6":
+        return f"its walk carries Eq. 6 only (numerics.continuity is '{p.continuity}')"
+    if p.density_diffusion > 0.0:
+        return ("numerics.density_diffusion is not supported with it: the leapfrog of a diffusion term grows at "
+                "any step (the dam break with delta = 0.1 failed at its 52nd step; docs/benchmarks.md, section verlet)")
+    for on, name in ((p.sgs, "numerics.sgs.enabled"), (p.wall_separation != "stretch", "numerics.wall_separation"),
+                     (p.inflow is not None or p.outflow is not None, "boundaries.inflow / outflow"),
+                     (p.shifting > 0.0, "numerics.shifting"), (p.wall_clearance > 0.0, "numerics.wall_clearance")):
+        if on:
+            return f"{name} is not supported with it"
+    return None

@@ -274,6 +274,7 @@ class Simulation:
             "light_passes": "serial" if self.solver.serial_light else "parallel",
             "pair_walk": "once" if self.solver.pair_once else "gather",
             "continuity_walk": "once" if self.solver.continuity_once else "gather",
+            "integrator": self.params.integrator,
             "loop_s": loop_s,
             "particle_steps_per_s": getattr(self, "particle_steps", 0) / loop_s if loop_s > 0 else 0.0,
             "wall_s_per_simulated_s": loop_s / self.t if self.t > 0 else math.nan,

@@ -55,7 +55,7 @@ import numpy as np
 import taichi as ti
 
 from .neighbors import LinkCells, make_grid_spec
-from .params import Params, dt_limits, pair_once_unsupported
+from .params import Params, dt_limits, pair_once_unsupported, verlet_unsupported
 from .physics import terms
 from .physics.eos import make_eos
 from .physics.kernels import get_kernel
@@ -201,6 +201,8 @@ class Solver:
         self.wall_rep = params.wall_repulsion > 0.0 and self.has_walls
         self.clear = params.wall_clearance > 0.0 and self.has_walls
         self.shift = params.shifting > 0.0
+        # numerics.integrator verlet: both rates from one pair-once walk (the two-step leapfrog)
+        self.verlet = params.integrator == "verlet"
         self.contacts = ti.field(ti.i32, shape=self.n_phases)  # moves back to the wall clearance
         self.periodic_axes = tuple(sorted(params.periodic))
         periodic = tuple(a in params.periodic for a in range(dim))
@@ -208,7 +210,7 @@ class Solver:
 
         self.serial_light = serial_light_passes(params.light_passes, self.capacity)
         self.state = ParticleState(dim, self.capacity, real, self.n_phases, sgs=self.sgs, clearance=self.clear,
-                                   shifting=self.shift, fluid_share=self.wall_isolated)
+                                   shifting=self.shift, fluid_share=self.wall_isolated, verlet=self.verlet)
         lo = np.minimum(particles.x.min(axis=0), params.domain_lo) if n else np.array(params.domain_lo)
         hi = np.maximum(particles.x.max(axis=0), params.domain_hi) if n else np.array(params.domain_hi)
         self.cell_min = params.support + params.link_cell_skin * params.h
@@ -227,6 +229,12 @@ class Solver:
         # (Eq. 6, with the mass modification, density diffusion and the sub-grid viscosity's velocity
         # gradient, whose far ends' parts need a tensor field)
         self.continuity_once = self.pair_once and self.continuity == "eq6"
+        if self.verlet:
+            why = verlet_unsupported(params)
+            if why is None and not self.continuity_once:
+                why = "it needs the pair-once walk, which runtime.pair_walk 'auto' leaves off on a GPU"
+            if why is not None:  # derive() refuses most of these already; a Params built by hand gets here
+                raise ValueError(f"numerics.integrator = 'verlet': {why}")
         self.grad_v = (ti.Matrix.field(self.dim, self.dim, real, shape=self.capacity)
                        if (self.continuity_once and self.sgs) else None)
         # numerics.sgs.mixing_length: the sub-grid length grows as kappa d away from the solids, d from a
@@ -258,7 +266,7 @@ class Solver:
              "p_b": real, "dt": real, "skin": real, "c0": real,
              "alpha_c0_h": real, "delta_c0_h": real, "inv_c02": real, "dx": real,
              "in_x0": real, "in_x1": real, "out_x0": real, "out_x1": real, "rep2": real, "clear": real,
-             "shift_Ah": real, "shift_u": real, "isolated_share": real,
+             "shift_Ah": real, "shift_u": real, "isolated_share": real, "dt_prev": real, "euler": real, "ra_nu": real,
              "ml_max": real, "kappa": real, "wd_origin": vec, "wd_inv": real},
             shape=())
         self.ph = ti.Struct.field(
@@ -314,6 +322,7 @@ class Solver:
         m.clear = P.wall_clearance * P.dx
         m.shift_Ah = P.shifting * P.h
         m.isolated_share = P.isolated_share
+        m.ra_nu = P.verlet_filter
         if P.inflow is not None:
             m.in_x0, m.in_x1 = P.inflow["lo"][0], P.inflow["hi"][0]
         if P.outflow is not None:
@@ -538,6 +547,85 @@ class Solver:
             self.cells.count(i, s.x[i], kind != REMOVED)
 
     @ti.func
+    def _verlet_update_and_bin(self):
+        """numerics.integrator verlet (DualSPHysics' Verlet scheme, with the two steps' lengths): from the
+        rates of the walk at t^n, x^{n+1} = x^n + dt v^n + dt^2/2 a^n, v^{n+1} = v^{n-1} + (dt + dt_prev) a^n
+        and rho^{n+1} likewise, or on an Euler step (every numerics.verlet_steps) v^n + dt a^n and
+        rho^n + dt drho^n; then the binning count."""
+        s = self.state
+        P = self.prm[None]
+        dt = P.dt
+        span = dt + P.dt_prev
+        ti.loop_config(serialize=self.serial_light)
+        for i in range(s.n[None]):
+            kind = s.kind[i]
+            if kind == FLUID:
+                v = s.v[i]
+                rho = s.rho[i]
+                a = s.a[i]
+                s.x[i] = self.wrap(s.x[i] + dt * v + (0.5 * dt * dt) * a)
+                v_new = s.v_prev[i] + span * a
+                rho_new = s.rho_prev[i] + span * s.drho[i]
+                # the Robert-Asselin filter (numerics.verlet_filter nu): y^n + nu (y^{n+1} - 2 y^n + y^{n-1}) is
+                # the y^{n-1} of the next step, which damps the leapfrog's odd-even mode
+                v_keep = v + P.ra_nu * (v_new - 2.0 * v + s.v_prev[i])
+                rho_keep = rho + P.ra_nu * (rho_new - 2.0 * rho + s.rho_prev[i])
+                if P.euler > 0.0:  # an Euler step: no y^{n-1} in it, so none to filter
+                    v_new = v + dt * a
+                    rho_new = rho + dt * s.drho[i]
+                    v_keep = v
+                    rho_keep = rho
+                s.v_prev[i] = v_keep
+                s.rho_prev[i] = rho_keep
+                s.v[i] = v_new
+                s.rho[i] = rho_new
+            self.cells.count(i, s.x[i], kind != REMOVED)
+
+    # numerics.integrator verlet: the continuity and momentum sums of each pair within 2h in one walk
+    @ti.func
+    def _fused_once_task(self, i, j, r, acc: ti.template()):
+        r2 = r.dot(r)
+        if r2 < acc.support2 and r2 > 0.0:
+            s = self.state
+            fi = s.kind[i] == FLUID  # the moving particles: verlet runs no inflow region
+            fj = s.kind[j] == FLUID
+            if fi or fj:
+                gradW = self.grad_w(acc, r, r2)  # once for both sums
+                self._continuity_once_terms(i, j, r, r2, gradW, fi, fj, acc)
+                if fi and fj:
+                    self._momentum_both_g(acc, j, r, r2, gradW)
+                elif fi:
+                    self._momentum_pair_g(acc, j, r, r2, gradW)
+                else:
+                    acc_j = self._own_like(acc, j)
+                    self._momentum_pair_g(acc_j, i, -r, r2, -gradW)
+                    self._add_sums(j, acc_j)
+
+    @ti.func
+    def _fused_once_finish(self, i, acc: ti.template()):
+        self._continuity_once_finish(i, acc)
+        self._momentum_once_finish(i, acc)
+
+    @ti.func
+    def _fused_once(self):
+        s = self.state
+        g = self.prm[None].gravity
+        ti.loop_config(serialize=self.serial_light)
+        for i in range(s.n[None]):
+            s.drho[i] = 0.0
+            if self._moves(i):
+                s.a[i] = g
+                if ti.static(self.escape_test):
+                    self.wall_frac[i] = 0.0
+        for colour in ti.static(range(self.cells.n_colours)):
+            self.cells.for_each_pair_once(colour, s.n, s.x, self._own, self._fused_once_task,
+                                          self._fused_once_finish, s.x)
+        if ti.static(self.escape_test):
+            ti.loop_config(serialize=self.serial_light)
+            for i in range(s.n[None]):
+                self._remove_if_escaped(i, self.phase_of(i), self.wall_frac[i])
+
+    @ti.func
     def _midpoints(self):
         """x^{n+1/2} = x^{n+1} - dt/2 v for every particle in cell order (the continuity walk's
         positions; walls have v = 0), so that the walk reads v_b only for the pairs within 2h."""
@@ -631,57 +719,67 @@ class Solver:
     def _continuity_once_task(self, i, j, r, acc: ti.template()):
         r2 = r.dot(r)
         if r2 < acc.support2 and r2 > 0.0:
-            s = self.state
-            fi = s.kind[i] == FLUID
-            fj = s.kind[j] == FLUID
-            if fi or fj:
-                gradW = self.grad_w(acc, r, r2)
-                d = (acc.v - s.v[j]).dot(gradW)  # the same from b: both signs turn
-                if ti.static(self.wall_free):
-                    if not (fi and fj):  # one end is not fluid: a wall, or an inflow or outflow particle
-                        is_wall = s.kind[i] == WALL or s.kind[j] == WALL
-                        p_fluid = ti.select(fi, acc.p, s.p[j])
-                        share = acc.share
-                        if ti.static(self.wall_isolated):
-                            share = ti.select(fi, acc.share, s.fluid_share[j])
-                        if self._parts_in_tension(is_wall, p_fluid, d, acc.p_floor, share, acc.isolated_share):
-                            d = 0.0
-                kj = self.phase_of(j)
-                if ti.static(self.mass_mod == "none" and not self.dd and not self.sgs):
-                    # Eq. 6 alone: each mass looked up only for the end that moves (looking up both
-                    # measured 4 to 7 % slower in the jittered dam break, side by side)
-                    if fi:
-                        acc.drho += self._continuity_mass(j, acc.k) * d
-                    if fj:
-                        s.drho[j] = s.drho[j] + self._continuity_mass(i, kj) * d  # no other thread writes j
-                else:
-                    m_j = self._continuity_mass(j, acc.k)  # j's mass in i's sum
-                    m_i = self._continuity_mass(i, kj)  # i's mass in j's sum
-                    rho_j = s.rho[j]
-                    wall = False
-                    if ti.static(self.has_walls):
-                        wall = s.kind[i] == WALL or s.kind[j] == WALL
-                    if ti.static(self.mass_mod != "none"):
-                        if not wall and kj != acc.k:
-                            mc_j = self._cross_phase_mass(acc.rho, m_j, rho_j)  # rho_a V_b in place of m_b
-                            m_i = self._cross_phase_mass(rho_j, m_i, acc.rho)
-                            m_j = mc_j
-                    gi = m_j * d
-                    gj = m_i * d
-                    if ti.static(self.dd):
-                        if not wall and kj == acc.k:
-                            # Fourtakas et al.'s flux of rho - rho_H between a and b (the same phase, the
-                            # same hydrostatic gradient): +X V_b to a, -X V_a to b
-                            x_ab = terms.density_diffusion(acc.delta_c0_h, 1.0, acc.rho, rho_j, acc.hydro.dot(r),
-                                                           r, r2, acc.eta2h2, gradW)
-                            gi += x_ab * self.ph[kj].mass / rho_j
-                            gj -= x_ab * acc.m / acc.rho
-                    if fi:
-                        acc.drho += gi
-                    if fj:
-                        s.drho[j] = s.drho[j] + gj  # strip colours: no other thread writes j
-                    if ti.static(self.sgs):
-                        self._grad_v_once(i, j, fi, fj, kj, rho_j, gradW, acc)
+            self._continuity_once_pair(i, j, r, r2, acc)
+
+    @ti.func
+    def _continuity_once_pair(self, i, j, r, r2, acc: ti.template()):
+        """Both ends' parts of Eq. 6 (and what the continuity walk carries with it) of a pair within 2h."""
+        s = self.state
+        fi = s.kind[i] == FLUID
+        fj = s.kind[j] == FLUID
+        if fi or fj:
+            self._continuity_once_terms(i, j, r, r2, self.grad_w(acc, r, r2), fi, fj, acc)
+
+    @ti.func
+    def _continuity_once_terms(self, i, j, r, r2, gradW, fi, fj, acc: ti.template()):
+        """The pair's parts for its fluid ends fi, fj (one at least), grad_a W_ab given."""
+        s = self.state
+        d = (acc.v - s.v[j]).dot(gradW)  # the same from b: both signs turn
+        if ti.static(self.wall_free):
+            if not (fi and fj):  # one end is not fluid: a wall, or an inflow or outflow particle
+                is_wall = s.kind[i] == WALL or s.kind[j] == WALL
+                p_fluid = ti.select(fi, acc.p, s.p[j])
+                share = acc.share
+                if ti.static(self.wall_isolated):
+                    share = ti.select(fi, acc.share, s.fluid_share[j])
+                if self._parts_in_tension(is_wall, p_fluid, d, acc.p_floor, share, acc.isolated_share):
+                    d = 0.0
+        kj = self.phase_of(j)
+        if ti.static(self.mass_mod == "none" and not self.dd and not self.sgs):
+            # Eq. 6 alone: each mass looked up only for the end that moves (looking up both
+            # measured 4 to 7 % slower in the jittered dam break, side by side)
+            if fi:
+                acc.drho += self._continuity_mass(j, acc.k) * d
+            if fj:
+                s.drho[j] = s.drho[j] + self._continuity_mass(i, kj) * d  # no other thread writes j
+        else:
+            m_j = self._continuity_mass(j, acc.k)  # j's mass in i's sum
+            m_i = self._continuity_mass(i, kj)  # i's mass in j's sum
+            rho_j = s.rho[j]
+            wall = False
+            if ti.static(self.has_walls):
+                wall = s.kind[i] == WALL or s.kind[j] == WALL
+            if ti.static(self.mass_mod != "none"):
+                if not wall and kj != acc.k:
+                    mc_j = self._cross_phase_mass(acc.rho, m_j, rho_j)  # rho_a V_b in place of m_b
+                    m_i = self._cross_phase_mass(rho_j, m_i, acc.rho)
+                    m_j = mc_j
+            gi = m_j * d
+            gj = m_i * d
+            if ti.static(self.dd):
+                if not wall and kj == acc.k:
+                    # Fourtakas et al.'s flux of rho - rho_H between a and b (the same phase, the
+                    # same hydrostatic gradient): +X V_b to a, -X V_a to b
+                    x_ab = terms.density_diffusion(acc.delta_c0_h, 1.0, acc.rho, rho_j, acc.hydro.dot(r),
+                                                   r, r2, acc.eta2h2, gradW)
+                    gi += x_ab * self.ph[kj].mass / rho_j
+                    gj -= x_ab * acc.m / acc.rho
+            if fi:
+                acc.drho += gi
+            if fj:
+                s.drho[j] = s.drho[j] + gj  # strip colours: no other thread writes j
+            if ti.static(self.sgs):
+                self._grad_v_once(i, j, fi, fj, kj, rho_j, gradW, acc)
 
     @ti.func
     def _grad_v_once(self, i, j, fi, fj, kj, rho_j, gradW, acc: ti.template()):
@@ -901,8 +999,12 @@ class Solver:
     @ti.func
     def _momentum_pair(self, acc: ti.template(), j, r, r2):
         """What neighbour j within the support adds to particle a's sums (r = x_a - x_j)."""
+        self._momentum_pair_g(acc, j, r, r2, self.grad_w(acc, r, r2))
+
+    @ti.func
+    def _momentum_pair_g(self, acc: ti.template(), j, r, r2, gradW):
+        """_momentum_pair with grad_a W_ab given."""
         s = self.state
-        gradW = self.grad_w(acc, r, r2)
         m_b, rho_b, p_b, mu_b, wall, visc = self._neighbour(acc, j)
         p_a = acc.p
         if ti.static(self.has_walls):
@@ -1027,16 +1129,21 @@ class Solver:
     def _momentum_once_task(self, i, j, r, acc: ti.template()):
         r2 = r.dot(r)
         if r2 < acc.support2 and r2 > 0.0:
-            mi = self._moves(i)
-            mj = self._moves(j)
-            if mi and mj:
-                self._momentum_both(acc, j, r, r2)
-            elif mi:
-                self._momentum_pair(acc, j, r, r2)
-            elif mj:
-                acc_j = self._own_like(acc, j)
-                self._momentum_pair(acc_j, i, -r, r2)
-                self._add_sums(j, acc_j)
+            self._momentum_once_pair(i, j, r, r2, acc)
+
+    @ti.func
+    def _momentum_once_pair(self, i, j, r, r2, acc: ti.template()):
+        """Both ends' parts of the momentum sums of a pair within 2h."""
+        mi = self._moves(i)
+        mj = self._moves(j)
+        if mi and mj:
+            self._momentum_both(acc, j, r, r2)
+        elif mi:
+            self._momentum_pair(acc, j, r, r2)
+        elif mj:
+            acc_j = self._own_like(acc, j)
+            self._momentum_pair(acc_j, i, -r, r2)
+            self._add_sums(j, acc_j)
 
     @ti.func
     def _momentum_both(self, acc: ti.template(), j, r, r2):
@@ -1045,8 +1152,12 @@ class Solver:
         the artificial viscosity from one scalar C, m_b C grad W for a and -m_a C grad W for b
         (terms.viscous_pair_scalar: the momentum walk 0.79 to 0.96 of its time on one thread,
         docs/benchmarks.md, section momentum_shared)."""
+        self._momentum_both_g(acc, j, r, r2, self.grad_w(acc, r, r2))
+
+    @ti.func
+    def _momentum_both_g(self, acc: ti.template(), j, r, r2, gradW):
+        """_momentum_both with grad_a W_ab given."""
         s = self.state
-        gradW = self.grad_w(acc, r, r2)
         m_b, rho_b, p_b, mu_b, _, _ = self._neighbour(acc, j)  # j is no wall here
         v_ab = acc.v - s.v[j]
         fa = self.pressure_term(acc.m, m_b, acc.rho, rho_b, acc.p, p_b, gradW)
@@ -1333,6 +1444,9 @@ class Solver:
                         s.mu_t[slot] = 0.0
                     if ti.static(self.wall_isolated):
                         s.fluid_share[slot] = 1.0  # as for a loaded particle
+                    if ti.static(self.verlet):
+                        s.v_prev[slot] = s.v[slot]
+                        s.rho_prev[slot] = s.rho[slot]
                     s.phase[slot] = ti.cast(k, ti.u8)
                     s.kind[slot] = ti.cast(FLUID, ti.u8)
                     s.slip[slot] = ti.cast(0, ti.u8)
@@ -1405,6 +1519,30 @@ class Solver:
         return ti.Vector([out[0], out[1], out[2], out[3], ti.cast(over, ti.f32)])
 
     @ti.kernel
+    def _step_verlet(self, dt: float, dt_prev: float, euler: float) -> ti.types.vector(4, ti.f32):
+        """One step of numerics.integrator verlet in one launch: advance from the last walk's rates, bin,
+        the pressure and the wall condition, then the one walk for the next step's rates."""
+        self.prm[None].dt = dt
+        self.prm[None].dt_prev = dt_prev
+        self.prm[None].euler = euler
+        self._verlet_update_and_bin()
+        self.cells.build(self.state.n)
+        self._update_and_walls(0)
+        self._fused_once()
+        return self._kick(0)
+
+    @ti.kernel
+    def _start_verlet(self) -> ti.types.vector(4, ti.f32):
+        s = self.state
+        ti.loop_config(serialize=self.serial_light)
+        for i in range(s.n[None]):
+            self.cells.count(i, s.x[i], s.kind[i] != REMOVED)
+        self.cells.build(s.n)
+        self._update_and_walls(0)
+        self._fused_once()
+        return self._kick(0)
+
+    @ti.kernel
     def _start(self) -> ti.types.vector(4, ti.f32):
         """Bin the initial state and compute its accelerations (the first kick needs them)."""
         s = self.state
@@ -1422,7 +1560,8 @@ class Solver:
         return self.state.nbytes_per_particle(extra=(self.wall_frac, self.div_r, self.grad_v))
 
     def initialise(self):
-        self._read_stats(self._start())
+        self._read_stats(self._start_verlet() if self.verlet else self._start())
+        self.dt_prev = 0.0
 
     def _read_stats(self, st) -> int:
         st = st.to_numpy()
@@ -1435,13 +1574,22 @@ class Solver:
         s = self.last_stats
         lim = dt_limits(P.h, P.c0, s["vmax"], s["amax"], s["numax"], P.cfl, P.cfl_force, P.cfl_viscous)
         # the continuity walk looks up midpoint pairs in the cells of x^{n+1}
-        lim["skin"] = 0.5 * self.skin / s["vmax"] if s["vmax"] > 0 else math.inf
+        if not self.verlet:  # verlet's walk takes its pairs where they were binned
+            lim["skin"] = 0.5 * self.skin / s["vmax"] if s["vmax"] > 0 else math.inf
         name = min(lim, key=lim.get)
         return lim[name], name
 
     def step(self, dt: float) -> None:
         """Advance by dt; raise Unstable with the bad particle's details if the guard fires."""
-        st = self._step(dt, self.last_stats["vmax"])
+        if self.verlet:
+            every = self.params.verlet_steps
+            euler = 1.0 if self.steps == 0 or (every is not None and self.steps % every == 0) else 0.0
+            st = self._step_verlet(dt, self.dt_prev, euler)
+            self.dt_prev = dt
+            over = 0  # no inflow with verlet
+        else:
+            st = self._step(dt, self.last_stats["vmax"])
+            over = int(st[4])
         bad = self._read_stats(st)
         self.t += dt
         self.steps += 1
@@ -1456,9 +1604,9 @@ class Solver:
             self.added += added
         if self.prune and self.steps % self.params.air_prune["every"] == 0:
             self._prune()
-        if st[4] > 0:
+        if over > 0:
             raise CapacityExceeded(
-                f"at t = {self.t:.6g} s the inflow needed {int(st[4])} particles beyond the capacity of "
+                f"at t = {self.t:.6g} s the inflow needed {over} particles beyond the capacity of "
                 f"{self.capacity}; set numerics.capacity larger (now {self.capacity})")
 
     def _seam_hint(self, x, outside, lo, hi) -> str:

@@ -53,12 +53,14 @@ class ParticleState:
     phase, kind, slip, id   integer tags
     mu_t     sub-grid viscosity (only with SGS)
     fluid_share  sum_b V_b W_ab over the fluid neighbours and itself (only with wall_separation isolated)
+    v_prev, rho_prev  velocity and density of the step before (only with numerics.integrator verlet)
     rho_w, p_w, v_ghost_k   wall density, pressure and mirror velocity as seen by each phase
              (only with more than one phase)
     """
 
     def __init__(self, dim: int, capacity: int, real, n_phases: int, *, sgs: bool = False,
-                 clearance: bool = False, shifting: bool = False, fluid_share: bool = False):
+                 clearance: bool = False, shifting: bool = False, fluid_share: bool = False,
+                 verlet: bool = False):
         self.dim = dim
         self.capacity = capacity
         self.real = real
@@ -88,6 +90,10 @@ class ParticleState:
         # numerics.wall_separation isolated: sum_b V_b W_ab over a fluid particle's fluid neighbours and
         # itself, from the momentum walk to the next step's continuity walk (so it is reordered)
         self.fluid_share = sca() if fluid_share else None
+        # numerics.integrator verlet: the velocity and density of the step before (n-1), which the
+        # two-step leapfrog advances from; written before the binning, so they are reordered
+        self.v_prev = vec() if verlet else None
+        self.rho_prev = sca() if verlet else None
         # fields that persist across the reorder, each with a scratch twin; the continuity walk
         # runs before the wall pass, so the wall values it reads must move with their particles.
         # The acceleration does not: the first kick reads it before the binning and the momentum
@@ -101,6 +107,8 @@ class ParticleState:
             persistent += [self.wall_sd, self.wall_n]
         if fluid_share:
             persistent.append(self.fluid_share)
+        if verlet:
+            persistent += [self.v_prev, self.rho_prev]
         # one scratch field per field type, shared by every field of that type: the reorder
         # permutes the fields one after another through it
         scratch = {}
@@ -169,6 +177,9 @@ class ParticleState:
             put(self.rho_w, np.zeros((n, self.n_phases)), real_np, (self.n_phases,))
             put(self.p_w, np.zeros((n, self.n_phases)), real_np, (self.n_phases,))
             put(self.v_ghost_k, np.zeros((n, self.n_phases, self.dim)), real_np, (self.n_phases, self.dim))
+        if self.v_prev is not None:  # the first step is an Euler step, which does not read them
+            put(self.v_prev, arrays["v"], real_np, (self.dim,))
+            put(self.rho_prev, arrays["rho"], real_np)
         if self.fluid_share is not None:  # not isolated until a momentum walk has summed it
             put(self.fluid_share, np.ones(n), real_np)
         if self.wall_sd is not None:

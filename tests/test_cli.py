@@ -85,6 +85,12 @@ BAD = [
      "greater than 0"),
     (["--set", "runtime.pair_walk=once", "--set", "domain.periodic=[{axis: x}, {axis: y}]"], "runtime.pair_walk",
      "an axis that is not periodic"),
+    (["--set", "numerics.integrator=verlet", "--set", "numerics.sgs.enabled=true"], "numerics.integrator",
+     "numerics.sgs.enabled is not supported"),
+    (["--set", "numerics.integrator=verlet", "--set", "runtime.pair_walk=gather"], "numerics.integrator",
+     "it needs the pair-once walk"),
+    (["--set", "numerics.integrator=verlet", "--set", "numerics.density_diffusion=0.1"], "numerics.integrator",
+     "numerics.density_diffusion is not supported"),
 ]
 
 

@@ -345,6 +345,28 @@ class Numerics(Strict):
         "the midpoint of the step in the cells of its end, so the step keeps dt |v|max below half the skin "
         "(the 'skin' limit in summary.json); a wider skin allows longer steps for more candidates. A periodic "
         "axis too short for 3 cells of that width (5 with reach 2) gets narrower cells, down to a skin of 0.05 h.")
+    integrator: Literal["midpoint", "verlet"] = Field(
+        "midpoint", description="Time integration (compile-time). midpoint: kick, drift, the continuity sum at the "
+        "step's midpoint positions, the wall condition, the momentum sum at the end positions, kick: two neighbour "
+        "walks per step, and a sound wave is kept exactly up to omega dt = 2. verlet: the two-step leapfrog of "
+        "DualSPHysics (v and rho at n+1 from those at n-1 and the rates at n, x by a Taylor step): both rates from "
+        "one walk, each pair once, with no skin limit on the step (so numerics.link_cell_skin can be 0.05), but a "
+        "sound wave is kept only up to omega dt = 1 and a damping term makes its odd-even mode grow, which "
+        "numerics.verlet_filter holds. In the dam break at CFL 0.6 it took 1.44 times less wall time to t = 0.4 s "
+        "at the same front error and ran to 1 s, but CFL 0.7, or the filter at 0.1, stopped the run on a splash "
+        "particle's density (docs/benchmarks.md, sections integrator_stability and verlet); no shipped config "
+        "uses it. Only for 2D scenes on the CPU without the sub-grid viscosity, density diffusion, wall "
+        "separation rules other than stretch, inflow and outflow, particle shifting or the wall clearance.")
+    verlet_filter: float = Field(
+        0.05, ge=0.0, le=0.5, description="With numerics.integrator verlet: nu of the Robert-Asselin filter, "
+        "y^n + nu (y^{n+1} - 2 y^n + y^{n-1}) kept as the velocity and density of the step before, which damps "
+        "the leapfrog's odd-even mode (a sound wave at omega dt = 0.6 by 1.1 % per step, slow motion hardly at "
+        "all); 0 turns it off. Not used otherwise.")
+    verlet_steps: Optional[int] = Field(
+        None, ge=1, description="With numerics.integrator verlet: an Euler step every this many steps, the way "
+        "DualSPHysics ties the odd and even steps (its VerletSteps, 40 there); null: only the first step. An "
+        "Euler step lets a sound wave grow: at CFL 0.6 with the filter off, an Euler step every 40 steps stopped the "
+        "dam break at t = 0.43 s and every 10 at t = 0.098 s, where the filter alone ran to 1 s. Not used otherwise.")
     c0: Optional[float] = Field(None, gt=0, description="[m/s] Sound speed; null derives c0_factor * u_ref.")
     c0_factor: float = Field(10.0, gt=0, description="c0 = c0_factor * u_ref when c0 is null.")
     u_ref: Optional[float] = Field(
