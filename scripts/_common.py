@@ -229,12 +229,12 @@ def save_benchmark(out, name: str, machine: str, results, text: str) -> None:
     print(text)
 
 
-def time_two_modes(key: str, modes: tuple[str, str], dx: float, threads: int, steps: int, rounds: int,
+def time_two_modes(key: str | dict, modes: tuple[str, str], dx: float, threads: int, steps: int, rounds: int,
                    jitter: float):
     """Inside a benchmark child: the default dam break at spacing ``dx`` built once per value of the
-    config key ``key`` (``modes``), the fluid jittered, 5 warm-up steps; then the simulations take
-    turns, one block of ``steps`` steps each per round. Returns (the simulations, ms per step of
-    every block per mode)."""
+    config key ``key`` (``modes``), or with the overrides ``key[mode]`` where ``key`` maps each mode to
+    a list of them, the fluid jittered, 5 warm-up steps; then the simulations take turns, one block of
+    ``steps`` steps each per round. Returns (the simulations, ms per step of every block per mode)."""
     import sph_taichi  # noqa: F401
     from sph_taichi.config import load_scene
     from sph_taichi.simulation import Simulation
@@ -243,7 +243,8 @@ def time_two_modes(key: str, modes: tuple[str, str], dx: float, threads: int, st
     sims = {}
     for mode in modes:
         scene = load_scene(root / "configs" / "dam_break.yaml",
-                           [f"numerics.dx={dx}", "output.frames=false", f"runtime.threads={threads}", f"{key}={mode}"])
+                           [f"numerics.dx={dx}", "output.frames=false", f"runtime.threads={threads}",
+                            *(key[mode] if isinstance(key, dict) else [f"{key}={mode}"])])
         sim = Simulation(scene)
         if jitter > 0:
             jitter_fluid(sim.solver, jitter)

@@ -375,14 +375,16 @@ def main(argv=None) -> int:
            "command": "python scripts/benchmark_throughput.py " + " ".join(argv or sys.argv[1:])}
     Path(args.out).mkdir(parents=True, exist_ok=True)
     (Path(args.out) / "benchmark_throughput.json").write_text(json.dumps(out, indent=2) + "\n")
-    from sph_taichi.config.schema import Numerics
+    from sph_taichi.config import load_scene
 
+    num = load_scene(ROOT / "configs" / "dam_break.yaml", check_geometry=False).numerics
+    walks = ("two neighbour walks (continuity at the step's midpoints, then momentum, each pair once with the "
+             "default runtime.pair_walk auto)" if num.integrator == "midpoint" else
+             "one neighbour walk for the continuity and momentum sums (numerics.integrator verlet, each pair once)")
     text = table(results, tts)
     text += (f"\nMeasured {out['date']} on {machine} (CPU backend, all cores) by `{out['command'].strip()}`; "
              f"h/dx = {h_text(results)} (configs/dam_break.yaml), "
-             f"cells 2h + {Numerics.model_fields['link_cell_skin'].default:g}h (the default), one step = "
-             f"two neighbour walks (continuity, then momentum, each pair once with the default "
-             f"runtime.pair_walk auto) and the wall pass. "
+             f"cells 2h + {num.link_cell_skin:g}h (the config's), one step = {walks} and the wall pass. "
              f"The first rate is the dam break's first steps, particles still on their lattice; the jittered "
              f"one moves every fluid particle by up to {args.jitter:g} dx first, as in a developed flow, where "
              f"the neighbour tests no longer follow a pattern the processor can predict. "

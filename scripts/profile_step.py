@@ -79,14 +79,25 @@ def main(argv=None) -> int:
     def walk_tasks(solver) -> list[str]:
         """The walk each parallel (range-for) task of the step kernel belongs to, in the order the
         kernel offloads them: the outlet's walk (if any), the continuity walk (one task gathering,
-        one per colour when it goes each pair once), the wall walk, then the momentum walk (likewise).
+        one per colour when it goes each pair once), the wall walk, then the momentum walk (likewise);
+        with numerics.integrator verlet the wall walk and then one walk per colour for both rates, counted
+        as the momentum walk.
         The light passes are serial tasks while runtime.light_passes runs them serially."""
         colours = solver.cells.n_colours
+        if solver.verlet:  # numerics.integrator verlet: the wall walk, then one walk for both rates
+            return (["walls"] if solver.has_walls else []) + ["momentum"] * colours
         names = ["outlet"] if solver.out_extrapolate else []
         names += ["continuity"] * (colours if solver.continuity_once else 1)
         names += ["walls"] if solver.has_walls else []
         names += ["momentum"] * (colours if solver.pair_once else 1)
         return names
+
+    def walks_text(solver, counts) -> str:
+        if solver.verlet:
+            return (f"numerics.integrator verlet: one walk for the continuity and momentum sums in "
+                    f"{counts['momentum']} task(s), each pair once")
+        return (f"the continuity walk in {counts['continuity']} and the momentum walk in {counts['momentum']} "
+                f"task(s): runtime.pair_walk {'once' if solver.pair_once else 'gather'}")
 
     def task_times(solver):
         """ms per step of each walk, from Taichi's kernel profiler."""
@@ -132,15 +143,14 @@ def main(argv=None) -> int:
              f"Command: `python scripts/profile_step.py {' '.join(argv if argv is not None else sys.argv[1:])}`"
              f" ({time.strftime('%Y-%m-%d %H:%M')}, {platform.machine()}, {os.cpu_count()} cores, "
              f"{args.threads} thread(s); configs/dam_break.yaml, {n:,} particles, f32, {args.steps} steps per state). "
-             f"The walks are the step kernel's parallel tasks (the continuity walk in "
-             f"{rows[0][3]['tasks']['continuity']} and the momentum walk in {rows[0][3]['tasks']['momentum']} "
-             f"task(s): runtime.pair_walk {'once' if sim.solver.pair_once else 'gather'}); the rest is the "
-             "light passes (kick, drift, binning, equation of state).", "",
+             f"The walks are the step kernel's parallel tasks ({walks_text(sim.solver, rows[0][3]['tasks'])}); "
+             "the rest is the light passes (kick, drift, binning, equation of state).", "",
              "| state | t | ms per step | momentum walk | continuity walk | wall walk | rest |",
              "|---|---|---|---|---|---|---|"]
     for label, t, ms, tasks in rows:
         a, b, c = tasks["momentum"], tasks["continuity"], tasks["walls"]
-        lines.append(f"| {label} | {t:.4f} s | {ms:.2f} | {a:.2f} ms | {b:.2f} ms | {c:.2f} ms "
+        cont = "in the momentum walk" if sim.solver.verlet else f"{b:.2f} ms"
+        lines.append(f"| {label} | {t:.4f} s | {ms:.2f} | {a:.2f} ms | {cont} | {c:.2f} ms "
                      f"| {ms - a - b - c:.2f} ms |")
     base, jit, late = rows[0][2], rows[1][2], rows[2][2]
     lines += ["", f"A step costs {jit / base:.2f} times as much once the same particles are off their lattice, and "

@@ -72,22 +72,30 @@ def test_stress_quick_smallest_run_writes_into_out(tmp_path):
     assert "<!-- stress_quick:begin -->" in (tmp_path / "stability.md").read_text()
 
 
-@pytest.mark.parametrize("walk, tasks", [("once", "in 2 and the momentum walk in 2"),
-                                         ("gather", "in 1 and the momentum walk in 1")])
-def test_profile_step_times_the_three_states_and_leaves_docs_alone(walk, tasks):
+@pytest.mark.parametrize("integrator, walk, tasks", [
+    ("midpoint", "once", "the continuity walk in 2 and the momentum walk in 2 task(s): runtime.pair_walk once"),
+    ("midpoint", "gather", "the continuity walk in 1 and the momentum walk in 1 task(s): runtime.pair_walk gather"),
+    ("verlet", "once", "numerics.integrator verlet: one walk for the continuity and momentum sums in 2 task(s)"),
+])
+def test_profile_step_times_the_three_states_and_leaves_docs_alone(integrator, walk, tasks):
     """Each walk's time is the sum of its own tasks: the script counts them from the solver's walks
     and stops where the kernel has other parallel tasks (parallel light passes)."""
     before = (ROOT / "docs" / "benchmarks.md").read_text()
     out = run_script("scripts/profile_step.py", "--steps", "3", "--t-late", "0.001", "--no-doc",
-                     "--set", f"runtime.pair_walk={walk}")
-    assert f"(the continuity walk {tasks} task(s): runtime.pair_walk {walk})" in out
+                     "--set", f"runtime.pair_walk={walk}", "--set", f"numerics.integrator={integrator}")
+    assert f"({tasks}" in out
     rows = [line for line in out.splitlines() if line.startswith("| ") and " s | " in line]
     assert [r.split(" | ")[0] for r in rows] == ["| on the lattice (first steps)", "| jittered by up to 0.25 dx",
                                                  "| developed (after t = 0.001 s)"]
     for r in rows:
         cells = r.strip("| ").split(" | ")
-        ms, momentum, continuity, walls = (float(c.split()[0]) for c in cells[2:6])
-        assert momentum > 0 and continuity > 0 and walls > 0 and momentum + continuity + walls < ms
+        ms, momentum, walls = (float(cells[i].split()[0]) for i in (2, 3, 5))
+        continuity = 1.0 if integrator == "verlet" else float(cells[4].split()[0])
+        if integrator == "verlet":
+            assert cells[4] == "in the momentum walk"
+        assert momentum > 0 and continuity > 0 and walls > 0 and momentum + walls < ms
+        if integrator == "midpoint":
+            assert momentum + continuity + walls < ms
     assert (ROOT / "docs" / "benchmarks.md").read_text() == before
 
 
@@ -548,6 +556,42 @@ def test_h_over_dx_study_marks_the_config_value_shipped_and_writes_into_out(tmp_
     assert all(0.0 <= s["close"] <= 1.0 and 0.0 < s["p1"] <= 1.0 for s in pairing["spacing"])
     assert "(shipped)" in out and (tmp_path / "images" / "benchmark_h_over_dx.png").exists()
     assert "## The smoothing length" in (tmp_path / "benchmarks.md").read_text()
+
+
+def test_integrator_benchmark_times_both_integrators_and_writes_into_out(tmp_path):
+    import json
+
+    run_script("scripts/benchmark_integrator.py", "--sizes", "0.012", "--threads", "1", "--steps", "2",
+               "--rounds", "1", "--out", tmp_path)
+    (row,) = json.loads((tmp_path / "benchmark_integrator.json").read_text())["results"]
+    assert row["threads"] == 1 and row["particles"] > 0
+    assert all(math.isfinite(row["ms_median"][m]) and row["ms_median"][m] > 0 for m in ("midpoint", "verlet"))
+    # verlet's cells are 2h + 0.05h against 2h + 0.3h, and it keeps the velocity and density of the step before
+    assert row["cell_sizes"]["verlet"][0] < row["cell_sizes"]["midpoint"][0]
+    assert row["bytes_per_particle"]["verlet"] > row["bytes_per_particle"]["midpoint"]
+    assert "<!-- integrator:begin -->" in (tmp_path / "benchmarks.md").read_text()
+
+
+def test_integrator_stability_finds_the_textbook_limits():
+    """The linear analysis gives the known limits: the kick-drift-kick step keeps a sound wave up to omega dt
+    = 2, the two-step leapfrog up to 1; damping makes the leapfrog's odd-even mode grow at once, and the
+    one-walk predictor-corrector lets the wave grow at any step."""
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import integrator_stability as st
+
+    schemes = {name: (make, steps) for name, make, steps in st.SCHEMES}
+
+    def limit(name, zeta):
+        make, steps = schemes[name]
+        return st.stable_up_to(make, zeta, steps)
+
+    assert abs(limit("midpoint (two walks)", 0.0) - 2.0) <= 0.01
+    assert abs(limit("verlet, no filter, no Euler step", 0.0) - 1.0) <= 0.01
+    assert limit("verlet, no filter, no Euler step", 0.02) == 0.0
+    assert limit("predictor-corrector, one walk", 0.0) == 0.0
+    assert 0.9 <= limit("verlet, filter nu = 0.05", 0.02) < 1.0
+    out = run_script("scripts/integrator_stability.py", "--no-doc")
+    assert "| midpoint (two walks) | 0 | 1.0000 |" in out
 
 
 def test_throughput_text_names_the_h_over_dx_its_runs_had():
