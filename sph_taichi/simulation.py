@@ -28,6 +28,9 @@ class Simulation:
         self.stages = stages_of(scene)
         self.stage_index = 0
         self.params = params or derive(scene, self.stages[0][1])
+        if self.params.integrator == "verlet":  # a later stage it cannot run is refused now, not at its switch
+            for _, mode in self.stages[1:]:
+                derive(scene, mode)
         ensure_taichi(scene.runtime.arch, self.params.precision, scene.runtime.threads, scene.runtime.offline_cache,
                       fast_math=scene.runtime.fast_math,
                       advanced_optimization=scene.runtime.advanced_optimization)

@@ -550,12 +550,17 @@ class Solver:
     def _verlet_update_and_bin(self):
         """numerics.integrator verlet (DualSPHysics' Verlet scheme, with the two steps' lengths): from the
         rates of the walk at t^n, x^{n+1} = x^n + dt v^n + dt^2/2 a^n, v^{n+1} = v^{n-1} + (dt + dt_prev) a^n
-        and rho^{n+1} likewise, or on an Euler step (every numerics.verlet_steps) v^n + dt a^n and
-        rho^n + dt drho^n; then the binning count."""
+        and rho^{n+1} likewise, or on an Euler step v^n + dt a^n and rho^n + dt drho^n: every
+        numerics.verlet_steps, after a start (no step before), and for a particle the air refill has just
+        added (rho_prev < 0 marks it); then the binning count."""
         s = self.state
         P = self.prm[None]
         dt = P.dt
         span = dt + P.dt_prev
+        # the filter's second difference for unequal steps: zero for any y linear in t, and
+        # y^{n+1} - 2 y^n + y^{n-1} for equal ones
+        w_new = 2.0 * P.dt_prev / span
+        w_old = 2.0 * dt / span
         ti.loop_config(serialize=self.serial_light)
         for i in range(s.n[None]):
             kind = s.kind[i]
@@ -568,9 +573,9 @@ class Solver:
                 rho_new = s.rho_prev[i] + span * s.drho[i]
                 # the Robert-Asselin filter (numerics.verlet_filter nu): y^n + nu (y^{n+1} - 2 y^n + y^{n-1}) is
                 # the y^{n-1} of the next step, which damps the leapfrog's odd-even mode
-                v_keep = v + P.ra_nu * (v_new - 2.0 * v + s.v_prev[i])
-                rho_keep = rho + P.ra_nu * (rho_new - 2.0 * rho + s.rho_prev[i])
-                if P.euler > 0.0:  # an Euler step: no y^{n-1} in it, so none to filter
+                v_keep = v + P.ra_nu * (w_new * (v_new - v) - w_old * (v - s.v_prev[i]))
+                rho_keep = rho + P.ra_nu * (w_new * (rho_new - rho) - w_old * (rho - s.rho_prev[i]))
+                if P.euler > 0.0 or s.rho_prev[i] < 0.0:  # an Euler step: no y^{n-1} in it, so none to filter
                     v_new = v + dt * a
                     rho_new = rho + dt * s.drho[i]
                     v_keep = v
@@ -1444,9 +1449,9 @@ class Solver:
                         s.mu_t[slot] = 0.0
                     if ti.static(self.wall_isolated):
                         s.fluid_share[slot] = 1.0  # as for a loaded particle
-                    if ti.static(self.verlet):
+                    if ti.static(self.verlet):  # no step before: its first is an Euler step
                         s.v_prev[slot] = s.v[slot]
-                        s.rho_prev[slot] = s.rho[slot]
+                        s.rho_prev[slot] = -1.0
                     s.phase[slot] = ti.cast(k, ti.u8)
                     s.kind[slot] = ti.cast(FLUID, ti.u8)
                     s.slip[slot] = ti.cast(0, ti.u8)
@@ -1532,26 +1537,19 @@ class Solver:
         return self._kick(0)
 
     @ti.kernel
-    def _start_verlet(self) -> ti.types.vector(4, ti.f32):
-        s = self.state
-        ti.loop_config(serialize=self.serial_light)
-        for i in range(s.n[None]):
-            self.cells.count(i, s.x[i], s.kind[i] != REMOVED)
-        self.cells.build(s.n)
-        self._update_and_walls(0)
-        self._fused_once()
-        return self._kick(0)
-
-    @ti.kernel
     def _start(self) -> ti.types.vector(4, ti.f32):
-        """Bin the initial state and compute its accelerations (the first kick needs them)."""
+        """Bin the initial state and compute its accelerations (the first kick needs them), and with
+        numerics.integrator verlet its density rates too (the first step advances from both)."""
         s = self.state
         ti.loop_config(serialize=self.serial_light)
         for i in range(s.n[None]):
             self.cells.count(i, s.x[i], s.kind[i] != REMOVED)
         self.cells.build(s.n)
         self._update_and_walls(0)
-        self._momentum()
+        if ti.static(self.verlet):
+            self._fused_once()
+        else:
+            self._momentum()
         return self._kick(0)
 
     def nbytes_per_particle(self) -> int:
@@ -1560,7 +1558,7 @@ class Solver:
         return self.state.nbytes_per_particle(extra=(self.wall_frac, self.div_r, self.grad_v))
 
     def initialise(self):
-        self._read_stats(self._start_verlet() if self.verlet else self._start())
+        self._read_stats(self._start())
         self.dt_prev = 0.0
 
     def _read_stats(self, st) -> int:
@@ -1583,8 +1581,13 @@ class Solver:
         """Advance by dt; raise Unstable with the bad particle's details if the guard fires."""
         if self.verlet:
             every = self.params.verlet_steps
-            euler = 1.0 if self.steps == 0 or (every is not None and self.steps % every == 0) else 0.0
-            st = self._step_verlet(dt, self.dt_prev, euler)
+            # an Euler step where there is no step before (a start, a stage's or after initialise()) and every
+            # numerics.verlet_steps. A step that an output time cuts short stays a leapfrog step over the two
+            # unequal steps: in the linear analysis of a sound wave at omega dt = 0.6 a cycle with a step cut to
+            # a tenth damps it more that way than with Euler steps at the cut (0.9830 against 0.9866 per step
+            # over 40 steps, filter 0.05, damping 0.02)
+            euler = self.dt_prev == 0.0 or (every is not None and self.steps % every == 0)
+            st = self._step_verlet(dt, self.dt_prev, 1.0 if euler else 0.0)
             self.dt_prev = dt
             over = 0  # no inflow with verlet
         else:

@@ -90,12 +90,12 @@ def test_profile_step_times_the_three_states_and_leaves_docs_alone(integrator, w
     for r in rows:
         cells = r.strip("| ").split(" | ")
         ms, momentum, walls = (float(cells[i].split()[0]) for i in (2, 3, 5))
-        continuity = 1.0 if integrator == "verlet" else float(cells[4].split()[0])
         if integrator == "verlet":
             assert cells[4] == "in the momentum walk"
-        assert momentum > 0 and continuity > 0 and walls > 0 and momentum + walls < ms
-        if integrator == "midpoint":
-            assert momentum + continuity + walls < ms
+            assert momentum > 0 and walls > 0 and momentum + walls < ms
+        else:
+            continuity = float(cells[4].split()[0])
+            assert momentum > 0 and continuity > 0 and walls > 0 and momentum + continuity + walls < ms
     assert (ROOT / "docs" / "benchmarks.md").read_text() == before
 
 

@@ -91,6 +91,10 @@ BAD = [
      "it needs the pair-once walk"),
     (["--set", "numerics.integrator=verlet", "--set", "numerics.density_diffusion=0.1"], "numerics.integrator",
      "numerics.density_diffusion is not supported"),
+    (["--set", "numerics.integrator=verlet", "--set", "numerics.shifting=1"], "numerics.integrator",
+     "numerics.shifting is not supported"),
+    (["--set", "numerics.integrator=verlet", "--set", "numerics.wall_separation=isolated"], "numerics.integrator",
+     "numerics.wall_separation is not supported"),
 ]
 
 

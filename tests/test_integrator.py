@@ -24,18 +24,25 @@ def lone_particle(integrator: str, **numerics):
     }, check_geometry=False)  # it falls with nothing below it
 
 
-@pytest.mark.parametrize("integrator", ["midpoint", "verlet"])
-def test_free_fall_is_exact_with_steps_of_changing_length(ti64, integrator):
+@pytest.mark.parametrize("integrator, numerics", [
+    ("midpoint", {}),
+    ("verlet", {"verlet_filter": 0.0}),
+    ("verlet", {"verlet_filter": 0.05}),
+    ("verlet", {"verlet_filter": 0.05, "verlet_steps": 3}),
+], ids=["midpoint", "verlet", "verlet-filter", "verlet-filter-euler3"])
+def test_free_fall_is_exact_with_steps_of_changing_length(ti64, integrator, numerics):
     """Under a constant acceleration both schemes are exact, also when the step length changes from step to
-    step: verlet's v^{n+1} = v^{n-1} + (dt + dt_prev) a^n is, and 2 dt a^n (DualSPHysics' form) would be off by
-    (dt - dt_prev) g per step. The Euler steps (every 3rd here) are exact too."""
-    sim = Simulation(lone_particle(integrator, verlet_steps=3, verlet_filter=0.0))
+    step: verlet's v^{n+1} = v^{n-1} + (dt + dt_prev)
+    a^n is, where 2 dt a^n (DualSPHysics' form) would be off by (dt - dt_prev) g per step, and so is the filter's
+    second difference weighted for unequal steps, zero for a velocity linear in time. Euler steps are exact
+    too."""
+    sim = Simulation(lone_particle(integrator, **numerics))
     x0 = sim.snapshot()["x"][0].astype(np.float64)
     rho0 = sim.snapshot()["rho"][0]  # the build's hydrostatic density
     v0 = np.array([0.3, 0.2])
     g = np.array([0.0, G])
     t = 0.0
-    steps = [1e-3, 2e-3, 0.5e-3, 1.5e-3, 1e-3, 3e-3, 0.7e-3, 2.2e-3] * 3
+    steps = [1e-3, 1.5e-3, 1.2e-3, 0.3e-3, 1.4e-3, 1e-3, 2.9e-3, 1.1e-3] * 3
     for dt in steps:
         sim.solver.step(dt)
         t += dt
@@ -45,14 +52,88 @@ def test_free_fall_is_exact_with_steps_of_changing_length(ti64, integrator):
     assert snap["rho"][0] == rho0  # no pairs, no change
 
 
-def test_the_filter_leaves_a_flow_at_constant_velocity_alone(ti64):
-    """The Robert-Asselin filter adds nu (y^{n+1} - 2 y^n + y^{n-1}), zero for a velocity that changes
-    linearly in equal steps: free fall with the filter on stays exact at a fixed step."""
-    sim = Simulation(lone_particle("verlet", verlet_filter=0.1))
-    v0 = np.array([0.3, 0.2])
-    for _ in range(20):
-        sim.solver.step(1e-3)
-    np.testing.assert_allclose(sim.snapshot()["v"][0], v0 + np.array([0.0, G]) * 0.02, rtol=0, atol=1e-12)
+def test_verlet_takes_an_euler_step_where_there_is_no_step_before(ti64):
+    """An Euler step where there is no step before (the start, and after initialise() again), and every
+    numerics.verlet_steps where that is set; a step cut short (by an output time) stays a leapfrog step."""
+    for every, dts, want in ((None, [1e-3, 1.5e-3, 0.2e-3, 1e-3, "init", 1.2e-3, 0.7e-3], [1, 0, 0, 0, 1, 0]),
+                             (2, [1e-3] * 5, [1, 0, 1, 0, 1])):
+        sim = Simulation(lone_particle("verlet", verlet_steps=every))
+        solver = sim.solver
+        kernel = solver._step_verlet
+        flags = []
+
+        def recording(dt, dt_prev, euler, kernel=kernel, flags=flags):
+            flags.append(euler)
+            return kernel(dt, dt_prev, euler)
+
+        solver._step_verlet = recording
+        for dt in dts:
+            if dt == "init":
+                solver.initialise()
+            else:
+                solver.step(dt)
+        assert flags == want, (every, flags)
+
+
+def test_verlet_sums_what_the_two_walks_sum_at_the_same_positions(ti64):
+    """The one walk gives each particle the continuity and momentum rates of the two walks: the midpoint solver
+    stepped by dt = 0 takes its continuity sum at x (the midpoints are x) and its momentum sum there, and they
+    agree with verlet's to round-off, in a dam break jittered off its lattice so that pairs with the walls come
+    from both ends."""
+    from sph_taichi.params import derive
+    from sph_taichi.scene.build import build_particles
+
+    got = {}
+    for integrator in ("midpoint", "verlet"):
+        scene = load_scene(CONFIGS / "dam_break.yaml", ["numerics.dx=0.0146", "numerics.precision=f64",
+                                                         f"numerics.integrator={integrator}"])
+        params = derive(scene)
+        particles = build_particles(scene, params)
+        rng = np.random.default_rng(3)
+        fluid = particles.kind == 0
+        particles.x[fluid] += rng.uniform(-0.3, 0.3, (fluid.sum(), 2)) * params.dx
+        particles.v[fluid] = rng.uniform(-0.5, 0.5, (fluid.sum(), 2))
+        particles.rho[fluid] *= 1.0 + rng.uniform(-0.01, 0.01, fluid.sum())
+        sim = Simulation(scene, params, particles)
+        if integrator == "midpoint":
+            sim.solver._step(0.0, 0.0)
+        st = sim.solver.state
+        n = st.n_active
+        order = np.argsort(st.id.to_numpy()[:n])
+        keep = st.kind.to_numpy()[:n][order] == 0
+        got[integrator] = (st.drho.to_numpy()[:n][order][keep], st.a.to_numpy()[:n][order][keep])
+    (d_mid, a_mid), (d_ver, a_ver) = got["midpoint"], got["verlet"]
+    assert np.abs(d_mid).max() > 1.0 and np.abs(a_mid).max() > 10.0  # the jitter made rates to compare
+    np.testing.assert_allclose(d_ver, d_mid, rtol=0, atol=1e-9 * np.abs(d_mid).max())
+    np.testing.assert_allclose(a_ver, a_mid, rtol=0, atol=1e-9 * np.abs(a_mid).max())
+
+
+def test_an_air_particle_the_refill_adds_takes_an_euler_first_step(ti64):
+    """A particle put on a free node has no step before: the refill marks it, and its first step under verlet
+    is an Euler step (its kept velocity and density are those it was given), not a leapfrog from nothing."""
+    from test_two_phase import WATER_LAYER, small_tank
+
+    scene = small_tank(1.0, 1.8e-5, {"dx": 0.01, "t_end": 1.0, "u_ref": 1.4, "momentum": "hu_adams",
+                                     "mass_modification": "light", "integrator": "verlet", "precision": "f64",
+                                     "guard": {"remove_escaped": ["air"]}},
+                       fluids=(WATER_LAYER,), air={"phase": "air", "band_h": 1.0, "refill_every": 1})
+    sim = Simulation(scene)
+    st = sim.solver.state
+    ids0 = set(sim.snapshot()["id"])
+    sim.solver.step(sim.solver.next_dt()[0])  # the band's free nodes get air after this step
+    n = st.n_active
+    ids = st.id.to_numpy()[:n]
+    new = np.array([i not in ids0 for i in ids])
+    assert new.sum() > 0 and np.all(st.rho_prev.to_numpy()[:n][new] == -1.0)
+    added_ids = set(ids[new])
+    given = {i: (v, r) for i, v, r in zip(ids[new], st.v.to_numpy()[:n][new], st.rho.to_numpy()[:n][new])}
+    sim.solver.step(sim.solver.next_dt()[0])
+    n = st.n_active
+    ids = st.id.to_numpy()[:n]
+    v_prev, rho_prev = st.v_prev.to_numpy()[:n], st.rho_prev.to_numpy()[:n]
+    for k in np.flatnonzero([i in added_ids for i in ids]):
+        v, r = given[ids[k]]
+        assert np.array_equal(v_prev[k], v) and rho_prev[k] == r
 
 
 def test_verlet_walks_once_and_takes_no_skin_limit(ti32):

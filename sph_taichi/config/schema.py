@@ -352,11 +352,13 @@ class Numerics(Strict):
         "DualSPHysics (v and rho at n+1 from those at n-1 and the rates at n, x by a Taylor step): both rates from "
         "one walk, each pair once, with no skin limit on the step (so numerics.link_cell_skin can be 0.05), but a "
         "sound wave is kept only up to omega dt = 1 and a damping term makes its odd-even mode grow, which "
-        "numerics.verlet_filter holds. In the dam break at CFL 0.6 it took 1.44 times less wall time to t = 0.4 s "
-        "at the same front error and ran to 1 s, but CFL 0.7, or the filter at 0.1, stopped the run on a splash "
-        "particle's density (docs/benchmarks.md, sections integrator_stability and verlet); no shipped config "
-        "uses it. Only for 2D scenes on the CPU without the sub-grid viscosity, density diffusion, wall "
-        "separation rules other than stretch, inflow and outflow, particle shifting or the wall clearance.")
+        "numerics.verlet_filter holds. In the dam break at CFL 0.6 it took 1.23 to 1.44 times less wall time to "
+        "t = 0.4 s at the same front error and ran to 1 s, but at CFL 0.7 (where the default runs) a splash "
+        "particle's density stopped the run, and so did the filter at 0.1 in one of two runs at 0.6 "
+        "(docs/benchmarks.md, sections integrator_stability and verlet); no shipped config uses it. Only for 2D "
+        "scenes with the pair-once walk (runtime.pair_walk auto on the CPU, or once) and without the sub-grid "
+        "viscosity, density diffusion, wall separation rules other than stretch, inflow and outflow, particle "
+        "shifting or the wall clearance.")
     verlet_filter: float = Field(
         0.05, ge=0.0, le=0.5, description="With numerics.integrator verlet: nu of the Robert-Asselin filter, "
         "y^n + nu (y^{n+1} - 2 y^n + y^{n-1}) kept as the velocity and density of the step before, which damps "
