@@ -597,14 +597,7 @@ class Solver:
             if fi or fj:
                 gradW = self.grad_w(acc, r, r2)  # once for both sums
                 self._continuity_once_terms(i, j, r, r2, gradW, fi, fj, acc)
-                if fi and fj:
-                    self._momentum_both_g(acc, j, r, r2, gradW)
-                elif fi:
-                    self._momentum_pair_g(acc, j, r, r2, gradW)
-                else:
-                    acc_j = self._own_like(acc, j)
-                    self._momentum_pair_g(acc_j, i, -r, r2, -gradW)
-                    self._add_sums(j, acc_j)
+                self._momentum_once_terms(i, j, r, r2, gradW, fi, fj, acc)
 
     @ti.func
     def _fused_once_finish(self, i, acc: ti.template()):
@@ -614,21 +607,14 @@ class Solver:
     @ti.func
     def _fused_once(self):
         s = self.state
-        g = self.prm[None].gravity
         ti.loop_config(serialize=self.serial_light)
         for i in range(s.n[None]):
-            s.drho[i] = 0.0
-            if self._moves(i):
-                s.a[i] = g
-                if ti.static(self.escape_test):
-                    self.wall_frac[i] = 0.0
+            self._clear_continuity_sums(i)
+            self._clear_momentum_sums(i)
         for colour in ti.static(range(self.cells.n_colours)):
             self.cells.for_each_pair_once(colour, s.n, s.x, self._own, self._fused_once_task,
                                           self._fused_once_finish, s.x)
-        if ti.static(self.escape_test):
-            ti.loop_config(serialize=self.serial_light)
-            for i in range(s.n[None]):
-                self._remove_if_escaped(i, self.phase_of(i), self.wall_frac[i])
+        self._momentum_once_after()
 
     @ti.func
     def _midpoints(self):
@@ -724,16 +710,10 @@ class Solver:
     def _continuity_once_task(self, i, j, r, acc: ti.template()):
         r2 = r.dot(r)
         if r2 < acc.support2 and r2 > 0.0:
-            self._continuity_once_pair(i, j, r, r2, acc)
-
-    @ti.func
-    def _continuity_once_pair(self, i, j, r, r2, acc: ti.template()):
-        """Both ends' parts of Eq. 6 (and what the continuity walk carries with it) of a pair within 2h."""
-        s = self.state
-        fi = s.kind[i] == FLUID
-        fj = s.kind[j] == FLUID
-        if fi or fj:
-            self._continuity_once_terms(i, j, r, r2, self.grad_w(acc, r, r2), fi, fj, acc)
+            fi = self.state.kind[i] == FLUID
+            fj = self.state.kind[j] == FLUID
+            if fi or fj:
+                self._continuity_once_terms(i, j, r, r2, self.grad_w(acc, r, r2), fi, fj, acc)
 
     @ti.func
     def _continuity_once_terms(self, i, j, r, r2, gradW, fi, fj, acc: ti.template()):
@@ -863,9 +843,7 @@ class Solver:
         s = self.state
         ti.loop_config(serialize=self.serial_light)
         for i in range(s.n[None]):
-            s.drho[i] = 0.0
-            if ti.static(self.sgs):
-                self.grad_v[i] = ti.Matrix.zero(self.real, self.dim, self.dim)
+            self._clear_continuity_sums(i)
         for colour in ti.static(range(self.cells.n_colours)):
             # strips and rows from the binned x^{n+1}, pairs at the midpoints
             self.cells.for_each_pair_once(colour, s.n, s.x, self._own, self._continuity_once_task,
@@ -875,6 +853,13 @@ class Solver:
             for i in range(s.n[None]):
                 if s.kind[i] == FLUID:
                     s.mu_t[i] = terms.smagorinsky_mu_t(s.rho[i], self._sgs_length2(s.x[i]), self.grad_v[i])
+
+    @ti.func
+    def _clear_continuity_sums(self, i):
+        """Particle i's continuity sums before a pair-once walk adds to them from both ends."""
+        self.state.drho[i] = 0.0
+        if ti.static(self.sgs):
+            self.grad_v[i] = ti.Matrix.zero(self.real, self.dim, self.dim)
 
     @ti.func
     def _continuity(self):
@@ -1134,34 +1119,31 @@ class Solver:
     def _momentum_once_task(self, i, j, r, acc: ti.template()):
         r2 = r.dot(r)
         if r2 < acc.support2 and r2 > 0.0:
-            self._momentum_once_pair(i, j, r, r2, acc)
+            mi = self._moves(i)
+            mj = self._moves(j)
+            if mi or mj:
+                self._momentum_once_terms(i, j, r, r2, self.grad_w(acc, r, r2), mi, mj, acc)
 
     @ti.func
-    def _momentum_once_pair(self, i, j, r, r2, acc: ti.template()):
-        """Both ends' parts of the momentum sums of a pair within 2h."""
-        mi = self._moves(i)
-        mj = self._moves(j)
+    def _momentum_once_terms(self, i, j, r, r2, gradW, mi, mj, acc: ti.template()):
+        """Both ends' parts of the momentum sums of a pair within 2h, for its moving ends mi, mj (one at
+        least), grad_a W_ab given."""
         if mi and mj:
-            self._momentum_both(acc, j, r, r2)
+            self._momentum_both(acc, j, r, r2, gradW)
         elif mi:
-            self._momentum_pair(acc, j, r, r2)
-        elif mj:
+            self._momentum_pair_g(acc, j, r, r2, gradW)
+        else:
             acc_j = self._own_like(acc, j)
-            self._momentum_pair(acc_j, i, -r, r2)
+            self._momentum_pair_g(acc_j, i, -r, r2, -gradW)
             self._add_sums(j, acc_j)
 
     @ti.func
-    def _momentum_both(self, acc: ti.template(), j, r, r2):
+    def _momentum_both(self, acc: ti.template(), j, r, r2, gradW):
         """Both ends of a pair of moving particles (no wall): the pressure term of the gather walk for a
         and, with the roles swapped, for b (the paper's form is not antisymmetric); the viscosity and
         the artificial viscosity from one scalar C, m_b C grad W for a and -m_a C grad W for b
         (terms.viscous_pair_scalar: the momentum walk 0.79 to 0.96 of its time on one thread,
         docs/benchmarks.md, section momentum_shared)."""
-        self._momentum_both_g(acc, j, r, r2, self.grad_w(acc, r, r2))
-
-    @ti.func
-    def _momentum_both_g(self, acc: ti.template(), j, r, r2, gradW):
-        """_momentum_both with grad_a W_ab given."""
         s = self.state
         m_b, rho_b, p_b, mu_b, _, _ = self._neighbour(acc, j)  # j is no wall here
         v_ab = acc.v - s.v[j]
@@ -1217,24 +1199,37 @@ class Solver:
     @ti.func
     def _momentum_once(self):
         s = self.state
-        g = self.prm[None].gravity
         ti.loop_config(serialize=self.serial_light)
         for i in range(s.n[None]):
-            if self._moves(i):
-                s.a[i] = g
-                if ti.static(self.escape_test):
-                    self.wall_frac[i] = 0.0
-                if ti.static(self.wall_isolated):
-                    s.fluid_share[i] = self._self_share(i)
-                if ti.static(self.clear):
-                    s.wall_sd[i] = BIG
-                    s.wall_n[i] = ti.Vector.zero(self.real, self.dim)
-                if ti.static(self.shift):
-                    s.grad_c[i] = ti.Vector.zero(self.real, self.dim)
-                    self.div_r[i] = 0.0
+            self._clear_momentum_sums(i)
         for colour in ti.static(range(self.cells.n_colours)):
             self.cells.for_each_pair_once(colour, s.n, s.x, self._own, self._momentum_once_task,
                                           self._momentum_once_finish, s.x)
+        self._momentum_once_after()
+
+    @ti.func
+    def _clear_momentum_sums(self, i):
+        """Particle i's momentum sums before a pair-once walk adds to them from both ends (gravity to start
+        the acceleration with)."""
+        s = self.state
+        if self._moves(i):
+            s.a[i] = self.prm[None].gravity
+            if ti.static(self.escape_test):
+                self.wall_frac[i] = 0.0
+            if ti.static(self.wall_isolated):
+                s.fluid_share[i] = self._self_share(i)
+            if ti.static(self.clear):
+                s.wall_sd[i] = BIG
+                s.wall_n[i] = ti.Vector.zero(self.real, self.dim)
+            if ti.static(self.shift):
+                s.grad_c[i] = ti.Vector.zero(self.real, self.dim)
+                self.div_r[i] = 0.0
+
+    @ti.func
+    def _momentum_once_after(self):
+        """What the pair-once momentum walk's sums give once complete: the shift faded near free surfaces,
+        the particles driven into a wall layer deleted."""
+        s = self.state
         if ti.static(self.escape_test or self.shift):
             ti.loop_config(serialize=self.serial_light)
             for i in range(s.n[None]):
