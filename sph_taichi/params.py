@@ -91,6 +91,7 @@ class Params:
     wall_separation: str = "stretch"  # numerics.wall_separation, "free" (no parting wall pairs in tension) or
     # "isolated" (free only below the fluid share numerics.isolated_share)
     isolated_share: float = 0.5
+    wall_tension: bool = False     # numerics.wall_tension: wall pairs' pressures not floored at p_b
     air_refill: dict | None = None  # {"every": N steps, "phase": index, "lo": [...], "hi": [...]} or None
     air_prune: dict | None = None   # {"every": N steps, "phase": index, "beyond": distance in m} or None
 
@@ -233,7 +234,7 @@ def derive(scene: Scene, stage: str | None = None) -> Params:
         artificial_viscosity=num.artificial_viscosity,
         artificial_viscosity_walls=num.artificial_viscosity_walls,
         wall_separation=num.wall_separation,
-        isolated_share=num.isolated_share,
+        isolated_share=num.isolated_share, wall_tension=num.wall_tension,
         density_diffusion=num.density_diffusion,
         mass_modification=num.mass_modification, background_pressure=num.background_pressure,
         cfl=num.cfl, cfl_force=num.cfl_force, cfl_viscous=num.cfl_viscous,

@@ -158,6 +158,7 @@ class Solver:
         self.sgs = params.sgs
         self.av = params.artificial_viscosity > 0.0
         self.av_walls = params.artificial_viscosity_walls  # fluid-wall pairs too (compile-time)
+        self.wall_tension = params.wall_tension  # numerics.wall_tension: wall pairs' pressures unfloored
         any_wall = bool(np.any(particles.kind == WALL))
         # numerics.wall_separation: free (every fluid particle) or isolated (only those whose fluid share of
         # the kernel support, from the momentum walk of the step before, is below numerics.isolated_share)
@@ -1028,11 +1029,12 @@ class Solver:
         m_b, rho_b, p_b, mu_b, wall, visc = self._neighbour(acc, j)
         p_a = acc.p
         if ti.static(self.has_walls):
-            if wall:
-                # a wall pushes and never pulls: with the tension of a free surface next to it
-                # (p < 0), the pair would draw the fluid into the wall layers
-                p_a = ti.max(p_a, acc.p_floor)
-                p_b = ti.max(p_b, acc.p_floor)
+            if ti.static(not self.wall_tension):
+                if wall:
+                    # a wall pushes and never pulls: with the tension of a free surface next to it
+                    # (p < 0), the pair would draw the fluid into the wall layers
+                    p_a = ti.max(p_a, acc.p_floor)
+                    p_b = ti.max(p_b, acc.p_floor)
         acc.a += self.pressure_term(acc.m, m_b, acc.rho, rho_b, p_a, p_b, gradW)
         if ti.static(self.wall_rep):
             if wall and r2 < acc.rep2:

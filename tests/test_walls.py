@@ -316,3 +316,48 @@ def test_wall_separation_isolated_frees_a_lone_particle_and_leaves_a_block_to_eq
     block_free, _ = leave_the_floor("free", pair_walk, size=3)
     np.testing.assert_allclose(block, block_stretch, rtol=1e-12)
     assert block_stretch.min() < 0.9 < block_free.min()  # 0.856 and 0.989 (its lowest row as it parts)
+
+
+# ---------------------------------------------------------------- wall tension
+
+def tension_block(wall_tension: bool, pair_walk: str):
+    """A block of water at rest on the floor of a tank without gravity, all of it at 0.999 rho0 (p of about
+    -100 Pa): the accelerations of its particles (in id order) and their positions, from the first walk."""
+    scene = scene_from_dict({
+        "dim": 2, "domain": {"min": [0, 0], "max": [0.16, 0.16]}, "gravity": [0.0, 0.0],
+        "phases": [{"name": "water", "rho0": 1000.0, "mu": 1e-3}],
+        "solids": [{"type": "tank", "min": [0, 0], "size": [0.16, 0.16]}],
+        "fluids": [{"phase": "water", "min": [0.0, 0.0], "size": [0.16, 0.08]}],
+        "numerics": {"dx": 0.01, "t_end": 1.0, "u_ref": 1.0, "precision": "f64", "artificial_viscosity": 0.0,
+                     "wall_tension": wall_tension},
+        "runtime": {"pair_walk": pair_walk},
+    })
+    params = derive(scene)
+    particles = build_particles(scene, params)
+    particles.rho[particles.kind == FLUID] = 999.0
+    sim = Simulation(scene, params, particles)
+    snap = sim.snapshot()
+    k = np.flatnonzero(snap["kind"] == FLUID)
+    k = k[np.argsort(snap["id"][k])]
+    assert np.all(snap["p"][k] < -50.0)
+    return sim.solver.state.a.to_numpy()[k], snap["x"][k], params
+
+
+@pytest.mark.parametrize("pair_walk", ["gather", "once"])
+def test_wall_tension_lets_a_wall_hold_fluid_in_tension(ti64, pair_walk):
+    a_floor, x, params = tension_block(False, pair_walk)
+    a_pull, x2, _ = tension_block(True, pair_walk)
+    np.testing.assert_array_equal(x, x2)
+    dx = params.dx
+    bottom = x[:, 1] < dx  # the row next to the floor, away from the side walls and the free surface
+    inner = (x[:, 0] > 3 * dx) & (x[:, 0] < 0.16 - 3 * dx)
+    row = bottom & inner
+    assert row.sum() >= 8
+    # floored: the floor's pairs add nothing, and the fluid above, in tension, pulls the row off the floor
+    assert np.all(a_floor[row, 1] > 1.0)
+    # with the tension: the floor's pairs pull as the fluid's do, and a uniform tension exerts no net force
+    assert np.all(np.abs(a_pull[row, 1]) < 0.01 * a_floor[row, 1].min())  # 9.0 and 0.009 m/s^2
+    # away from the walls nothing changes
+    far = (x[:, 1] > 3 * dx) & (x[:, 1] < 0.08 - 3 * dx) & inner
+    assert far.sum() >= 8
+    np.testing.assert_array_equal(a_pull[far], a_floor[far])

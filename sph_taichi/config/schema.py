@@ -283,6 +283,14 @@ class Numerics(Strict):
         "against 0.730 and 0.526 % at a/dx = 40 and 73), and it lets configs/dam_break_obstacle.yaml run at h/dx "
         "1.2, which sets it. Compiled out with stretch; with isolated the momentum walk also sums the fluid "
         "share (one more kernel value per pair, 4 bytes per particle).")
+    wall_tension: bool = Field(
+        False, description="Whether a wall pair of the momentum sum takes the fluid's tension. false: both "
+        "pressures of a fluid-wall pair are floored at the background pressure, so a wall pushes and never pulls "
+        "(a free surface in tension beside a wall is not drawn into the wall layers), and fluid below the "
+        "background pressure next to a wall is pulled off it by its fluid neighbours alone. true: the pair uses "
+        "the pressures as they are (the wall's extrapolated from the fluid), so a wall holds fluid in tension "
+        "as fluid does, as in a cavity's vortex below a step edge. Compiled out when false "
+        "(docs/validation.md, section stepped_channel_wall_tension).")
     isolated_share: float = Field(
         0.5, gt=0.0, lt=1.0, description="With numerics.wall_separation isolated: the fluid share of the kernel "
         "support below which a particle counts as isolated (1 in the bulk; at h/dx 1.2 with the cubic spline "
