@@ -105,7 +105,9 @@ def analyse(label: str, out: Path) -> dict:
     for probe in config["probes"]:
         w = probe["average"]
         mean = out / "probes" / f"{probe['name']}_mean.csv"
-        row = {"window": w, "ke": [float(np.interp(t, d["t"], d["kinetic_energy"])) for t in w]}
+        # a run that stopped before a window's end has no kinetic energy there (np.interp would hold its last)
+        row = {"window": w, "ke": [float(np.interp(t, d["t"], d["kinetic_energy"])) if t <= d["t"][-1] else math.nan
+                                   for t in w]}
         if mean.is_file() and d["t"][-1] >= w[1]:
             m = vsc.read_mean(mean)
             pm = vsc.profile_measures(m, geo)
@@ -149,7 +151,8 @@ def report(results: list[dict], command: str, figure: str | None) -> str:
                 f"{fmt(row.get('dw', math.nan) / r['dc'])} | {fmt(row.get('Y90', math.nan) / r['dc'])} | "
                 f"{fmt(row.get('Ce'))} | {fmt(row.get('q', math.nan) / r['q_in'], '{:.2f}')} | "
                 f"{fmt(row.get('U'), '{:.2f}')} | {fmt(row.get('f'), '{:.4f}')} | "
-                f"{row['ke'][0]:.1f} / {row['ke'][1]:.1f} | {fmt(100 * row['cavity_air'], '{:.1f}')} % | "
+                f"{fmt(row['ke'][0], '{:.1f}')} / {fmt(row['ke'][1], '{:.1f}')} | "
+                f"{fmt(100 * row['cavity_air'], '{:.1f}')} % | "
                 f"{fmt(100 * row['cavity_empty'], '{:.1f}')} % |")
     lines += ["", "The same windows against the flow's own discharge: dc_q = (q^2 / g)^(1/3) from q through the probe "
               "line, and Ohtsu's correlations at S/dc_q (the periodic period sets its discharge by the water it holds "

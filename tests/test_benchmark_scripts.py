@@ -703,6 +703,18 @@ def test_stepped_channel_terminal_reports_every_window_and_reuses_its_runs(tmp_p
     assert [line for line in again.splitlines() if line.startswith("| shipped |")] == [
         line for line in out.splitlines() if line.startswith("| shipped |")]
     assert "shipped: " not in again.split("##")[0]  # no run announced
+    # a run that stopped within a window (its diagnostics cut at t = 0.025 s): that window's measures and its
+    # end's kinetic energy are not there, rather than the last values held on
+    diag = tmp_path / "shipped" / "diagnostics.csv"
+    lines = diag.read_text().splitlines()
+    t_col = lines[0].split(",").index("t")
+    diag.write_text("\n".join([lines[0]] + [ln for ln in lines[1:] if float(ln.split(",")[t_col]) <= 0.025]) + "\n")
+    cut = run_script("scripts/stepped_channel_terminal.py", *args, "--reuse")
+    cut_rows = [line for line in cut.split("The same windows")[0].splitlines() if line.startswith("| shipped |")]
+    assert cut_rows[0] == rows[0]
+    ke = cut_rows[1].split(" | ")[8]
+    assert ke.endswith(" / -") and not ke.startswith("-"), cut_rows[1]
+    assert cut_rows[1].split(" | ")[2:8] == ["-"] * 6
     proc = subprocess.run([sys.executable, "scripts/stepped_channel_terminal.py", "--runs", tmp_path, "--windows",
                            "3:2"], capture_output=True, text=True, cwd=ROOT)
     assert proc.returncode == 2 and "--windows '3:2'" in proc.stderr
