@@ -250,6 +250,12 @@ def derive(scene: Scene, stage: str | None = None) -> Params:
         density_band=band, domain_margin=num.guard.domain_margin_h * h,
         remove_escaped=tuple(sorted({[p.name for p in scene.phases].index(n) for n in num.guard.remove_escaped})),
     )
+    if params.wall_tension and params.wall_clearance <= 0.0:
+        raise ConfigError(["numerics.wall_tension: true needs numerics.wall_clearance above 0 (got 0): a wall that "
+                           "pulls on fluid in tension draws particles into its layers, and without the clearance "
+                           "they go through (the dam break at a/dx = 40 lost one through the far wall at t = 0.29 s, "
+                           "the 8 cm stepped channel one through a tread at t = 2.04 s; docs/validation.md, section "
+                           "stepped_channel_wall_tension); 0.25 kept both"])
     if params.integrator == "verlet":
         why = verlet_unsupported(params)
         if why is not None:

@@ -322,14 +322,15 @@ def test_wall_separation_isolated_frees_a_lone_particle_and_leaves_a_block_to_eq
 
 def tension_block(wall_tension: bool, pair_walk: str):
     """A block of water at rest on the floor of a tank without gravity, all of it at 0.999 rho0 (p of about
-    -100 Pa): the accelerations of its particles (in id order) and their positions, from the first walk."""
+    -100 Pa), with the wall clearance that wall_tension needs: the accelerations of its particles (in id order)
+    and their positions, from the first walk."""
     scene = scene_from_dict({
         "dim": 2, "domain": {"min": [0, 0], "max": [0.16, 0.16]}, "gravity": [0.0, 0.0],
         "phases": [{"name": "water", "rho0": 1000.0, "mu": 1e-3}],
         "solids": [{"type": "tank", "min": [0, 0], "size": [0.16, 0.16]}],
         "fluids": [{"phase": "water", "min": [0.0, 0.0], "size": [0.16, 0.08]}],
         "numerics": {"dx": 0.01, "t_end": 1.0, "u_ref": 1.0, "precision": "f64", "artificial_viscosity": 0.0,
-                     "wall_tension": wall_tension},
+                     "wall_tension": wall_tension, "wall_clearance": 0.25},
         "runtime": {"pair_walk": pair_walk},
     })
     params = derive(scene)
@@ -361,3 +362,14 @@ def test_wall_tension_lets_a_wall_hold_fluid_in_tension(ti64, pair_walk):
     far = (x[:, 1] > 3 * dx) & (x[:, 1] < 0.08 - 3 * dx) & inner
     assert far.sum() >= 8
     np.testing.assert_array_equal(a_pull[far], a_floor[far])
+
+
+def test_wall_tension_without_the_wall_clearance_is_refused():
+    from sph_taichi.config import ConfigError
+
+    scene = tank(0.0)
+    scene.numerics.wall_tension = True
+    with pytest.raises(ConfigError, match=r"numerics.wall_tension: true needs numerics.wall_clearance above 0"):
+        derive(scene)
+    scene.numerics.wall_clearance = 0.25
+    assert derive(scene).wall_tension

@@ -285,11 +285,16 @@ class Numerics(Strict):
         "share (one more kernel value per pair, 4 bytes per particle).")
     wall_tension: bool = Field(
         False, description="Whether a wall pair of the momentum sum takes the fluid's tension. false: both "
-        "pressures of a fluid-wall pair are floored at the background pressure, so a wall pushes and never pulls "
-        "(a free surface in tension beside a wall is not drawn into the wall layers), and fluid below the "
-        "background pressure next to a wall is pulled off it by its fluid neighbours alone. true: the pair uses "
-        "the pressures as they are (the wall's extrapolated from the fluid), so a wall holds fluid in tension "
-        "as fluid does, as in a cavity's vortex below a step edge. Compiled out when false "
+        "pressures of a fluid-wall pair are floored at the background pressure, so a wall pushes and never pulls, "
+        "and fluid below the background pressure next to a wall is pulled off it by its fluid neighbours alone "
+        "(in a uniform tension of -100 Pa the row on a floor is pulled off at 9 m/s^2, tests/test_walls.py). true: "
+        "the pair uses the pressures as they are (the wall's extrapolated from the fluid), so a wall holds fluid in "
+        "tension as fluid does. Needs numerics.wall_clearance above 0: without it particles were drawn through the "
+        "wall layers in the dam break and the stepped channel. In the 8 cm stepped channel without the air refill "
+        "it kept the step cavities full of water (0.7 against 44 % of their area empty at t = 10 s) and raised the "
+        "friction factor 1.2 to 1.4 times, still a third of Ohtsu's; with the refill (the shipped configs) the "
+        "cavities fill with air either way and it changed nothing. In the dam break (a/dx 40, with the clearance) "
+        "the front moved by 0.02 dx (error_ref 0.86 against 0.73 %). No shipped config sets it; compiled out when false "
         "(docs/validation.md, section stepped_channel_wall_tension).")
     isolated_share: float = Field(
         0.5, gt=0.0, lt=1.0, description="With numerics.wall_separation isolated: the fluid share of the kernel "
