@@ -212,8 +212,10 @@ class Sgs(Strict):
         "walls; Escudier's 0.09 delta for a turbulent boundary layer of thickness delta is the usual choice. "
         "Needs enabled: true and at least one solid. Null: l = Cs dx everywhere. In the 8 cm stepped channel, "
         "4.5 mm (0.09 of Ohtsu's Y90) with air.refill_every null raised the terminal friction factor from 0.013 "
-        "to 0.097 (Ohtsu 0.17), not yet converged in dx; no shipped config sets it (docs/validation.md, section "
-        "stepped_channel_mixing).")
+        "to 0.097 (Ohtsu 0.17), falling with dx as the step cavities emptied (0.121 at 6.25 mm, 0.066 at 4.17 mm); "
+        "with numerics.wall_tension as well the cavities stay full and f is 0.82 to 0.92 of Ohtsu's at 6.25 to "
+        "3.57 mm. No shipped config sets it (docs/validation.md, sections stepped_channel_mixing and "
+        "stepped_channel_wall_tension_dx).")
     kappa: float = Field(0.41, gt=0, le=1.0, description="von Karman constant in the mixing length kappa d "
                          "(used only with mixing_length).")
 
@@ -293,9 +295,11 @@ class Numerics(Strict):
         "wall layers in the dam break and the stepped channel. In the 8 cm stepped channel without the air refill "
         "it kept the step cavities full of water (0.7 against 44 % of their area empty at t = 10 s) and raised the "
         "friction factor 1.2 to 1.4 times, still a third of Ohtsu's; with the refill (the shipped configs) the "
-        "cavities fill with air either way and it changed nothing. In the dam break (a/dx 40, with the clearance) "
-        "the front moved by 0.02 dx (error_ref 0.86 against 0.73 %). No shipped config sets it; compiled out when false "
-        "(docs/validation.md, section stepped_channel_wall_tension).")
+        "cavities fill with air either way and it changed nothing. With the mixing length of numerics.sgs as well "
+        "(no refill) f was 0.82 to 0.92 of Ohtsu's at dx = 6.25 to 3.57 mm, where without it f fell to 0.41 of "
+        "Ohtsu's as the cavities emptied. In the dam break (a/dx 40, with the clearance) the front moved by "
+        "0.02 dx (error_ref 0.86 against 0.73 %). No shipped config sets it; compiled out when false "
+        "(docs/validation.md, sections stepped_channel_wall_tension and stepped_channel_wall_tension_dx).")
     isolated_share: float = Field(
         0.5, gt=0.0, lt=1.0, description="With numerics.wall_separation isolated: the fluid share of the kernel "
         "support below which a particle counts as isolated (1 in the bulk; at h/dx 1.2 with the cubic spline "
