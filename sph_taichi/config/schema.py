@@ -295,11 +295,12 @@ class Numerics(Strict):
         "wall layers in the dam break and the stepped channel. In the 8 cm stepped channel without the air refill "
         "it kept the step cavities full of water (0.7 against 44 % of their area empty at t = 10 s) and raised the "
         "friction factor 1.2 to 1.4 times, still a third of Ohtsu's; with the refill (the shipped configs) the "
-        "cavities fill with air either way and it changed nothing. With the mixing length of numerics.sgs as well "
-        "(no refill) f was 0.82 to 0.92 of Ohtsu's at dx = 6.25 to 3.57 mm, where without it f fell to 0.41 of "
-        "Ohtsu's as the cavities emptied. In the dam break (a/dx 40, with the clearance) the front moved by "
-        "0.02 dx (error_ref 0.86 against 0.73 %). No shipped config sets it; compiled out when false "
-        "(docs/validation.md, sections stepped_channel_wall_tension and stepped_channel_wall_tension_dx).")
+        "cavities filled with air either way and it changed nothing. With the mixing length of numerics.sgs as "
+        "well (no refill) f was 0.82 to 0.92 of Ohtsu's at dx = 6.25 to 3.57 mm, where without it f fell to 0.41 "
+        "of Ohtsu's as the cavities emptied; with the mixing length and the refill, 0.49 against 0.19 of Ohtsu's "
+        "at 5 mm and t = 10 s, falling as air gathers in the cavities. In the dam break (a/dx 40, with the "
+        "clearance) the front moved by 0.02 dx (error_ref 0.86 against 0.73 %). No shipped config sets it; "
+        "compiled out when false (docs/validation.md, sections stepped_channel_wall_tension, _dx and _refill).")
     isolated_share: float = Field(
         0.5, gt=0.0, lt=1.0, description="With numerics.wall_separation isolated: the fluid share of the kernel "
         "support below which a particle counts as isolated (1 in the bulk; at h/dx 1.2 with the cubic spline "
