@@ -74,9 +74,10 @@ probes:
     average: [2.5, 4.0]
 numerics:
   # the periodic flow's terminal friction is a tenth of skimming flow's (f = 0.013 against Ohtsu's 0.13);
-  # sgs: {enabled: true, mixing_length: 0.0045} with air.refill_every: null gives 0.097, 0.56 of it, falling
-  # with dx as the cavities empty; with wall_tension: true and wall_clearance: 0.25 as well, f is 0.82 to 0.92
-  # of Ohtsu's at dx = 6.25 to 3.57 mm (docs/validation.md, section stepped_channel_wall_tension_dx)
+  # sgs: {enabled: true, mixing_length: 0.0045} with air.refill_every: null gives 0.097, 0.56 of Ohtsu's at
+  # that run's own discharge, and less at finer dx as the cavities empty; with wall_tension: true and
+  # wall_clearance: 0.25 as well (and artificial_viscosity 0.02 to 0.035 scaled with dx, to t = 16 s), f is
+  # 0.82 to 0.92 of Ohtsu's at dx = 6.25 to 3.57 mm (docs/validation.md, section stepped_channel_wall_tension_dx)
   dx: 0.005
   u_ref: 2.5                  # the quasi-uniform speed q / dw is about 2 m/s
   momentum: hu_adams

@@ -250,17 +250,16 @@ def derive(scene: Scene, stage: str | None = None) -> Params:
         density_band=band, domain_margin=num.guard.domain_margin_h * h,
         remove_escaped=tuple(sorted({[p.name for p in scene.phases].index(n) for n in num.guard.remove_escaped})),
     )
-    if params.wall_tension and params.wall_clearance <= 0.0:
-        raise ConfigError(["numerics.wall_tension: true needs numerics.wall_clearance above 0 (got 0): a wall that "
-                           "pulls on fluid in tension draws particles into its layers, and without the clearance "
-                           "they go through (the dam break at a/dx = 40 lost one through the far wall at t = 0.29 s, "
-                           "the 8 cm stepped channel one through a tread at t = 2.04 s; docs/validation.md, section "
-                           "stepped_channel_wall_tension); 0.25 kept both"])
     if params.integrator == "verlet":
         why = verlet_unsupported(params)
         if why is not None:
             raise ConfigError([f"numerics.integrator: 'verlet' cannot run this scene: {why}; use 'midpoint' "
                                f"(got 'verlet')"])
+    if params.wall_tension and params.wall_clearance <= 0.0:
+        raise ConfigError(["numerics.wall_tension: true needs numerics.wall_clearance above 0 (got 0): a wall that "
+                           "pulls on fluid in tension draws particles into its layers, and without the clearance "
+                           "some went through them in the dam break and the stepped channel (docs/validation.md, "
+                           "section stepped_channel_wall_tension); 0.25 kept them out"])
     if params.pair_walk == "once":
         why = pair_once_unsupported(params)
         if why is not None:
@@ -298,7 +297,8 @@ def verlet_unsupported(p: Params) -> str | None:
                 "failed at its 52nd step; docs/benchmarks.md, section verlet)")
     for on, name in ((p.sgs, "numerics.sgs.enabled"), (p.wall_separation != "stretch", "numerics.wall_separation"),
                      (p.inflow is not None or p.outflow is not None, "boundaries.inflow / outflow"),
-                     (p.shifting > 0.0, "numerics.shifting"), (p.wall_clearance > 0.0, "numerics.wall_clearance")):
+                     (p.shifting > 0.0, "numerics.shifting"), (p.wall_clearance > 0.0, "numerics.wall_clearance"),
+                     (p.wall_tension, "numerics.wall_tension")):
         if on:
             return f"{name} is not supported with it"
     return None

@@ -659,10 +659,10 @@ class Solver:
     def _parts_in_tension(self, wall, p_fluid, d, p_floor, share, isolated_share):
         """numerics.wall_separation free: whether a pair stays out of Eq. 6, i.e. a wall pair whose ends move
         apart (d = v_ab . grad_a W_ab < 0) while the fluid end is in tension (p < p_b). A wall pushes and never
-        pulls in the momentum sum, so only fluid neighbours stop such a particle's density falling by the
-        wall's share of its support as it leaves the wall (0.21 rho0 for a lone particle leaving a floor,
-        tests/test_walls.py). One-sided, and so not consistent: it biases flows along walls
-        (docs/validation.md). With isolated, only for a fluid end whose fluid share of the support (the
+        pulls in the momentum sum (unless numerics.wall_tension), so only fluid neighbours stop such a
+        particle's density falling by the wall's share of its support as it leaves the wall (0.21 rho0 for a
+        lone particle leaving a floor, tests/test_walls.py). One-sided, and so not consistent: it biases flows
+        along walls (docs/validation.md). With isolated, only for a fluid end whose fluid share of the support (the
         last momentum walk's sum_b V_b W_ab over its fluid neighbours and itself) is below
         numerics.isolated_share: a drop or a film with few neighbours, not the bulk along a wall.
         Called only where ti.static(self.wall_free)."""

@@ -373,3 +373,8 @@ def test_wall_tension_without_the_wall_clearance_is_refused():
         derive(scene)
     scene.numerics.wall_clearance = 0.25
     assert derive(scene).wall_tension
+    # verlet refuses the clearance, so it names the tension itself rather than ask for the clearance
+    scene.numerics.wall_clearance = 0.0
+    scene.numerics.integrator = "verlet"
+    with pytest.raises(ConfigError, match=r"verlet' cannot run this scene: numerics.wall_tension is not supported"):
+        derive(scene)
