@@ -95,6 +95,7 @@ BAD = [
      "numerics.shifting is not supported"),
     (["--set", "numerics.integrator=verlet", "--set", "numerics.wall_separation=isolated"], "numerics.integrator",
      "numerics.wall_separation is not supported"),
+    (["--set", "numerics.wall_tension=true"], "numerics.wall_tension", "needs numerics.wall_clearance above 0"),
 ]
 
 
