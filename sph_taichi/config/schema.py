@@ -301,12 +301,13 @@ class Numerics(Strict):
         "the same (0.0116 against 0.0112 over t = 5.5 to 7 s). With the mixing length of numerics.sgs as well (no "
         "refill, t = 16 s) f was 0.82 to 0.92 of Ohtsu's at dx = 6.25 to 3.57 mm, where without it f fell to "
         "0.41 to 0.45 of Ohtsu's as the cavities emptied; with the mixing length and the refill, 0.49 against 0.19 "
-        "of Ohtsu's at 5 mm over t = 8.5 to 10 s, falling as air gathers in the cavities. In the dam break (a/dx "
+        "of Ohtsu's at 5 mm over t = 8.5 to 10 s, falling as air gathers in the cavities. In the 18 cm channel, "
+        "whose cavities did not empty either way, it added 11 % to f (0.50 of Ohtsu's). In the dam break (a/dx "
         "40) the tension and the clearance together moved the front by 0.02 dx (error_ref 0.86 against 0.73 %). "
         "numerics.wall_separation free and isolated still leave a parting wall pair in tension out of Eq. 6; the "
         "two were not run together. No shipped config sets it. false compiles the kernel as without the key; "
-        "true compiles the floor out (docs/validation.md, sections stepped_channel_wall_tension, _dx and "
-        "_refill).")
+        "true compiles the floor out (docs/validation.md, sections stepped_channel_wall_tension, _dx, _refill "
+        "and _d180).")
     isolated_share: float = Field(
         0.5, gt=0.0, lt=1.0, description="With numerics.wall_separation isolated: the fluid share of the kernel "
         "support below which a particle counts as isolated (1 in the bulk; at h/dx 1.2 with the cubic spline "
