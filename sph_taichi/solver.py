@@ -1028,13 +1028,12 @@ class Solver:
         s = self.state
         m_b, rho_b, p_b, mu_b, wall, visc = self._neighbour(acc, j)
         p_a = acc.p
-        if ti.static(self.has_walls):
-            if ti.static(not self.wall_tension):
-                if wall:
-                    # a wall pushes and never pulls: with the tension of a free surface next to it
-                    # (p < 0), the pair would draw the fluid into the wall layers
-                    p_a = ti.max(p_a, acc.p_floor)
-                    p_b = ti.max(p_b, acc.p_floor)
+        if ti.static(self.has_walls and not self.wall_tension):
+            if wall:
+                # a wall pushes and never pulls: with the tension of a free surface next to it
+                # (p < 0), the pair would draw the fluid into the wall layers
+                p_a = ti.max(p_a, acc.p_floor)
+                p_b = ti.max(p_b, acc.p_floor)
         acc.a += self.pressure_term(acc.m, m_b, acc.rho, rho_b, p_a, p_b, gradW)
         if ti.static(self.wall_rep):
             if wall and r2 < acc.rep2:
