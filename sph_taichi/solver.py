@@ -175,6 +175,7 @@ class Solver:
             self.node_shape = tuple(max(int(round((R["hi"][a] - R["lo"][a]) / params.dx)), 1) for a in range(dim))
             self.node_lo = tuple(float(v) for v in R["lo"])
             self.refill_phase = int(R["phase"])
+            self.refill_from_air = bool(R.get("from_air", False))
         self.prune = params.air_prune is not None and len(params.phases) > 1
         if self.prune:  # far air deleted (air.prune_every): cells that hold water, and the reach in cells
             if any(any(v != 0.0 for v in params.periodic[a]) for a in params.periodic):
@@ -1460,13 +1461,15 @@ class Solver:
                 acc.sv += s.v[j] * w
                 if self.phase_of(j) != self.refill_phase:
                     acc.water += 1
+                elif ti.static(self.refill_from_air):
+                    acc.air += 1
 
     @ti.kernel
     def _refill(self) -> ti.i32:
         """A new air particle on every free node (no particle closer than 0.9 dx) with water in its
-        support: velocity and pressure are the Shepard averages of its fluid neighbours, density
-        from the air's Tait law. One serial pass over the nodes, so slots, ids and the order of the
-        arrays are the same in every run."""
+        support (and, with air.refill_from_air, air as well): velocity and pressure are the Shepard
+        averages of its fluid neighbours, density from the air's Tait law. One serial pass over the
+        nodes, so slots, ids and the order of the arrays are the same in every run."""
         s = self.state
         P = self.prm[None]
         k = ti.static(self.refill_phase)
@@ -1477,10 +1480,13 @@ class Solver:
             q = ti.Vector.zero(self.real, self.dim)
             for d in ti.static(range(self.dim)):
                 q[d] = self.node_lo[d] + (ti.cast(node[d], self.real) + 0.5) * P.dx
-            acc = ti.Struct(dmin2=BIG, water=0, sw=0.0, sp=0.0, sv=ti.Vector.zero(self.real, self.dim),
+            acc = ti.Struct(dmin2=BIG, water=0, air=0, sw=0.0, sp=0.0, sv=ti.Vector.zero(self.real, self.dim),
                             support2=P.support2, alpha=P.alpha, inv_h=P.inv_h)
             self.cells.for_each_neighbor(-1, q, s.x, self._refill_task, acc)
-            if acc.water > 0 and acc.sw > 0.0 and acc.dmin2 >= (0.9 * P.dx) ** 2 and not full:
+            free = acc.water > 0 and acc.sw > 0.0 and acc.dmin2 >= (0.9 * P.dx) ** 2
+            if ti.static(self.refill_from_air):  # only where air already is (air.refill_from_air)
+                free = free and acc.air > 0
+            if free and not full:
                 slot = s.n[None]
                 if slot < self.capacity:
                     s.n[None] = slot + 1

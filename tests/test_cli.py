@@ -109,6 +109,15 @@ def test_bad_input_exits_2_naming_the_key(tmp_path, args, key, text):
     assert not out.exists()
 
 
+def test_refill_from_air_without_the_refill_exits_2(tmp_path):
+    out = tmp_path / "run"
+    code, _, stderr = run_cli(CONFIGS / "dam_break_obstacle_two_phase.yaml", "--out", out, "--quiet",
+                              "--set", "air.refill_from_air=true")
+    assert code == 2 and "Traceback" not in stderr
+    assert "air.refill_from_air" in stderr and "set air.refill_every" in stderr, stderr
+    assert not out.exists()
+
+
 def test_geometry_errors_of_the_obstacle_scene(tmp_path):
     code, _, stderr = run_cli(CONFIGS / "dam_break_obstacle.yaml", "--check", "--set", "numerics.dx=0.03")
     assert code == 2 and "solids.1.size" in stderr and "smaller than numerics.dx" in stderr

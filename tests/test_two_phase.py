@@ -197,11 +197,30 @@ def test_pair_once_walk_sums_the_wall_fraction_from_both_ends(ti64):
     np.testing.assert_allclose(got[moving], want, rtol=1e-10, atol=1e-12)
 
 
-def refill_tank(every):
+def refill_tank(every, **air):
     return small_tank(1.0, 1.8e-5, {"dx": 0.01, "t_end": 1.0, "u_ref": 1.4, "max_steps": 2, "momentum": "hu_adams",
                                      "mass_modification": "light", "density_diffusion": 0.1,
                                      "guard": {"remove_escaped": ["air"]}},
-                      fluids=(WATER_LAYER,), air={"phase": "air", "band_h": 1.0, "refill_every": every})
+                      fluids=(WATER_LAYER,), air={"phase": "air", "band_h": 1.0, "refill_every": every, **air})
+
+
+def holed_tank_after_one_step(**air):
+    """The refill tank with a 3 x 3 hole in the water (centre 0.105, 0.055; 0.03 m below the air band), run
+    one step: the simulation and its snapshot before the step."""
+    from sph_taichi.scene.build import ParticleSet
+
+    scene = refill_tank(1, **air)
+    params = derive(scene)
+    particles = build_particles(scene, params)
+    water = (particles.kind == FLUID) & (particles.phase == 0)
+    hole = water & (np.abs(particles.x[:, 0] - 0.105) < 0.016) & (np.abs(particles.x[:, 1] - 0.055) < 0.016)
+    assert hole.sum() == 9
+    keys = ("x", "v", "rho", "phase", "kind", "slip", "id")
+    particles = ParticleSet(**{k: getattr(particles, k)[~hole] for k in keys})
+    sim = Simulation(scene, params, particles)
+    before = sim.snapshot()
+    sim.solver.step(sim.solver.next_dt()[0])
+    return sim, before
 
 
 def test_air_refill_fills_voids_and_the_band_and_nothing_else(ti32):
@@ -210,25 +229,7 @@ def test_air_refill_fills_voids_and_the_band_and_nothing_else(ti32):
     ids, compact arrays, and counts that match the diagnostics; a second run repeats it exactly."""
     from scipy.spatial import cKDTree
 
-    def run():
-        scene = refill_tank(1)
-        params = derive(scene)
-        particles = build_particles(scene, params)
-        water = (particles.kind == FLUID) & (particles.phase == 0)
-        hole = water & (np.abs(particles.x[:, 0] - 0.105) < 0.016) & (np.abs(particles.x[:, 1] - 0.055) < 0.016)
-        assert hole.sum() == 9
-        keep = ~hole
-        from sph_taichi.scene.build import ParticleSet
-
-        particles = ParticleSet(**{k: getattr(particles, k)[keep] for k in
-                                   ("x", "v", "rho", "phase", "kind", "slip", "id")})
-        n_air0 = int(np.sum((particles.kind == FLUID) & (particles.phase == 1)))
-        sim = Simulation(scene, params, particles)
-        before = sim.snapshot()
-        sim.solver.step(sim.solver.next_dt()[0])
-        return sim, before, n_air0
-
-    sim, before, n_air0 = run()
+    sim, before = holed_tank_after_one_step()
     snap = sim.snapshot()
     dx, h = sim.params.dx, sim.params.h
     assert sim.solver.state.n_active == len(snap["x"])  # compact: the active range holds them all
@@ -250,9 +251,31 @@ def test_air_refill_fills_voids_and_the_band_and_nothing_else(ti32):
     assert np.all((xn > 0) & (xn < 0.2))
     assert len(np.unique(np.round(xn / dx, 3), axis=0)) == len(xn)
     # determinism: the same particles in the same order
-    sim2, _, _ = run()
+    sim2, _ = holed_tank_after_one_step()
     snap2 = sim2.snapshot()
     assert np.array_equal(snap["id"], snap2["id"]) and np.array_equal(snap["x"], snap2["x"])
+
+
+def test_air_refill_from_air_leaves_a_void_away_from_the_air_empty(ti32):
+    """air.refill_from_air: the same holed tank; the band's free nodes get the same air as without the key,
+    the hole 0.03 m below the band (more than 2h from any air) gets none, and every new particle had air
+    within 2h when it was placed."""
+    from scipy.spatial import cKDTree
+
+    def new_positions(**air):
+        sim, before = holed_tank_after_one_step(**air)
+        snap = sim.snapshot()
+        new = ~np.isin(snap["id"], before["id"])
+        return sim, before, snap["x"][new]
+
+    _, _, every = new_positions()
+    sim, before, from_air = new_positions(refill_from_air=True)
+    in_hole = (np.abs(every[:, 0] - 0.105) < 0.016) & (np.abs(every[:, 1] - 0.055) < 0.016)
+    assert in_hole.sum() == 9 and len(every) > 9 + 10  # the hole and a row or more of the band
+    np.testing.assert_array_equal(from_air, every[~in_hole])
+    air = cKDTree(before["x"][(before["kind"] == FLUID) & (before["phase"] == 1)])
+    assert air.query(from_air)[0].max() < 2 * sim.params.h
+    assert sim.solver.added == len(from_air)
 
 
 def test_air_refill_is_counted_in_the_diagnostics_and_off_by_default(ti32):
