@@ -176,6 +176,8 @@ class Solver:
             self.node_lo = tuple(float(v) for v in R["lo"])
             self.refill_phase = int(R["phase"])
             self.refill_from_air = bool(R.get("from_air", False))
+            self.refill_max_fill = R.get("max_fill")  # None: the 0.9 dx test alone
+            self.refill_fill = self.refill_max_fill is not None
         self.prune = params.air_prune is not None and len(params.phases) > 1
         if self.prune:  # far air deleted (air.prune_every): cells that hold water, and the reach in cells
             if any(any(v != 0.0 for v in params.periodic[a]) for a in params.periodic):
@@ -1454,6 +1456,12 @@ class Solver:
         if kind != REMOVED:
             r2 = r.dot(r)
             acc.dmin2 = ti.min(acc.dmin2, r2)
+            if ti.static(self.refill_fill):  # the share of the support filled, walls too
+                if r2 < acc.support2:
+                    vol = self.prm[None].volume
+                    if kind != WALL:
+                        vol = self.ph[self.phase_of(j)].mass / s.rho[j]
+                    acc.fill += vol * acc.alpha * self.kernel.f(ti.sqrt(r2) * acc.inv_h)
             if r2 < acc.support2 and kind != WALL:
                 w = acc.alpha * self.kernel.f(ti.sqrt(r2) * acc.inv_h)
                 acc.sw += w
@@ -1467,9 +1475,10 @@ class Solver:
     @ti.kernel
     def _refill(self) -> ti.i32:
         """A new air particle on every free node (no particle closer than 0.9 dx) with water in its
-        support (and, with air.refill_from_air, air as well): velocity and pressure are the Shepard
-        averages of its fluid neighbours, density from the air's Tait law. One serial pass over the
-        nodes, so slots, ids and the order of the arrays are the same in every run."""
+        support (and, with air.refill_from_air, air as well; with air.refill_max_fill, a support
+        filled less than that): velocity and pressure are the Shepard averages of its fluid
+        neighbours, density from the air's Tait law. One serial pass over the nodes, so slots, ids
+        and the order of the arrays are the same in every run."""
         s = self.state
         P = self.prm[None]
         k = ti.static(self.refill_phase)
@@ -1480,12 +1489,14 @@ class Solver:
             q = ti.Vector.zero(self.real, self.dim)
             for d in ti.static(range(self.dim)):
                 q[d] = self.node_lo[d] + (ti.cast(node[d], self.real) + 0.5) * P.dx
-            acc = ti.Struct(dmin2=BIG, water=0, air=0, sw=0.0, sp=0.0, sv=ti.Vector.zero(self.real, self.dim),
+            acc = ti.Struct(dmin2=BIG, water=0, air=0, fill=0.0, sw=0.0, sp=0.0, sv=ti.Vector.zero(self.real, self.dim),
                             support2=P.support2, alpha=P.alpha, inv_h=P.inv_h)
             self.cells.for_each_neighbor(-1, q, s.x, self._refill_task, acc)
             free = acc.water > 0 and acc.sw > 0.0 and acc.dmin2 >= (0.9 * P.dx) ** 2
             if ti.static(self.refill_from_air):  # only where air already is (air.refill_from_air)
                 free = free and acc.air > 0
+            if ti.static(self.refill_fill):  # only where the support is not full
+                free = free and acc.fill < ti.static(float(self.refill_max_fill or 0.0))
             if free and not full:
                 slot = s.n[None]
                 if slot < self.capacity:

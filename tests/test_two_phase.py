@@ -204,9 +204,10 @@ def refill_tank(every, **air):
                       fluids=(WATER_LAYER,), air={"phase": "air", "band_h": 1.0, "refill_every": every, **air})
 
 
-def holed_tank_after_one_step(**air):
+def holed_tank_after_one_step(jitter=False, **air):
     """The refill tank with a 3 x 3 hole in the water (centre 0.105, 0.055; 0.03 m below the air band), run
-    one step: the simulation and its snapshot before the step."""
+    one step: the simulation and its snapshot before the step. jitter: the water in 0.13 < x < 0.19,
+    0.01 < y < 0.08 moved by up to a dx along each axis, a disordered but full region."""
     from sph_taichi.scene.build import ParticleSet
 
     scene = refill_tank(1, **air)
@@ -215,6 +216,10 @@ def holed_tank_after_one_step(**air):
     water = (particles.kind == FLUID) & (particles.phase == 0)
     hole = water & (np.abs(particles.x[:, 0] - 0.105) < 0.016) & (np.abs(particles.x[:, 1] - 0.055) < 0.016)
     assert hole.sum() == 9
+    if jitter:
+        x = particles.x
+        box = water & (x[:, 0] > 0.13) & (x[:, 0] < 0.19) & (x[:, 1] > 0.01) & (x[:, 1] < 0.08)
+        x[box] += np.random.default_rng(2).uniform(-1.0, 1.0, (box.sum(), 2)) * params.dx
     keys = ("x", "v", "rho", "phase", "kind", "slip", "id")
     particles = ParticleSet(**{k: getattr(particles, k)[~hole] for k in keys})
     sim = Simulation(scene, params, particles)
@@ -276,6 +281,38 @@ def test_air_refill_from_air_leaves_a_void_away_from_the_air_empty(ti32):
     air = cKDTree(before["x"][(before["kind"] == FLUID) & (before["phase"] == 1)])
     assert air.query(from_air)[0].max() < 2 * sim.params.h
     assert sim.solver.added == len(from_air)
+
+
+def test_air_refill_max_fill_keeps_air_out_of_disordered_water_and_fills_the_hole(ti32):
+    """air.refill_max_fill 0.5: of the nodes the plain refill fills, exactly those whose support the other
+    particles (walls included) fill less than half, sum_b V_b W, computed here from the particles as they
+    were when the refill ran; that keeps the 3 x 3 hole and drops the nodes inside a jittered region of the
+    water, which the plain refill fills though the region is full."""
+    from sph_taichi.physics.kernels import get_kernel
+
+    def new_positions(**air):
+        sim, before = holed_tank_after_one_step(jitter=True, **air)
+        snap = sim.snapshot()
+        new = ~np.isin(snap["id"], before["id"])
+        return sim, {k: v[~new] for k, v in snap.items() if len(v) == len(new)}, snap["x"][new]
+
+    def in_box(x, lo, hi):
+        return np.all((x > lo) & (x < hi), axis=1)
+
+    _, _, every = new_positions()
+    sim, old, few = new_positions(refill_max_fill=0.5)
+    p = sim.params
+    jittered = in_box(every, (0.135, 0.015), (0.185, 0.075))
+    assert jittered.sum() >= 2  # the plain refill puts air into the full, disordered water
+    vol = np.where(old["kind"] == FLUID, np.array([ph.mass for ph in p.phases])[old["phase"]] / old["rho"],
+                   p.volume)
+    d = np.linalg.norm(every[:, None, :] - old["x"][None, :, :], axis=-1)
+    kern = get_kernel(p.kernel)
+    fill = (vol * p.kernel_alpha * np.where(d < 2 * p.h, kern.f_np(np.minimum(d / p.h, 2.0)), 0.0)).sum(1)
+    np.testing.assert_array_equal(few, every[fill < 0.5])
+    assert np.all(fill[jittered] >= 0.5)
+    assert in_box(few, (0.089, 0.039), (0.121, 0.071)).sum() == 9  # the hole
+    assert sim.solver.added == len(few)
 
 
 def test_air_refill_is_counted_in_the_diagnostics_and_off_by_default(ti32):

@@ -194,6 +194,13 @@ class Air(Strict):
         "so that the air grows from the air already there. A void that opens inside the water, away from "
         "any air (a step cavity's water pulled off its tread), is then left to close instead of being seeded "
         "with air. False: every free node with water within 2h.")
+    refill_max_fill: Optional[float] = Field(
+        None, gt=0, le=1.0, description="With refill_every: a node counts as free only where the particles "
+        "within 2h (walls included) fill less than this share of its support, sum_b V_b W(q - x_b) < "
+        "refill_max_fill (1 in a full region, 0.73 at a single missing node of a lattice at h = 1.3 dx, about "
+        "0.5 just outside a free surface). Without it a node 0.9 dx from every particle is free, which in "
+        "disordered water is common: air is then put into the water, where the continuity sum does not push "
+        "it out. Null: the 0.9 dx test alone.")
     prune_every: Optional[int] = Field(
         None, ge=1, description="Every N steps, delete the air particles that have drifted far from any water: "
         "those with no water in the link cells within prune_beyond_h h of their own cell (cells are about "

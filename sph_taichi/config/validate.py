@@ -138,6 +138,9 @@ def _structure_problems(scene: Scene) -> list[str]:
         if air.refill_from_air and air.refill_every is None:
             out.append("air.refill_from_air: says where the refill puts air; set air.refill_every or leave "
                        "refill_from_air out (got True)")
+        if air.refill_max_fill is not None and air.refill_every is None:
+            out.append(f"air.refill_max_fill: says where the refill puts air; set air.refill_every or leave "
+                       f"refill_max_fill out (got {air.refill_max_fill!r})")
         if air.prune_every is not None:
             for i, p in enumerate(scene.domain.periodic):
                 if p.shift is not None and any(v != 0 for v in p.shift):
