@@ -116,13 +116,13 @@ def analyse(label: str, out: Path) -> dict:
             row.update(dw=pm["dw"], Y90=pm["Y90"], Ce=pm["Ce"], q=q, U=U,
                        f=8.0 * vsc.G * pm["dw"] * math.sin(pm["theta"]) / U ** 2 if U > 0 else math.nan)
         sel = (cav["t"] >= w[0]) & (cav["t"] <= w[1])
-        for key in ("air", "empty"):
+        for key in ("air", "empty", "in_water"):
             row[f"cavity_{key}"] = float(np.nanmean(cav[key][sel])) if sel.any() else math.nan
         rows.append(row)
     params = json.loads((out / "params.json").read_text())
     return {"label": label, "scene": params.get("scene", ""), "summary": summary, "q_in": q_in, "dc": dc,
             "S": geo["S"], "S_dc": geo["S"] / dc, "rows": rows, "t": d["t"], "ke": d["kinetic_energy"],
-            "cav_t": cav["t"], "cav_air": cav["air"], "cav_empty": cav["empty"],
+            "cav_t": cav["t"], "cav_air": cav["air"], "cav_empty": cav["empty"], "in_water": cav["in_water"],
             "overrides": params.get("overrides", [])}
 
 
@@ -138,11 +138,14 @@ def report(results: list[dict], command: str, figure: str | None) -> str:
              "below the pseudo-bottom, \"cavities empty\" the share of their area that no particle fills "
              "(voids, neither water nor air: 1 - the particles' volume m / rho over the cavities' area; within a few "
              "per cent of 0 while water fills them; below 0 where the particles' m / rho add up to more than the "
-             "space they take, as seen while the cavities hold air).", "",
+             "space they take, as seen while the cavities hold air). \"Air in the water\" is the air's volume in the "
+             "support of the water's bulk per the water's own, averaged over the bulk and the window "
+             "(sph_taichi.analysis.air_in_water: 0.001 below a sharp interface of two lattices, 1 where air "
+             "particles lie between the water's as densely as the water's own).", "",
              f"| run | window [s] | dw/dc{ref('dw_over_dc')} | Y90/dc{ref('Y90_over_dc')} | Ce{ref('Ce')} | "
              f"q / q in | U [m/s] | f{ref('f')} | kinetic energy at the window's ends [J/m] | air in the cavities | "
-             "cavities empty |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "cavities empty | air in the water |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     fmt = lambda v, f="{:.3f}": "-" if v is None or not math.isfinite(v) else f.format(v)  # noqa: E731
     for r in results:
         for row in r["rows"]:
@@ -153,7 +156,7 @@ def report(results: list[dict], command: str, figure: str | None) -> str:
                 f"{fmt(row.get('U'), '{:.2f}')} | {fmt(row.get('f'), '{:.4f}')} | "
                 f"{fmt(row['ke'][0], '{:.1f}')} / {fmt(row['ke'][1], '{:.1f}')} | "
                 f"{fmt(100 * row['cavity_air'], '{:.1f}')} % | "
-                f"{fmt(100 * row['cavity_empty'], '{:.1f}')} % |")
+                f"{fmt(100 * row['cavity_empty'], '{:.1f}')} % | {fmt(row['cavity_in_water'], '{:.3f}')} |")
     lines += ["", "The same windows against the flow's own discharge: dc_q = (q^2 / g)^(1/3) from q through the probe "
               "line, and Ohtsu's correlations at S/dc_q (the periodic period sets its discharge by the water it holds "
               "and its friction, not by the inflow's).", "",
@@ -178,24 +181,26 @@ def report(results: list[dict], command: str, figure: str | None) -> str:
         lines.append(f"- {r['label']} (overrides {over}): status {s.get('status')}, t = {s.get('t', math.nan):.3g} s, "
                      f"{s.get('steps', 0):,} steps, loop {s.get('loop_s', math.nan):.0f} s.")
     if figure:
-        lines += ["", f"![kinetic energy, cavity air and empty cavity space]({figure})"]
+        lines += ["", f"![kinetic energy, cavity air, empty cavity space and air in the water]({figure})"]
     return "\n".join(lines) + "\n"
 
 
 def plot(results: list[dict], path: Path) -> None:
-    fig, (a, b, c) = plt.subplots(1, 3, figsize=(15, 4.2))
+    fig, (a, b, c, e) = plt.subplots(1, 4, figsize=(20, 4.2))
     for i, r in enumerate(results):
         # the colour cycle has 10 colours: further runs take them again with another line style
         style = dict(label=r["label"], color=f"C{i % 10}", linestyle=("-", "--", ":")[i // 10 % 3])
         a.plot(r["t"], r["ke"], **style)
         b.plot(r["cav_t"], 100 * np.asarray(r["cav_air"]), **style)
         c.plot(r["cav_t"], 100 * np.asarray(r["cav_empty"]), **style)
+        e.plot(r["cav_t"], r["in_water"], **style)
     a.set(xlabel="t [s]", ylabel="kinetic energy [J/m]", title="kinetic energy")
     b.set(xlabel="t [s]", ylabel="air share of the cavities [%]", title="air in the step cavities")
     c.set(xlabel="t [s]", ylabel="area no particle fills [%]", title="empty space in the step cavities")
-    for ax in (a, b, c):
+    e.set(xlabel="t [s]", ylabel="air / water in the bulk's support", title="air in the water")
+    for ax in (a, b, c, e):
         ax.grid(alpha=0.3)
-    c.legend(loc="center left", bbox_to_anchor=(1.02, 0.5), fontsize="small")
+    e.legend(loc="center left", bbox_to_anchor=(1.02, 0.5), fontsize="small")
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)

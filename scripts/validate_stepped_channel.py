@@ -150,13 +150,17 @@ def cavity_air(out: Path, geo: dict, n_cavities: int = 2) -> dict[str, np.ndarra
     "empty" is the share of the triangles' area that no particle's volume fills (a void, which holds
     neither water nor air): 1 - (fluid volume) / (n_cavities S l / 2); near 0 while water fills them,
     below 0 where the particles' m / rho add up to more than the space they take (seen while the
-    cavities hold air)."""
+    cavities hold air). "in_water" is sph_taichi.analysis.air_in_water over the whole frame: the air's
+    share of the water's bulk's support (near 0 while the air stays outside the water, 1 where air
+    particles lie between the water's as densely as the water's own)."""
+    from sph_taichi.analysis import air_in_water
     from sph_taichi.output.vtk import read_frame, read_pvd
 
     S, tread = geo["S"], geo["l"]
     x0, y0 = geo["origin"]
     area = n_cavities * 0.5 * S * tread
-    times, share, empty = [], [], []
+    params = json.loads((out / "params.json").read_text())
+    times, share, empty, in_water = [], [], [], []
     for t, path in read_pvd(out / "series.pvd"):
         f = read_frame(path)
         x, y = f["points"][:, 0], f["points"][:, 1]
@@ -172,7 +176,8 @@ def cavity_air(out: Path, geo: dict, n_cavities: int = 2) -> dict[str, np.ndarra
         times.append(t)
         share.append(v_air / v_all if v_all > 0 else math.nan)
         empty.append(1.0 - v_all / area)
-    return {"t": np.array(times), "air": np.array(share), "empty": np.array(empty)}
+        in_water.append(air_in_water(f["points"][:, :2], vol, f["phase"], f["kind"], params["h"], params["kernel"]))
+    return {"t": np.array(times), "air": np.array(share), "empty": np.array(empty), "in_water": np.array(in_water)}
 
 
 def diagnostics(path: Path) -> dict[str, np.ndarray]:

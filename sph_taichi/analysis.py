@@ -176,6 +176,34 @@ def mixed_particles(snap: dict, y_interface: float, dx: float, heavy: int = 0, l
                + np.sum(fluid & (snap["phase"] == heavy) & (y > y_interface + dx)))
 
 
+def air_in_water(x: np.ndarray, volume: np.ndarray, phase: np.ndarray, kind: np.ndarray, h: float,
+                 kernel: str = "cubic_spline", water: int = 0, air: int = 1, bulk: float = 0.85) -> float:
+    """How far the air's particles sit inside the water: over the water's bulk (the water particles whose
+    support the water, themselves included, fills at least ``bulk`` of: sum_b V_b W_ab), the mean of the
+    air's sum_b V_b W_ab over the water's. About 0.001 below a flat interface between two lattices (the
+    row next to it, which the water fills 0.76 of at h = 1.3 dx, is not bulk); 1 where a lattice of air
+    lies between the water's at the same spacing; NaN without bulk water."""
+    from scipy.spatial import cKDTree
+
+    from .physics.kernels import get_kernel
+
+    k = get_kernel(kernel)
+    fluid = kind == 0
+    wet = np.flatnonzero(fluid & (phase == water))
+    near = np.flatnonzero(fluid & ((phase == water) | (phase == air)))
+    if len(wet) == 0:
+        return math.nan
+    pairs = cKDTree(x[wet]).sparse_distance_matrix(cKDTree(x[near]), 2.0 * h, output_type="coo_matrix")
+    a, b, r = pairs.row, near[pairs.col], pairs.data
+    a, b, r = a[wet[a] != b], b[wet[a] != b], r[wet[a] != b]  # each particle itself is added below
+    w = volume[b] * k.alpha(x.shape[1]) / h ** x.shape[1] * k.f_np(np.minimum(r / h, 2.0))
+    own = np.bincount(a, weights=w * (phase[b] == water), minlength=len(wet))
+    own += volume[wet] * k.alpha(x.shape[1]) / h ** x.shape[1] * k.f_np(0.0)
+    other = np.bincount(a, weights=w * (phase[b] == air), minlength=len(wet))
+    sel = own >= bulk
+    return float(np.mean(other[sel] / own[sel])) if sel.any() else math.nan
+
+
 # ---------------------------------------------------------------------------- documents
 def section_markers(name: str) -> tuple[str, str]:
     return f"<!-- {name}:begin -->", f"<!-- {name}:end -->"

@@ -65,3 +65,29 @@ def test_nearest_neighbours_match_brute_force(dim):
     assert np.allclose(dist[close], ref[close])
     assert np.allclose(np.sqrt(d2[np.arange(400), idx])[close], ref[close])
     assert dist[3] == 0.0 and idx[3] == 7
+
+
+def test_air_in_water_is_near_0_at_a_sharp_interface_and_1_for_air_between_the_waters_particles():
+    """Two lattices (dx 0.01, h 1.3 dx) meeting at y = 0.15: the air barely reaches the water's bulk. The same
+    water with a lattice of air shifted by half a dx in each axis through its lower half: the air's share of
+    the bulk's support equals the water's. A quarter of that air gives a quarter; walls and air of another
+    phase index do not count."""
+    from sph_taichi.analysis import air_in_water
+
+    dx, h = 0.01, 0.013
+    grid = np.array([((i + 0.5) * dx, (j + 0.5) * dx) for i in range(30) for j in range(30)])
+    phase = (grid[:, 1] > 0.15).astype(int)
+    vol = np.full(len(grid), dx * dx)
+    sharp = air_in_water(grid, vol, phase, np.zeros(len(grid), int), h)
+    assert 0 <= sharp < 0.005
+    between = grid[grid[:, 1] < 0.15] + dx / 2
+    x = np.vstack([grid, between])
+    ph = np.r_[phase, np.ones(len(between), int)]
+    full = air_in_water(x, np.full(len(x), dx * dx), ph, np.zeros(len(x), int), h)
+    assert abs(full - 1.0) < 0.02
+    quarter = air_in_water(x, np.r_[vol, np.full(len(between), dx * dx / 4)], ph, np.zeros(len(x), int), h)
+    assert abs(quarter - (full - sharp) / 4 - sharp) < 0.01
+    assert air_in_water(x, np.full(len(x), dx * dx), ph, np.r_[np.zeros(len(grid), int),
+                                                                 np.ones(len(between), int)], h) == sharp
+    assert air_in_water(x, np.full(len(x), dx * dx), np.r_[phase * 2, np.full(len(between), 2)],
+                        np.zeros(len(x), int), h, air=1) == 0.0
