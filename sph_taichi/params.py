@@ -201,7 +201,7 @@ def derive(scene: Scene, stage: str | None = None) -> Params:
         names = [p.name for p in scene.phases]
         # the main region only: the regions set their own particles
         air_refill = {"every": int(scene.air.refill_every), "phase": names.index(scene.air.phase),
-                      "lo": list(lo), "hi": list(hi), "from_air": bool(scene.air.refill_from_air),
+                      "lo": list(lo), "hi": list(hi),
                       "max_fill": scene.air.refill_max_fill}
     air_prune = None
     if scene.air is not None and scene.air.prune_every is not None:

@@ -175,7 +175,6 @@ class Solver:
             self.node_shape = tuple(max(int(round((R["hi"][a] - R["lo"][a]) / params.dx)), 1) for a in range(dim))
             self.node_lo = tuple(float(v) for v in R["lo"])
             self.refill_phase = int(R["phase"])
-            self.refill_from_air = bool(R.get("from_air", False))
             self.refill_max_fill = R.get("max_fill")  # None: the 0.9 dx test alone
             self.refill_fill = self.refill_max_fill is not None
         self.prune = params.air_prune is not None and len(params.phases) > 1
@@ -1469,16 +1468,14 @@ class Solver:
                 acc.sv += s.v[j] * w
                 if self.phase_of(j) != self.refill_phase:
                     acc.water += 1
-                elif ti.static(self.refill_from_air):
-                    acc.air += 1
 
     @ti.kernel
     def _refill(self) -> ti.i32:
         """A new air particle on every free node (no particle closer than 0.9 dx) with water in its
-        support (and, with air.refill_from_air, air as well; with air.refill_max_fill, a support
-        filled less than that): velocity and pressure are the Shepard averages of its fluid
-        neighbours, density from the air's Tait law. One serial pass over the nodes, so slots, ids
-        and the order of the arrays are the same in every run."""
+        support (and, with air.refill_max_fill, a support filled less than that): velocity and
+        pressure are the Shepard averages of its fluid neighbours, density from the air's Tait law.
+        One serial pass over the nodes, so slots, ids and the order of the arrays are the same in
+        every run."""
         s = self.state
         P = self.prm[None]
         k = ti.static(self.refill_phase)
@@ -1489,12 +1486,10 @@ class Solver:
             q = ti.Vector.zero(self.real, self.dim)
             for d in ti.static(range(self.dim)):
                 q[d] = self.node_lo[d] + (ti.cast(node[d], self.real) + 0.5) * P.dx
-            acc = ti.Struct(dmin2=BIG, water=0, air=0, fill=0.0, sw=0.0, sp=0.0, sv=ti.Vector.zero(self.real, self.dim),
+            acc = ti.Struct(dmin2=BIG, water=0, fill=0.0, sw=0.0, sp=0.0, sv=ti.Vector.zero(self.real, self.dim),
                             support2=P.support2, alpha=P.alpha, inv_h=P.inv_h)
             self.cells.for_each_neighbor(-1, q, s.x, self._refill_task, acc)
             free = acc.water > 0 and acc.sw > 0.0 and acc.dmin2 >= (0.9 * P.dx) ** 2
-            if ti.static(self.refill_from_air):  # only where air already is (air.refill_from_air)
-                free = free and acc.air > 0
             if ti.static(self.refill_fill):  # only where the support is not full
                 free = free and acc.fill < ti.static(float(self.refill_max_fill or 0.0))
             if free and not full:

@@ -109,12 +109,12 @@ def test_bad_input_exits_2_naming_the_key(tmp_path, args, key, text):
     assert not out.exists()
 
 
-def test_refill_from_air_without_the_refill_exits_2(tmp_path):
+def test_refill_max_fill_without_the_refill_exits_2(tmp_path):
     out = tmp_path / "run"
     code, _, stderr = run_cli(CONFIGS / "dam_break_obstacle_two_phase.yaml", "--out", out, "--quiet",
-                              "--set", "air.refill_from_air=true")
+                              "--set", "air.refill_max_fill=0.5")
     assert code == 2 and "Traceback" not in stderr
-    assert "air.refill_from_air" in stderr and "set air.refill_every" in stderr, stderr
+    assert "air.refill_max_fill" in stderr and "set air.refill_every" in stderr and "0.5" in stderr, stderr
     assert not out.exists()
 
 

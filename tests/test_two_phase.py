@@ -261,28 +261,6 @@ def test_air_refill_fills_voids_and_the_band_and_nothing_else(ti32):
     assert np.array_equal(snap["id"], snap2["id"]) and np.array_equal(snap["x"], snap2["x"])
 
 
-def test_air_refill_from_air_leaves_a_void_away_from_the_air_empty(ti32):
-    """air.refill_from_air: the same holed tank; the band's free nodes get the same air as without the key,
-    the hole 0.03 m below the band (more than 2h from any air) gets none, and every new particle had air
-    within 2h when it was placed."""
-    from scipy.spatial import cKDTree
-
-    def new_positions(**air):
-        sim, before = holed_tank_after_one_step(**air)
-        snap = sim.snapshot()
-        new = ~np.isin(snap["id"], before["id"])
-        return sim, before, snap["x"][new]
-
-    _, _, every = new_positions()
-    sim, before, from_air = new_positions(refill_from_air=True)
-    in_hole = (np.abs(every[:, 0] - 0.105) < 0.016) & (np.abs(every[:, 1] - 0.055) < 0.016)
-    assert in_hole.sum() == 9 and len(every) > 9 + 10  # the hole and a row or more of the band
-    np.testing.assert_array_equal(from_air, every[~in_hole])
-    air = cKDTree(before["x"][(before["kind"] == FLUID) & (before["phase"] == 1)])
-    assert air.query(from_air)[0].max() < 2 * sim.params.h
-    assert sim.solver.added == len(from_air)
-
-
 def test_air_refill_max_fill_keeps_air_out_of_disordered_water_and_fills_the_hole(ti32):
     """air.refill_max_fill 0.5: of the nodes the plain refill fills, exactly those whose support the other
     particles (walls included) fill less than half, sum_b V_b W, computed here from the particles as they

@@ -189,11 +189,6 @@ class Air(Strict):
         "wall or fluid, closer than 0.9 dx: the band then follows the water surface as it moves, and voids "
         "opening in the water fill with air instead of staying empty. Adds air mass (counted as "
         "added_<air> in diagnostics.csv). Null: the air placed at the start is all there is.")
-    refill_from_air: bool = Field(
-        False, description="With refill_every: put air only on the free nodes that also have air within 2h, "
-        "so that the air grows from the air already there. A void that opens inside the water, away from "
-        "any air (a step cavity's water pulled off its tread), is then left to close instead of being seeded "
-        "with air. False: every free node with water within 2h.")
     refill_max_fill: Optional[float] = Field(
         None, gt=0, le=1.0, description="With refill_every: a node counts as free only where the particles "
         "within 2h (walls included) fill less than this share of its support, sum_b V_b W(q - x_b) < "

@@ -135,9 +135,6 @@ def _structure_problems(scene: Scene) -> list[str]:
         for i, b in enumerate(air.boxes):
             if any(v <= 0 for v in b.size):
                 out.append(f"air.boxes.{i}.size: every edge must be positive (got {b.size!r})")
-        if air.refill_from_air and air.refill_every is None:
-            out.append("air.refill_from_air: says where the refill puts air; set air.refill_every or leave "
-                       "refill_from_air out (got True)")
         if air.refill_max_fill is not None and air.refill_every is None:
             out.append(f"air.refill_max_fill: says where the refill puts air; set air.refill_every or leave "
                        f"refill_max_fill out (got {air.refill_max_fill!r})")
