@@ -7,7 +7,8 @@
 The config (default stepped_channel_d080) runs through the CLI to --t-end with one probe per averaging
 window (the config's probe line, each probe with its own window), frames every --interval and no rendering.
 Each variant runs it with its overrides: by default the shipped config and the air refill off
-(`--variant norefill=air.refill_every=null`; a label given twice collects both overrides).
+(`--variant norefill=air.refill_every=null --variant norefill=air.refill_max_fill=null`; a label given
+twice collects both overrides).
 
 For each window, from the mean air concentration along the probe line as validate_stepped_channel.py
 measures it: dw/dc, Y90/dc and Ce (dc from the inflow's discharge), the discharge q through the line, the
@@ -39,7 +40,7 @@ from _common import plt  # noqa: E402
 from sph_taichi.analysis import write_doc_section  # noqa: E402
 
 SECTION = "stepped_channel_terminal"
-DEFAULT_VARIANTS = ("shipped=", "norefill=air.refill_every=null")
+DEFAULT_VARIANTS = ("shipped=", "norefill=air.refill_every=null", "norefill=air.refill_max_fill=null")
 
 
 def parse(argv=None):
