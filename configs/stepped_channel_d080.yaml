@@ -46,8 +46,11 @@ air:
   phase: air
   band_h: 5
   # air follows the water surface: new air on free nodes next to the water every 20 steps,
-  # so the cavities and the voids that open in the water hold air, not empty space
+  # so the cavities and the voids that open in the water hold air, not empty space; only where
+  # the particles fill less than half of a node's support, since in disordered water many nodes
+  # lie 0.9 dx from every particle and air put there stays between the water's particles
   refill_every: 20
+  refill_max_fill: 0.5
   boxes:                      # the cavities below the line of the step edges
     - {name: cavity 1, min: [0.0, -0.05], size: [0.175, 0.05]}
     - {name: cavity 2, min: [0.175, -0.1], size: [0.175, 0.05]}
@@ -73,16 +76,22 @@ probes:
     every: 20
     average: [2.5, 4.0]
 numerics:
-  # the periodic flow's terminal friction is a tenth of skimming flow's (f = 0.013 against Ohtsu's 0.13);
-  # sgs: {enabled: true, mixing_length: 0.0045} with air.refill_every: null gives 0.097, 0.56 of Ohtsu's at
-  # that run's own discharge, and less at finer dx as the cavities empty; with wall_tension: true and
-  # wall_clearance: 0.25 as well (and artificial_viscosity 0.02 to 0.035 scaled with dx, to t = 16 s), f is
-  # 0.82 to 0.92 of Ohtsu's at dx = 6.25 to 3.57 mm (docs/validation.md, section stepped_channel_wall_tension_dx)
+  # skimming flow's friction needs, beside the refill's max_fill, the mixing length near the solids and walls
+  # that hold the cavities' water in tension: with all three the periodic flow's friction factor is 0.89 to
+  # 0.92 of Ohtsu's at its own discharge (dx 6.25 to 4.17 mm, t = 2.5 to 10 s); without them a tenth to a half
+  # of it, as air fills the cavities or sits between the water's particles (docs/validation.md, sections
+  # stepped_channel_refill_fill and stepped_channel_refill_fill_dx)
   dx: 0.005
   u_ref: 2.5                  # the quasi-uniform speed q / dw is about 2 m/s
   momentum: hu_adams
   mass_modification: light
   density_diffusion: 0.1
+  artificial_viscosity: 0.025 # runs at other dx scaled it with 1 / dx (0.02 at 6.25 mm, 0.03 at 4.17 mm)
+  sgs:
+    enabled: true
+    mixing_length: 0.0045     # 0.09 of Ohtsu's Y90 (Escudier's 0.09 of the boundary layer's thickness)
+  wall_tension: true          # walls take the water's tension: the cavities' water stays on the treads
+  wall_clearance: 0.25        # needed by wall_tension
   wall_repulsion: 0.5         # keeps water pressed by the air out of the treads (docs/validation.md)
   guard:
     remove_escaped: [air]

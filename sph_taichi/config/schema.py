@@ -195,7 +195,10 @@ class Air(Strict):
         "refill_max_fill (1 in a full region, 0.73 at a single missing node of a lattice at h = 1.3 dx, about "
         "0.5 just outside a free surface). Without it a node 0.9 dx from every particle is free, which in "
         "disordered water is common: air is then put into the water, where the continuity sum does not push "
-        "it out. Null: the 0.9 dx test alone.")
+        "it out. In the 8 cm stepped channel at 5 mm (with the mixing length and numerics.wall_tension) 0.5 "
+        "kept the air's share of the water bulk's support at 0.12 to 0.16 against 0.70, and the friction factor "
+        "at 0.89 to 0.90 of Ohtsu's against 0.49 to t = 10 s; 0.4 gave the same, 0.6 a little less "
+        "(docs/validation.md, section stepped_channel_refill_fill). Null: the 0.9 dx test alone.")
     prune_every: Optional[int] = Field(
         None, ge=1, description="Every N steps, delete the air particles that have drifted far from any water: "
         "those with no water in the link cells within prune_beyond_h h of their own cell (cells are about "
@@ -221,9 +224,9 @@ class Sgs(Strict):
         "4.5 mm (0.09 of Ohtsu's Y90) with air.refill_every null raised the terminal friction factor from 0.013 "
         "to 0.097 (Ohtsu 0.17) by t = 10 s. Run to t = 16 s, f was 0.121 / 0.101 / 0.066 / 0.075 at dx = 6.25 / "
         "5 / 4.17 / 3.57 mm, the finer two after their step cavities emptied; with numerics.wall_tension as well "
-        "the cavities stayed full and f was 0.82 to 0.92 of Ohtsu's at each spacing. No shipped config sets it "
-        "(docs/validation.md, sections stepped_channel_mixing, stepped_channel_mixing_dx and "
-        "stepped_channel_wall_tension_dx).")
+        "the cavities stayed full and f was 0.82 to 0.92 of Ohtsu's at each spacing. configs/stepped_channel_d080.yaml "
+        "sets it, with wall_tension and air.refill_max_fill (docs/validation.md, sections stepped_channel_mixing, "
+        "stepped_channel_mixing_dx, stepped_channel_wall_tension_dx and stepped_channel_refill_fill).")
     kappa: float = Field(0.41, gt=0, le=1.0, description="von Karman constant in the mixing length kappa d "
                          "(used only with mixing_length).")
 
@@ -304,17 +307,18 @@ class Numerics(Strict):
         "wall layers in the dam break and the stepped channel; not with numerics.integrator verlet. In the 8 cm "
         "stepped channel at 5 mm without the air refill it kept the step cavities full of water (0.7 against 44 % "
         "of their area empty over t = 8.5 to 10 s) and raised the friction factor 1.2 to 1.4 times, still a third "
-        "of Ohtsu's; with the refill (the shipped configs) the cavities filled with air either way and f stayed "
+        "of Ohtsu's; with the plain refill the cavities filled with air either way and f stayed "
         "the same (0.0116 against 0.0112 over t = 5.5 to 7 s). With the mixing length of numerics.sgs as well (no "
         "refill, t = 16 s) f was 0.82 to 0.92 of Ohtsu's at dx = 6.25 to 3.57 mm, where without it f fell to "
         "0.41 to 0.45 of Ohtsu's as the cavities emptied; with the mixing length and the refill, 0.49 against 0.19 "
-        "of Ohtsu's at 5 mm over t = 8.5 to 10 s, falling as air gathers in the cavities. In the 18 cm channel, "
+        "of Ohtsu's at 5 mm over t = 8.5 to 10 s, falling as air gathers in the cavities, and 0.89 with "
+        "air.refill_max_fill 0.5 as well (configs/stepped_channel_d080.yaml). In the 18 cm channel, "
         "whose cavities did not empty either way, it added 11 % to f (0.50 of Ohtsu's). In the dam break (a/dx "
         "40) the tension and the clearance together moved the front by 0.02 dx (error_ref 0.86 against 0.73 %). "
         "numerics.wall_separation free and isolated still leave a parting wall pair in tension out of Eq. 6; the "
-        "two were not run together. No shipped config sets it. false compiles the kernel as without the key; "
+        "two were not run together. false compiles the kernel as without the key; "
         "true compiles the floor out (docs/validation.md, sections stepped_channel_wall_tension, _dx, _refill "
-        "and _d180).")
+        "and _d180; stepped_channel_refill_fill).")
     isolated_share: float = Field(
         0.5, gt=0.0, lt=1.0, description="With numerics.wall_separation isolated: the fluid share of the kernel "
         "support below which a particle counts as isolated (1 in the bulk; at h/dx 1.2 with the cubic spline "
