@@ -227,6 +227,7 @@ def analyse(name: str, out: Path, wall: float | None) -> dict:
         window_ = config["probes"][0].get("average") or [cav["t"][0], cav["t"][-1]]
         sel = (cav["t"] >= window_[0]) & (cav["t"] <= window_[1])
         res["cavity_air_window"] = float(np.nanmean(cav["air"][sel])) if sel.any() else math.nan
+        res["in_water_window"] = float(np.nanmean(cav["in_water"][sel])) if sel.any() else math.nan
         res["cavity_air_at"] = {tt: float(np.interp(tt, cav["t"], cav["air"])) for tt in (0.5, 1.0, 1.5)
                                 if cav["t"][0] <= tt <= cav["t"][-1]}
     window = config["probes"][0].get("average") or [d["t"][0], d["t"][-1]]
@@ -333,6 +334,11 @@ def report(results, images: Path, command: str, started: float) -> str:
             notes.append(f"{r['name']}: air share of the fluid volume in the two step cavities of the main region "
                          f"(below the pseudo-bottom): {at}; {100 * r['cavity_air_window']:.1f} % on average over "
                          f"t = {r['window'][0]:g} to {r['window'][1]:g} s.")
+        if math.isfinite(r.get("in_water_window", math.nan)):
+            notes.append(f"{r['name']}: air in the water (the air's volume in the support of the water's bulk per the "
+                         f"water's own, sph_taichi.analysis.air_in_water; 1 where air lies between the water's "
+                         f"particles as densely as the water's own): {r['in_water_window']:.3f} on average over "
+                         f"t = {r['window'][0]:g} to {r['window'][1]:g} s.")
         if status != "ok":
             notes.append(f"{r['name']}: the run stopped: {s.get('message', '')[:300]}")
     headers = ["case", "dc [cm]", "S/dc", "status", "t reached [s]", "particles (max)", "wall [s]", "samples",
@@ -375,7 +381,12 @@ integral of (1 - C) <u> dy, over the inflow's U d (1 if the period carries the i
 Trapped air: the measure is the air share of the fluid volume below the pseudo-bottom (the
 step cavities; notes above). The runs start with air-filled cavities. The shipped configs run at
 the paper's density ratio, 100, with the air refilled on free nodes next to the water every 20
-steps (`air.refill_every`) and the short-range wall force (`numerics.wall_repulsion`). Variants
+steps (`air.refill_every`) and the short-range wall force (`numerics.wall_repulsion`). The d = 8 cm
+config also has the mixing length near the solids (`numerics.sgs.mixing_length`), walls that take
+the water's tension (`numerics.wall_tension`, with `numerics.wall_clearance`) and a refill only
+where the particles fill less than half of a node's support (`air.refill_max_fill`): run to
+t = 10 s, its periodic flow's friction factor is 0.89 to 0.90 of Ohtsu's (section
+stepped_channel_refill_fill). Variants
 named `_norefill_1000` and `_norefill_100`, where listed, are the d = 8 cm run without the
 refill at 1000:1 and at 100:1 (made with the earlier configs): there the water fills the
 cavities during the open stage and the voids that open in the water stay empty, since no air
