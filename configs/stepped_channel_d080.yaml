@@ -77,10 +77,11 @@ probes:
     average: [2.5, 4.0]
 numerics:
   # skimming flow's friction needs, beside the refill's max_fill, the mixing length near the solids and walls
-  # that hold the cavities' water in tension: with all three the periodic flow's friction factor is 0.89 to
-  # 0.92 of Ohtsu's at its own discharge (dx 6.25 to 4.17 mm, t = 2.5 to 10 s); without them a tenth to a half
-  # of it, as air fills the cavities or sits between the water's particles (docs/validation.md, sections
-  # stepped_channel_refill_fill and stepped_channel_refill_fill_dx)
+  # that hold the cavities' water in tension: with all three the periodic flow's friction factor is 0.83 to
+  # 0.89 of Ohtsu's at its own discharge over t = 2.5 to 4 s (dx 6.25 to 3.57 mm) and stays at 0.88 to 0.92
+  # to t = 10 s at 6.25 and 5 mm (the finer flows take in more air and f falls to 0.5 to 0.7 of it); without
+  # them a tenth to a half of it, as air fills the cavities or sits between the water's particles
+  # (docs/validation.md, sections stepped_channel_refill_fill and stepped_channel_refill_fill_dx)
   dx: 0.005
   u_ref: 2.5                  # the quasi-uniform speed q / dw is about 2 m/s
   momentum: hu_adams

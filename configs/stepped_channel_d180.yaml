@@ -51,8 +51,11 @@ air:
   phase: air
   band_h: 5
   # air follows the water surface: new air on free nodes next to the water every 20 steps,
-  # so the cavities and the voids that open in the water hold air, not empty space
+  # so the cavities and the voids that open in the water hold air, not empty space; only where
+  # the particles fill less than half of a node's support, since in disordered water many nodes
+  # lie 0.9 dx from every particle and air put there stays between the water's particles
   refill_every: 20
+  refill_max_fill: 0.5
   boxes:                      # the cavities below the line of the step edges
     - {name: cavity 1, min: [0.0, -0.05], size: [0.175, 0.05]}
     - {name: cavity 2, min: [0.175, -0.1], size: [0.175, 0.05]}
