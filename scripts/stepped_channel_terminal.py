@@ -14,9 +14,10 @@ For each window, from the mean air concentration along the probe line as validat
 measures it: dw/dc, Y90/dc and Ce (dc from the inflow's discharge), the discharge q through the line, the
 clear-water velocity U = q / dw and the friction factor that uniform flow with that U and dw would have,
 f = 8 g dw sin(theta) / U^2 (Ohtsu et al. 2004 give f for quasi-uniform skimming flow), the kinetic energy
-at the window's ends (level in a terminal state) and the air share of the step cavities. Writes the
-stepped_channel_terminal section of docs/validation.md (--section) and docs/images/<section>.png (kinetic
-energy and cavity air against time), unless --no-doc.
+at the window's ends (level in a terminal state), the air share and the empty space of the step cavities,
+and the air in the water (sph_taichi.analysis.air_in_water). Writes the stepped_channel_terminal section of
+docs/validation.md (--section) and docs/images/<section>.png (kinetic energy, cavity air, empty cavity space
+and air in the water against time), unless --no-doc.
 """
 from __future__ import annotations
 

@@ -381,18 +381,15 @@ integral of (1 - C) <u> dy, over the inflow's U d (1 if the period carries the i
 Trapped air: the measure is the air share of the fluid volume below the pseudo-bottom (the
 step cavities; notes above). The runs start with air-filled cavities. The shipped configs run at
 the paper's density ratio, 100, with the air refilled on free nodes next to the water every 20
-steps (`air.refill_every`) and the short-range wall force (`numerics.wall_repulsion`). The d = 8 cm
-config also has the mixing length near the solids (`numerics.sgs.mixing_length`), walls that take
-the water's tension (`numerics.wall_tension`, with `numerics.wall_clearance`) and a refill only
-where the particles fill less than half of a node's support (`air.refill_max_fill`): run to
+steps (`air.refill_every`), only where the particles fill less than half of a node's support
+(`air.refill_max_fill`), and the short-range wall force (`numerics.wall_repulsion`). The d = 8 cm
+config also has the mixing length near the solids (`numerics.sgs.mixing_length`) and walls that
+take the water's tension (`numerics.wall_tension`, with `numerics.wall_clearance`): run to
 t = 10 s, its periodic flow's friction factor is 0.89 to 0.90 of Ohtsu's (section
-stepped_channel_refill_fill). Variants
-named `_norefill_1000` and `_norefill_100`, where listed, are the d = 8 cm run without the
-refill at 1000:1 and at 100:1 (made with the earlier configs): there the water fills the
-cavities during the open stage and the voids that open in the water stay empty, since no air
-particle is left to fill them. The refilled air also gathers above the water: nothing removes
-air that has drifted away from it, so the air mass in the period grows over the periodic stage
-(notes above) and, with it, the cost of a step.
+stepped_channel_refill_fill). Variants listed with `--also` are named in the remark above. The
+refilled air also gathers above the water: nothing removes air that has drifted away from it, so
+the air mass in the period grows over the periodic stage (notes above) and, with it, the cost of
+a step.
 
 The periodic period holds the water that was in it at the switch: its discharge is what the
 open stage delivered, and two steps of 0.05 m are far less than the drop He/dc = 11 to 13 that

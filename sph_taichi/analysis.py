@@ -182,7 +182,8 @@ def air_in_water(x: np.ndarray, volume: np.ndarray, phase: np.ndarray, kind: np.
     support the water, themselves included, fills at least ``bulk`` of: sum_b V_b W_ab), the mean of the
     air's sum_b V_b W_ab over the water's. About 0.001 below a flat interface between two lattices (the
     row next to it, which the water fills 0.76 of at h = 1.3 dx, is not bulk); 1 where a lattice of air
-    lies between the water's at the same spacing; NaN without bulk water."""
+    lies between the water's at the same spacing; NaN without bulk water. Walls are not counted, so water
+    within about 2h of a wall, like that next to a free surface, is not bulk and is left out."""
     from scipy.spatial import cKDTree
 
     from .physics.kernels import get_kernel

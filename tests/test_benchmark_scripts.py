@@ -723,6 +723,25 @@ def test_stepped_channel_terminal_reports_every_window_and_reuses_its_runs(tmp_p
     assert proc.returncode == 2 and "--windows '3:2'" in proc.stderr
 
 
+@pytest.mark.parametrize("depth", ["025", "080", "180"])
+def test_stepped_channel_terminal_default_variants_load_with_every_stepped_config(depth):
+    """The script's default variants (shipped, norefill) are valid scenes on each stepped-channel config: the
+    norefill variant also clears air.refill_max_fill, which is refused without the refill."""
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import stepped_channel_terminal as sct
+
+    from sph_taichi.config import load_scene
+
+    variants: dict[str, list[str]] = {}
+    for item in sct.DEFAULT_VARIANTS:
+        label, _, override = item.partition("=")
+        variants.setdefault(label, []).extend([override] if override else [])
+    assert set(variants) == {"shipped", "norefill"}
+    for overrides in variants.values():
+        scene = load_scene(ROOT / "configs" / f"stepped_channel_d{depth}.yaml", overrides)
+        assert (scene.air.refill_every is None) == bool(overrides)
+
+
 def test_stepped_channel_profile_measures_take_y90_above_the_water_not_at_an_air_pocket_below_it():
     """Air over a cavity at the pseudo-bottom (C >= 0.9 at the line's lowest points) is not the surface:
     Y90 is the crossing above the water, and a line that is air from the bottom up has none."""

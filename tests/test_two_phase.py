@@ -265,7 +265,8 @@ def test_air_refill_max_fill_keeps_air_out_of_disordered_water_and_fills_the_hol
     """air.refill_max_fill 0.5: of the nodes the plain refill fills, exactly those whose support the other
     particles (walls included) fill less than half, sum_b V_b W, computed here from the particles as they
     were when the refill ran; that keeps the 3 x 3 hole and drops the nodes inside a jittered region of the
-    water, which the plain refill fills though the region is full."""
+    water, which the plain refill fills though the particles fill more than half of their supports. The sum
+    at the hole's centre is checked against the lattice's own (textbook cubic spline, h = 1.3 dx)."""
     from sph_taichi.physics.kernels import get_kernel
 
     def new_positions(**air):
@@ -288,6 +289,11 @@ def test_air_refill_max_fill_keeps_air_out_of_disordered_water_and_fills_the_hol
     kern = get_kernel(p.kernel)
     fill = (vol * p.kernel_alpha * np.where(d < 2 * p.h, kern.f_np(np.minimum(d / p.h, 2.0)), 0.0)).sum(1)
     np.testing.assert_array_equal(few, every[fill < 0.5])
+    # the hole's centre: the lattice nodes 2 dx (4) and sqrt(5) dx (8) away are the only ones within 2h
+    w = [10.0 / (7.0 * np.pi * p.h ** 2) * 0.25 * (2.0 - q) ** 3 for q in (2.0 / 1.3, 5 ** 0.5 / 1.3)]
+    centre = np.flatnonzero(np.all(np.abs(every - (0.105, 0.055)) < 1e-6, axis=1))
+    assert len(centre) == 1
+    np.testing.assert_allclose(fill[centre[0]], p.dx ** 2 * (4 * w[0] + 8 * w[1]), rtol=0.02)
     assert np.all(fill[jittered] >= 0.5)
     assert in_box(few, (0.089, 0.039), (0.121, 0.071)).sum() == 9  # the hole
     assert sim.solver.added == len(few)

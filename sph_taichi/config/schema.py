@@ -192,13 +192,14 @@ class Air(Strict):
     refill_max_fill: Optional[float] = Field(
         None, gt=0, le=1.0, description="With refill_every: a node counts as free only where the particles "
         "within 2h (walls included) fill less than this share of its support, sum_b V_b W(q - x_b) < "
-        "refill_max_fill (1 in a full region, 0.73 at a single missing node of a lattice at h = 1.3 dx, about "
-        "0.5 just outside a free surface). Without it a node 0.9 dx from every particle is free, which in "
-        "disordered water is common: air is then put into the water, where the continuity sum does not push "
-        "it out. In the 8 cm stepped channel at 5 mm (with the mixing length and numerics.wall_tension) 0.5 "
-        "kept the air's share of the water bulk's support at 0.12 to 0.16 against 0.70, and the friction factor "
-        "at 0.89 to 0.90 of Ohtsu's against 0.49 to t = 10 s; 0.4 gave the same, 0.6 a little less "
-        "(docs/validation.md, section stepped_channel_refill_fill). Null: the 0.9 dx test alone.")
+        "refill_max_fill (1 in a full region; at h = 1.3 dx on a lattice 0.73 at a single missing node inside, "
+        "0.49 at one missing from the top row, 0.24 a spacing above the surface). Without it a node 0.9 dx from "
+        "every particle is free, which in disordered water is common: air is then put into the water, where the "
+        "continuity sum does not push it out. In the 8 cm stepped channel at 5 mm (with the mixing length and "
+        "numerics.wall_tension) 0.5 kept the air's share of the water bulk's support at 0.12 to 0.16 against 0.38 "
+        "to 0.70, and the friction factor at 0.89 to 0.90 of Ohtsu's against 0.49 to 0.65 over t = 2.5 to 10 s; "
+        "0.4 gave 0.86 to 0.93, 0.6 0.78 to 0.85 (docs/validation.md, section stepped_channel_refill_fill). "
+        "Null: the 0.9 dx test alone.")
     prune_every: Optional[int] = Field(
         None, ge=1, description="Every N steps, delete the air particles that have drifted far from any water: "
         "those with no water in the link cells within prune_beyond_h h of their own cell (cells are about "
