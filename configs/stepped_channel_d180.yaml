@@ -81,11 +81,21 @@ probes:
     every: 20
     average: [2.5, 4.0]
 numerics:
+  # as the 8 cm config, with the mixing length at 0.09 of Ohtsu's Y90 for this depth: the periodic flow's
+  # friction factor is 0.87 to 0.90 of Ohtsu's at its own discharge over t = 5.5 to 10 s; with the 8 cm
+  # config's 4.5 mm (0.05 Y90 here) about half of it (docs/validation.md, sections
+  # stepped_channel_refill_fill_d180 and stepped_channel_refill_fill_d180_ml)
   dx: 0.005
   u_ref: 3.5                  # the quasi-uniform speed q / dw is about 3 m/s
   momentum: hu_adams
   mass_modification: light
   density_diffusion: 0.1
+  artificial_viscosity: 0.025
+  sgs:
+    enabled: true
+    mixing_length: 0.0088     # 0.09 of Ohtsu's Y90 (0.54 dc at S/dc = 0.278)
+  wall_tension: true          # walls take the water's tension: the cavities' water stays on the treads
+  wall_clearance: 0.25        # needed by wall_tension
   wall_repulsion: 0.5         # keeps water pressed by the air out of the treads (docs/validation.md)
   guard:
     remove_escaped: [air]

@@ -382,14 +382,14 @@ Trapped air: the measure is the air share of the fluid volume below the pseudo-b
 step cavities; notes above). The runs start with air-filled cavities. The shipped configs run at
 the paper's density ratio, 100, with the air refilled on free nodes next to the water every 20
 steps (`air.refill_every`), only where the particles fill less than half of a node's support
-(`air.refill_max_fill`), and the short-range wall force (`numerics.wall_repulsion`). The d = 8 cm
-config also has the mixing length near the solids (`numerics.sgs.mixing_length`) and walls that
-take the water's tension (`numerics.wall_tension`, with `numerics.wall_clearance`): run to
-t = 10 s, its periodic flow's friction factor is 0.89 to 0.90 of Ohtsu's (section
-stepped_channel_refill_fill). Variants listed with `--also` are named in the remark above. The
-refilled air also gathers above the water: nothing removes air that has drifted away from it, so
-the air mass in the period grows over the periodic stage (notes above) and, with it, the cost of
-a step.
+(`air.refill_max_fill`), and the short-range wall force (`numerics.wall_repulsion`). The d = 8
+and 18 cm configs also have the mixing length near the solids (`numerics.sgs.mixing_length`, 0.09
+of Ohtsu's Y90: 4.5 and 8.8 mm) and walls that take the water's tension (`numerics.wall_tension`,
+with `numerics.wall_clearance`): run to t = 10 s, their periodic flows' friction factor is 0.89 to
+0.90 and 0.87 to 0.90 of Ohtsu's (sections stepped_channel_refill_fill and _d180_ml). Variants
+listed with `--also` are named in the remark above. The refilled air also gathers above the
+water: nothing removes air that has drifted away from it, so the air mass in the period grows
+over the periodic stage (notes above) and, with it, the cost of a step.
 
 The periodic period holds the water that was in it at the switch: its discharge is what the
 open stage delivered, and two steps of 0.05 m are far less than the drop He/dc = 11 to 13 that
