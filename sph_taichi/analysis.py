@@ -197,9 +197,10 @@ def air_in_water(x: np.ndarray, volume: np.ndarray, phase: np.ndarray, kind: np.
     pairs = cKDTree(x[wet]).sparse_distance_matrix(cKDTree(x[near]), 2.0 * h, output_type="coo_matrix")
     a, b, r = pairs.row, near[pairs.col], pairs.data
     a, b, r = a[wet[a] != b], b[wet[a] != b], r[wet[a] != b]  # each particle itself is added below
-    w = volume[b] * k.alpha(x.shape[1]) / h ** x.shape[1] * k.f_np(np.minimum(r / h, 2.0))
+    alpha = k.alpha(x.shape[1]) / h ** x.shape[1]
+    w = volume[b] * alpha * k.f_np(np.minimum(r / h, 2.0))
     own = np.bincount(a, weights=w * (phase[b] == water), minlength=len(wet))
-    own += volume[wet] * k.alpha(x.shape[1]) / h ** x.shape[1] * k.f_np(0.0)
+    own += volume[wet] * alpha * k.f_np(0.0)
     other = np.bincount(a, weights=w * (phase[b] == air), minlength=len(wet))
     sel = own >= bulk
     return float(np.mean(other[sel] / own[sel])) if sel.any() else math.nan

@@ -175,8 +175,8 @@ class Solver:
             self.node_shape = tuple(max(int(round((R["hi"][a] - R["lo"][a]) / params.dx)), 1) for a in range(dim))
             self.node_lo = tuple(float(v) for v in R["lo"])
             self.refill_phase = int(R["phase"])
-            self.refill_max_fill = R.get("max_fill")  # None: the 0.9 dx test alone
-            self.refill_fill = self.refill_max_fill is not None
+            self.refill_fill = R["max_fill"] is not None  # False: the 0.9 dx test alone
+            self.refill_max_fill = float(R["max_fill"] or 0.0)
         self.prune = params.air_prune is not None and len(params.phases) > 1
         if self.prune:  # far air deleted (air.prune_every): cells that hold water, and the reach in cells
             if any(any(v != 0.0 for v in params.periodic[a]) for a in params.periodic):
@@ -1455,19 +1455,20 @@ class Solver:
         if kind != REMOVED:
             r2 = r.dot(r)
             acc.dmin2 = ti.min(acc.dmin2, r2)
-            if ti.static(self.refill_fill):  # the share of the support filled, walls too
-                if r2 < acc.support2:
+            # walls enter only the share of the support filled (air.refill_max_fill)
+            if r2 < acc.support2 and (ti.static(self.refill_fill) or kind != WALL):
+                w = acc.alpha * self.kernel.f(ti.sqrt(r2) * acc.inv_h)
+                if ti.static(self.refill_fill):
                     vol = self.prm[None].volume
                     if kind != WALL:
                         vol = self.ph[self.phase_of(j)].mass / s.rho[j]
-                    acc.fill += vol * acc.alpha * self.kernel.f(ti.sqrt(r2) * acc.inv_h)
-            if r2 < acc.support2 and kind != WALL:
-                w = acc.alpha * self.kernel.f(ti.sqrt(r2) * acc.inv_h)
-                acc.sw += w
-                acc.sp += s.p[j] * w
-                acc.sv += s.v[j] * w
-                if self.phase_of(j) != self.refill_phase:
-                    acc.water += 1
+                    acc.fill += vol * w
+                if kind != WALL:
+                    acc.sw += w
+                    acc.sp += s.p[j] * w
+                    acc.sv += s.v[j] * w
+                    if self.phase_of(j) != self.refill_phase:
+                        acc.water += 1
 
     @ti.kernel
     def _refill(self) -> ti.i32:
@@ -1491,7 +1492,7 @@ class Solver:
             self.cells.for_each_neighbor(-1, q, s.x, self._refill_task, acc)
             free = acc.water > 0 and acc.sw > 0.0 and acc.dmin2 >= (0.9 * P.dx) ** 2
             if ti.static(self.refill_fill):  # only where the support is not full
-                free = free and acc.fill < ti.static(float(self.refill_max_fill or 0.0))
+                free = free and acc.fill < ti.static(self.refill_max_fill)
             if free and not full:
                 slot = s.n[None]
                 if slot < self.capacity:
