@@ -202,7 +202,7 @@ def derive(scene: Scene, stage: str | None = None) -> Params:
         # the main region only: the regions set their own particles
         air_refill = {"every": int(scene.air.refill_every), "phase": names.index(scene.air.phase),
                       "lo": list(lo), "hi": list(hi),
-                      "max_fill": scene.air.refill_max_fill}
+                      "max_fill": scene.air.refill_max_fill, "open": bool(scene.air.refill_open)}
     air_prune = None
     if scene.air is not None and scene.air.prune_every is not None:
         names = [p.name for p in scene.phases]

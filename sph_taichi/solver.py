@@ -177,6 +177,9 @@ class Solver:
             self.refill_phase = int(R["phase"])
             self.refill_fill = R["max_fill"] is not None  # False: the 0.9 dx test alone
             self.refill_max_fill = float(R["max_fill"] or 0.0)
+            self.refill_open = bool(R.get("open", False))  # air.refill_open: nodes connected to open space
+            if self.refill_open:  # per node: 0 blocked, 1 a path, 2 open (reached from open space)
+                self.node_state = ti.field(ti.i32, shape=self.node_shape)
         self.prune = params.air_prune is not None and len(params.phases) > 1
         if self.prune:  # far air deleted (air.prune_every): cells that hold water, and the reach in cells
             if any(any(v != 0.0 for v in params.periodic[a]) for a in params.periodic):
@@ -1470,6 +1473,68 @@ class Solver:
                     if self.phase_of(j) != self.refill_phase:
                         acc.water += 1
 
+    @ti.func
+    def _node_x(self, node):
+        q = ti.Vector.zero(self.real, self.dim)
+        for d in ti.static(range(self.dim)):
+            q[d] = self.node_lo[d] + (ti.cast(node[d], self.real) + 0.5) * self.prm[None].dx
+        return q
+
+    @ti.func
+    def _open_task(self, i, j, r, acc: ti.template()):
+        s = self.state
+        kind = s.kind[j]
+        if kind == WALL or (kind != REMOVED and self.phase_of(j) != self.refill_phase):
+            r2 = r.dot(r)
+            if r2 < acc.support2:
+                vol = self.prm[None].volume
+                if kind != WALL:
+                    vol = self.ph[self.phase_of(j)].mass / s.rho[j]
+                acc.fill += vol * acc.alpha * self.kernel.f(ti.sqrt(r2) * acc.inv_h)
+                acc.heavy += 1
+
+    @ti.kernel
+    def _open_classify(self):
+        """air.refill_open, first pass: a node with no particle of another phase and no wall within 2h is
+        open (2); one whose support those fill less than air.refill_max_fill is a path (1); others block (0)."""
+        s = self.state
+        P = self.prm[None]
+        for node in ti.grouped(ti.ndrange(*self.node_shape)):
+            acc = ti.Struct(heavy=0, fill=0.0, support2=P.support2, alpha=P.alpha, inv_h=P.inv_h)
+            self.cells.for_each_neighbor(-1, self._node_x(node), s.x, self._open_task, acc)
+            st = 0
+            if acc.heavy == 0:
+                st = 2
+            elif acc.fill < ti.static(self.refill_max_fill):
+                st = 1
+            self.node_state[node] = st
+
+    @ti.kernel
+    def _open_spread(self) -> ti.i32:
+        """air.refill_open: a path node next to an open one (of the 3^d around it) opens. Repeated until none
+        does; the nodes that end open are those connected to open space, whatever the order of the passes."""
+        opened = 0
+        for node in ti.grouped(ti.ndrange(*self.node_shape)):
+            if self.node_state[node] == 1:
+                reached = False
+                for off in ti.grouped(ti.ndrange(*([(-1, 2)] * self.dim))):
+                    nb = node + off
+                    inside = True
+                    for a in ti.static(range(self.dim)):
+                        inside = inside and nb[a] >= 0 and nb[a] < ti.static(self.node_shape[a])
+                    if inside:
+                        if self.node_state[nb] == 2:
+                            reached = True
+                if reached:
+                    self.node_state[node] = 2
+                    opened += 1
+        return opened
+
+    def _open_nodes(self) -> None:
+        self._open_classify()
+        while self._open_spread() > 0:
+            pass
+
     @ti.kernel
     def _refill(self) -> ti.i32:
         """A new air particle on every free node (no particle closer than 0.9 dx) with water in its
@@ -1484,15 +1549,15 @@ class Solver:
         full = False
         ti.loop_config(serialize=True)
         for node in ti.grouped(ti.ndrange(*self.node_shape)):
-            q = ti.Vector.zero(self.real, self.dim)
-            for d in ti.static(range(self.dim)):
-                q[d] = self.node_lo[d] + (ti.cast(node[d], self.real) + 0.5) * P.dx
+            q = self._node_x(node)
             acc = ti.Struct(dmin2=BIG, water=0, fill=0.0, sw=0.0, sp=0.0, sv=ti.Vector.zero(self.real, self.dim),
                             support2=P.support2, alpha=P.alpha, inv_h=P.inv_h)
             self.cells.for_each_neighbor(-1, q, s.x, self._refill_task, acc)
             free = acc.water > 0 and acc.sw > 0.0 and acc.dmin2 >= (0.9 * P.dx) ** 2
             if ti.static(self.refill_fill):  # only where the support is not full
                 free = free and acc.fill < ti.static(self.refill_max_fill)
+            if ti.static(self.refill_open):  # and only where it connects to open space
+                free = free and self.node_state[node] == 2
             if free and not full:
                 slot = s.n[None]
                 if slot < self.capacity:
@@ -1664,6 +1729,8 @@ class Solver:
         if bad < NONE - 1000:
             raise Unstable(*self._describe_bad(bad))
         if self.refill and self.steps % self.params.air_refill["every"] == 0:
+            if self.refill_open:
+                self._open_nodes()
             added = int(self._refill())
             if added < 0:
                 raise CapacityExceeded(

@@ -118,6 +118,15 @@ def test_refill_max_fill_without_the_refill_exits_2(tmp_path):
     assert not out.exists()
 
 
+def test_refill_open_without_the_fill_threshold_exits_2(tmp_path):
+    out = tmp_path / "run"
+    code, _, stderr = run_cli(CONFIGS / "stepped_channel_d080.yaml", "--out", out, "--quiet",
+                              "--set", "air.refill_max_fill=null", "--set", "air.refill_open=true")
+    assert code == 2 and "Traceback" not in stderr
+    assert "air.refill_open" in stderr and "set air.refill_max_fill" in stderr and "True" in stderr, stderr
+    assert not out.exists()
+
+
 def test_geometry_errors_of_the_obstacle_scene(tmp_path):
     code, _, stderr = run_cli(CONFIGS / "dam_break_obstacle.yaml", "--check", "--set", "numerics.dx=0.03")
     assert code == 2 and "solids.1.size" in stderr and "smaller than numerics.dx" in stderr

@@ -204,10 +204,11 @@ def refill_tank(every, **air):
                       fluids=(WATER_LAYER,), air={"phase": "air", "band_h": 1.0, "refill_every": every, **air})
 
 
-def holed_tank_after_one_step(jitter=False, **air):
+def holed_tank_after_one_step(jitter=False, slot=False, **air):
     """The refill tank with a 3 x 3 hole in the water (centre 0.105, 0.055; 0.03 m below the air band), run
     one step: the simulation and its snapshot before the step. jitter: the water in 0.13 < x < 0.19,
-    0.01 < y < 0.08 moved by up to a dx along each axis, a disordered but full region."""
+    0.01 < y < 0.08 moved by up to a dx along each axis, a disordered but full region. slot: also a slot three
+    particles wide from y = 0.04 up through the surface at x = 0.045, a void open to the air above."""
     from sph_taichi.scene.build import ParticleSet
 
     scene = refill_tank(1, **air)
@@ -216,6 +217,8 @@ def holed_tank_after_one_step(jitter=False, **air):
     water = (particles.kind == FLUID) & (particles.phase == 0)
     hole = water & (np.abs(particles.x[:, 0] - 0.105) < 0.016) & (np.abs(particles.x[:, 1] - 0.055) < 0.016)
     assert hole.sum() == 9
+    if slot:
+        hole |= water & (np.abs(particles.x[:, 0] - 0.045) < 0.016) & (particles.x[:, 1] > 0.04)
     if jitter:
         x = particles.x
         box = water & (x[:, 0] > 0.13) & (x[:, 0] < 0.19) & (x[:, 1] > 0.01) & (x[:, 1] < 0.08)
@@ -297,6 +300,45 @@ def test_air_refill_max_fill_keeps_air_out_of_disordered_water_and_fills_the_hol
     assert np.all(fill[jittered] >= 0.5)
     assert in_box(few, (0.089, 0.039), (0.121, 0.071)).sum() == 9  # the hole
     assert sim.solver.added == len(few)
+
+
+def test_air_refill_open_leaves_the_enclosed_hole_and_fills_the_slot_open_to_the_air(ti32):
+    """air.refill_open: of the nodes the refill with refill_max_fill 0.5 fills, all but the 3 x 3 hole that
+    water encloses on every side; a slot of the same width open to the air above is filled down to its bottom,
+    since its nodes connect, through nodes filled less than half by water and walls, to nodes with neither
+    within 2h. Each node's state (open, path, blocked) is checked against the same sums computed here."""
+    from sph_taichi.physics.kernels import get_kernel
+
+    def new_positions(**air):
+        sim, before = holed_tank_after_one_step(slot=True, refill_max_fill=0.5, **air)
+        snap = sim.snapshot()
+        return sim, before, {tuple(np.round(v, 6)) for v in snap["x"][~np.isin(snap["id"], before["id"])]}
+
+    _, _, closed = new_positions()
+    sim, before, opened = new_positions(refill_open=True)
+    hole = {v for v in closed if abs(v[0] - 0.105) < 0.016 and abs(v[1] - 0.055) < 0.016}
+    in_slot = {v for v in closed if abs(v[0] - 0.045) < 0.016 and 0.04 < v[1] < 0.1}
+    assert len(hole) == 9 and len(in_slot) == 3 * 6  # the refill without refill_open fills both
+    assert opened == closed - hole
+    assert sim.solver.added == len(opened)
+    # the node states from the particles before the step (water and walls only)
+    p, sol = sim.params, sim.solver
+    heavy = (before["kind"] != FLUID) | (before["phase"] != sol.refill_phase)
+    xb = before["x"][heavy]
+    vol = np.where(before["kind"][heavy] == FLUID, p.phases[0].mass / before["rho"][heavy], p.volume)
+    shape = sol.node_shape
+    nodes = np.stack(np.meshgrid(*[sol.node_lo[a] + (np.arange(shape[a]) + 0.5) * p.dx for a in range(2)],
+                                 indexing="ij"), axis=-1).reshape(-1, 2)
+    d = np.linalg.norm(nodes[:, None, :] - xb[None, :, :], axis=-1)
+    kern = get_kernel(p.kernel)
+    fill = (vol * p.kernel_alpha * np.where(d < 2 * p.h, kern.f_np(np.minimum(d / p.h, 2.0)), 0.0)).sum(1)
+    state = sol.node_state.to_numpy().reshape(-1)
+    seed = (d < 2 * p.h).sum(1) == 0
+    assert np.all(state[seed] == 2) and np.all(state[~seed & (fill >= 0.5 * (1 + 1e-4))] == 0)
+    centre = np.flatnonzero(np.all(np.abs(nodes - (0.105, 0.055)) < 1e-6, axis=1))[0]
+    assert state[centre] == 1  # the enclosed hole: a path that reaches no open node
+    bottom = np.flatnonzero(np.all(np.abs(nodes - (0.045, 0.045)) < 1e-6, axis=1))[0]
+    assert state[bottom] == 2 and fill[bottom] > 0.05  # the slot's bottom: reached through the slot
 
 
 def test_air_refill_is_counted_in_the_diagnostics_and_off_by_default(ti32):

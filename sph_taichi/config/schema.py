@@ -200,6 +200,13 @@ class Air(Strict):
         "to 0.70, and the friction factor at 0.89 to 0.90 of Ohtsu's against 0.49 to 0.65 over t = 2.5 to 10 s; "
         "0.4 gave 0.86 to 0.93, 0.6 0.78 to 0.85 (docs/validation.md, section stepped_channel_refill_fill). "
         "Null: the 0.9 dx test alone.")
+    refill_open: bool = Field(
+        False, description="With refill_max_fill: a free node takes air only where it connects to open space, "
+        "through neighbouring nodes (the 3^d around each) whose support the other phases and the walls fill less "
+        "than refill_max_fill, to a node with neither water nor wall within 2h. Air then enters at the water's "
+        "surface and where voids open to it, never into a void enclosed by water and walls, which stays as it "
+        "is (in disordered water such voids are common, and air put there adds to the aeration in proportion "
+        "to them, more as dx falls). Compiled out when false.")
     prune_every: Optional[int] = Field(
         None, ge=1, description="Every N steps, delete the air particles that have drifted far from any water: "
         "those with no water in the link cells within prune_beyond_h h of their own cell (cells are about "

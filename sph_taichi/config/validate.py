@@ -138,6 +138,9 @@ def _structure_problems(scene: Scene) -> list[str]:
         if air.refill_max_fill is not None and air.refill_every is None:
             out.append(f"air.refill_max_fill: says where the refill puts air; set air.refill_every or leave "
                        f"refill_max_fill out (got {air.refill_max_fill!r})")
+        if air.refill_open and air.refill_max_fill is None:
+            out.append(f"air.refill_open: its paths are the nodes filled less than air.refill_max_fill; set "
+                       f"air.refill_max_fill (and air.refill_every) or leave refill_open out (got {air.refill_open!r})")
         if air.prune_every is not None:
             for i, p in enumerate(scene.domain.periodic):
                 if p.shift is not None and any(v != 0 for v in p.shift):
