@@ -118,7 +118,7 @@ def analyse(label: str, out: Path) -> dict:
             row.update(dw=pm["dw"], Y90=pm["Y90"], Ce=pm["Ce"], q=q, U=U,
                        f=8.0 * vsc.G * pm["dw"] * math.sin(pm["theta"]) / U ** 2 if U > 0 else math.nan)
         sel = (cav["t"] >= w[0]) & (cav["t"] <= w[1])
-        for key in ("air", "empty", "in_water"):
+        for key in ("air", "born_in", "empty", "in_water"):
             row[f"cavity_{key}"] = float(np.nanmean(cav[key][sel])) if sel.any() else math.nan
         rows.append(row)
     params = json.loads((out / "params.json").read_text())
@@ -143,11 +143,13 @@ def report(results: list[dict], command: str, figure: str | None) -> str:
              "space they take, as seen while the cavities hold air). \"Air in the water\" is the air's volume in the "
              "support of the water's bulk per the water's own, averaged over the bulk and the window "
              "(sph_taichi.analysis.air_in_water: 0.001 below a sharp interface of two lattices, 1 where air "
-             "particles lie between the water's as densely as the water's own).", "",
+             "particles lie between the water's as densely as the water's own). \"Refilled there\" is the share of "
+             "the cavities' air that the refill put into them (air first seen inside them after the start, at the "
+             "frames' interval).", "",
              f"| run | window [s] | dw/dc{ref('dw_over_dc')} | Y90/dc{ref('Y90_over_dc')} | Ce{ref('Ce')} | "
              f"q / q in | U [m/s] | f{ref('f')} | kinetic energy at the window's ends [J/m] | air in the cavities | "
-             "cavities empty | air in the water |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "of it refilled there | cavities empty | air in the water |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     fmt = lambda v, f="{:.3f}": "-" if v is None or not math.isfinite(v) else f.format(v)  # noqa: E731
     for r in results:
         for row in r["rows"]:
@@ -157,7 +159,7 @@ def report(results: list[dict], command: str, figure: str | None) -> str:
                 f"{fmt(row.get('Ce'))} | {fmt(row.get('q', math.nan) / r['q_in'], '{:.2f}')} | "
                 f"{fmt(row.get('U'), '{:.2f}')} | {fmt(row.get('f'), '{:.4f}')} | "
                 f"{fmt(row['ke'][0], '{:.1f}')} / {fmt(row['ke'][1], '{:.1f}')} | "
-                f"{fmt(100 * row['cavity_air'], '{:.1f}')} % | "
+                f"{fmt(100 * row['cavity_air'], '{:.1f}')} % | {fmt(100 * row['cavity_born_in'], '{:.0f}')} % | "
                 f"{fmt(100 * row['cavity_empty'], '{:.1f}')} % | {fmt(row['cavity_in_water'], '{:.3f}')} |")
     lines += ["", "The same windows against the flow's own discharge: dc_q = (q^2 / g)^(1/3) from q through the probe "
               "line, and Ohtsu's correlations at S/dc_q (the periodic period sets its discharge by the water it holds "

@@ -152,7 +152,10 @@ def cavity_air(out: Path, geo: dict, n_cavities: int = 2) -> dict[str, np.ndarra
     below 0 where the particles' m / rho add up to more than the space they take (seen while the
     cavities hold air). "in_water" is sph_taichi.analysis.air_in_water over the whole frame: the air's
     share of the water's bulk's support (near 0 while the air stays outside the water, 1 where air
-    particles lie between the water's as densely as the water's own)."""
+    particles lie between the water's as densely as the water's own). "born_in" is the share of the cavities'
+    air made there by the refill: air particles first seen (in a frame after the first) inside the cavities,
+    as against air of the start or brought in by the flow (a particle born since the frame before may have
+    moved by then, so this is an estimate at the frames' interval)."""
     from sph_taichi.analysis import air_in_water
     from sph_taichi.output.vtk import read_frame, read_pvd
 
@@ -160,8 +163,9 @@ def cavity_air(out: Path, geo: dict, n_cavities: int = 2) -> dict[str, np.ndarra
     x0, y0 = geo["origin"]
     area = n_cavities * 0.5 * S * tread
     params = json.loads((out / "params.json").read_text())
-    times, share, empty, in_water = [], [], [], []
-    for t, path in read_pvd(out / "series.pvd"):
+    times, share, empty, in_water, born_in = [], [], [], [], []
+    seen = np.zeros(0, dtype=np.int8)  # per id: 0 not yet seen, 1 seen first elsewhere, 2 born in a cavity
+    for frame, (t, path) in enumerate(read_pvd(out / "series.pvd")):
         f = read_frame(path)
         x, y = f["points"][:, 0], f["points"][:, 1]
         fluid = f["kind"] == 0
@@ -173,11 +177,19 @@ def cavity_air(out: Path, geo: dict, n_cavities: int = 2) -> dict[str, np.ndarra
         vol = f["mass"] / f["density"]
         v_all = float(vol[inside].sum())
         v_air = float(vol[inside & (f["phase"] == 1)].sum())
+        air = fluid & (f["phase"] == 1)
+        ids = f["id"].astype(np.int64)
+        if ids.size and ids.max() >= seen.size:
+            seen = np.concatenate([seen, np.zeros(ids.max() + 1 - seen.size, dtype=np.int8)])
+        new = air & (seen[ids] == 0)
+        seen[ids[new]] = np.where(inside[new] & (frame > 0), 2, 1)
+        born_in.append(float(vol[inside & air & (seen[ids] == 2)].sum()) / v_air if v_air > 0 else math.nan)
         times.append(t)
         share.append(v_air / v_all if v_all > 0 else math.nan)
         empty.append(1.0 - v_all / area)
         in_water.append(air_in_water(f["points"][:, :2], vol, f["phase"], f["kind"], params["h"], params["kernel"]))
-    return {"t": np.array(times), "air": np.array(share), "empty": np.array(empty), "in_water": np.array(in_water)}
+    return {"t": np.array(times), "air": np.array(share), "empty": np.array(empty), "in_water": np.array(in_water),
+            "born_in": np.array(born_in)}
 
 
 def diagnostics(path: Path) -> dict[str, np.ndarray]:

@@ -696,11 +696,15 @@ def test_stepped_channel_terminal_reports_every_window_and_reuses_its_runs(tmp_p
     assert [r.split(" | ")[1] for r in rows] == ["0.01 to 0.02", "0.02 to 0.03"]
     assert "status ok, t = 0.03 s" in out and "(Ohtsu 0.180)" in out
     # the cavities start full of air: the particles' volume fills their area, so next to nothing is empty
-    assert first.split("| air in the cavities | ")[1].startswith("cavities empty | air in the water |")
-    empty = [float(r.split(" | ")[10].rstrip(" %")) for r in rows]
+    assert first.split("| air in the cavities | ")[1].startswith(
+        "of it refilled there | cavities empty | air in the water |")
+    empty = [float(r.split(" | ")[11].rstrip(" %")) for r in rows]
     assert all(abs(e) < 3.0 for e in empty), empty
+    # the cavities' air is still the start's, not the refill's
+    refilled = [float(r.split(" | ")[10].rstrip(" %")) for r in rows]
+    assert all(0 <= v < 5.0 for v in refilled), refilled
     # the air starts on the water's lattice, outside it: next to none of it inside the water's bulk
-    in_water = [float(r.split(" | ")[11].rstrip(" |")) for r in rows]
+    in_water = [float(r.split(" | ")[12].rstrip(" |")) for r in rows]
     assert all(0 <= v < 0.02 for v in in_water), in_water
     again = run_script("scripts/stepped_channel_terminal.py", *args, "--reuse")
     assert [line for line in again.splitlines() if line.startswith("| shipped |")] == [
