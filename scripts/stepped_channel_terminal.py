@@ -41,7 +41,8 @@ from _common import plt  # noqa: E402
 from sph_taichi.analysis import write_doc_section  # noqa: E402
 
 SECTION = "stepped_channel_terminal"
-DEFAULT_VARIANTS = ("shipped=", "norefill=air.refill_every=null", "norefill=air.refill_max_fill=null")
+DEFAULT_VARIANTS = ("shipped=", "norefill=air.refill_every=null", "norefill=air.refill_max_fill=null",
+                    "norefill=air.refill_open=false")
 
 
 def parse(argv=None):

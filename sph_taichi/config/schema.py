@@ -206,7 +206,11 @@ class Air(Strict):
         "than refill_max_fill, to a node with neither water nor wall within 2h. Air then enters at the water's "
         "surface and where voids open to it, never into a void enclosed by water and walls, which stays as it "
         "is (in disordered water such voids are common, and air put there adds to the aeration in proportion "
-        "to them, more as dx falls). Compiled out when false.")
+        "to them, more as dx falls). In the 8 cm stepped channel without it 74 to 83 % of the cavities' air was put "
+        "there by the refill, and the friction factor at t = 8.5 to 10 s was 0.92 / 0.89 / 0.71 / 0.50 of "
+        "Ohtsu's at dx = 6.25 / 5 / 4.17 / 3.57 mm, the finer flows still speeding up; with it 0.78 / 0.72 / 0.89 / "
+        "0.87, every flow at a terminal state, with less air (Ce 0.17 to 0.19 against Ohtsu's 0.28; docs/"
+        "validation.md, section stepped_channel_refill_open). Compiled out when false.")
     prune_every: Optional[int] = Field(
         None, ge=1, description="Every N steps, delete the air particles that have drifted far from any water: "
         "those with no water in the link cells within prune_beyond_h h of their own cell (cells are about "
