@@ -50,9 +50,13 @@ air:
   # air follows the water surface: new air on free nodes next to the water every 20 steps,
   # so the cavities and the voids that open in the water hold air, not empty space; only where
   # the particles fill less than half of a node's support, since in disordered water many nodes
-  # lie 0.9 dx from every particle and air put there stays between the water's particles
+  # lie 0.9 dx from every particle and air put there stays between the water's particles;
+  # and only on nodes connected to open space, so a void enclosed by water stays a void (as in
+  # the 8 and 18 cm configs; here the cavities hold air open to the nappes, and dw/dc, Y90/dc
+  # and Ce of a run to t = 4 s moved by at most 0.033: docs/validation.md, section stepped_channel)
   refill_every: 20
   refill_max_fill: 0.5
+  refill_open: true
   boxes:                      # the cavities below the line of the step edges
     - {name: cavity 1, min: [0.0, -0.05], size: [0.175, 0.05]}
     - {name: cavity 2, min: [0.175, -0.1], size: [0.175, 0.05]}
