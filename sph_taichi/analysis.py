@@ -199,7 +199,7 @@ def air_in_water(x: np.ndarray, volume: np.ndarray, phase: np.ndarray, kind: np.
     a, b, r = a[wet[a] != b], b[wet[a] != b], r[wet[a] != b]  # each particle itself is added below
     alpha = k.alpha(x.shape[1]) / h ** x.shape[1]
     w = volume[b] * alpha * k.f_np(np.minimum(r / h, 2.0))
-    own = np.bincount(a, weights=w * (phase[b] == water), minlength=len(wet))
+    own = np.bincount(a, weights=w * (phase[b] == water), minlength=len(wet)).astype(float)  # int if no pairs
     own += volume[wet] * alpha * k.f_np(0.0)
     other = np.bincount(a, weights=w * (phase[b] == air), minlength=len(wet))
     sel = own >= bulk

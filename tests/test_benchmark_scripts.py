@@ -746,6 +746,38 @@ def test_stepped_channel_terminal_default_variants_load_with_every_stepped_confi
         assert (scene.air.refill_every is None) == bool(overrides)
 
 
+def test_cavity_air_counts_as_refilled_only_air_first_seen_inside_the_cavities_after_the_start(tmp_path):
+    """Three synthetic frames: air in a cavity from the start (A), air that flows in (B, D) and air that first
+    appears inside a cavity after the start (C, as the refill would put it): only C counts, by volume."""
+    import json
+
+    import numpy as np
+
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import validate_stepped_channel as vsc
+
+    from sph_taichi.output.vtk import write_pvd, write_vtp
+
+    geo = {"S": 0.05, "l": 0.175, "origin": [0.0, 0.0]}
+    volume = {0: 1.0, 1: 1.0, 2: 2.0, 3: 4.0, 4: 8.0}  # id -> m / rho (id 0: the water)
+    frames = [{0: (0.1, 0.02), 1: (0.02, -0.04), 2: (0.1, 0.05)},
+              {0: (0.1, 0.02), 1: (0.02, -0.04), 2: (0.03, -0.045), 3: (0.05, -0.04), 4: (0.1, 0.06)},
+              {0: (0.1, 0.02), 1: (0.02, -0.04), 2: (0.03, -0.045), 3: (0.05, -0.04), 4: (0.06, -0.045)}]
+    (tmp_path / "params.json").write_text(json.dumps({"h": 0.005, "kernel": "cubic_spline"}))
+    entries = []
+    for k, fr in enumerate(frames):
+        ids = np.array(sorted(fr), dtype=np.int32)
+        pts = np.array([[*fr[i], 0.0] for i in ids])
+        write_vtp(tmp_path / f"f{k}.vtp", pts, {
+            "kind": np.zeros(len(ids), np.int32), "phase": (ids > 0).astype(np.int32), "id": ids,
+            "mass": np.array([volume[i] for i in ids]), "density": np.ones(len(ids))})
+        entries.append((0.1 * k, f"f{k}.vtp"))
+    write_pvd(tmp_path / "series.pvd", entries)
+    cav = vsc.cavity_air(tmp_path, geo)
+    np.testing.assert_allclose(cav["born_in"], [0.0, 4.0 / 7.0, 4.0 / 15.0])
+    np.testing.assert_allclose(cav["air"], [1.0, 1.0, 1.0])  # no water in the cavities
+
+
 def test_stepped_channel_profile_measures_take_y90_above_the_water_not_at_an_air_pocket_below_it():
     """Air over a cavity at the pseudo-bottom (C >= 0.9 at the line's lowest points) is not the surface:
     Y90 is the crossing above the water, and a line that is air from the bottom up has none."""
