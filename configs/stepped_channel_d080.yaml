@@ -45,16 +45,11 @@ fluids:
 air:
   phase: air
   band_h: 5
-  # air follows the water surface: new air on free nodes next to the water every 20 steps,
-  # so the cavities and the voids that open in the water hold air, not empty space; only where
-  # the particles fill less than half of a node's support, since in disordered water many nodes
-  # lie 0.9 dx from every particle and air put there stays between the water's particles;
-  # and only on nodes connected to open space, so a void enclosed by water stays a void
-  # (without it most of the cavities' air was the refill's, and the finer flows' friction fell
-  # with time: docs/validation.md, section stepped_channel_refill_open)
-  refill_every: 20
-  refill_max_fill: 0.5
-  refill_open: true
+  # no refill: the air of the start (the band and the cavity boxes) is all there is, and the
+  # walls' tension keeps the cavities full of water. With the refill the friction was lower at
+  # 5 mm (air.refill_open) or fell as dx did (without it); without the refill it is 0.83 to 0.93
+  # of Ohtsu's at every spacing from 6.25 to 3.57 mm (docs/validation.md, sections
+  # stepped_channel_refill_open and stepped_channel_norefill)
   boxes:                      # the cavities below the line of the step edges
     - {name: cavity 1, min: [0.0, -0.05], size: [0.175, 0.05]}
     - {name: cavity 2, min: [0.175, -0.1], size: [0.175, 0.05]}
@@ -80,12 +75,11 @@ probes:
     every: 20
     average: [2.5, 4.0]
 numerics:
-  # skimming flow's friction needs, beside the refill's max_fill and refill_open, the mixing length near the
-  # solids and walls that hold the cavities' water in tension: with all of them the periodic flow's friction
-  # factor is 0.83 to 0.88 of Ohtsu's at its own discharge over t = 2.5 to 4 s (dx 6.25 to 3.57 mm), and 0.83
-  # to 0.89 to t = 10 s at 4.17 and 3.57 mm, 0.71 to 0.78 at 6.25 and 5 mm, each flow at a terminal state;
-  # without them a tenth to a half of it, as air fills the cavities or sits between the water's particles
-  # (docs/validation.md, sections stepped_channel_refill_fill, _refill_fill_dx and _refill_open)
+  # skimming flow's friction needs the mixing length near the solids and walls that hold the cavities' water
+  # in tension: with both the periodic flow's friction factor is 0.92 to 0.93 of Ohtsu's at its own discharge
+  # over t = 2.5 to 4 s (5 and 3.57 mm) and 0.83 to 0.90 over t = 5.5 to 10 s at dx 6.25 to 3.57 mm, each flow
+  # at a terminal state; without them a tenth to a half of it, as the cavities empty or air fills them
+  # (docs/validation.md, sections stepped_channel_wall_tension_dx and stepped_channel_norefill)
   dx: 0.005
   u_ref: 2.5                  # the quasi-uniform speed q / dw is about 2 m/s
   momentum: hu_adams

@@ -50,17 +50,10 @@ fluids:
 air:
   phase: air
   band_h: 5
-  # air follows the water surface: new air on free nodes next to the water every 20 steps,
-  # so the cavities and the voids that open in the water hold air, not empty space; only where
-  # the particles fill less than half of a node's support, since in disordered water many nodes
-  # lie 0.9 dx from every particle and air put there stays between the water's particles;
-  # and only on nodes connected to open space, so a void enclosed by water stays a void
-  # (in the 8 cm channel most of the cavities' air was the refill's without it, and the finer
-  # flows' friction fell with time: docs/validation.md, sections stepped_channel_refill_open and
-  # stepped_channel_refill_open_d180 for this depth)
-  refill_every: 20
-  refill_max_fill: 0.5
-  refill_open: true
+  # no refill, as in the 8 cm config: the air of the start is all there is (with the refill and
+  # air.refill_open the friction factor was 0.89 to 0.90 of Ohtsu's over t = 5.5 to 10 s at 5 mm,
+  # without it 0.92 to 0.94: docs/validation.md, sections stepped_channel_refill_open_d180 and
+  # stepped_channel_norefill_d180)
   boxes:                      # the cavities below the line of the step edges
     - {name: cavity 1, min: [0.0, -0.05], size: [0.175, 0.05]}
     - {name: cavity 2, min: [0.175, -0.1], size: [0.175, 0.05]}
@@ -87,9 +80,9 @@ probes:
     average: [2.5, 4.0]
 numerics:
   # as the 8 cm config, with the mixing length at 0.09 of Ohtsu's Y90 for this depth: the periodic flow's
-  # friction factor is 0.89 to 0.90 of Ohtsu's at its own discharge over t = 5.5 to 10 s (0.87 to 0.90
-  # before air.refill_open); with the 8 cm config's 4.5 mm (0.05 Y90 here) about half of it (docs/
-  # validation.md, sections stepped_channel_refill_fill_d180, _refill_fill_d180_ml and _refill_open_d180)
+  # friction factor is 0.92 to 0.94 of Ohtsu's at its own discharge over t = 5.5 to 10 s (with the refill
+  # 0.83 to 1.00 at dx 6.25 to 4.17 mm); with the 8 cm config's 4.5 mm (0.05 Y90 here) about half of it
+  # (docs/validation.md, sections stepped_channel_refill_fill_d180_ml, _refill_open_d180_dx and _norefill_d180)
   dx: 0.005
   u_ref: 3.5                  # the quasi-uniform speed q / dw is about 3 m/s
   momentum: hu_adams

@@ -6,9 +6,10 @@
 
 The config (default stepped_channel_d080) runs through the CLI to --t-end with one probe per averaging
 window (the config's probe line, each probe with its own window), frames every --interval and no rendering.
-Each variant runs it with its overrides: by default the shipped config and the air refill off
-(`--variant norefill=air.refill_every=null --variant norefill=air.refill_max_fill=null`; a label given
-twice collects both overrides).
+Each variant runs it with its overrides: by default the shipped config and, beside it, the air refill off
+where the config refills (`--variant norefill=air.refill_every=null --variant norefill=air.refill_max_fill=null
+--variant norefill=air.refill_open=false`) or on where it does not (refill, with the 2.5 and 18 cm configs'
+settings); a label given more than once collects all its overrides.
 
 For each window, from the mean air concentration along the probe line as validate_stepped_channel.py
 measures it: dw/dc, Y90/dc and Ce (dc from the inflow's discharge), the discharge q through the line, the
@@ -41,8 +42,14 @@ from _common import plt  # noqa: E402
 from sph_taichi.analysis import write_doc_section  # noqa: E402
 
 SECTION = "stepped_channel_terminal"
-DEFAULT_VARIANTS = ("shipped=", "norefill=air.refill_every=null", "norefill=air.refill_max_fill=null",
-                    "norefill=air.refill_open=false")
+NOREFILL = ("norefill=air.refill_every=null", "norefill=air.refill_max_fill=null", "norefill=air.refill_open=false")
+REFILL = ("refill=air.refill_every=20", "refill=air.refill_max_fill=0.5", "refill=air.refill_open=true")
+
+
+def default_variants(config: str) -> tuple[str, ...]:
+    """The shipped config, and beside it the refill off if the config refills the air, on if it does not."""
+    air = yaml.safe_load((ROOT / "configs" / f"{config}.yaml").read_text()).get("air") or {}
+    return ("shipped=",) + (NOREFILL if air.get("refill_every") is not None else REFILL)
 
 
 def parse(argv=None):
@@ -54,7 +61,8 @@ def parse(argv=None):
     ap.add_argument("--windows", default="2.5:4,5.5:7,8.5:10", help="averaging windows T0:T1, comma-separated")
     ap.add_argument("--interval", type=float, default=0.05, help="output interval of the frames [s]")
     ap.add_argument("--variant", action="append", default=None, metavar="LABEL=KEY=VALUE",
-                    help="a run with an override (LABEL= for none); default: " + ", ".join(DEFAULT_VARIANTS))
+                    help="a run with an override (LABEL= for none); default: shipped= and, where the config "
+                    "refills the air, " + ", ".join(NOREFILL) + ", else " + ", ".join(REFILL))
     ap.add_argument("--section", default=SECTION, help=f"docs section and figure name (default {SECTION})")
     ap.add_argument("--no-doc", action="store_true", help="print the table, write neither docs nor the figure")
     args = ap.parse_args(argv)
@@ -66,7 +74,7 @@ def parse(argv=None):
     if not args.windows or not all(len(w) == 2 and 0 <= w[0] < w[1] <= args.t_end for w in args.windows):
         ap.error(f"--windows {raw!r}: give T0:T1 pairs with 0 <= T0 < T1 <= --t-end, comma-separated")
     variants: dict[str, list[str]] = {}
-    for item in args.variant or DEFAULT_VARIANTS:
+    for item in args.variant or default_variants(args.config):
         label, sep, override = item.partition("=")
         if not sep or not label:
             ap.error(f"--variant {item!r}: give LABEL=KEY=VALUE or LABEL=")

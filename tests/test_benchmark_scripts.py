@@ -729,21 +729,26 @@ def test_stepped_channel_terminal_reports_every_window_and_reuses_its_runs(tmp_p
 
 @pytest.mark.parametrize("depth", ["025", "080", "180"])
 def test_stepped_channel_terminal_default_variants_load_with_every_stepped_config(depth):
-    """The script's default variants (shipped, norefill) are valid scenes on each stepped-channel config: the
-    norefill variant also clears air.refill_max_fill, which is refused without the refill."""
+    """The script's default variants are valid scenes on each stepped-channel config: the shipped one and the
+    refill turned the other way (norefill also clears air.refill_max_fill and refill_open, which are refused
+    without the refill; refill sets all three)."""
     sys.path.insert(0, str(ROOT / "scripts"))
     import stepped_channel_terminal as sct
 
     from sph_taichi.config import load_scene
 
+    config = f"stepped_channel_d{depth}"
     variants: dict[str, list[str]] = {}
-    for item in sct.DEFAULT_VARIANTS:
+    for item in sct.default_variants(config):
         label, _, override = item.partition("=")
         variants.setdefault(label, []).extend([override] if override else [])
-    assert set(variants) == {"shipped", "norefill"}
-    for overrides in variants.values():
-        scene = load_scene(ROOT / "configs" / f"stepped_channel_d{depth}.yaml", overrides)
-        assert (scene.air.refill_every is None) == bool(overrides)
+    shipped = load_scene(ROOT / "configs" / f"{config}.yaml", variants.pop("shipped"))
+    assert len(variants) == 1
+    (label, overrides), = variants.items()
+    other = load_scene(ROOT / "configs" / f"{config}.yaml", overrides)
+    assert label == ("norefill" if shipped.air.refill_every is not None else "refill")
+    assert (other.air.refill_every is None) != (shipped.air.refill_every is None)
+    assert other.air.refill_open == (other.air.refill_every is not None)
 
 
 def test_cavity_air_counts_as_refilled_only_air_first_seen_inside_the_cavities_after_the_start(tmp_path):
