@@ -51,9 +51,10 @@ air:
   # so the cavities and the voids that open in the water hold air, not empty space; only where
   # the particles fill less than half of a node's support, since in disordered water many nodes
   # lie 0.9 dx from every particle and air put there stays between the water's particles;
-  # and only on nodes connected to open space, so a void enclosed by water stays a void (as in
-  # the 8 and 18 cm configs; here the cavities hold air open to the nappes, and dw/dc, Y90/dc
-  # and Ce of a run to t = 4 s moved by at most 0.033: docs/validation.md, section stepped_channel)
+  # and only on nodes connected to open space, so a void enclosed by water stays a void (here
+  # the cavities hold air open to the nappes, and dw/dc, Y90/dc and Ce of a run to t = 4 s moved
+  # by at most 0.033: docs/validation.md, section stepped_channel). The 8 and 18 cm configs do
+  # not refill: there the refill lowered the friction (section stepped_channel_norefill)
   refill_every: 20
   refill_max_fill: 0.5
   refill_open: true
