@@ -51,9 +51,9 @@ air:
   phase: air
   band_h: 5
   # no refill, as in the 8 cm config: the air of the start is all there is (with the refill and
-  # air.refill_open the friction factor was 0.89 to 0.90 of Ohtsu's over t = 5.5 to 10 s at 5 mm,
-  # without it 0.92 to 0.94: docs/validation.md, sections stepped_channel_refill_open_d180 and
-  # stepped_channel_norefill_d180)
+  # air.refill_open the friction factor was 0.83 to 1.00 of Ohtsu's over t = 5.5 to 10 s at dx
+  # 6.25 to 4.17 mm, without it 0.90 to 1.00: docs/validation.md, sections
+  # stepped_channel_refill_open_d180_dx and stepped_channel_norefill_d180)
   boxes:                      # the cavities below the line of the step edges
     - {name: cavity 1, min: [0.0, -0.05], size: [0.175, 0.05]}
     - {name: cavity 2, min: [0.175, -0.1], size: [0.175, 0.05]}
@@ -80,8 +80,8 @@ probes:
     average: [2.5, 4.0]
 numerics:
   # as the 8 cm config, with the mixing length at 0.09 of Ohtsu's Y90 for this depth: the periodic flow's
-  # friction factor is 0.92 to 0.94 of Ohtsu's at its own discharge over t = 5.5 to 10 s (with the refill
-  # 0.83 to 1.00 at dx 6.25 to 4.17 mm); with the 8 cm config's 4.5 mm (0.05 Y90 here) about half of it
+  # friction factor is 0.90 to 1.00 of Ohtsu's at its own discharge over t = 5.5 to 10 s at dx 6.25 to
+  # 4.17 mm (0.92 to 0.94 at 5 mm); with the 8 cm config's 4.5 mm (0.05 Y90 here) about half of it
   # (docs/validation.md, sections stepped_channel_refill_fill_d180_ml, _refill_open_d180_dx and _norefill_d180)
   dx: 0.005
   u_ref: 3.5                  # the quasi-uniform speed q / dw is about 3 m/s
