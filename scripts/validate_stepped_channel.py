@@ -392,16 +392,17 @@ integral of (1 - C) <u> dy, over the inflow's U d (1 if the period carries the i
 
 Trapped air: the measure is the air share of the fluid volume below the pseudo-bottom (the
 step cavities; notes above). The runs start with air-filled cavities. The shipped configs run at
-the paper's density ratio, 100, with the air refilled on free nodes next to the water every 20
-steps (`air.refill_every`), only where the particles fill less than half of a node's support
-(`air.refill_max_fill`), and the short-range wall force (`numerics.wall_repulsion`). The d = 8
-and 18 cm configs also have the mixing length near the solids (`numerics.sgs.mixing_length`, 0.09
+the paper's density ratio, 100, with the short-range wall force (`numerics.wall_repulsion`). The
+d = 8 and 18 cm configs have the mixing length near the solids (`numerics.sgs.mixing_length`, 0.09
 of Ohtsu's Y90: 4.5 and 8.8 mm) and walls that take the water's tension (`numerics.wall_tension`,
-with `numerics.wall_clearance`): run to t = 10 s, their periodic flows' friction factor is 0.89 to
-0.90 and 0.87 to 0.90 of Ohtsu's (sections stepped_channel_refill_fill and _d180_ml). Variants
-listed with `--also` are named in the remark above. The refilled air also gathers above the
-water: nothing removes air that has drifted away from it, so the air mass in the period grows
-over the periodic stage (notes above) and, with it, the cost of a step.
+with `numerics.wall_clearance`), and no air refill: the air of the start is all there is. Run to
+t = 10 s, their periodic flows' friction factor is 0.83 to 0.93 and 0.90 to 1.00 of Ohtsu's over
+the spacings run (sections stepped_channel_norefill and _norefill_d180). The d = 2.5 cm config
+refills the air on free nodes next to the water every 20 steps (`air.refill_every`), only where the
+particles fill less than half of a node's support (`air.refill_max_fill`) and only on nodes
+connected to open space (`air.refill_open`); its refilled air gathers above the water, since
+nothing removes air that has drifted away from it, so the air mass in the period grows over the
+periodic stage (notes above). Variants listed with `--also` are named in the remark above.
 
 The periodic period holds the water that was in it at the switch: its discharge is what the
 open stage delivered, and two steps of 0.05 m are far less than the drop He/dc = 11 to 13 that

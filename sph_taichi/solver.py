@@ -177,7 +177,7 @@ class Solver:
             self.refill_phase = int(R["phase"])
             self.refill_fill = R["max_fill"] is not None  # False: the 0.9 dx test alone
             self.refill_max_fill = float(R["max_fill"] or 0.0)
-            self.refill_open = bool(R.get("open", False))  # air.refill_open: nodes connected to open space
+            self.refill_open = bool(R["open"])  # air.refill_open: nodes connected to open space
             if self.refill_open:  # per node: 0 blocked, 1 a path, 2 open (reached from open space)
                 self.node_state = ti.field(ti.i32, shape=self.node_shape)
         self.prune = params.air_prune is not None and len(params.phases) > 1
@@ -1452,6 +1452,14 @@ class Solver:
 
     # ------------------------------------------------------------------ air refill
     @ti.func
+    def _node_volume(self, j, kind):
+        """The volume particle j takes in a node's fill sum: a wall particle's lattice volume, m / rho else."""
+        vol = self.prm[None].volume
+        if kind != WALL:
+            vol = self.ph[self.phase_of(j)].mass / self.state.rho[j]
+        return vol
+
+    @ti.func
     def _refill_task(self, i, j, r, acc: ti.template()):
         s = self.state
         kind = s.kind[j]
@@ -1462,10 +1470,7 @@ class Solver:
             if r2 < acc.support2 and (ti.static(self.refill_fill) or kind != WALL):
                 w = acc.alpha * self.kernel.f(ti.sqrt(r2) * acc.inv_h)
                 if ti.static(self.refill_fill):
-                    vol = self.prm[None].volume
-                    if kind != WALL:
-                        vol = self.ph[self.phase_of(j)].mass / s.rho[j]
-                    acc.fill += vol * w
+                    acc.fill += self._node_volume(j, kind) * w
                 if kind != WALL:
                     acc.sw += w
                     acc.sp += s.p[j] * w
@@ -1487,10 +1492,7 @@ class Solver:
         if kind == WALL or (kind != REMOVED and self.phase_of(j) != self.refill_phase):
             r2 = r.dot(r)
             if r2 < acc.support2:
-                vol = self.prm[None].volume
-                if kind != WALL:
-                    vol = self.ph[self.phase_of(j)].mass / s.rho[j]
-                acc.fill += vol * acc.alpha * self.kernel.f(ti.sqrt(r2) * acc.inv_h)
+                acc.fill += self._node_volume(j, kind) * acc.alpha * self.kernel.f(ti.sqrt(r2) * acc.inv_h)
                 acc.heavy += 1
 
     @ti.kernel

@@ -237,10 +237,11 @@ class Sgs(Strict):
         "to 0.097 (Ohtsu 0.17) by t = 10 s. Run to t = 16 s, f was 0.121 / 0.101 / 0.066 / 0.075 at dx = 6.25 / "
         "5 / 4.17 / 3.57 mm, the finer two after their step cavities emptied; with numerics.wall_tension as well "
         "the cavities stayed full and f was 0.82 to 0.92 of Ohtsu's at each spacing. configs/stepped_channel_d080.yaml "
-        "and _d180.yaml set it (4.5 and 8.8 mm, 0.09 of Ohtsu's Y90 at each depth), with wall_tension and "
-        "air.refill_max_fill; at 18 cm 4.5 mm gave half of Ohtsu's f and 8.8 mm 0.87 to 0.90 of it "
-        "(docs/validation.md, sections stepped_channel_mixing, stepped_channel_mixing_dx, "
-        "stepped_channel_wall_tension_dx, stepped_channel_refill_fill and stepped_channel_refill_fill_d180_ml).")
+        "and _d180.yaml set it (4.5 and 8.8 mm, 0.09 of Ohtsu's Y90 at each depth), with wall_tension and no air "
+        "refill: f is 0.83 to 0.93 of Ohtsu's at 8 cm (dx 6.25 to 3.57 mm) and 0.90 to 1.00 at 18 cm (6.25 to "
+        "4.17 mm), where 4.5 mm gave half of it (docs/validation.md, sections stepped_channel_mixing, "
+        "stepped_channel_mixing_dx, stepped_channel_wall_tension_dx, stepped_channel_refill_fill_d180_ml, "
+        "stepped_channel_norefill and stepped_channel_norefill_d180).")
     kappa: float = Field(0.41, gt=0, le=1.0, description="von Karman constant in the mixing length kappa d "
                          "(used only with mixing_length).")
 
