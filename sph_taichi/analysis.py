@@ -150,6 +150,16 @@ def poiseuille_series(eta, tau, terms: int = 200) -> np.ndarray:
     return steady - s
 
 
+def couette_series(eta, tau, terms: int = 400) -> np.ndarray:
+    """Start-up plane Couette flow, v / V0 at eta = y/L and tau = nu t / L^2: the plate at y = 0 at rest,
+    the one at y = L moving at V0 from t = 0 (Morris, Fox and Zhu 1997)."""
+    eta = np.asarray(eta, float)
+    s = eta.copy()
+    for n in range(1, terms + 1):
+        s += 2.0 / (n * math.pi) * (-1) ** n * np.sin(n * math.pi * eta) * math.exp(-(n * math.pi) ** 2 * tau)
+    return s
+
+
 # ---------------------------------------------------------------------------- interfaces
 def interface_heights(snap: dict, dx: float, heavy: int = 0, x_range=None, bin_width: float = 2.0):
     """Height of the heavy phase's top along x: the highest heavy particle in bins of

@@ -92,6 +92,7 @@ class Params:
     # "isolated" (free only below the fluid share numerics.isolated_share)
     isolated_share: float = 0.5
     wall_tension: bool = False     # numerics.wall_tension: wall pairs' pressures not floored at p_b
+    moving_walls: bool = False     # a solid slides (solids[].velocity): walls carry a velocity
     air_refill: dict | None = None  # {"every": N steps, "phase": index, "lo": [...], "hi": [...]} or None
     air_prune: dict | None = None   # {"every": N steps, "phase": index, "beyond": distance in m} or None
 
@@ -237,6 +238,7 @@ def derive(scene: Scene, stage: str | None = None) -> Params:
         artificial_viscosity_walls=num.artificial_viscosity_walls,
         wall_separation=num.wall_separation,
         isolated_share=num.isolated_share, wall_tension=num.wall_tension,
+        moving_walls=any(sd.velocity is not None and any(u != 0.0 for u in sd.velocity) for sd in scene.solids),
         density_diffusion=num.density_diffusion,
         mass_modification=num.mass_modification, background_pressure=num.background_pressure,
         cfl=num.cfl, cfl_force=num.cfl_force, cfl_viscous=num.cfl_viscous,
@@ -300,7 +302,7 @@ def verlet_unsupported(p: Params) -> str | None:
     for on, name in ((p.sgs, "numerics.sgs.enabled"), (p.wall_separation != "stretch", "numerics.wall_separation"),
                      (p.inflow is not None or p.outflow is not None, "boundaries.inflow / outflow"),
                      (p.shifting > 0.0, "numerics.shifting"), (p.wall_clearance > 0.0, "numerics.wall_clearance"),
-                     (p.wall_tension, "numerics.wall_tension")):
+                     (p.wall_tension, "numerics.wall_tension"), (p.moving_walls, "solids[].velocity")):
         if on:
             return f"{name} is not supported with it"
     return None

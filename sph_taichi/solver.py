@@ -159,6 +159,7 @@ class Solver:
         self.av = params.artificial_viscosity > 0.0
         self.av_walls = params.artificial_viscosity_walls  # fluid-wall pairs too (compile-time)
         self.wall_tension = params.wall_tension  # numerics.wall_tension: wall pairs' pressures unfloored
+        self.moving_walls = params.moving_walls  # solids[].velocity: wall particles carry a sliding velocity
         any_wall = bool(np.any(particles.kind == WALL))
         # numerics.wall_separation: free (every fluid particle) or isolated (only those whose fluid share of
         # the kernel support, from the momentum walk of the step before, is below numerics.isolated_share)
@@ -645,12 +646,16 @@ class Solver:
     @ti.func
     def _midpoints(self):
         """x^{n+1/2} = x^{n+1} - dt/2 v for every particle in cell order (the continuity walk's
-        positions; walls have v = 0), so that the walk reads v_b only for the pairs within 2h."""
+        positions; walls have v = 0 unless they slide, and stay put), so that the walk reads v_b only for
+        the pairs within 2h."""
         s = self.state
         half_dt = 0.5 * self.prm[None].dt
         ti.loop_config(serialize=self.serial_light)
         for i in range(s.n[None]):
-            s.x_mid[i] = s.x[i] - half_dt * s.v[i]
+            if ti.static(self.moving_walls):
+                s.x_mid[i] = s.x[i] - ti.select(s.kind[i] == WALL, 0.0, half_dt) * s.v[i]
+            else:
+                s.x_mid[i] = s.x[i] - half_dt * s.v[i]
 
     @ti.func
     def _continuity_task(self, i, j, r, acc: ti.template()):
@@ -967,12 +972,17 @@ class Solver:
         self.cells.for_each_neighbor(i, s.x[i], s.x, self._wall_task, acc)
         pw = P.p_b
         vw = zero
+        if ti.static(self.moving_walls):
+            vw = s.v[i]  # a sliding wall's velocity u_w (its particles stay put)
         if acc.sw > 0.0:
             pw = (acc.sp + P.gravity.dot(acc.srr)) / acc.sw
             if s.slip[i] == NO_SLIP:
-                vw = -acc.sv / acc.sw
+                if ti.static(self.moving_walls):
+                    vw = 2.0 * s.v[i] - acc.sv / acc.sw
+                else:
+                    vw = -acc.sv / acc.sw
         s.p[i] = pw
-        s.v_ghost[i] = vw  # walls stay at rest (v = 0); this is the no-slip mirror
+        s.v_ghost[i] = vw  # the no-slip mirror 2 u_w - v_f (walls at rest: u_w = 0)
         s.rho[i] = self.eos_rho(pw, self.ph[0].rho0, self.ph[0].B, self.ph[0].inv_gamma, P.p_b)
 
     @ti.func
@@ -1005,10 +1015,15 @@ class Solver:
                     sv[d] = acc.sv[k, d]
             pw = P.p_b
             vw = ti.Vector.zero(self.real, self.dim)
+            if ti.static(self.moving_walls):
+                vw = s.v[i]
             if sw > 0.0:
                 pw = (sp + P.gravity.dot(srr)) / sw
                 if s.slip[i] == NO_SLIP:
-                    vw = -sv / sw
+                    if ti.static(self.moving_walls):
+                        vw = 2.0 * s.v[i] - sv / sw
+                    else:
+                        vw = -sv / sw
             s.p_w[i][k] = pw
             s.rho_w[i][k] = self.eos_rho(pw, self.ph[k].rho0, self.ph[k].B, self.ph[k].inv_gamma, P.p_b)
             for d in ti.static(range(self.dim)):
@@ -1056,7 +1071,7 @@ class Solver:
             self._add_damping(acc, terms.viscous_kajtar_monaghan(m_b, acc.rho, rho_b, acc.mu, mu_b, acc.v - v_v, r,
                                                                  r2, acc.h, acc.eta2h2, acc.c_mu, gradW))
         if ti.static(self.av and self.av_walls):
-            # v_b = 0 for a wall (it is at rest); a free-slip wall exerts no tangential stress,
+            # v_b = 0 for a wall at rest, u_w for a sliding one; a free-slip wall exerts no tangential stress,
             # so it takes no part in the artificial viscosity either
             if visc:
                 self._add_damping(acc, terms.artificial_viscosity_monaghan(m_b, acc.rho, rho_b, acc.v - s.v[j], r,

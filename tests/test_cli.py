@@ -96,6 +96,7 @@ BAD = [
     (["--set", "numerics.integrator=verlet", "--set", "numerics.wall_separation=isolated"], "numerics.integrator",
      "numerics.wall_separation is not supported"),
     (["--set", "numerics.wall_tension=true"], "numerics.wall_tension", "needs numerics.wall_clearance above 0"),
+    (["--set", "solids.0.velocity=[1,0]"], "solids.0.velocity", "must be open on both sides of x"),
 ]
 
 
@@ -107,6 +108,31 @@ def test_bad_input_exits_2_naming_the_key(tmp_path, args, key, text):
     assert "Traceback" not in stderr
     assert key in stderr and text in stderr, stderr
     assert not out.exists()
+
+
+BAD_SLIDING = [
+    ("solids.1.velocity=[1,0,0]", "needs 2 entries"),
+    ("solids.1.condition=free_slip", "exerts no tangential stress"),
+    ("solids.1.size.0=1e-4", "must span the domain along x ([0, 0.00025] m)"),
+    ("solids.1.velocity=[0,1e-5]", "must span the domain along y"),
+    ("solids.1={type: polygon, vertices: [[0,0.001],[0.00025,0.001],[0.00025,0.00125]], velocity: [1.0e-5, 0]}",
+     "only box and tank solids may slide"),
+]
+
+
+@pytest.mark.parametrize("setting,text", BAD_SLIDING, ids=[b[1] for b in BAD_SLIDING])
+def test_a_sliding_wall_that_would_move_through_the_fluid_exits_2(tmp_path, setting, text):
+    out = tmp_path / "run"
+    code, _, stderr = run_cli(CONFIGS / "couette.yaml", "--out", out, "--quiet", "--set", setting)
+    assert code == 2 and "Traceback" not in stderr
+    assert "solids.1.velocity" in stderr and text in stderr, stderr
+    assert not out.exists()
+
+
+def test_the_verlet_integrator_refuses_a_sliding_wall(tmp_path):
+    code, _, stderr = run_cli(CONFIGS / "couette.yaml", "--check", "--set", "numerics.integrator=verlet")
+    assert code == 2 and "Traceback" not in stderr
+    assert "numerics.integrator" in stderr and "solids[].velocity is not supported" in stderr, stderr
 
 
 def test_refill_max_fill_without_the_refill_exits_2(tmp_path):

@@ -3,10 +3,12 @@ The full-resolution comparisons are scripts/validate_*.py (docs/validation.md)."
 import math
 
 import numpy as np
+import pytest
 
 from sph_taichi.analysis import front_error, read_reference_csv, row_profile, surge_front
 from sph_taichi.config import load_scene
 from sph_taichi.simulation import Simulation
+from sph_taichi.state import WALL
 
 from conftest import CONFIGS, data_file
 
@@ -65,6 +67,56 @@ def test_poiseuille_profile_matches_the_series_solution(ti32):
     assert set(errors) == {0.225, 1.0}
     for tau, err in errors.items():
         assert err < 0.03, f"tau = {tau}: profile error {err:.4f} of the peak"
+
+
+COUETTE_VARIANTS = {
+    "pair walk once": [],
+    # the gather walk, and a second phase declared (none of its particles) so that the walls are extrapolated
+    # per phase (Solver._wall_multi)
+    "gather, two phases": ["runtime.pair_walk=gather",
+                           "phases=[{name: water, rho0: 1000.0, mu: 1.0e-3}, {name: air, rho0: 1.0, mu: 1.8e-5}]"],
+}
+
+
+@pytest.mark.parametrize("variant", list(COUETTE_VARIANTS))
+def test_couette_profile_matches_the_series_solution(ti32, variant):
+    """Start-up Couette flow (configs/couette.yaml, 40 particles across; the upper plate slides at V0 and
+    its particles stay put): the row-averaged velocity within 1 % of V0 of the series solution (the shared
+    table) at tau = 0.045, 0.225 and 1.0. The config's run gave 0.12, 0.06 and 0.05 %. A wall velocity left
+    out of the no-slip mirror (2 u_w - v_f) or of the walls would leave the fluid at rest, and u_w - v_f
+    would halve the profile."""
+    table = read_reference_csv(data_file("couette_series_solution_nondim.csv"))
+    scene = load_scene(CONFIGS / "couette.yaml", ["output.interval=0.0025", "numerics.t_end=1.0",
+                                                  *COUETTE_VARIANTS[variant]])
+    L, V0 = 1e-3, 2.5e-5
+    errors, walls = {}, []
+
+    def observe(sim, snap):
+        wall = snap["kind"] == WALL
+        walls.append((snap["id"][wall], snap["x"][wall], snap["v"][wall]))
+        for tau, column in ((0.045, "vstar_tau_0.045"), (0.225, "vstar_tau_0.225"), (1.0, "vstar_tau_1.0")):
+            if abs(sim.t - tau) < 1e-9:
+                fluid = snap["kind"] == 0
+                y, u = row_profile(snap["x"][fluid, 1], snap["v"][fluid, 0] / V0, sim.params.dx)
+                exact = np.interp(y / L, table["eta_y_over_L"], table[column])
+                errors[tau] = np.abs(u - exact).max()
+
+    sim = Simulation(scene)
+    assert sim.solver.moving_walls and sim.solver.pair_once == (variant == "pair walk once")
+    assert (sim.solver.n_phases > 1) == (variant != "pair walk once")
+    summary = sim.run(progress=False, observers=(observe,))
+    assert summary["status"] == "ok"
+    assert set(errors) == {0.045, 0.225, 1.0}
+    for tau, err in errors.items():
+        assert err < 0.01, f"tau = {tau}: profile error {err:.4f} of V0"
+    (id0, x0, v0), (id1, x1, v1) = walls[0], walls[-1]
+    o0, o1 = np.argsort(id0), np.argsort(id1)
+    np.testing.assert_array_equal(x0[o0], x1[o1])  # the plates' particles stay where they are
+    np.testing.assert_array_equal(v0[o0], v1[o1])  # and keep their velocity
+    sliding = x1[o1][:, 1] > L
+    assert sliding.any() and (~sliding).any()
+    np.testing.assert_allclose(v1[o1][sliding], [[V0, 0.0]] * int(sliding.sum()), rtol=1e-6)
+    assert not np.any(v1[o1][~sliding])
 
 
 def test_dam_break_front_follows_martin_and_moyce(ti32):

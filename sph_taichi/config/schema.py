@@ -55,6 +55,14 @@ WallCondition = Literal["no_slip", "free_slip"]
 class SolidBase(Strict):
     name: Optional[str] = Field(None, description="Label used in messages.")
     condition: WallCondition = Field("no_slip", description="Wall condition for the viscous term.")
+    velocity: Optional[Vector] = Field(
+        None, description="[m/s] Velocity of the solid's surface in its own plane: a sliding wall (the moving "
+        "plate of Couette flow, the lid of a driven cavity, a belt), whose particles stay where they are. It "
+        "enters the continuity sum and the artificial viscosity as the wall particles' velocity and the no-slip "
+        "mirror as 2 u_w - v_f (Adami, Hu and Adams 2012). Box and tank solids only, no-slip only, and only along "
+        "axes on which the solid has no face the fluid meets: a box must span the domain along every axis it "
+        "moves along, a tank must be open on both sides of it. Null: at rest (compiled out when no solid "
+        "moves).")
 
 
 class BoxSolid(SolidBase):

@@ -33,6 +33,8 @@ def _vec_problems(scene: Scene) -> list[str]:
         if s.type == "polygon":
             for j, v in enumerate(s.vertices):
                 need(f"solids.{i}.vertices.{j}", v, 2)
+    for i, s in enumerate(scene.solids):
+        need(f"solids.{i}.velocity", s.velocity)
     for i, f in enumerate(scene.fluids):
         need(f"fluids.{i}.min", f.min)
         need(f"fluids.{i}.size", f.size)
@@ -164,6 +166,42 @@ def _structure_problems(scene: Scene) -> list[str]:
             for side in s.open:
                 if "xyz".index(side[0]) >= d:
                     out.append(f"solids.{i}.open: no side {side!r} in {d}D")
+    out += _moving_wall_problems(scene)
+    return out
+
+
+def _moving_wall_problems(scene: Scene) -> list[str]:
+    """A solid's velocity is a sliding surface: the particles stay put, so the solid may move only along
+    axes on which the fluid meets none of its faces (those would have to move through the fluid)."""
+    out = []
+    lo, hi = scene.domain.min, scene.domain.max
+    for i, s in enumerate(scene.solids):
+        if s.velocity is None or len(s.velocity) != scene.dim:
+            continue  # a wrong length is reported with the other vectors
+        key = f"solids.{i}.velocity"
+        moving = [a for a, u in enumerate(s.velocity) if u != 0.0]
+        if not moving:
+            continue
+        if s.type not in ("box", "tank"):
+            out.append(f"{key}: only box and tank solids may slide (their faces lie along the axes); a {s.type} "
+                       f"has faces across its motion (got {s.velocity!r})")
+            continue
+        if s.condition != "no_slip":
+            out.append(f"{key}: a {s.condition.replace('_', '-')} wall exerts no tangential stress, so sliding it "
+                       f"changes nothing; set solids.{i}.condition: no_slip or leave velocity out "
+                       f"(got {s.velocity!r})")
+        for a in moving:
+            axis = "xyz"[a]
+            if s.type == "box":
+                if s.min[a] > lo[a] or s.min[a] + s.size[a] < hi[a]:
+                    out.append(f"{key}: a box that moves along {axis} must span the domain along {axis} "
+                               f"([{lo[a]:g}, {hi[a]:g}] m), or the fluid meets a face that moves through it "
+                               f"(got velocity {s.velocity!r}, box from {s.min[a]:g} to {s.min[a] + s.size[a]:g} m)")
+            else:
+                closed = [side for side in (axis + "-", axis + "+") if side not in s.open]
+                if closed:
+                    out.append(f"{key}: a tank that moves along {axis} must be open on both sides of {axis} "
+                               f"(its walls {closed} would move through the fluid; got velocity {s.velocity!r})")
     return out
 
 

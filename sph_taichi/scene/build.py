@@ -346,7 +346,7 @@ def build_particles(scene: Scene, params: Params) -> ParticleSet:
         rows = {"y": inflow["ys"], "u": inflow["u"], "rho": row_rho, "phase": inflow["phase"],
                 "cursor": np.zeros(len(inflow["ys"]))}
 
-    wall_x, wall_slip = [], []
+    wall_x, wall_slip, wall_v = [], [], []
     for i, solid in enumerate(solids):
         pts = solid.wall_points(dx, params.wall_thickness)
         if i > 0 and len(pts):  # solids listed earlier own shared space
@@ -357,11 +357,15 @@ def build_particles(scene: Scene, params: Params) -> ParticleSet:
         wall_x.append(pts)
         cond = scene.solids[i].condition
         wall_slip.append(np.full(len(pts), FREE_SLIP if cond == "free_slip" else NO_SLIP))
+        u_wall = np.zeros((len(pts), dim))
+        if scene.solids[i].velocity is not None:  # a sliding wall: its particles carry the surface's velocity
+            u_wall[:] = np.asarray(scene.solids[i].velocity, float)
+        wall_v.append(u_wall)
     n_wall = sum(len(w) for w in wall_x)
 
     x = np.concatenate([x_f] + wall_x) if wall_x else x_f
     n = len(x)
-    v = np.concatenate(vs + [np.zeros((n_wall, dim))])
+    v = np.concatenate(vs + wall_v) if wall_v else np.concatenate(vs)
     rho = np.concatenate([rho_f, np.full(n_wall, params.phases[0].rho0)])
     phase = np.concatenate([phase_f, np.zeros(n_wall, np.int64)]).astype(np.uint8)
     kind = np.concatenate([kind_f, np.full(n_wall, WALL)]).astype(np.uint8)
