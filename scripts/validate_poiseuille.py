@@ -18,15 +18,34 @@ import _common as C
 from _common import plt
 from sph_taichi.analysis import data_path, poiseuille_series, read_reference_csv, row_profile
 
-NAME = "poiseuille"
-TABLE = "poiseuille_series_solution_nondim.csv"
 TAUS = (0.0225, 0.045, 0.1125, 0.225, 0.5, 1.0)
 COLUMNS: dict[float, str] = {}
 CELLS_ALONG_X = 10  # channel length in dx: at least 3 link cells of 2h for h/dx <= 1.5
 
 
-def main(argv=None):
-    ap = C.parser(__doc__.split("\n\n")[0])
+def _poiseuille_scene(probe, L, nu):
+    F = probe.gravity[0]
+    return (F * L * L / (8.0 * nu),
+            f"(plates at y = 0 and L = {L:g} m, nu = {nu:g} m^2/s, F = {F:g} m/s^2,\nperiodic along x, no "
+            f"artificial viscosity)", "divided by F L^2/(8 nu)")
+
+
+# A start-up flow between two plates, periodic along x, against its series solution: the scene, the
+# reference table, the series, the velocity scale and what the scene is, the keys that set the channel's
+# length, and the label of the profiles' axis.
+POISEUILLE = dict(
+    name="poiseuille", config="poiseuille.yaml", table="poiseuille_series_solution_nondim.csv",
+    title="Start-up Poiseuille flow (Morris, Fox and Zhu 1997)", series=poiseuille_series, scene=_poiseuille_scene,
+    length_keys=("domain.max.0", "solids.0.size.0", "fluids.0.size.0"), ylabel="v / (F L^2 / 8 nu)",
+    # a profile too fast everywhere: the steady speed goes as 1/nu
+    fast_reading="A speed that is high everywhere is what a viscous term weaker than mu laplacian(v) gives "
+                 "(the steady speed goes as 1/nu): the lattice-sum shortfall of the viscous term at this "
+                 "h/dx that the config's comment states.")
+
+
+def main(argv=None, flow=POISEUILLE):
+    NAME, TABLE, series_of = flow["name"], flow["table"], flow["series"]
+    ap = C.parser((flow.get("doc") or __doc__).split("\n\n")[0])
     ap.add_argument("--resolutions", type=int, nargs="+", default=[20, 40, 80],
                     help="particles across the channel, L/dx, at the config's h/dx (default: 20 40 80)")
     ap.add_argument("--quick", action="store_true", help="L/dx = 20 only, no second h/dx run")
@@ -37,13 +56,12 @@ def main(argv=None):
     args = ap.parse_args(argv)
     started = time.perf_counter()
 
-    probe = C.load_scene(C.CONFIGS / "poiseuille.yaml")
+    probe = C.load_scene(C.CONFIGS / flow["config"])
     L = probe.domain.max[1] - probe.domain.min[1]
     x0 = probe.domain.min[0]
     y0 = probe.domain.min[1]
     nu = probe.phases[0].mu / probe.phases[0].rho0
-    F = probe.gravity[0]
-    vref = F * L * L / (8.0 * nu)
+    vref, scene_text, scaled = flow["scene"](probe, L, nu)
     t_scale = L * L / nu  # t = tau L^2 / nu
     base_h = probe.numerics.h_over_dx
     n_config = round(L / probe.numerics.dx)
@@ -56,7 +74,7 @@ def main(argv=None):
     missing = [tau for tau in TAUS if tau not in COLUMNS]
     if missing:
         ap.error(f"{TABLE} has no column for tau = {missing}")
-    table_check = max(float(np.abs(table[COLUMNS[tau]] - poiseuille_series(eta_ref, tau)).max()) for tau in TAUS)
+    table_check = max(float(np.abs(table[COLUMNS[tau]] - series_of(eta_ref, tau)).max()) for tau in TAUS)
     steps = [tau / args.interval for tau in TAUS]
     if any(abs(k - round(k)) > 1e-9 for k in steps):
         ap.error(f"--interval {args.interval:g} does not divide every tau of {TAUS}")
@@ -78,17 +96,18 @@ def main(argv=None):
 
         C.log(args, f"L/dx = {n}, h/dx = {h_over_dx:g} ...")
         overrides = [f"numerics.dx={dx!r}", f"numerics.h_over_dx={h_over_dx!r}",
-                     f"domain.max.0={x0 + length!r}", f"solids.0.size.0={length!r}", f"fluids.0.size.0={length!r}",
+                     *[f"{key}={(x0 if key.startswith('domain.max') else 0.0) + length!r}"
+                       for key in flow["length_keys"]],
                      f"output.interval={interval!r}", f"numerics.t_end={max(TAUS) * t_scale!r}",
                      *C.runtime_overrides(args)]
         if args.precision:
             overrides.append(f"numerics.precision={args.precision}")
-        summary, _ = C.run("poiseuille.yaml", overrides, observe)
+        summary, _ = C.run(flow["config"], overrides, observe)
         err, err_table, interp, bias = {}, {}, {}, {}
         for tau, (y, u, _) in profiles.items():
             eta = (y - y0) / L
             exact = np.interp(eta, eta_ref, table[column(tau)])
-            series = poiseuille_series(eta, tau)
+            series = series_of(eta, tau)
             peak = table[column(tau)].max()
             err[tau] = float(np.abs(u - series).max() / peak)
             err_table[tau] = float(np.abs(u - exact).max() / peak)
@@ -125,16 +144,16 @@ def main(argv=None):
     order_table = (C.markdown_table(["L/dx", *[f"tau = {tau:g}" for tau in TAUS], "max"], order_rows)
                    if order_rows else "")
     worst_interp = 100 * max(max(r["interp"].values()) for r in results)
-    links = figures(args, results, table, base, L, y0)
-    text = C.header("Start-up Poiseuille flow (Morris, Fox and Zhu 1997)", started) + f"""
-Scene `configs/poiseuille.yaml` (plates at y = 0 and L = {L:g} m, nu = {nu:g} m^2/s, F = {F:g} m/s^2,
-periodic along x, no artificial viscosity) with dx = L/N, the channel {CELLS_ALONG_X} dx long
-(`domain.max.0`, `solids.0.size.0`, `fluids.0.size.0`), outputs every {interval:g} s so that
+    links = figures(args, results, table, base, L, y0, flow)
+    keys = ", ".join(f"`{k}`" for k in flow["length_keys"])
+    text = C.header(flow["title"], started) + f"""
+Scene `configs/{flow['config']}` {scene_text} with dx = L/N, the channel {CELLS_ALONG_X} dx long
+({keys}), outputs every {interval:g} s so that
 they fall on tau = nu t / L^2 = {', '.join(format(t, 'g') for t in TAUS)}. The x velocity,
-averaged over each lattice row (`analysis.row_profile`), is divided by F L^2/(8 nu) and compared
+averaged over each lattice row (`analysis.row_profile`), is {scaled} and compared
 with the series solution at the rows' heights; the error is the largest deviation over the
 rows divided by the peak of the series profile at that tau. The series is
-`analysis.poiseuille_series` (200 terms), which reproduces the table
+`analysis.{series_of.__name__}`, which reproduces the table
 `../shared/data/{TABLE}` at its points to {table_check:.1e} (of a peak of 1).
 
 {text_table}
@@ -153,7 +172,7 @@ Observed order of convergence, log(e_coarse/e_fine)/log(N_fine/N_coarse), at h/d
 
 ![Errors]({links['errors']})
 
-{interpretation(results, base, base_h)}
+{interpretation(results, base, base_h, flow)}
 """
     C.publish(args, NAME, text, "\n\n".join(t for t in (text_table, order_table, table_table) if t))
 
@@ -163,7 +182,7 @@ def column(tau: float) -> str:
     return COLUMNS[tau]
 
 
-def interpretation(results, base, base_h) -> str:
+def interpretation(results, base, base_h, flow=POISEUILLE) -> str:
     listing = C.listing
 
     def order(c, f, tau):
@@ -183,11 +202,15 @@ def interpretation(results, base, base_h) -> str:
             out.append(f"At tau = {first:g} the error falls at observed orders {listing(orders, '.2f')} "
                        f"(L/dx {', '.join(str(c['n']) + ' -> ' + str(f['n']) for c, f in pairs)}).")
             tail = [100 * r["err"][last] for r in base]
-            if tail[-1] > 0.5 * tail[-2]:
+            late = [order(c, f, last) for c, f in pairs]
+            if tail[-1] > 0.75 * tail[-2]:  # it falls by less than a quarter at the last refinement
                 bias_end = [100 * r["bias"][last] for r in base]
                 out.append(f"The late profiles do not converge: at tau = {last:g} the error is "
                            f"{listing(tail, '.2f')} % and the mean speed is {listing(bias_end, '+.2f')} % off the "
                            f"series; refining dx at fixed h/dx does not reduce this small remainder.")
+            else:
+                out.append(f"At tau = {last:g} the error is {listing(tail, '.2f')} %, falling at observed orders "
+                           f"{listing(late, '.2f')}.")
     alt = [r for r in results if r["h_over_dx"] != base_h]
     for r in alt:
         b = r["bias"][last]
@@ -196,14 +219,18 @@ def interpretation(results, base, base_h) -> str:
         out.append(f"With h/dx = {r['h_over_dx']:g} at L/dx = {r['n']} the profile at tau = {last:g} is "
                    f"{abs(100 * b):.1f} % {'faster' if b > 0 else 'slower'} than the series on average and its "
                    f"largest error is {100 * r['err'][last]:.2f} % of the peak{ref}.")
-        if b > 0:
-            out.append("A speed that is high everywhere is what a viscous term weaker than mu laplacian(v) gives "
-                       "(the steady speed goes as 1/nu): the lattice-sum shortfall of the viscous term at this "
-                       "h/dx that the config's comment states.")
+        worst = max(r["err"], key=r["err"].get)
+        if worst != last:
+            ref = f" (against {100 * same[0]['err'][worst]:.2f} % at h/dx = {base_h:g})" if same else ""
+            out.append(f"Its largest error over the times is {100 * r['err'][worst]:.2f} % at tau = {worst:g}{ref}.")
+        if b > 0 and flow.get("fast_reading"):
+            out.append(flow["fast_reading"])
+        if flow.get("alt_reading"):
+            out.append(flow["alt_reading"])
     return " ".join(out)
 
 
-def figures(args, results, table, base, L, y0) -> dict:
+def figures(args, results, table, base, L, y0, flow=POISEUILLE) -> dict:
     links = {}
     ncol = 2
     nrow = math.ceil(len(results) / ncol)
@@ -226,8 +253,9 @@ def figures(args, results, table, base, L, y0) -> dict:
         ax.tick_params(labelbottom=True)
         ax.set_xlabel("y / L")
     for ax in axes[:, 0]:
-        ax.set_ylabel("v / (F L^2 / 8 nu)")
-    links["profiles"] = C.save_figure(fig, args, "poiseuille_profiles.png")
+        ax.set_ylabel(flow["ylabel"])
+    fig.subplots_adjust(hspace=0.3)  # room for the upper row's x labels under their titles
+    links["profiles"] = C.save_figure(fig, args, f"{flow['name']}_profiles.png")
 
     fig, ax = plt.subplots(figsize=(6, 4.2))
     if base:
@@ -252,7 +280,7 @@ def figures(args, results, table, base, L, y0) -> dict:
     ax.set_ylabel("max |error| / peak")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8, loc="center left", bbox_to_anchor=(1.01, 0.5))
-    links["errors"] = C.save_figure(fig, args, "poiseuille_errors.png")
+    links["errors"] = C.save_figure(fig, args, f"{flow['name']}_errors.png")
     return links
 
 

@@ -870,3 +870,18 @@ def test_trace_cluster_size_counts_a_drop_and_caps_the_bulk():
     fluid[1] = False  # a wall particle does not link
     assert tp.cluster_size(x, fluid, 0, 1.2) == 1
     assert tp.cluster_size(x, fluid, len(drop), 1.2, cap=100) == 100
+
+
+@pytest.mark.parametrize("flow", ["couette", "poiseuille"])
+def test_validate_start_up_flow_quick_writes_its_section_and_figures(tmp_path, flow):
+    """scripts/validate_couette.py and validate_poiseuille.py share one driver: each writes its own section,
+    table and figures, with an error that the series bounds (Couette 0.23 %, Poiseuille 1.63 % at L/dx 20)."""
+    doc, images = tmp_path / "validation.md", tmp_path / "images"
+    out = run_script(f"scripts/validate_{flow}.py", "--quick", "--quiet", "--doc", doc, "--images", images)
+    text = doc.read_text()
+    assert f"<!-- {flow}:begin -->" in text and f"python scripts/validate_{flow}.py --quick" in text
+    assert f"configs/{flow}.yaml" in text and f"{flow}_series_solution_nondim.csv" in text
+    assert (images / f"{flow}_profiles.png").is_file() and (images / f"{flow}_errors.png").is_file()
+    row = next(line for line in out.splitlines() if line.startswith("| 20 | 1.5 |"))
+    worst = float(row.split("|")[-3].strip().rstrip(" %"))
+    assert 0.0 < worst < (1.0 if flow == "couette" else 3.0), row
