@@ -27,7 +27,7 @@ from sph_taichi.simulation import Simulation  # noqa: E402
 CONFIGS = ROOT / "configs"
 DOC = ROOT / "docs" / "validation.md"
 IMAGES = ROOT / "docs" / "images"
-SECTIONS = ("dam_break", "hydrostatic", "poiseuille", "couette")
+SECTIONS = ("dam_break", "hydrostatic", "poiseuille", "couette", "lid_driven_cavity")
 
 INTRO = """# Validation
 

@@ -160,6 +160,34 @@ def couette_series(eta, tau, terms: int = 400) -> np.ndarray:
     return s
 
 
+# Lid-driven square cavity at Re = U L / nu = 100: the velocity along the two centre lines of the
+# multigrid solution of Ghia, Ghia and Shin (1982), J. Comput. Phys. 48, 387-411, Tables I and II (129 x 129
+# grid), in units of the lid speed U and the side L: u along the vertical line x = L/2 at heights y, and v
+# along the horizontal line y = L/2 at abscissae x.
+GHIA_RE100 = {
+    "y": np.array([1.0000, 0.9766, 0.9688, 0.9609, 0.9531, 0.8516, 0.7344, 0.6172, 0.5000, 0.4531, 0.2813,
+                   0.1719, 0.1016, 0.0703, 0.0625, 0.0547, 0.0000]),
+    "u": np.array([1.00000, 0.84123, 0.78871, 0.73722, 0.68717, 0.23151, 0.00332, -0.13641, -0.20581, -0.21090,
+                   -0.15662, -0.10150, -0.06434, -0.04775, -0.04192, -0.03717, 0.00000]),
+    "x": np.array([1.0000, 0.9688, 0.9609, 0.9531, 0.9453, 0.9063, 0.8594, 0.8047, 0.5000, 0.2344, 0.2266,
+                   0.1563, 0.0938, 0.0781, 0.0703, 0.0625, 0.0000]),
+    "v": np.array([0.00000, -0.05906, -0.07391, -0.08864, -0.10313, -0.16914, -0.22445, -0.24533, 0.05454,
+                   0.17527, 0.17507, 0.16077, 0.12317, 0.10890, 0.10091, 0.09233, 0.00000]),
+}
+
+
+def shepard_velocity(x: np.ndarray, v: np.ndarray, volume: np.ndarray, points: np.ndarray, h: float,
+                     kernel_f) -> np.ndarray:
+    """The particles' velocity at ``points``, sum_b V_b v_b W_ib / sum_b V_b W_ib (Shepard's normalised SPH
+    interpolation, so that a point near a wall reads the fluid's velocity, not a part of it); NaN where no
+    particle lies within 2h. ``kernel_f`` is the kernel's shape f(q) (the normalisation cancels)."""
+    d = points[:, None, :] - x[None, :, :]
+    w = kernel_f(np.sqrt(np.einsum("pnk,pnk->pn", d, d)) / h) * volume[None, :]
+    s = w.sum(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return (w @ v) / s[:, None]
+
+
 # ---------------------------------------------------------------------------- interfaces
 def interface_heights(snap: dict, dx: float, heavy: int = 0, x_range=None, bin_width: float = 2.0):
     """Height of the heavy phase's top along x: the highest heavy particle in bins of

@@ -119,6 +119,51 @@ def test_couette_profile_matches_the_series_solution(ti32, variant):
     assert not np.any(v1[o1][~sliding])
 
 
+@pytest.mark.parametrize("shifting", [6.0, 0.0], ids=["shifted (shipped)", "unshifted"])
+def test_lid_driven_cavity_centre_lines_follow_ghia(ti32, shifting):
+    """configs/lid_driven_cavity.yaml (Re = 100) at 25 particles across to t = 10 s: the centre-line velocities
+    (Shepard interpolation, averaged over the frames of 8 to 10 s) against Ghia, Ghia and Shin (1982). As
+    shipped (shifting A = 6) the RMS over their 30 inner points was 0.025 U and the least v -0.243 U (Ghia
+    -0.245); unshifted 0.047 U and -0.195 U (20 % weak). Bounds: RMS below 0.05 U and the least v within 15 %
+    of Ghia's shipped (RMS below 0.1 U unshifted), and the unshifted run's vortex weaker than the shifted one's.
+    A lid that did not drive the flow would give an RMS of about 0.2 U (Ghia's profiles themselves)."""
+    from sph_taichi.analysis import GHIA_RE100 as G, shepard_velocity
+    from sph_taichi.physics.kernels import get_kernel
+
+    scene = load_scene(CONFIGS / "lid_driven_cavity.yaml", ["numerics.dx=0.04", "numerics.t_end=10",
+                                                             f"numerics.shifting={shifting}", "probes=[]"])
+    f = get_kernel("cubic_spline").f_np
+    on_u = np.stack([np.full(17, 0.5), G["y"]], axis=1)
+    on_v = np.stack([G["x"], np.full(17, 0.5)], axis=1)
+    us, vs = [], []
+
+    def observe(sim, snap):
+        if sim.t >= 8.0 - 1e-9:
+            fluid = snap["kind"] == 0
+            x, v = snap["x"][fluid].astype(float), snap["v"][fluid].astype(float)
+            vol = sim.params.phases[0].mass / snap["rho"][fluid].astype(float)
+            us.append(shepard_velocity(x, v, vol, on_u, sim.params.h, f)[:, 0])
+            vs.append(shepard_velocity(x, v, vol, on_v, sim.params.h, f)[:, 1])
+
+    summary = Simulation(scene).run(progress=False, observers=(observe,))
+    assert summary["status"] == "ok" and len(us) == 5
+    u, v = np.mean(us, axis=0), np.mean(vs, axis=0)
+    dev = np.concatenate([(u - G["u"])[1:-1], (v - G["v"])[1:-1]])
+    rms = float(np.sqrt(np.mean(dev**2)))
+    results = LID_RESULTS.setdefault("runs", {})
+    results[shifting] = (rms, float(v.min()))
+    if shifting > 0:
+        assert rms < 0.05, f"RMS {rms:.4f} U"
+        assert abs(v.min() / G["v"].min() - 1.0) < 0.15, f"least v {v.min():.4f} U"
+    else:
+        assert rms < 0.1, f"RMS {rms:.4f} U"
+    if 6.0 in results and 0.0 in results:
+        assert results[0.0][1] > results[6.0][1], results  # the unshifted vortex is the weaker
+
+
+LID_RESULTS: dict = {}
+
+
 def test_dam_break_front_follows_martin_and_moyce(ti32):
     """Surge front of configs/dam_break.yaml at 16 particles across the column (dx = a/16).
 
