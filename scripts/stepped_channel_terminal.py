@@ -137,11 +137,17 @@ def analyse(label: str, out: Path) -> dict:
             "overrides": params.get("overrides", [])}
 
 
-def report(results: list[dict], command: str, figure: str | None) -> str:
+def heading(scene: str, section: str) -> str:
+    """The section's title: the scene and the section's own name, which tells the many runs of the same
+    scene apart in the contents of docs/validation.md."""
+    return f"## Stepped channel: the periodic flow run long ({scene}; section {section})"
+
+
+def report(results: list[dict], command: str, figure: str | None, section: str = SECTION) -> str:
     corr = vsc.correlation(results[0]["S_dc"]) or {}
     ref = lambda k: f" (Ohtsu {corr[k]:.3f})" if k in corr else ""  # noqa: E731
     r0 = results[0]
-    lines = [f"## Stepped channel: the periodic flow run long ({r0['scene']})", "",
+    lines = [heading(r0["scene"], section), "",
              f"Command: `{command}` ({time.strftime('%Y-%m-%d')}). q in = {r0['q_in']:.4f} m^2/s, "
              f"dc = {r0['dc']:.4f} m, S/dc = {r0['S_dc']:.3f}. U = q / dw is the clear-water velocity through "
              "the probe line and f = 8 g dw sin(theta) / U^2 the friction factor of uniform flow at that U "
@@ -239,7 +245,7 @@ def main(argv=None) -> int:
     if not args.no_doc:
         plot(results, ROOT / "docs" / "images" / f"{args.section}.png")
         figure = f"images/{args.section}.png"
-    text = report(results, command.strip(), figure)
+    text = report(results, command.strip(), figure, args.section)
     print(text)
     if not args.no_doc:
         print("wrote", write_doc_section(ROOT / "docs" / "validation.md", args.section, text, vsc.INTRO))
