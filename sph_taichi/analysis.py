@@ -160,6 +160,15 @@ def couette_series(eta, tau, terms: int = 400) -> np.ndarray:
     return s
 
 
+def couette_two_layer(y, depth: float, mu_lower: float, mu_upper: float, L: float, V0: float) -> np.ndarray:
+    """Steady plane Couette flow of two layers, the lower (viscosity mu_lower) ``depth`` deep on a plate at rest,
+    the upper (mu_upper) under a plate at y = L sliding at V0: one shear stress tau = V0 / (depth / mu_lower +
+    (L - depth) / mu_upper) in both, so the velocity is linear in each, with slope tau / mu [m/s]."""
+    y = np.asarray(y, float)
+    tau = V0 / (depth / mu_lower + (L - depth) / mu_upper)
+    return np.where(y < depth, tau * y / mu_lower, tau * depth / mu_lower + tau * (y - depth) / mu_upper)
+
+
 # Lid-driven square cavity at Re = U L / nu = 100: the velocity along the two centre lines of the
 # multigrid solution of Ghia, Ghia and Shin (1982), J. Comput. Phys. 48, 387-411, Tables I and II (129 x 129
 # grid), in units of the lid speed U and the side L: u along the vertical line x = L/2 at heights y, and v

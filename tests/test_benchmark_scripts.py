@@ -885,3 +885,15 @@ def test_validate_start_up_flow_quick_writes_its_section_and_figures(tmp_path, f
     row = next(line for line in out.splitlines() if line.startswith("| 20 | 1.5 |"))
     worst = float(row.split("|")[-3].strip().rstrip(" %"))
     assert 0.0 < worst < (1.0 if flow == "couette" else 3.0), row
+
+
+def test_validate_couette_two_phase_writes_its_section(tmp_path):
+    doc, images = tmp_path / "validation.md", tmp_path / "images"
+    out = run_script("scripts/validate_couette.py", "--two-phase", "--resolutions", "20", "--quiet", "--doc", doc,
+                     "--images", images)
+    text = doc.read_text()
+    assert "<!-- couette_two_phase:begin -->" in text and "configs/couette_two_phase.yaml" in text
+    assert (images / "couette_two_phase_profiles.png").is_file()
+    row = next(line for line in out.splitlines() if line.startswith("| 20 |"))
+    largest = float(row.split("|")[6].strip().rstrip(" %"))
+    assert 0.0 < largest < 1.0, row  # 0.45 % of V0 at L/dx 20

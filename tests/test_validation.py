@@ -119,6 +119,36 @@ def test_couette_profile_matches_the_series_solution(ti32, variant):
     assert not np.any(v1[o1][~sliding])
 
 
+def test_two_phase_couette_flow_reaches_the_two_layer_steady_profile(ti32):
+    """configs/couette_two_phase.yaml (water under air at 1000:1, mu 1e-3 and 1e-5 Pa s, 40 particles across) at
+    t = 0.5 s against the steady two-layer profile: within 1 % of V0 everywhere (measured 0.27 %, in the first
+    row of air) and, in the water, whose interface moves at only 0.0099 V0, within 10 % of that speed
+    (measured 1 %). Eq. 9's harmonic mean of mu carries the stress across the interface; an arithmetic mean
+    would couple the layers far more stiffly."""
+    from sph_taichi.analysis import couette_two_layer
+
+    scene = load_scene(CONFIGS / "couette_two_phase.yaml", ["numerics.t_end=0.5"])
+    L, V0, depth, mu_w, mu_a = 1e-3, 2.5e-5, 5e-4, 1e-3, 1e-5
+    last = {}
+
+    def observe(sim, snap):
+        fluid = snap["kind"] == 0
+        last["profile"] = row_profile(snap["x"][fluid, 1], snap["v"][fluid, 0], sim.params.dx)
+        last["t"] = sim.t
+
+    sim = Simulation(scene)
+    assert sim.solver.n_phases == 2 and sim.solver.moving_walls
+    summary = sim.run(progress=False, observers=(observe,))
+    assert summary["status"] == "ok" and abs(last["t"] - 0.5) < 1e-9
+    y, u = last["profile"]
+    exact = couette_two_layer(y, depth, mu_w, mu_a, L, V0)
+    err = np.abs(u - exact)
+    assert err.max() < 0.01 * V0, f"largest error {err.max() / V0:.4f} V0 at y = {y[err.argmax()]:.3g} m"
+    water = y < depth
+    u_interface = couette_two_layer(depth, depth, mu_w, mu_a, L, V0)
+    assert err[water].max() < 0.1 * u_interface, f"water: {err[water].max() / u_interface:.3f} of its top speed"
+
+
 @pytest.mark.parametrize("shifting", [6.0, 0.0], ids=["shifted (shipped)", "unshifted"])
 def test_lid_driven_cavity_centre_lines_follow_ghia(ti32, shifting):
     """configs/lid_driven_cavity.yaml (Re = 100) at 25 particles across to t = 10 s: the centre-line velocities
