@@ -81,8 +81,9 @@ probes:
 numerics:
   # as the 8 cm config, with the mixing length at 0.09 of Ohtsu's Y90 for this depth: the periodic flow's
   # friction factor is 0.90 to 1.00 of Ohtsu's at its own discharge over t = 5.5 to 10 s at dx 6.25 to
-  # 4.17 mm (0.92 to 0.94 at 5 mm); with the 8 cm config's 4.5 mm (0.05 Y90 here) about half of it
-  # (docs/validation.md, sections stepped_channel_refill_fill_d180_ml, _refill_open_d180_dx and _norefill_d180)
+  # 4.17 mm (0.92 to 0.94 at 5 mm), and the flow, still slowing then, settles by t = 20 s at 1.05 and 1.07 of
+  # Ohtsu's at 5 and 4.17 mm; with the 8 cm config's 4.5 mm (0.05 Y90 here) about half of it (docs/validation.md,
+  # sections stepped_channel_refill_fill_d180_ml, _refill_open_d180_dx, _norefill_d180 and _d180_long)
   dx: 0.005
   u_ref: 3.5                  # the quasi-uniform speed q / dw is about 3 m/s
   momentum: hu_adams

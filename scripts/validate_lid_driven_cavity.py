@@ -89,7 +89,7 @@ def main(argv=None):
             C.log(args, f"{label}: L/dx = {n} ...")
             overrides = [f"numerics.dx={dx!r}", f"numerics.t_end={t_end!r}", *extra, *C.runtime_overrides(args)]
             summary, _ = C.run(CONFIG, overrides, observe)
-            row = {"label": label, "extra": extra, "n": n, "summary": summary, "frames": len(frames)}
+            row = {"label": label, "extra": extra, "n": n, "L": L, "summary": summary, "frames": len(frames)}
             if frames:
                 mean = [np.mean([f[k] for f in frames], axis=0) for k in range(4)]
                 u = mean[0][:, 0]
@@ -138,7 +138,7 @@ no artificial viscosity) with dx = L/N, to t = {t_end:g} s. Settings: {settings}
 two centre lines (u on x = L/2, v on y = L/2) by Shepard's normalised sum, sum_b V_b v_b W / sum_b V_b W
 (`analysis.shepard_velocity`), and averaged over those frames. The errors are over Ghia's 15 points inside
 the cavity (their tables' 17 less the two on the walls), in units of U; the extremes are those of the
-interpolated profiles on 101 points along each line.
+interpolated profiles on 101 points along each line (the figure leaves out the points within h of a wall).
 
 {table}
 
@@ -157,9 +157,9 @@ def interpretation(results) -> str:
         return "No run reached the averaging window."
     best = min(ok, key=lambda r: r["rms"])
     out = [f"The closest run is {best['label']} at L/dx = {best['n']}: RMS {best['rms']:.4f} U, largest deviation "
-           f"{max(best['err_u'], best['err_v']):.4f} U; its vortex is "
-           f"{100 * (best['v_min'] / GHIA_RE100['v'].min() - 1):+.1f} % (min v) and "
-           f"{100 * (best['u_min'] / GHIA_RE100['u'].min() - 1):+.1f} % (min u) of Ghia's strength."]
+           f"{max(best['err_u'], best['err_v']):.4f} U; its least v and least u are "
+           f"{100 * (best['v_min'] / GHIA_RE100['v'].min() - 1):+.1f} and "
+           f"{100 * (best['u_min'] / GHIA_RE100['u'].min() - 1):+.1f} % off Ghia's (positive: a stronger vortex)."]
     for r in ok:
         if r is not best:
             out.append(f"{r['label']} at L/dx = {r['n']}: RMS {r['rms']:.4f} U.")
@@ -171,8 +171,10 @@ def figure(args, results, window) -> str:
     dense = np.linspace(0.0, 1.0, 101)
     for k, r in enumerate(r for r in results if "rms" in r):
         name = f"{r['label']}, L/dx = {r['n']}"
-        ax_u.plot(r["u_dense"], dense, "-", color=f"C{k}", lw=1.2, label=name)
-        ax_v.plot(dense, r["v_dense"], "-", color=f"C{k}", lw=1.2, label=name)
+        # within h of a wall the support holds walls, whose velocity Shepard's sum leaves out: not drawn
+        inside = (dense > r["summary"]["h"] / r["L"]) & (dense < 1.0 - r["summary"]["h"] / r["L"])
+        ax_u.plot(r["u_dense"][inside], dense[inside], "-", color=f"C{k}", lw=1.2, label=name)
+        ax_v.plot(dense[inside], r["v_dense"][inside], "-", color=f"C{k}", lw=1.2, label=name)
     ax_u.plot(GHIA_RE100["u"], GHIA_RE100["y"], "ks", ms=4, mfc="none", label="Ghia et al. 1982")
     ax_v.plot(GHIA_RE100["x"], GHIA_RE100["v"], "ks", ms=4, mfc="none", label="Ghia et al. 1982")
     ax_u.set_xlabel("u / U on x = L/2")
