@@ -74,6 +74,8 @@ def describe(params, counts: dict) -> list[str]:
         damping = ", the damping of the walk before" if P.verlet_damping == "lagged" else ""
         integ = (f"verlet (one walk, filter nu = {P.verlet_filter:g}{damping}, "
                  + (f"an Euler step every {P.verlet_steps})" if P.verlet_steps else "an Euler first step)"))
+    for name, u in P.sliding_walls:
+        lines.append(f"  sliding wall {name}: velocity ({', '.join(f'{c:g}' for c in u)}) m/s, its particles in place")
     lines.append(f"  wall layers {P.wall_layers}; t_end = {P.t_end:g} s, output every {P.output_interval:g} s; "
                  f"{P.precision}; integrator {integ}")
     return lines

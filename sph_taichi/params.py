@@ -92,7 +92,7 @@ class Params:
     # "isolated" (free only below the fluid share numerics.isolated_share)
     isolated_share: float = 0.5
     wall_tension: bool = False     # numerics.wall_tension: wall pairs' pressures not floored at p_b
-    moving_walls: bool = False     # a solid slides (solids[].velocity): walls carry a velocity
+    sliding_walls: tuple = ()      # (label, velocity) of each solid that slides (solids[].velocity)
     air_refill: dict | None = None  # {"every": N steps, "phase": index, "lo": [...], "hi": [...]} or None
     air_prune: dict | None = None   # {"every": N steps, "phase": index, "beyond": distance in m} or None
 
@@ -104,6 +104,11 @@ class Params:
     def dt_governing(self) -> str:
         limits = {"acoustic": self.dt_acoustic, "force": self.dt_force, "viscous": self.dt_viscous}
         return min(limits, key=limits.get)
+
+    @property
+    def moving_walls(self) -> bool:
+        """Whether any solid slides: the wall particles then carry a velocity (compiled in only then)."""
+        return bool(self.sliding_walls)
 
     def phase_index(self, name: str) -> int:
         return [p.name for p in self.phases].index(name)
@@ -238,7 +243,9 @@ def derive(scene: Scene, stage: str | None = None) -> Params:
         artificial_viscosity_walls=num.artificial_viscosity_walls,
         wall_separation=num.wall_separation,
         isolated_share=num.isolated_share, wall_tension=num.wall_tension,
-        moving_walls=any(sd.velocity is not None and any(u != 0.0 for u in sd.velocity) for sd in scene.solids),
+        sliding_walls=tuple((sd.name or f"solids.{i} ({sd.type})", tuple(float(u) for u in sd.velocity))
+                            for i, sd in enumerate(scene.solids)
+                            if sd.velocity is not None and any(u != 0.0 for u in sd.velocity)),
         density_diffusion=num.density_diffusion,
         mass_modification=num.mass_modification, background_pressure=num.background_pressure,
         cfl=num.cfl, cfl_force=num.cfl_force, cfl_viscous=num.cfl_viscous,

@@ -4,6 +4,7 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
@@ -51,6 +52,22 @@ def test_check_prints_derived_numbers_and_writes_nothing(tmp_path):
     assert code == 0, stderr
     assert "c0 =" in stdout and "particles:" in stdout and "acoustic governs" in stdout
     assert not out.exists()
+
+
+def test_check_names_the_sliding_wall_and_params_keep_it(tmp_path):
+    code, stdout, stderr = run_cli(CONFIGS / "couette.yaml", "--check")
+    assert code == 0, stderr
+    assert "sliding wall sliding plate: velocity (2.5e-05, 0) m/s" in stdout, stdout
+    out = tmp_path / "run"
+    code, _, stderr = run_cli(CONFIGS / "couette.yaml", "--out", out, "--quiet", "--set", "numerics.max_steps=2")
+    assert code == 0, stderr
+    params = json.loads((out / "params.json").read_text())
+    assert params["sliding_walls"] == [["sliding plate", [2.5e-05, 0.0]]]
+    frame = read_frame(read_pvd(out / "series.pvd")[-1][1])
+    wall = frame["kind"] == 1
+    top = frame["points"][:, 1] > 1e-3
+    assert (wall & top).any() and (wall & ~top).any()
+    assert np.allclose(frame["velocity"][wall & top, 0], 2.5e-5) and not frame["velocity"][wall & ~top].any()
 
 
 def test_set_reaches_list_items(tmp_path):
