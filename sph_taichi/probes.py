@@ -6,10 +6,12 @@ time averages: mean velocity and density, air concentration and turbulence inten
 over every non-wall particle regardless of phase; sigma = sum_b (m_b/rho_b) W_ib, the
 filled part of the kernel support, is recorded so that a point outside the fluid reads as
 such, and so is sigma_wall = sum_walls dx^d W_ib, the part of the support that lies in the
-wall layers. The air concentration follows from the mean density,
-C = (rho_w - <rho>')/(rho_w - rho_a), with <rho>' = <rho>/(1 - sigma_wall): near a step the
-walls fill part of the support, and without that division water next to a tread would read
-as partly air (away from walls sigma_wall = 0 and <rho>' is Eq. 14's density). Empty space
+wall layers. Beside Eq. 14's velocity, which reads low where walls or empty space fill part of
+the support, the mean files give the fluid's own velocity there, u / sigma (Shepard's normalised
+interpolation), averaged over the samples with fluid in the support. The air concentration
+follows from the mean density, C = (rho_w - <rho>')/(rho_w - rho_a), with <rho>' = <rho>/(1 -
+sigma_wall): near a step the walls fill part of the support, and without that division water
+next to a tread would read as partly air (away from walls sigma_wall = 0 and <rho>' is Eq. 14's density). Empty space
 (above the air band) counts as air. The turbulence intensities come from the fluctuations
 of u about its mean at each point.
 """
@@ -88,6 +90,8 @@ class Probe:
         self.count = 0
         self.sum = np.zeros((n, dim + 2))         # u, rho, sigma_wall
         self.sum2 = np.zeros((n, dim, dim))       # u_i u_j
+        self.sum_fluid = np.zeros((n, dim))       # u / sigma, over the samples with sigma > 0
+        self.count_fluid = np.zeros(n)
         self.kernel = None
 
     def window(self, t: float) -> bool:
@@ -104,6 +108,10 @@ class Probe:
             self.sum[:, self.dim + 1] += values[:, self.dim + 2]
             self.sum2 += u[:, :, None] * u[:, None, :]
             self.count += 1
+            sigma = values[:, self.dim + 1]
+            filled = sigma > 0.0
+            self.sum_fluid[filled] += u[filled] / sigma[filled, None]
+            self.count_fluid[filled] += 1
 
     def means(self) -> dict[str, np.ndarray]:
         n = max(self.count, 1)
@@ -112,8 +120,10 @@ class Probe:
         sigma_wall = self.sum[:, self.dim + 1] / n
         cov = self.sum2 / n - u[:, :, None] * u[:, None, :]
         rms = np.sqrt(np.maximum(np.einsum("pii->pi", cov), 0.0))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u_fluid = np.where(self.count_fluid[:, None] > 0, self.sum_fluid / self.count_fluid[:, None], np.nan)
         out = {"u": u, "rho": rho, "rms": rms, "uv": cov[:, 0, 1] if self.dim > 1 else np.zeros(len(u)),
-               "sigma_wall": sigma_wall}
+               "sigma_wall": sigma_wall, "u_fluid": u_fluid}
         if self.rho_a is not None:
             fill = 1.0 - sigma_wall
             with np.errstate(divide="ignore", invalid="ignore"):
@@ -173,13 +183,14 @@ class ProbeSet:
                 head = ["point"] + list(axes) + [f"mean_u_{a}" for a in axes] + ["mean_rho"] \
                     + [f"rms_u_{a}" for a in axes] + ["uv", "sigma_wall"] \
                     + (["air_concentration"] if "C" in m else []) \
-                    + ["samples"]
+                    + [f"fluid_u_{a}" for a in axes] + ["samples"]
                 w.writerow(head)
                 for k in range(len(p.points)):
                     row = ([k] + list(p.points[k]) + list(m["u"][k]) + [m["rho"][k]] + list(m["rms"][k])
                            + [m["uv"][k], m["sigma_wall"][k]])
                     if "C" in m:
                         row.append(m["C"][k])
+                    row += list(m["u_fluid"][k])
                     w.writerow([row[0]] + [f"{c:.8g}" for c in row[1:]] + [p.count])
             if p.spec.line is not None and p.count > 0:
                 self._plot_profile(p, folder / f"{p.spec.name}_profile.png")
@@ -193,18 +204,21 @@ class ProbeSet:
         m = p.means()
         a, b = (np.asarray(q, float) for q in p.spec.line)
         s = np.linalg.norm(p.points - a, axis=1)
-        panels = [("mean velocity (m/s)", [(m["u"][:, 0], "u"), (m["u"][:, 1], "v")])]
+        panels = [("mean velocity (m/s)", [(m["u"][:, 0], "u"), (m["u"][:, 1], "v"),
+                                           (m["u_fluid"][:, 0], "u, fluid's own"),
+                                           (m["u_fluid"][:, 1], "v, fluid's own")])]
         if "C" in m:
             panels.append(("air concentration C", [(np.clip(m["C"], 0.0, 1.0), "C")]))
         panels.append(("turbulence intensity (m/s)", [(m["rms"][:, 0], "u'"), (m["rms"][:, 1], "v'")]))
         fig, axs = plt.subplots(1, len(panels), figsize=(3.2 * len(panels), 4), sharey=True)
         for ax, (title, curves) in zip(np.atleast_1d(axs), panels):
             for values, label in curves:
-                ax.plot(values, s, marker=".", label=label)
+                ax.plot(values, s, marker=".", ls="--" if "own" in label else "-", label=label)
             ax.set_xlabel(title)
             ax.grid(alpha=0.3)
             ax.legend(fontsize=8)
-        np.atleast_1d(axs)[0].set_ylabel(f"distance along the line from {tuple(np.round(a, 4))} (m)")
+        start = ", ".join(f"{c:.4g}" for c in a)
+        np.atleast_1d(axs)[0].set_ylabel(f"distance along the line from ({start}) (m)")
         window = p.spec.average
         fig.suptitle(f"probe {p.spec.name}: {p.count} samples"
                      + (f", t in [{window[0]:g}, {window[1]:g}] s" if window else ""), fontsize=9)

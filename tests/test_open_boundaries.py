@@ -1,5 +1,7 @@
 """Open boundaries: injection and deletion on the capacity-and-count state, mass bookkeeping,
 the shifted periodic stepped channel, stages, and probes."""
+import csv
+
 import numpy as np
 import pytest
 
@@ -253,3 +255,36 @@ def test_probe_air_concentration_is_zero_in_water_next_to_a_wall(ti64):
     np.testing.assert_allclose(m["C"], 0.0, atol=0.01)
     # empty space has density 0: C = rho_w / (rho_w - rho_a), a shade above 1
     assert dry.means()["C"][0] == pytest.approx(1000.0 / 999.0, rel=1e-12)
+
+
+def test_probe_gives_the_fluid_own_velocity_where_walls_and_empty_space_fill_the_support(ti64, tmp_path):
+    """Water 0.3 m deep on a floor, every particle moving at U0 along x: Eq. 14's velocity is U0 sigma, short of
+    U0 where the floor's layers or the empty space above fill part of the support, while the fluid's own
+    velocity (u / sigma, fluid_u_x in the mean file) is U0 at every point with water in its support."""
+    U0 = 0.7
+    scene = scene_from_dict({
+        "dim": 2, "domain": {"min": [0, 0], "max": [1, 0.6], "periodic": [{"axis": "x"}]},
+        "gravity": [0, 0], "phases": [{"name": "water", "rho0": 1000.0, "mu": 1e-3}],
+        "solids": [{"type": "box", "name": "floor", "min": [0, -0.1], "size": [1, 0.1]}],
+        "fluids": [{"phase": "water", "min": [0, 0], "size": [1, 0.3], "pressure": "zero"}],
+        "probes": [{"name": "line", "line": [[0.5, 0.005], [0.5, 0.35]], "n": [36]}],
+        "numerics": {"dx": 0.02, "t_end": 1.0, "u_ref": 1.0, "precision": "f64"},
+    })
+    params = derive(scene)
+    particles = build_particles(scene, params)
+    particles.v[particles.kind == 0, 0] = U0
+    sim = Simulation(scene, params, particles)
+    sim.probes.sample(sim)
+    p = sim.probes.probes[0]
+    m = p.means()
+    sigma = p.samples[0][:, 3]
+    wet = sigma > 0.0
+    assert wet[0] and not wet[-1]  # 0.25 dx above the floor, and 0.05 m above the water
+    np.testing.assert_allclose(m["u"][wet, 0], U0 * sigma[wet], rtol=1e-12)
+    assert m["u"][0, 0] < 0.75 * U0 and m["u"][wet, 0].min() < 0.1 * U0  # the floor's share, the surface's edge
+    np.testing.assert_allclose(m["u_fluid"][wet, 0], U0, rtol=1e-12)
+    assert np.all(np.isnan(m["u_fluid"][~wet]))
+    sim.probes.write(tmp_path)
+    rows = list(csv.DictReader(open(tmp_path / "probes" / "line_mean.csv")))
+    assert float(rows[0]["fluid_u_x"]) == pytest.approx(U0, rel=1e-8)
+    assert float(rows[0]["mean_u_x"]) < 0.75 * U0
