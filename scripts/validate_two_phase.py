@@ -109,6 +109,7 @@ def main(argv=None) -> int:
     ap.add_argument("--dx", type=float, default=None, help="particle spacing (default: the configs')")
     ap.add_argument("--t-end", type=float, default=1.0)
     ap.add_argument("--skip-rt", action="store_true")
+    ap.add_argument("--rt-only", action="store_true", help="the Rayleigh-Taylor case alone")
     ap.add_argument("--runs", default=str(ROOT / "runs" / "validate_two_phase"))
     ap.add_argument("--reuse", action="store_true", help="measure the run folders already in --runs, run nothing")
     ap.add_argument("--remark", default="", help="a sentence for the doc, e.g. how reused folders were made")
@@ -127,6 +128,9 @@ def main(argv=None) -> int:
     runs = Path(args.runs)
     images = ROOT / "docs" / "images"
     images.mkdir(parents=True, exist_ok=True)
+    if args.rt_only:
+        rayleigh_taylor(runs, images, "python scripts/validate_two_phase.py " + shlex.join(argv_used))
+        return 0
     base = ([f"numerics.t_end={args.t_end}", "output.interval=0.005"]
             + ([f"numerics.dx={args.dx}"] if args.dx else []) + args.overrides)
     table = read_reference_csv(ROOT.parent / "shared" / "data" / "martin_moyce_1952_n2_2_a2.25in_front_table2.csv")
@@ -272,29 +276,35 @@ def main(argv=None) -> int:
     write_doc_section(ROOT / "docs" / "validation.md", "two_phase", text, INTRO)
 
     if not args.skip_rt:
-        print("Rayleigh-Taylor: running configs/rayleigh_taylor.yaml", flush=True)
-        out = runs / "rayleigh_taylor"
-        summary, _, _, _, sim = run_case("rayleigh_taylor.yaml", [], out, [1.0, 3.0, 5.0])
-        import imageio.v3 as iio
-
-        panels = []
-        for t in (1.0, 3.0, 5.0):
-            src = out / f"still_t{t:.3f}.png"
-            if src.is_file():
-                panels.append(iio.imread(src)[:, :, :3])
-        if panels:
-            h = min(p.shape[0] for p in panels)
-            iio.imwrite(images / "rayleigh_taylor.png", np.concatenate([p[:h] for p in panels], axis=1)[::2, ::2])
-        text = (f"## Rayleigh-Taylor instability\n\nCommand: `python scripts/validate_two_phase.py` ({time.strftime('%Y-%m-%d')}): "
-                f"`configs/rayleigh_taylor.yaml` (Atwood number (1.8 - 1)/(1.8 + 1) = 0.29, Re = 420, "
-                f"{summary['n_particles']:,} particles, dx = {sim.params.dx:g}), {summary['status']} to "
-                f"t = {summary['t']:g} s in {summary['loop_s']:.0f} s. Interface at t = 1, 3 and 5 "
-                "(heavy fluid blue, light fluid red): the rising bubble and the falling spikes roll up into the mushroom shapes of "
-                "the published SPH results (Cummins and Rudman 1999; Grenier et al. 2009); no table of positions "
-                "exists for this set-up, so the comparison is by eye.\n\n![Rayleigh-Taylor](images/rayleigh_taylor.png)\n")
-        write_doc_section(ROOT / "docs" / "validation.md", "rayleigh_taylor", text, INTRO)
-        print(text)
+        rayleigh_taylor(runs, images, "python scripts/validate_two_phase.py "
+                        + shlex.join(argv_used))
     return 0
+
+
+def rayleigh_taylor(runs: Path, images: Path, command: str) -> None:
+    """Run configs/rayleigh_taylor.yaml and write its section: the interface at t = 1, 3 and 5 s."""
+    print("Rayleigh-Taylor: running configs/rayleigh_taylor.yaml", flush=True)
+    out = runs / "rayleigh_taylor"
+    summary, _, _, _, sim = run_case("rayleigh_taylor.yaml", [], out, [1.0, 3.0, 5.0])
+    import imageio.v3 as iio
+
+    panels = []
+    for t in (1.0, 3.0, 5.0):
+        src = out / f"still_t{t:.3f}.png"
+        if src.is_file():
+            panels.append(iio.imread(src)[:, :, :3])
+    if panels:
+        h = min(p.shape[0] for p in panels)
+        iio.imwrite(images / "rayleigh_taylor.png", np.concatenate([p[:h] for p in panels], axis=1)[::2, ::2])
+    text = (f"## Rayleigh-Taylor instability\n\nCommand: `{command}` ({time.strftime('%Y-%m-%d')}): "
+            f"`configs/rayleigh_taylor.yaml` (Atwood number (1.8 - 1)/(1.8 + 1) = 0.29, Re = 420, "
+            f"{summary['n_particles']:,} particles, dx = {sim.params.dx:g}), {summary['status']} to "
+            f"t = {summary['t']:g} s in {summary['loop_s']:.0f} s. Interface at t = 1, 3 and 5 "
+            "(heavy fluid blue, light fluid red): the rising bubble and the falling spikes roll up into the "
+            "mushroom shapes of the published SPH results (Cummins and Rudman 1999; Grenier et al. 2009); no table of positions "
+            "exists for this set-up, so the comparison is by eye.\n\n![Rayleigh-Taylor](images/rayleigh_taylor.png)\n")
+    write_doc_section(ROOT / "docs" / "validation.md", "rayleigh_taylor", text, INTRO)
+    print(text)
 
 
 if __name__ == "__main__":
