@@ -17,7 +17,7 @@ import numpy as np
 
 import _common as C
 from _common import plt
-from sph_taichi.analysis import GHIA_RE100, shepard_velocity
+from sph_taichi.analysis import GHIA, shepard_velocity
 from sph_taichi.physics.kernels import get_kernel
 
 NAME = "lid_driven_cavity"
@@ -34,17 +34,26 @@ def main(argv=None):
                     help="averaging window [s] (default: the config's probe window)")
     ap.add_argument("--variant", action="append", default=[], metavar="LABEL=KEY=VALUE",
                     help="also run every resolution with this override (repeat a label for several keys)")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="overrides",
+                    help="an override for every run, e.g. phases.0.mu=0.001 for Re = 1000 (Ghia's tables: 100, 1000)")
+    ap.add_argument("--t-end", type=float, default=None, help="simulated time [s] (default: the config's)")
+    ap.add_argument("--section", default=NAME, help=f"docs section and figure name (default {NAME})")
     args = ap.parse_args(argv)
     started = time.perf_counter()
 
-    probe = C.load_scene(C.CONFIGS / CONFIG)
+    probe = C.load_scene(C.CONFIGS / CONFIG, args.overrides)
     L = probe.domain.max[0] - probe.domain.min[0]
     lid = [s for s in probe.solids if s.velocity is not None and any(s.velocity)]
     if len(lid) != 1:
         ap.error(f"configs/{CONFIG}: expected one sliding lid, found {len(lid)}")
     U = lid[0].velocity[0]
     nu = probe.phases[0].mu / probe.phases[0].rho0
-    t_end = probe.numerics.t_end
+    re = U * L / nu
+    table = [k for k in GHIA if abs(re / k - 1.0) < 0.01]
+    if not table:
+        ap.error(f"Re = U L / nu = {re:g}: Ghia's tables are for Re = {', '.join(map(str, GHIA))} (set phases.0.mu)")
+    G = GHIA[table[0]]
+    t_end = probe.numerics.t_end if args.t_end is None else args.t_end
     window = tuple(probe.probes[0].average) if probe.probes and probe.probes[0].average else (0.75 * t_end, t_end)
     if args.quick:
         t_end, window = 5.0, (4.0, 5.0)
@@ -63,8 +72,8 @@ def main(argv=None):
         variants.setdefault(label, []).append(setting)
     resolutions = [25] if args.quick else args.resolutions
     x0, y0 = probe.domain.min[0], probe.domain.min[1]
-    vertical = np.stack([np.full(len(GHIA_RE100["y"]), x0 + 0.5 * L), y0 + GHIA_RE100["y"] * L], axis=1)
-    horizontal = np.stack([x0 + GHIA_RE100["x"] * L, np.full(len(GHIA_RE100["x"]), y0 + 0.5 * L)], axis=1)
+    vertical = np.stack([np.full(len(G["y"]), x0 + 0.5 * L), y0 + G["y"] * L], axis=1)
+    horizontal = np.stack([x0 + G["x"] * L, np.full(len(G["x"]), y0 + 0.5 * L)], axis=1)
     dense = np.linspace(0.0, 1.0, 101)
     dense_v = np.stack([np.full(dense.size, x0 + 0.5 * L), y0 + dense * L], axis=1)
     dense_h = np.stack([x0 + dense * L, np.full(dense.size, y0 + 0.5 * L)], axis=1)
@@ -87,15 +96,16 @@ def main(argv=None):
                                    for pts in (vertical, horizontal, dense_v, dense_h)])
 
             C.log(args, f"{label}: L/dx = {n} ...")
-            overrides = [f"numerics.dx={dx!r}", f"numerics.t_end={t_end!r}", *extra, *C.runtime_overrides(args)]
+            overrides = [*args.overrides, f"numerics.dx={dx!r}", f"numerics.t_end={t_end!r}", *extra,
+                         *C.runtime_overrides(args)]
             summary, _ = C.run(CONFIG, overrides, observe)
             row = {"label": label, "extra": extra, "n": n, "L": L, "summary": summary, "frames": len(frames)}
             if frames:
                 mean = [np.mean([f[k] for f in frames], axis=0) for k in range(4)]
                 u = mean[0][:, 0]
                 v = mean[1][:, 1]
-                du = u[INSIDE] - GHIA_RE100["u"][INSIDE]
-                dv = v[INSIDE] - GHIA_RE100["v"][INSIDE]
+                du = u[INSIDE] - G["u"][INSIDE]
+                dv = v[INSIDE] - G["v"][INSIDE]
                 row.update(u=u, v=v, u_dense=mean[2][:, 0], v_dense=mean[3][:, 1],
                            err_u=float(np.abs(du).max()), err_v=float(np.abs(dv).max()),
                            rms=float(np.sqrt(np.mean(np.concatenate([du, dv]) ** 2))),
@@ -109,8 +119,8 @@ def main(argv=None):
                 C.log(args, f"  {summary['status']} at t = {summary['t']:g} s: no frame in the window")
 
     headers = ["run", "L/dx", *C.RUN_HEADERS, "frames averaged", "max abs(u - Ghia) / U", "max abs(v - Ghia) / U",
-               "RMS of both / U", "min u / U (Ghia -0.2109)", "min v / U (Ghia -0.2453)", "max v / U (Ghia 0.1753)",
-               "status"]
+               "RMS of both / U", f"min u / U (Ghia {G['u'].min():.4f})", f"min v / U (Ghia {G['v'].min():.4f})",
+               f"max v / U (Ghia {G['v'].max():.4f})", "status"]
     rows = []
     for r in results:
         nums = ["-"] * 6
@@ -119,7 +129,7 @@ def main(argv=None):
                                                                                                     "v_max")]
         rows.append([r["label"], str(r["n"]), *C.run_columns(r["summary"]), str(r["frames"]), *nums,
                      r["summary"]["status"]])
-    table = C.markdown_table(headers, rows)
+    md_table = C.markdown_table(headers, rows)
     order_rows = []
     for label in variants:
         runs = [r for r in results if r["label"] == label and "rms" in r]
@@ -127,10 +137,10 @@ def main(argv=None):
             order_rows.append([label, f"{c['n']} -> {f['n']}",
                                f"{math.log(c['rms'] / f['rms']) / math.log(f['n'] / c['n']):.2f}"])
     order_table = C.markdown_table(["run", "L/dx", "observed order of the RMS"], order_rows) if order_rows else ""
-    link = figure(args, results, window)
-    settings = "; ".join(f"{label}: " + (", ".join(f"`{e}`" for e in extra) or "the config as shipped")
-                         for label, extra in variants.items())
-    text = C.header("Lid-driven cavity at Re = 100 (Ghia, Ghia and Shin 1982)", started) + f"""
+    link = figure(args, results, window, G, table[0], args.section)
+    settings = "; ".join(f"{label}: " + (", ".join(f"`{e}`" for e in [*args.overrides, *extra])
+                                         or "the config as shipped") for label, extra in variants.items())
+    text = C.header(f"Lid-driven cavity at Re = {table[0]} (Ghia, Ghia and Shin 1982)", started) + f"""
 Scene `configs/{CONFIG}` (a square cavity of side L = {L:g} m, the lid sliding along x at U = {U:g} m/s, its
 particles staying put (`solids.0.velocity`); nu = {nu:g} m^2/s, so Re = U L / nu = {U * L / nu:g}; no gravity,
 no artificial viscosity) with dx = L/N, to t = {t_end:g} s. Settings: {settings}. At every output time in
@@ -140,43 +150,43 @@ two centre lines (u on x = L/2, v on y = L/2) by Shepard's normalised sum, sum_b
 the cavity (their tables' 17 less the two on the walls), in units of U; the extremes are those of the
 interpolated profiles on 101 points along each line (the figure leaves out the points within h of a wall).
 
-{table}
+{md_table}
 
 {order_table}
 
 ![Centre-line profiles]({link})
 
-{interpretation(results)}
+{interpretation(results, G)}
 """
-    C.publish(args, NAME, text, table)
+    C.publish(args, args.section, text, md_table)
 
 
-def interpretation(results) -> str:
+def interpretation(results, G) -> str:
     ok = [r for r in results if "rms" in r]
     if not ok:
         return "No run reached the averaging window."
     best = min(ok, key=lambda r: r["rms"])
     out = [f"The closest run is {best['label']} at L/dx = {best['n']}: RMS {best['rms']:.4f} U, largest deviation "
            f"{max(best['err_u'], best['err_v']):.4f} U; its least v and least u are "
-           f"{100 * (best['v_min'] / GHIA_RE100['v'].min() - 1):+.1f} and "
-           f"{100 * (best['u_min'] / GHIA_RE100['u'].min() - 1):+.1f} % off Ghia's (positive: a stronger vortex)."]
+           f"{100 * (best['v_min'] / G['v'].min() - 1):+.1f} and "
+           f"{100 * (best['u_min'] / G['u'].min() - 1):+.1f} % off Ghia's (positive: a stronger vortex)."]
     for r in ok:
         if r is not best:
             out.append(f"{r['label']} at L/dx = {r['n']}: RMS {r['rms']:.4f} U.")
     return " ".join(out)
 
 
-def figure(args, results, window) -> str:
+def figure(args, results, window, G, re, name) -> str:
     fig, (ax_u, ax_v) = plt.subplots(1, 2, figsize=(11, 4.6))
     dense = np.linspace(0.0, 1.0, 101)
     for k, r in enumerate(r for r in results if "rms" in r):
-        name = f"{r['label']}, L/dx = {r['n']}"
+        label = f"{r['label']}, L/dx = {r['n']}"
         # within h of a wall the support holds walls, whose velocity Shepard's sum leaves out: not drawn
         inside = (dense > r["summary"]["h"] / r["L"]) & (dense < 1.0 - r["summary"]["h"] / r["L"])
-        ax_u.plot(r["u_dense"][inside], dense[inside], "-", color=f"C{k}", lw=1.2, label=name)
-        ax_v.plot(dense[inside], r["v_dense"][inside], "-", color=f"C{k}", lw=1.2, label=name)
-    ax_u.plot(GHIA_RE100["u"], GHIA_RE100["y"], "ks", ms=4, mfc="none", label="Ghia et al. 1982")
-    ax_v.plot(GHIA_RE100["x"], GHIA_RE100["v"], "ks", ms=4, mfc="none", label="Ghia et al. 1982")
+        ax_u.plot(r["u_dense"][inside], dense[inside], "-", color=f"C{k}", lw=1.2, label=label)
+        ax_v.plot(dense[inside], r["v_dense"][inside], "-", color=f"C{k}", lw=1.2, label=label)
+    ax_u.plot(G["u"], G["y"], "ks", ms=4, mfc="none", label="Ghia et al. 1982")
+    ax_v.plot(G["x"], G["v"], "ks", ms=4, mfc="none", label="Ghia et al. 1982")
     ax_u.set_xlabel("u / U on x = L/2")
     ax_u.set_ylabel("y / L")
     ax_v.set_xlabel("x / L")
@@ -184,8 +194,8 @@ def figure(args, results, window) -> str:
     for ax in (ax_u, ax_v):
         ax.grid(alpha=0.3)
     ax_v.legend(fontsize=8, loc="center left", bbox_to_anchor=(1.01, 0.5))
-    fig.suptitle(f"Re = 100, mean over {window[0]:g} to {window[1]:g} s", fontsize=10)
-    return C.save_figure(fig, args, f"{NAME}_profiles.png")
+    fig.suptitle(f"Re = {re}, mean over {window[0]:g} to {window[1]:g} s", fontsize=10)
+    return C.save_figure(fig, args, f"{name}_profiles.png")
 
 
 if __name__ == "__main__":

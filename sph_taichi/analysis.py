@@ -169,20 +169,27 @@ def couette_two_layer(y, depth: float, mu_lower: float, mu_upper: float, L: floa
     return np.where(y < depth, tau * y / mu_lower, tau * depth / mu_lower + tau * (y - depth) / mu_upper)
 
 
-# Lid-driven square cavity at Re = U L / nu = 100: the velocity along the two centre lines of the
-# multigrid solution of Ghia, Ghia and Shin (1982), J. Comput. Phys. 48, 387-411, Tables I and II (129 x 129
-# grid), in units of the lid speed U and the side L: u along the vertical line x = L/2 at heights y, and v
+# Lid-driven square cavity: the velocity along the two centre lines of the multigrid solutions of Ghia, Ghia
+# and Shin (1982), J. Comput. Phys. 48, 387-411, Tables I and II (129 x 129 grid at Re = U L / nu = 100 and
+# 1000), in units of the lid speed U and the side L: u along the vertical line x = L/2 at heights y, and v
 # along the horizontal line y = L/2 at abscissae x.
-GHIA_RE100 = {
-    "y": np.array([1.0000, 0.9766, 0.9688, 0.9609, 0.9531, 0.8516, 0.7344, 0.6172, 0.5000, 0.4531, 0.2813,
-                   0.1719, 0.1016, 0.0703, 0.0625, 0.0547, 0.0000]),
-    "u": np.array([1.00000, 0.84123, 0.78871, 0.73722, 0.68717, 0.23151, 0.00332, -0.13641, -0.20581, -0.21090,
-                   -0.15662, -0.10150, -0.06434, -0.04775, -0.04192, -0.03717, 0.00000]),
-    "x": np.array([1.0000, 0.9688, 0.9609, 0.9531, 0.9453, 0.9063, 0.8594, 0.8047, 0.5000, 0.2344, 0.2266,
-                   0.1563, 0.0938, 0.0781, 0.0703, 0.0625, 0.0000]),
-    "v": np.array([0.00000, -0.05906, -0.07391, -0.08864, -0.10313, -0.16914, -0.22445, -0.24533, 0.05454,
-                   0.17527, 0.17507, 0.16077, 0.12317, 0.10890, 0.10091, 0.09233, 0.00000]),
+_GHIA_Y = np.array([1.0000, 0.9766, 0.9688, 0.9609, 0.9531, 0.8516, 0.7344, 0.6172, 0.5000, 0.4531, 0.2813,
+                    0.1719, 0.1016, 0.0703, 0.0625, 0.0547, 0.0000])
+_GHIA_X = np.array([1.0000, 0.9688, 0.9609, 0.9531, 0.9453, 0.9063, 0.8594, 0.8047, 0.5000, 0.2344, 0.2266,
+                    0.1563, 0.0938, 0.0781, 0.0703, 0.0625, 0.0000])
+GHIA = {
+    100: {"y": _GHIA_Y, "x": _GHIA_X,
+          "u": np.array([1.00000, 0.84123, 0.78871, 0.73722, 0.68717, 0.23151, 0.00332, -0.13641, -0.20581,
+                         -0.21090, -0.15662, -0.10150, -0.06434, -0.04775, -0.04192, -0.03717, 0.00000]),
+          "v": np.array([0.00000, -0.05906, -0.07391, -0.08864, -0.10313, -0.16914, -0.22445, -0.24533, 0.05454,
+                         0.17527, 0.17507, 0.16077, 0.12317, 0.10890, 0.10091, 0.09233, 0.00000])},
+    1000: {"y": _GHIA_Y, "x": _GHIA_X,
+           "u": np.array([1.00000, 0.65928, 0.57492, 0.51117, 0.46604, 0.33304, 0.18719, 0.05702, -0.06080,
+                          -0.10648, -0.27805, -0.38289, -0.29730, -0.22220, -0.20196, -0.18109, 0.00000]),
+           "v": np.array([0.00000, -0.21388, -0.27669, -0.33714, -0.39188, -0.51550, -0.42665, -0.31966, 0.02526,
+                          0.32235, 0.33075, 0.37095, 0.32627, 0.30353, 0.29012, 0.27485, 0.00000])},
 }
+GHIA_RE100 = GHIA[100]
 
 
 def shepard_velocity(x: np.ndarray, v: np.ndarray, volume: np.ndarray, points: np.ndarray, h: float,

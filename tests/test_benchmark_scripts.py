@@ -897,3 +897,18 @@ def test_validate_couette_two_phase_writes_its_section(tmp_path):
     row = next(line for line in out.splitlines() if line.startswith("| 20 |"))
     largest = float(row.split("|")[6].strip().rstrip(" %"))
     assert 0.0 < largest < 1.0, row  # 0.45 % of V0 at L/dx 20
+
+
+def test_validate_lid_driven_cavity_quick_writes_its_section_and_figure(tmp_path):
+    doc, images = tmp_path / "validation.md", tmp_path / "images"
+    out = run_script("scripts/validate_lid_driven_cavity.py", "--quick", "--quiet", "--section", "cavity_quick",
+                     "--doc", doc, "--images", images)
+    text = doc.read_text()
+    assert "<!-- cavity_quick:begin -->" in text and "Re = 100" in text and "configs/lid_driven_cavity.yaml" in text
+    assert (images / "cavity_quick_profiles.png").is_file()
+    row = next(line for line in out.splitlines() if line.startswith("| shipped | 25 |"))
+    rms = float(row.split("|")[10])
+    assert 0.0 < rms < 0.05, row  # 0.031 U at 25 across to t = 5 s
+    proc = subprocess.run([sys.executable, "scripts/validate_lid_driven_cavity.py", "--quick", "--no-doc", "--set",
+                           "phases.0.mu=0.002"], capture_output=True, text=True, cwd=ROOT, check=False)
+    assert proc.returncode == 2 and "Re = U L / nu = 500" in proc.stderr, proc.stderr
