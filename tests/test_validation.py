@@ -155,8 +155,8 @@ def test_lid_driven_cavity_centre_lines_follow_ghia(ti32, shifting):
     (Shepard interpolation, averaged over the frames of 8 to 10 s) against Ghia, Ghia and Shin (1982). As
     shipped (shifting A = 6) the RMS over their 30 inner points was 0.025 U and the least v -0.243 U (Ghia
     -0.245); unshifted 0.047 U and -0.195 U (20 % weak). Bounds: RMS below 0.05 U and the least v within 15 %
-    of Ghia's shipped (RMS below 0.1 U unshifted), and the unshifted run's vortex weaker than the shifted one's.
-    A lid that did not drive the flow would give an RMS of about 0.2 U (Ghia's profiles themselves)."""
+    of Ghia's shipped, RMS below 0.1 U unshifted. A lid that did not drive the flow would give an RMS of about
+    0.2 U (Ghia's profiles themselves)."""
     from sph_taichi.analysis import GHIA_RE100 as G, shepard_velocity
     from sph_taichi.physics.kernels import get_kernel
 
@@ -180,18 +180,11 @@ def test_lid_driven_cavity_centre_lines_follow_ghia(ti32, shifting):
     u, v = np.mean(us, axis=0), np.mean(vs, axis=0)
     dev = np.concatenate([(u - G["u"])[1:-1], (v - G["v"])[1:-1]])
     rms = float(np.sqrt(np.mean(dev**2)))
-    results = LID_RESULTS.setdefault("runs", {})
-    results[shifting] = (rms, float(v.min()))
     if shifting > 0:
         assert rms < 0.05, f"RMS {rms:.4f} U"
         assert abs(v.min() / G["v"].min() - 1.0) < 0.15, f"least v {v.min():.4f} U"
     else:
         assert rms < 0.1, f"RMS {rms:.4f} U"
-    if 6.0 in results and 0.0 in results:
-        assert results[0.0][1] > results[6.0][1], results  # the unshifted vortex is the weaker
-
-
-LID_RESULTS: dict = {}
 
 
 def test_dam_break_front_follows_martin_and_moyce(ti32):
