@@ -155,8 +155,8 @@ def test_lid_driven_cavity_centre_lines_follow_ghia(ti32, shifting):
     (Shepard interpolation, averaged over the frames of 8 to 10 s) against Ghia, Ghia and Shin (1982). As
     shipped (shifting A = 6) the RMS over their 30 inner points was 0.025 U and the least v -0.243 U (Ghia
     -0.245); unshifted 0.047 U and -0.195 U (20 % weak). Bounds: RMS below 0.05 U and the least v within 15 %
-    of Ghia's shipped, RMS below 0.1 U unshifted. A lid that did not drive the flow would give an RMS of about
-    0.2 U (Ghia's profiles themselves)."""
+    of Ghia's shipped, RMS below 0.1 U unshifted. A lid that did not drive the flow would give an RMS of 0.31 U
+    (that of Ghia's profiles themselves)."""
     from sph_taichi.analysis import GHIA_RE100 as G, shepard_velocity
     from sph_taichi.physics.kernels import get_kernel
 
