@@ -301,8 +301,9 @@ def rayleigh_taylor(runs: Path, images: Path, command: str) -> None:
             f"{summary['n_particles']:,} particles, dx = {sim.params.dx:g}), {summary['status']} to "
             f"t = {summary['t']:g} s in {summary['loop_s']:.0f} s. Interface at t = 1, 3 and 5 "
             "(heavy fluid blue, light fluid red): the rising bubble and the falling spikes roll up into the "
-            "mushroom shapes of the published SPH results (Cummins and Rudman 1999; Grenier et al. 2009); no table of positions "
-            "exists for this set-up, so the comparison is by eye.\n\n![Rayleigh-Taylor](images/rayleigh_taylor.png)\n")
+            "mushroom shapes of the published SPH results (Cummins and Rudman 1999; Grenier et al. 2009); no "
+            "table of positions exists for this set-up, so the comparison is by eye.\n\n"
+            "![Rayleigh-Taylor](images/rayleigh_taylor.png)\n")
     write_doc_section(ROOT / "docs" / "validation.md", "rayleigh_taylor", text, INTRO)
     print(text)
 
