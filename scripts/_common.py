@@ -77,6 +77,27 @@ def run(config: str, overrides: list[str], observe) -> tuple[dict, Simulation]:
     return summary, sim
 
 
+def parse_variants(ap, items, start: dict[str, list[str]] | None = None) -> dict[str, list[str]]:
+    """--variant items LABEL=KEY=VALUE as {label: [overrides]}, after ``start``: a label given more than once
+    collects all its overrides, LABEL= adds a run with none; anything else is an argument error."""
+    out = {k: list(v) for k, v in (start or {}).items()}
+    for item in items:
+        label, sep, override = item.partition("=")
+        if not sep or not label or (override and "=" not in override):
+            ap.error(f"--variant {item!r}: give LABEL=KEY=VALUE or LABEL=")
+        out.setdefault(label, []).extend([override] if override else [])
+    return out
+
+
+def sliding_speed(scene, config: str) -> float:
+    """The x speed of the one solid of a shipped scene that slides (solids[].velocity); exits naming the config
+    if it has none or several."""
+    sliding = [s for s in scene.solids if s.velocity is not None and any(s.velocity)]
+    if len(sliding) != 1:
+        raise SystemExit(f"configs/{config}: expected one sliding solid, found {len(sliding)}")
+    return sliding[0].velocity[0]
+
+
 def run_columns(summary: dict) -> list[str]:
     """Cost columns of a run, in table order: particles, steps, wall s, particle-steps/s."""
     return [str(summary["n_particles"]), str(summary["steps"]), f"{summary['loop_s']:.0f}",

@@ -38,7 +38,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "scripts"))
 
 import validate_stepped_channel as vsc  # noqa: E402
-from _common import plt  # noqa: E402
+from _common import parse_variants, plt  # noqa: E402
 from sph_taichi.analysis import write_doc_section  # noqa: E402
 
 SECTION = "stepped_channel_terminal"
@@ -73,13 +73,7 @@ def parse(argv=None):
         args.windows = []
     if not args.windows or not all(len(w) == 2 and 0 <= w[0] < w[1] <= args.t_end for w in args.windows):
         ap.error(f"--windows {raw!r}: give T0:T1 pairs with 0 <= T0 < T1 <= --t-end, comma-separated")
-    variants: dict[str, list[str]] = {}
-    for item in args.variant or default_variants(args.config):
-        label, sep, override = item.partition("=")
-        if not sep or not label:
-            ap.error(f"--variant {item!r}: give LABEL=KEY=VALUE or LABEL=")
-        variants.setdefault(label, []).extend([override] if override else [])
-    args.variants = variants
+    args.variants = parse_variants(ap, args.variant or default_variants(args.config))
     return args
 
 

@@ -24,10 +24,7 @@ from sph_taichi.analysis import couette_series, couette_two_layer, row_profile
 
 
 def _couette_scene(probe, L, nu):
-    sliding = [s for s in probe.solids if s.velocity is not None and any(s.velocity)]
-    if len(sliding) != 1:
-        raise SystemExit(f"configs/couette.yaml: expected one sliding plate, found {len(sliding)}")
-    V0 = sliding[0].velocity[0]
+    V0 = C.sliding_speed(probe, "couette.yaml")
     return (V0, f"(the plate at y = 0 at rest, the one at y = L = {L:g} m sliding along x at V0 = {V0:g} m/s from "
                 f"t = 0, its particles staying put (`solids.1.velocity`); nu = {nu:g} m^2/s, no body force, periodic "
                 f"along x, no artificial viscosity)", "divided by V0")
@@ -43,6 +40,10 @@ COUETTE = dict(
                 "slows only the start.")
 
 
+TWO_PHASE_LENGTH_KEYS = ("domain.max.0", "solids.0.size.0", "solids.1.size.0", "fluids.0.size.0",
+                         "fluids.1.size.0")
+
+
 def two_phase(argv=None):
     """configs/couette_two_phase.yaml (water under air, 1000:1) at several resolutions against the steady
     two-layer profile (analysis.couette_two_layer): the section couette_two_phase."""
@@ -55,7 +56,7 @@ def two_phase(argv=None):
     config = "couette_two_phase.yaml"
     probe = C.load_scene(C.CONFIGS / config)
     L = probe.domain.max[1] - probe.domain.min[1]
-    V0 = next(s.velocity[0] for s in probe.solids if s.velocity is not None and any(s.velocity))
+    V0 = C.sliding_speed(probe, config)
     water, air = probe.fluids
     depth = water.size[1]
     mu_w, mu_a = (next(p.mu for p in probe.phases if p.name == b.phase) for b in (water, air))
@@ -72,8 +73,7 @@ def two_phase(argv=None):
             last["profile"] = row_profile(snap["x"][fluid, 1].astype(np.float64),
                                           snap["v"][fluid, 0].astype(np.float64), sim.params.dx)
 
-        overrides = [f"numerics.dx={dx!r}", f"domain.max.0={length!r}", f"solids.0.size.0={length!r}",
-                     f"solids.1.size.0={length!r}", f"fluids.0.size.0={length!r}", f"fluids.1.size.0={length!r}",
+        overrides = [f"numerics.dx={dx!r}", *P.length_overrides(TWO_PHASE_LENGTH_KEYS, probe.domain.min[0], length),
                      *C.runtime_overrides(args)]
         C.log(args, f"L/dx = {n} ...")
         summary, _ = C.run(config, overrides, observe)

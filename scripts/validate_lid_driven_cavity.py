@@ -43,10 +43,7 @@ def main(argv=None):
 
     probe = C.load_scene(C.CONFIGS / CONFIG, args.overrides)
     L = probe.domain.max[0] - probe.domain.min[0]
-    lid = [s for s in probe.solids if s.velocity is not None and any(s.velocity)]
-    if len(lid) != 1:
-        ap.error(f"configs/{CONFIG}: expected one sliding lid, found {len(lid)}")
-    U = lid[0].velocity[0]
+    U = C.sliding_speed(probe, CONFIG)
     nu = probe.phases[0].mu / probe.phases[0].rho0
     re = U * L / nu
     table = [k for k in GHIA if abs(re / k - 1.0) < 0.01]
@@ -64,12 +61,7 @@ def main(argv=None):
             ap.error(f"--window {args.window!r}: give T0:T1 in seconds")
         if len(window) != 2 or not 0 <= window[0] < window[1] <= t_end:
             ap.error(f"--window {args.window!r}: give 0 <= T0 < T1 <= t_end = {t_end:g} s")
-    variants: dict[str, list[str]] = {"shipped": []}
-    for v in args.variant:
-        label, sep, setting = v.partition("=")
-        if not sep or "=" not in setting:
-            ap.error(f"--variant {v!r}: give LABEL=KEY=VALUE")
-        variants.setdefault(label, []).append(setting)
+    variants = C.parse_variants(ap, args.variant, {"shipped": []})
     resolutions = [25] if args.quick else args.resolutions
     x0, y0 = probe.domain.min[0], probe.domain.min[1]
     vertical = np.stack([np.full(len(G["y"]), x0 + 0.5 * L), y0 + G["y"] * L], axis=1)

@@ -96,8 +96,7 @@ def main(argv=None, flow=POISEUILLE):
 
         C.log(args, f"L/dx = {n}, h/dx = {h_over_dx:g} ...")
         overrides = [f"numerics.dx={dx!r}", f"numerics.h_over_dx={h_over_dx!r}",
-                     *[f"{key}={(x0 if key.startswith('domain.max') else 0.0) + length!r}"
-                       for key in flow["length_keys"]],
+                     *length_overrides(flow["length_keys"], x0, length),
                      f"output.interval={interval!r}", f"numerics.t_end={max(TAUS) * t_scale!r}",
                      *C.runtime_overrides(args)]
         if args.precision:
@@ -175,6 +174,12 @@ Observed order of convergence, log(e_coarse/e_fine)/log(N_fine/N_coarse), at h/d
 {interpretation(results, base, base_h, flow)}
 """
     C.publish(args, NAME, text, "\n\n".join(t for t in (text_table, order_table, table_table) if t))
+
+
+def length_overrides(keys, x0: float, length: float) -> list[str]:
+    """Overrides that make the periodic channel ``length`` long: the domain's end at x0 + length, and every
+    solid's and fluid block's size along x."""
+    return [f"{key}={(x0 if key.startswith('domain.max') else 0.0) + length!r}" for key in keys]
 
 
 def column(tau: float) -> str:

@@ -189,7 +189,6 @@ GHIA = {
            "v": np.array([0.00000, -0.21388, -0.27669, -0.33714, -0.39188, -0.51550, -0.42665, -0.31966, 0.02526,
                           0.32235, 0.33075, 0.37095, 0.32627, 0.30353, 0.29012, 0.27485, 0.00000])},
 }
-GHIA_RE100 = GHIA[100]
 
 
 def shepard_velocity(x: np.ndarray, v: np.ndarray, volume: np.ndarray, points: np.ndarray, h: float,

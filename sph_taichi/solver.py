@@ -964,6 +964,24 @@ class Solver:
                         self._wall_multi(i)
 
     @ti.func
+    def _wall_own_velocity(self, i):
+        """Wall particle i's own velocity u_w: that of its sliding solid (solids[].velocity; the particle stays
+        put), zero for a wall at rest. It is what the viscous terms see where no fluid is near."""
+        out = ti.Vector.zero(self.real, self.dim)
+        if ti.static(self.moving_walls):
+            out = self.state.v[i]
+        return out
+
+    @ti.func
+    def _no_slip_mirror(self, i, v_f):
+        """The velocity no-slip wall particle i shows the viscous terms, 2 u_w - v_f (Adami, Hu and Adams 2012),
+        v_f the fluid's velocity extrapolated to it; -v_f for a wall at rest."""
+        out = -v_f
+        if ti.static(self.moving_walls):
+            out = 2.0 * self.state.v[i] - v_f
+        return out
+
+    @ti.func
     def _wall_single(self, i):
         s = self.state
         P = self.prm[None]
@@ -971,18 +989,13 @@ class Solver:
         acc = ti.Struct(sw=0.0, sp=0.0, srr=zero, sv=zero, support2=P.support2, alpha=P.alpha, inv_h=P.inv_h)
         self.cells.for_each_neighbor(i, s.x[i], s.x, self._wall_task, acc)
         pw = P.p_b
-        vw = zero
-        if ti.static(self.moving_walls):
-            vw = s.v[i]  # a sliding wall's velocity u_w (its particles stay put)
+        vw = self._wall_own_velocity(i)
         if acc.sw > 0.0:
             pw = (acc.sp + P.gravity.dot(acc.srr)) / acc.sw
             if s.slip[i] == NO_SLIP:
-                if ti.static(self.moving_walls):
-                    vw = 2.0 * s.v[i] - acc.sv / acc.sw
-                else:
-                    vw = -acc.sv / acc.sw
+                vw = self._no_slip_mirror(i, acc.sv / acc.sw)
         s.p[i] = pw
-        s.v_ghost[i] = vw  # the no-slip mirror 2 u_w - v_f (walls at rest: u_w = 0)
+        s.v_ghost[i] = vw
         s.rho[i] = self.eos_rho(pw, self.ph[0].rho0, self.ph[0].B, self.ph[0].inv_gamma, P.p_b)
 
     @ti.func
@@ -1014,16 +1027,11 @@ class Solver:
                     srr[d] = acc.srr[k, d]
                     sv[d] = acc.sv[k, d]
             pw = P.p_b
-            vw = ti.Vector.zero(self.real, self.dim)
-            if ti.static(self.moving_walls):
-                vw = s.v[i]
+            vw = self._wall_own_velocity(i)
             if sw > 0.0:
                 pw = (sp + P.gravity.dot(srr)) / sw
                 if s.slip[i] == NO_SLIP:
-                    if ti.static(self.moving_walls):
-                        vw = 2.0 * s.v[i] - sv / sw
-                    else:
-                        vw = -sv / sw
+                    vw = self._no_slip_mirror(i, sv / sw)
             s.p_w[i][k] = pw
             s.rho_w[i][k] = self.eos_rho(pw, self.ph[k].rho0, self.ph[k].B, self.ph[k].inv_gamma, P.p_b)
             for d in ti.static(range(self.dim)):

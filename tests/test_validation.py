@@ -157,9 +157,10 @@ def test_lid_driven_cavity_centre_lines_follow_ghia(ti32, shifting):
     -0.245); unshifted 0.047 U and -0.195 U (20 % weak). Bounds: RMS below 0.05 U and the least v within 15 %
     of Ghia's shipped, RMS below 0.1 U unshifted. A lid that did not drive the flow would give an RMS of 0.31 U
     (that of Ghia's profiles themselves)."""
-    from sph_taichi.analysis import GHIA_RE100 as G, shepard_velocity
+    from sph_taichi.analysis import GHIA, shepard_velocity
     from sph_taichi.physics.kernels import get_kernel
 
+    G = GHIA[100]
     scene = load_scene(CONFIGS / "lid_driven_cavity.yaml", ["numerics.dx=0.04", "numerics.t_end=10",
                                                              f"numerics.shifting={shifting}", "probes=[]"])
     f = get_kernel("cubic_spline").f_np
