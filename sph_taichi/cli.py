@@ -57,8 +57,11 @@ def describe(params, counts: dict) -> list[str]:
     for ph in P.phases:
         lines.append(f"  phase {ph.name}: rho0 = {ph.rho0:g} kg/m^3, mu = {ph.mu:g} Pa s, gamma = {ph.gamma:g}, "
                      f"B = {ph.B:.4g} Pa, m = {ph.mass:.4g} kg, fluid particles {counts.get('fluid_' + ph.name, 0)}")
+    viscous = f"{P.dt_viscous:.3g} s"
+    if P.viscous_factor != 1.0:  # numerics.integrator verlet: its own margin for the viscous terms
+        viscous += f" (cfl_viscous {P.cfl_viscous:g} x {P.viscous_factor:.4g} for the {P.verlet_damping} leapfrog)"
     lines.append(f"  dt limits: acoustic {P.dt_acoustic:.3g} s, force {P.dt_force:.3g} s, viscous "
-                 f"{P.dt_viscous:.3g} s -> {P.dt_initial:.3g} s ({P.dt_governing} governs)")
+                 f"{viscous} -> {P.dt_initial:.3g} s ({P.dt_governing} governs)")
     sgs = "off"
     if P.sgs:
         sgs = f"on (Cs = {P.sgs_cs:g}"

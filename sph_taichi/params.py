@@ -12,6 +12,7 @@ import numpy as np
 from .config.loader import ConfigError
 from .config.schema import Scene
 from .neighbors import pair_once_cells_unsupported
+from .physics.integrators import viscous_step_factor
 from .physics.kernels import get_kernel, viscosity_coefficient
 
 ETA = 0.1  # the 0.01 h^2 regularisation of Eq. 9 is (ETA h)^2
@@ -93,6 +94,9 @@ class Params:
     isolated_share: float = 0.5
     wall_tension: bool = False     # numerics.wall_tension: wall pairs' pressures not floored at p_b
     sliding_walls: tuple = ()      # (label, velocity) of each solid that slides (solids[].velocity)
+    # the integrator's factor on cfl_viscous: the midpoint scheme's margin for a decaying viscous mode
+    # (physics/integrators.py; 1 for midpoint)
+    viscous_factor: float = 1.0
     air_refill: dict | None = None  # {"every": N steps, "phase": index, "lo": [...], "hi": [...]} or None
     air_prune: dict | None = None   # {"every": N steps, "phase": index, "beyond": distance in m} or None
 
@@ -159,6 +163,22 @@ def stages_of(scene: Scene) -> list[tuple[float, str]]:
     return [(0.0, "periodic" if scene.domain.periodic else "closed")]
 
 
+def integrator_viscous_factor(num, numax: float) -> float:
+    """The factor on numerics.cfl_viscous for numerics.integrator (physics/integrators.py): 1 for midpoint,
+    s* / 2 for verlet, s* the largest sigma dt at which its leapfrog keeps a decaying viscous mode from growing.
+    Refuses the centred leapfrog without the filter or Euler steps in a viscous fluid: it lets that mode grow
+    at any step."""
+    if num.integrator != "verlet":
+        return 1.0
+    factor = viscous_step_factor("verlet", num.verlet_damping, num.verlet_filter, num.verlet_steps)
+    if factor <= 0.0 and numax > 0.0:
+        raise ConfigError([f"numerics.verlet_filter: 0 with numerics.verlet_damping 'centred' and no "
+                           f"numerics.verlet_steps lets the leapfrog's odd-even mode of the viscous terms grow at "
+                           f"any step length (nu = {numax:.3g} m^2/s); set the filter above 0 (0.05 by default), "
+                           f"numerics.verlet_damping lagged or numerics.verlet_steps (got 0)"])
+    return factor
+
+
 def derive(scene: Scene, stage: str | None = None) -> Params:
     """The numbers of a run; ``stage`` (open, periodic, closed) defaults to the first stage."""
     stage = stage or stages_of(scene)[0][1]
@@ -195,7 +215,8 @@ def derive(scene: Scene, stage: str | None = None) -> Params:
     layers = num.wall_layers if num.wall_layers is not None else int(math.ceil(2.0 * h / dx - 1e-9))
     numax = max(p.nu for p in phases)
     vmax0 = max((math.sqrt(sum(v * v for v in b.velocity)) for b in scene.fluids if b.velocity), default=0.0)
-    lim = dt_limits(h, c0, vmax0, gmag, numax, num.cfl, num.cfl_force, num.cfl_viscous)
+    viscous_factor = integrator_viscous_factor(num, numax)
+    lim = dt_limits(h, c0, vmax0, gmag, numax, num.cfl, num.cfl_force, num.cfl_viscous * viscous_factor)
     periodic = {}
     for item in (scene.domain.periodic if stage != "open" else []):
         a = "xyz".index(item.axis)
@@ -248,7 +269,7 @@ def derive(scene: Scene, stage: str | None = None) -> Params:
                             if sd.velocity is not None and any(u != 0.0 for u in sd.velocity)),
         density_diffusion=num.density_diffusion,
         mass_modification=num.mass_modification, background_pressure=num.background_pressure,
-        cfl=num.cfl, cfl_force=num.cfl_force, cfl_viscous=num.cfl_viscous,
+        cfl=num.cfl, cfl_force=num.cfl_force, cfl_viscous=num.cfl_viscous, viscous_factor=viscous_factor,
         dt_acoustic=lim["acoustic"], dt_force=lim["force"], dt_viscous=lim["viscous"],
         t_end=num.t_end, output_interval=interval, precision=num.precision,
         domain_lo=tuple(lo), domain_hi=tuple(hi), periodic=periodic,
@@ -309,7 +330,7 @@ def verlet_unsupported(p: Params) -> str | None:
     for on, name in ((p.sgs, "numerics.sgs.enabled"), (p.wall_separation != "stretch", "numerics.wall_separation"),
                      (p.inflow is not None or p.outflow is not None, "boundaries.inflow / outflow"),
                      (p.shifting > 0.0, "numerics.shifting"), (p.wall_clearance > 0.0, "numerics.wall_clearance"),
-                     (p.wall_tension, "numerics.wall_tension"), (p.moving_walls, "solids[].velocity")):
+                     (p.wall_tension, "numerics.wall_tension")):
         if on:
             return f"{name} is not supported with it"
     return None

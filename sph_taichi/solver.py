@@ -1725,7 +1725,8 @@ class Solver:
     def next_dt(self) -> tuple[float, str]:
         P = self.params
         s = self.last_stats
-        lim = dt_limits(P.h, P.c0, s["vmax"], s["amax"], s["numax"], P.cfl, P.cfl_force, P.cfl_viscous)
+        lim = dt_limits(P.h, P.c0, s["vmax"], s["amax"], s["numax"], P.cfl, P.cfl_force,
+                        P.cfl_viscous * P.viscous_factor)
         # the continuity walk looks up midpoint pairs in the cells of x^{n+1}
         if not self.verlet:  # verlet's walk takes its pairs where they were binned
             lim["skin"] = 0.5 * self.skin / s["vmax"] if s["vmax"] > 0 else math.inf

@@ -146,10 +146,13 @@ def test_a_sliding_wall_that_would_move_through_the_fluid_exits_2(tmp_path, sett
     assert not out.exists()
 
 
-def test_the_verlet_integrator_refuses_a_sliding_wall(tmp_path):
-    code, _, stderr = run_cli(CONFIGS / "couette.yaml", "--check", "--set", "numerics.integrator=verlet")
+def test_the_unfiltered_centred_leapfrog_in_a_viscous_fluid_exits_2(tmp_path):
+    out = tmp_path / "run"
+    code, _, stderr = run_cli(CONFIGS / "couette.yaml", "--out", out, "--quiet", "--set", "numerics.integrator=verlet",
+                              "--set", "numerics.verlet_filter=0")
     assert code == 2 and "Traceback" not in stderr
-    assert "numerics.integrator" in stderr and "solids[].velocity is not supported" in stderr, stderr
+    assert "numerics.verlet_filter" in stderr and "grow at any step length" in stderr and "(got 0)" in stderr, stderr
+    assert not out.exists()
 
 
 def test_refill_max_fill_without_the_refill_exits_2(tmp_path):

@@ -11,13 +11,13 @@ from conftest import CONFIGS
 G = -9.81
 
 
-def lone_particle(integrator: str, **numerics):
+def lone_particle(integrator: str, mu: float = 1.0e-3, **numerics):
     """One water particle in an empty box: no neighbours, so its only acceleration is gravity."""
     return scene_from_dict({
         "dim": 2,
         "domain": {"min": [0, 0], "max": [1, 1]},
         "gravity": [0, G],
-        "phases": [{"name": "water", "rho0": 1000.0, "mu": 1.0e-3}],
+        "phases": [{"name": "water", "rho0": 1000.0, "mu": mu}],
         "fluids": [{"phase": "water", "min": [0.5, 0.5], "size": [0.01, 0.01], "velocity": [0.3, 0.2]}],
         "numerics": {"dx": 0.01, "t_end": 1.0, "u_ref": 1.0, "precision": "f64", "integrator": integrator,
                      **numerics},
@@ -26,7 +26,7 @@ def lone_particle(integrator: str, **numerics):
 
 @pytest.mark.parametrize("integrator, numerics", [
     ("midpoint", {}),
-    ("verlet", {"verlet_filter": 0.0}),
+    ("verlet", {"verlet_filter": 0.0, "mu": 0.0}),  # refused in a viscous fluid (see the viscous step tests)
     ("verlet", {"verlet_filter": 0.05}),
     ("verlet", {"verlet_filter": 0.05, "verlet_steps": 3}),
     ("verlet", {"verlet_filter": 0.05, "verlet_damping": "lagged"}),
@@ -226,3 +226,72 @@ def test_verlet_lagged_damping_advances_with_the_walk_befores_damping(ti64):
     v = st.v.to_numpy()[0].copy()
     solver.step(1e-3)
     np.testing.assert_allclose(st.v.to_numpy()[0], v + 1e-3 * (np.array([0.0, G]) + d_now), rtol=0, atol=1e-12)
+
+
+def _iterate_decay(s: float, integrator: str, damping: str = "centred", nu: float = 0.0, steps: int = 4000):
+    """The schemes step by step on dv/dt = -sigma v (s = sigma dt), written out apart from
+    physics/integrators.py's matrices: the largest |v| over the last 100 steps, from v = 1 and an Euler first
+    step."""
+    v, out = 1.0, []
+    if integrator == "midpoint":
+        a = -s * v
+        for _ in range(steps):
+            vh = v + 0.5 * a
+            a = -s * vh
+            v = vh + 0.5 * a
+            out.append(abs(v))
+        return max(out[-100:])
+    v_prev, v = v, v - s * v  # the Euler first step
+    d_old = s * v_prev
+    for _ in range(steps):
+        d = d_old if damping == "lagged" else s * v
+        d_old = s * v
+        v_new = v_prev - 2.0 * d
+        v_prev = v + nu * (v_new - 2.0 * v + v_prev)
+        v = v_new
+        out.append(abs(v))
+    return max(out[-100:])
+
+
+@pytest.mark.parametrize("integrator, damping, nu, closed_form", [
+    ("midpoint", "centred", 0.0, 2.0),
+    ("verlet", "centred", 0.05, 2 * 0.05 / 1.05),
+    ("verlet", "centred", 0.1, 2 * 0.1 / 1.1),
+    ("verlet", "lagged", 0.0, 1.0),
+    ("verlet", "lagged", 0.05, None),
+])
+def test_each_integrator_keeps_a_decaying_mode_up_to_its_limit(integrator, damping, nu, closed_form):
+    """physics/integrators.py's s* (the largest sigma dt at which a scheme keeps dv/dt = -sigma v from growing):
+    the closed forms where there are some (2 for midpoint, 2 nu / (1 + nu) for the filtered leapfrog, 1 for
+    the lagged damping unfiltered), and the schemes iterated by hand decay 2 % below s* and grow 2 % above."""
+    from sph_taichi.physics.integrators import decay_step_limit
+
+    limit = decay_step_limit(integrator, damping, nu)
+    if closed_form is not None:
+        assert limit == pytest.approx(closed_form, abs=1e-5)
+    assert _iterate_decay(0.98 * limit, integrator, damping, nu) < 1.0
+    assert _iterate_decay(1.02 * limit, integrator, damping, nu) > 2.0  # 11 after 4000 steps for the slowest
+
+
+def test_the_unfiltered_centred_leapfrog_lets_a_decaying_mode_grow_at_any_step():
+    from sph_taichi.physics.integrators import decay_step_limit
+
+    assert decay_step_limit("verlet", "centred", 0.0) == 0.0
+    assert _iterate_decay(1e-3, "verlet", "centred", 0.0, steps=20000) > 10.0  # grows as (1 + s) per step
+
+
+def test_verlet_steps_the_viscous_terms_at_the_midpoint_schemes_margin():
+    """The viscous step limit of verlet is numerics.cfl_viscous h^2 / nu times s* / 2 (s* of the damping
+    chosen): 0.0476 with the centred leapfrog and the filter 0.05, 0.475 with the lagged damping. Without it
+    the lagged Couette run of test_couette_profile_matches_the_series_solution failed at its 462nd step, and
+    configs/poiseuille.yaml with either damping within 0.05 s."""
+    from sph_taichi.params import derive
+
+    base = derive(load_scene(CONFIGS / "poiseuille.yaml"))
+    for damping, factor in (("centred", 2 * 0.05 / 1.05 / 2), ("lagged", 0.4751)):
+        P = derive(load_scene(CONFIGS / "poiseuille.yaml", ["numerics.integrator=verlet",
+                                                            f"numerics.verlet_damping={damping}"]))
+        assert P.viscous_factor == pytest.approx(factor, abs=2e-4)
+        assert P.dt_viscous == pytest.approx(base.dt_viscous * P.viscous_factor, rel=1e-12)
+        assert P.dt_governing == "viscous"
+    assert base.viscous_factor == 1.0

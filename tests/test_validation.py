@@ -75,6 +75,9 @@ COUETTE_VARIANTS = {
     # per phase (Solver._wall_multi)
     "gather, two phases": ["runtime.pair_walk=gather",
                            "phases=[{name: water, rho0: 1000.0, mu: 1.0e-3}, {name: air, rho0: 1.0, mu: 1.8e-5}]"],
+    # one walk per step (the pair-once terms), the walls left alone by its update; at cfl_viscous 0.125 without
+    # the integrator's factor of 0.475 it failed at step 462
+    "verlet, lagged damping": ["numerics.integrator=verlet", "numerics.verlet_damping=lagged"],
 }
 
 
@@ -102,8 +105,9 @@ def test_couette_profile_matches_the_series_solution(ti32, variant):
                 errors[tau] = np.abs(u - exact).max()
 
     sim = Simulation(scene)
-    assert sim.solver.moving_walls and sim.solver.pair_once == (variant == "pair walk once")
-    assert (sim.solver.n_phases > 1) == (variant != "pair walk once")
+    assert sim.solver.moving_walls and sim.solver.pair_once == (variant != "gather, two phases")
+    assert (sim.solver.n_phases > 1) == (variant == "gather, two phases")
+    assert sim.solver.verlet == variant.startswith("verlet")
     summary = sim.run(progress=False, observers=(observe,))
     assert summary["status"] == "ok"
     assert set(errors) == {0.045, 0.225, 1.0}

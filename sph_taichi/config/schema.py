@@ -420,12 +420,14 @@ class Numerics(Strict):
         "(docs/benchmarks.md, sections integrator_stability and verlet); no shipped config uses it. Only for 2D "
         "scenes with the pair-once walk (runtime.pair_walk auto on the CPU, or once) and without the sub-grid "
         "viscosity, density diffusion (unless numerics.verlet_damping is lagged), wall separation rules other "
-        "than stretch, inflow and outflow, particle shifting or the wall clearance.")
+        "than stretch, inflow and outflow, particle shifting or the wall clearance. Sliding walls (solids[].velocity) "
+        "run with it: the start-up Couette flow is as close to the series as with midpoint (tests/test_validation.py).")
     verlet_filter: float = Field(
         0.05, ge=0.0, le=0.5, description="With numerics.integrator verlet: nu of the Robert-Asselin filter, "
         "y^n + nu (y^{n+1} - 2 y^n + y^{n-1}) kept as the velocity and density of the step before, which damps "
         "the leapfrog's odd-even mode (a sound wave at omega dt = 0.6 by 1.1 % per step, slow motion hardly at "
-        "all); 0 turns it off. Not used otherwise.")
+        "all); 0 turns it off, which numerics.verlet_damping centred refuses in a viscous fluid unless "
+        "numerics.verlet_steps is set: the viscous terms' odd-even mode would grow at any step. Not used otherwise.")
     verlet_damping: Literal["centred", "lagged"] = Field(
         "centred", description="With numerics.integrator verlet: where the leapfrog takes its damping terms "
         "(the viscosity, the artificial viscosity and the density diffusion). centred: from the walk at n, "
@@ -451,7 +453,12 @@ class Numerics(Strict):
         "of the fluid along gravity (an error when gravity is zero).")
     cfl: float = Field(0.2, gt=0, le=1.0, description="Acoustic limit dt <= cfl h/(c0 + |v|max).")
     cfl_force: float = Field(0.25, gt=0, le=1.0, description="Force limit dt <= cfl_force sqrt(h/|a|max).")
-    cfl_viscous: float = Field(0.125, gt=0, le=1.0, description="Viscous limit dt <= cfl_viscous h^2/nu_max.")
+    cfl_viscous: float = Field(0.125, gt=0, le=1.0, description="Viscous limit dt <= cfl_viscous h^2/nu_max, for "
+        "numerics.integrator midpoint, which keeps a decaying viscous mode up to sigma dt = 2. verlet steps at "
+        "cfl_viscous s* / 2, s* its own limit (sph_taichi/physics/integrators.py): 0.048 of it with the centred "
+        "leapfrog and the filter 0.05 (s* = 2 nu / (1 + nu)), 0.475 with the lagged damping (s* = 0.95). Without "
+        "that factor configs/poiseuille.yaml failed within 0.05 s with either damping (docs/benchmarks.md, "
+        "section viscous_step).")
     t_end: float = Field(gt=0, description="[s] Simulated end time.")
     max_steps: Optional[int] = Field(None, ge=1, description="Stop after this many steps (null: no limit).")
     precision: Literal["f32", "f64"] = Field("f32", description="Floating-point precision of the fields.")
