@@ -15,9 +15,10 @@ Each scheme keeps the mode from growing only up to some s*:
 - an Euler step every numerics.verlet_steps steps between leapfrog steps: the cycle's map.
 
 The configured cfl_viscous is the midpoint scheme's; the others step at cfl_viscous s* / 2, which keeps the same
-margin. In configs/poiseuille.yaml (h/dx 1.5) the verlet runs bear this out: centred with the filter 0.05 ran
-at cfl_viscous 0.005 and failed at 0.01, lagged ran at 0.0625 and failed at 0.08, so 12.5 < C <= 16, where
-the factor's 0.048 and 0.475 of 0.125 give 0.0060 and 0.059 (docs/benchmarks.md, section viscous_step).
+margin. Runs of configs/poiseuille.yaml (h/dx 1.5) at effective values c bear this out (scripts/viscous_step.py,
+docs/benchmarks.md, section viscous_step): midpoint held at c = 0.16 and grew at 0.17, the centred leapfrog with
+the filter 0.05 held at 0.0075 and grew at 0.01, the lagged one held at 0.07 and grew at 0.08. One C in (11.9,
+12.5] explains all six.
 """
 from __future__ import annotations
 
