@@ -1,11 +1,13 @@
 """Command line: ``python -m sph_taichi CONFIG [options]`` runs a scene;
-``python -m sph_taichi render OUT [options]`` renders a finished run.
+``python -m sph_taichi render OUT [options]`` renders a finished run;
+``python -m sph_taichi resume OUT [--set KEY=VALUE]`` goes on from a run's checkpoint.
 
 Exit codes (contract.md): 0 success, 2 invalid config or arguments, 3 unstable, 1 other.
 """
 from __future__ import annotations
 
 import argparse
+import json
 import platform
 import sys
 import time
@@ -13,6 +15,7 @@ import traceback
 from pathlib import Path
 
 from . import __version__
+from .checkpoint import RESUMABLE
 from .config.loader import ConfigError, load_scene, scene_to_dict
 
 EXIT_OK, EXIT_ERROR, EXIT_CONFIG, EXIT_UNSTABLE = 0, 1, 2, 3
@@ -29,7 +32,8 @@ class _Parser(argparse.ArgumentParser):
 
 def run_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="python -m sph_taichi", description="Run an SPH scene described by a YAML file.",
-                epilog="Render a finished run with: python -m sph_taichi render OUT")
+                epilog="Render a finished run with: python -m sph_taichi render OUT; go on from a run's "
+                       "checkpoint with: python -m sph_taichi resume OUT")
     p.add_argument("config", help="scene YAML file")
     p.add_argument("--out", help="output folder (default runs/<config stem>/)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
@@ -131,15 +135,22 @@ def cmd_run(argv: list[str]) -> int:
     folder.write_summary({"status": "running", "started": started})
     _say(args.quiet, f"sph_taichi {__version__}: scene '{name}' on {rt['arch']} ({params.precision}) -> {out}")
     _say(args.quiet, "\n".join(describe(params, counts)))
+    return _run_and_report(args, str(args.config), scene, out, folder, started,
+                           lambda: Simulation(scene, params, particles), None)
+
+
+def _run_and_report(args, label: str, scene, out: Path, folder, started: str, make_sim, resume: dict | None) -> int:
+    """Build the simulation (``make_sim``), run it into ``folder``, write the summary, say how it ended and
+    render; the exit code. ``label`` names the run in messages (the config, or the folder of a resume)."""
     summary = {"status": "error", "started": started}
     try:
-        sim = Simulation(scene, params, particles)
+        sim = make_sim()
         summary["setup_s"] = sim.setup_s
         mode = "serial" if sim.solver.serial_light else "parallel"
         walk = "once" if sim.solver.pair_once else "gather"
         _say(args.quiet, f"  compiled and initialised in {sim.setup_s:.1f} s (light passes {mode}, "
                          f"momentum pairs {walk})")
-        summary = sim.run(folder, progress=not args.quiet)
+        summary = sim.run(folder, progress=not args.quiet, resume=resume)
     except BaseException as exc:
         summary.update({"status": "interrupted" if isinstance(exc, KeyboardInterrupt) else "error",
                         "message": f"{type(exc).__name__}: {exc}"})
@@ -148,18 +159,24 @@ def cmd_run(argv: list[str]) -> int:
     summary["started"] = started
     summary["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S")
     folder.write_summary(summary)
+    kept = scene.output.checkpoint and (out / "checkpoint.npz").is_file()
     if summary["status"] == "capacity":
-        print(f"{args.config}: {summary['message']}", file=sys.stderr)
+        print(f"{label}: {summary['message']}", file=sys.stderr)
         return EXIT_ERROR
     if summary["status"] == "interrupted":
-        print(f"{args.config}: {summary['message']}", file=sys.stderr)
+        print(f"{label}: {summary['message']}", file=sys.stderr)
+        if kept:
+            print(f"  go on with: python -m sph_taichi resume {out}", file=sys.stderr)
         return EXIT_ERROR
     # the render section renders what was saved, also the frames kept by an unstable run
     render = scene.render is not None and scene.render.enabled and scene.output.frames
     if summary["status"] == "unstable":
-        print(f"{args.config}: {summary['message']}", file=sys.stderr)
+        print(f"{label}: {summary['message']}", file=sys.stderr)
         print(f"  the run stopped; frames up to t = {summary['t']:.6g} s and unstable.vtp are in {out}",
               file=sys.stderr)
+        if kept:
+            print(f"  its checkpoint is the last output before: python -m sph_taichi resume {out} "
+                  f"--set numerics.cfl=... goes on from there", file=sys.stderr)
         if render:
             from .output.render import render_after_run
 
@@ -179,6 +196,100 @@ def cmd_run(argv: list[str]) -> int:
     return EXIT_OK
 
 
+def resume_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="python -m sph_taichi resume",
+                description="Go on with a run from the checkpoint.npz in its folder (written at every output "
+                            "time): after a crash or a Ctrl-C, after an unstable end (from the last output before "
+                            "it), or past its t_end.")
+    p.add_argument("out", help="the run's folder")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="change one of " + ", ".join(RESUMABLE) + " (repeatable)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    return p
+
+
+def _flat(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_flat(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+def _resumable(key: str) -> bool:
+    return any(key == r or key.startswith(r + ".") for r in RESUMABLE)
+
+
+def cmd_resume(argv: list[str]) -> int:
+    """``python -m sph_taichi resume OUT``: the run in OUT goes on from its checkpoint."""
+    from .checkpoint import read
+
+    args = resume_parser().parse_args(argv)
+    out = Path(args.out)
+    config = out / "config.yaml"
+    ck = out / "checkpoint.npz"
+    problems = [f"{o}: a resume can change only {', '.join(RESUMABLE)} (the rest is compiled in or held in the "
+                f"checkpoint)" for o in args.overrides if not _resumable(o.split("=", 1)[0].strip())]
+    if not config.is_file():
+        problems.append(f"{out}: no config.yaml, so not a run folder")
+    elif not ck.is_file():
+        problems.append(f"{out}: no checkpoint.npz to go on from (output.checkpoint is false, or the run stopped "
+                        f"before its first output)")
+    if problems:
+        raise ConfigError(problems)
+    scene = load_scene(config, list(args.overrides))
+    try:
+        meta, arrays = read(ck)
+    except ValueError as exc:
+        raise ConfigError([str(exc)]) from None
+    was, now = _flat(meta["config"]), _flat(scene_to_dict(load_scene(config)))
+    changed = sorted(k for k in set(was) | set(now) if was.get(k) != now.get(k) and not _resumable(k))
+    if changed:
+        raise ConfigError([f"{config}: {k} is {now.get(k)!r} here and {was.get(k)!r} in the checkpoint; a resume "
+                           f"takes the run's own config (change only {', '.join(RESUMABLE)} with --set)"
+                           for k in changed])
+    t, t_end = meta["solver"]["t"], scene.numerics.t_end
+    if t >= t_end * (1 - 1e-12):
+        raise ConfigError([f"numerics.t_end: the run is at t = {t:.6g} s already (t_end = {t_end:g}); give a "
+                           f"later one with --set numerics.t_end=... (got {t_end:g})"])
+    from .params import derive, stages_of
+
+    try:
+        params = derive(scene, stages_of(scene)[int(meta["stage_index"])][1])
+    except ConfigError as exc:
+        raise ConfigError([f"{config}: {p}" for p in exc.problems]) from None
+    from .runtime import init_taichi
+
+    rt = init_taichi(scene.runtime.arch, params.precision, scene.runtime.threads, scene.runtime.offline_cache,
+                     fast_math=scene.runtime.fast_math,
+                     advanced_optimization=scene.runtime.advanced_optimization)
+    from .output.run_folder import RunFolder
+    from .simulation import Simulation
+
+    try:  # built before the folder is touched: a checkpoint this build cannot take leaves the run as it was
+        sim = Simulation.from_checkpoint(scene, meta, arrays)
+    except ValueError as exc:
+        raise ConfigError([f"{ck}: {exc}"]) from None
+    del arrays
+    loop = meta["loop"]
+    folder = RunFolder(out, frames=scene.output.frames, compress=scene.output.compress,
+                       resume={"out_index": loop["out_index"], "entries": loop["entries"],
+                               "step": meta["solver"]["steps"]})
+    started = time.strftime("%Y-%m-%dT%H:%M:%S")
+    folder.write_config(scene_to_dict(scene))
+    at = {"t": t, "step": meta["solver"]["steps"], "overrides": list(args.overrides), "started": started}
+    info = json.loads((out / "params.json").read_text()) if (out / "params.json").is_file() else {}
+    info.update(params.to_dict())  # the step limits may have changed (numerics.cfl*)
+    info["resumes"] = info.get("resumes", []) + [at]
+    folder.write_params(info)
+    folder.write_summary({"status": "running", "started": started, "resumed_at": at})
+    _say(args.quiet, f"sph_taichi {__version__}: resuming {out} at t = {t:.6g} s (step {meta['solver']['steps']}) "
+                     f"to t_end = {t_end:g} s on {rt['arch']} ({params.precision})")
+    return _run_and_report(args, str(out), scene, out, folder, started, lambda: sim, loop)
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
@@ -186,6 +297,8 @@ def main(argv: list[str] | None = None) -> int:
             from .output.render import cmd_render
 
             return cmd_render(argv[1:])
+        if argv and argv[0] == "resume":
+            return cmd_resume(argv[1:])
         return cmd_run(argv)
     except (ConfigError, ArgumentError) as exc:
         for line in (exc.problems if isinstance(exc, ConfigError) else [str(exc)]):

@@ -3,6 +3,9 @@ the summary."""
 from __future__ import annotations
 
 import math
+import signal
+import sys
+import threading
 import time
 from typing import Callable
 
@@ -21,13 +24,16 @@ Observer = Callable[["Simulation", dict], None]
 
 
 class Simulation:
-    def __init__(self, scene: Scene, params: Params | None = None, particles: ParticleSet | None = None):
+    def __init__(self, scene: Scene, params: Params | None = None, particles: ParticleSet | None = None,
+                 stage_index: int = 0):
+        """A run of ``scene`` from its start, or from ``particles`` at stage ``stage_index`` (a resume: see
+        from_checkpoint)."""
         from .runtime import ensure_taichi
 
         self.scene = scene
         self.stages = stages_of(scene)
-        self.stage_index = 0
-        self.params = params or derive(scene, self.stages[0][1])
+        self.stage_index = stage_index
+        self.params = params or derive(scene, self.stages[stage_index][1])
         if self.params.integrator == "verlet":  # a later stage it cannot run is refused now, not at its switch
             for _, mode in self.stages[1:]:
                 derive(scene, mode)
@@ -36,6 +42,11 @@ class Simulation:
                       advanced_optimization=scene.runtime.advanced_optimization)
         particles = particles if particles is not None else build_particles(scene, self.params)
         self.n_initial = len(particles)
+        # the particle set a later stage's solver was built from (its field shapes follow from it): a checkpoint
+        # of that stage keeps it
+        self.stage_particles: dict[str, np.ndarray] = {}
+        if stage_index > 0:
+            self.stage_particles = _core_arrays(particles)
         self.masses = np.array([p.mass for p in self.params.phases])
         n_ph = len(self.params.phases)
         # counters of earlier stages (the solver's own restart at each stage)
@@ -147,6 +158,7 @@ class Simulation:
                                 kind=snap["kind"][keep], slip=snap["slip"][keep], id=snap["id"][keep])
         attach_geometry(particles, solids_of(self.scene, params), params)
         solver = Solver(params, particles)
+        self.stage_particles = _core_arrays(particles)
         solver.t, solver.steps = old.t, old.steps
         solver.next_id[None] = int(old.next_id[None])
         solver.initialise()
@@ -159,9 +171,33 @@ class Simulation:
                             "dropped_region_particles": dropped,
                             "fluid_before": n_before})
 
+    @classmethod
+    def from_checkpoint(cls, scene: Scene, meta: dict, arrays: dict) -> "Simulation":
+        """The run of a checkpoint (checkpoint.read) as it was at its output time, built for ``scene`` (the run's
+        own config, with at most the keys of checkpoint.RESUMABLE changed)."""
+        from . import checkpoint
+
+        k = int(meta["stage_index"])
+        params = derive(scene, stages_of(scene)[k][1])
+        particles = None
+        if k > 0:
+            built = checkpoint.built_particles(arrays)
+            if built is None:
+                raise ValueError("the checkpoint of a later stage lacks the particle set its solver was built from")
+            particles = ParticleSet(**{name: built[name] for name in _CORE})
+            attach_geometry(particles, solids_of(scene, params), params)
+        sim = cls(scene, params, particles, stage_index=k)
+        checkpoint.restore(sim, meta, arrays)
+        return sim
+
     # ------------------------------------------------------------------ loop
     def run(self, folder: RunFolder | None = None, progress: bool = True, observers: tuple[Observer, ...] = (),
-            t_end: float | None = None, max_steps: int | None = None) -> dict:
+            t_end: float | None = None, max_steps: int | None = None, resume: dict | None = None) -> dict:
+        """Step to t_end (or max_steps), with an output at t = 0 and at every output interval. ``resume``: the
+        time loop's state of a checkpoint (its meta["loop"]); the run goes on from there and writes no output
+        at its start. With a folder and output.checkpoint, checkpoint.npz follows every output. A first Ctrl-C
+        (SIGINT) stops the run after the current step with an output and a checkpoint (status "interrupted"),
+        a second one at once."""
         P = self.params
         t_end = P.t_end if t_end is None else t_end
         max_steps = max_steps or self.scene.numerics.max_steps
@@ -171,7 +207,10 @@ class Simulation:
             folder.open_diagnostics(columns)
         bar = _progress(t_end, progress)
         wall0 = time.perf_counter()
-        out_index = 0
+        out_index = int(resume["out_index"]) if resume else 0
+        entries = [tuple(e) for e in resume["entries"]] if resume else []  # the frames so far, for a checkpoint
+        self.resumes = (list(resume.get("resumes", [])) + [{"t": self.t, "step": self.steps}]) if resume else []
+        checkpoints = folder is not None and self.scene.output.checkpoint
         blocked_s = 0.0
         status, message, info = "ok", "", None
         self.particle_steps = 0
@@ -190,6 +229,7 @@ class Simulation:
                 if folder.frames is not None:
                     points, data = self.frame(snap)
                     folder.frames.put(out_index, self.t, points, data)
+                    entries.append((self.t, f"frames/frame_{out_index:05d}.vtp"))
             for obs in observers:
                 obs(self, snap)
             del snap
@@ -198,11 +238,29 @@ class Simulation:
             blocked_s += time.perf_counter() - tb
             return row
 
-        last_row = output()
-        next_out = interval
+        def save_checkpoint():
+            nonlocal blocked_s
+            if checkpoints:
+                from . import checkpoint
+
+                tb = time.perf_counter()
+                folder.write_checkpoint(checkpoint.collect(self, {
+                    "out_index": out_index, "next_out": next_out, "entries": [list(e) for e in entries],
+                    "resumes": self.resumes}))
+                blocked_s += time.perf_counter() - tb
+
         last_bar = wall0
+        next_out = float(resume["next_out"]) if resume else interval
+        last_row = {"t": self.t, "step": self.steps}  # a resumed run's output here was the checkpoint's
+        stop = _StopOnInterrupt()
         try:
+            if resume is None:
+                last_row = output()
+                save_checkpoint()
             while self.t < t_end * (1 - 1e-12) and (max_steps is None or self.steps < max_steps):
+                if stop.requested:
+                    status, message = "interrupted", f"interrupted at t = {self.t:.6g} s (step {self.steps})"
+                    break
                 next_stage = self.stages[self.stage_index + 1][0] if self.stage_index + 1 < len(self.stages) \
                     else math.inf
                 if self.t >= next_stage * (1 - 1e-12):
@@ -225,6 +283,7 @@ class Simulation:
                     last_row = output()
                     while next_out <= self.t * (1 + 1e-12):
                         next_out += interval
+                    save_checkpoint()
                 now = time.perf_counter()
                 if bar is not None and now - last_bar > 0.25:
                     bar.n = min(self.t, t_end)
@@ -234,6 +293,7 @@ class Simulation:
                     last_bar = now
             if abs(last_row["t"] - self.t) > 0 or last_row["step"] != self.steps:
                 last_row = output()
+                save_checkpoint()
         except Unstable as exc:
             status, message, info = "unstable", str(exc), exc.info
             if folder is not None:
@@ -248,6 +308,7 @@ class Simulation:
         except KeyboardInterrupt:
             status, message = "interrupted", f"interrupted at t = {self.t:.6g} s (step {self.steps})"
         finally:
+            stop.restore()
             if bar is not None:
                 bar.n = min(self.t, t_end)
                 bar.refresh()
@@ -290,6 +351,8 @@ class Simulation:
         }
         if self.events:
             out["stages"] = self.events
+        if getattr(self, "resumes", None):  # loop_s and the rates above are those since the last resume
+            out["resumed"] = self.resumes
         if self.open_regions:
             c = self.counters()
             out["flux"] = {ph.name: {"in": int(c["inflow"][k]) * ph.mass, "out": int(c["outflow"][k]) * ph.mass}
@@ -313,3 +376,33 @@ def _progress(total: float, enabled: bool):
 
     return tqdm(total=total, unit="s", unit_scale=False, dynamic_ncols=True,
                 bar_format="{l_bar}{bar}| t={n:.4f}/{total:.4g} s [{elapsed}<{remaining}] {postfix}")
+
+
+_CORE = ("x", "v", "rho", "phase", "kind", "slip", "id")
+
+
+def _core_arrays(particles: ParticleSet) -> dict[str, np.ndarray]:
+    return {name: np.asarray(getattr(particles, name)).copy() for name in _CORE}
+
+
+class _StopOnInterrupt:
+    """While a run steps in the main thread: a first SIGINT asks it to stop after the current step (with an
+    output and a checkpoint), a second raises KeyboardInterrupt at once."""
+
+    def __init__(self):
+        self.requested = False
+        self._old = None
+        if threading.current_thread() is threading.main_thread():
+            self._old = signal.signal(signal.SIGINT, self._on_interrupt)
+
+    def _on_interrupt(self, signum, frame):
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+        print("\nstopping after this step with an output and a checkpoint (Ctrl-C again to stop at once)",
+              file=sys.stderr, flush=True)
+
+    def restore(self):
+        if self._old is not None:
+            signal.signal(signal.SIGINT, self._old)
+            self._old = None

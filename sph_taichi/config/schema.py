@@ -479,6 +479,15 @@ class Output(Strict):
     frames: bool = Field(True, description="Write frames/*.vtp and series.pvd.")
     fields: list[OutputField] = Field(list(OUTPUT_FIELDS), min_length=1, description="Point arrays in frames.")
     compress: bool = Field(True, description="zlib-compress the VTP arrays.")
+    checkpoint: bool = Field(True, description="Write checkpoint.npz (the full solver state, replaced each time) at "
+                             "every output time and at the end, from which `python -m sph_taichi resume OUT` goes "
+                             "on: after a crash, a Ctrl-C (which stops after the current step and writes one), an "
+                             "unstable end (from the last output before it, e.g. with a smaller numerics.cfl) or to "
+                             "run a finished run further (a larger numerics.t_end). It holds every solver field at the "
+                             "capacity: 85 to 90 bytes per particle in the dam break. The first of a process "
+                             "compiles Taichi's copies out of the fields (0.6 to 0.7 s); later ones copy in 8 to 10 "
+                             "ms at 4k to 80k particles and are written behind the frames (docs/benchmarks.md, "
+                             "section checkpoint).")
 
 
 class Runtime(Strict):

@@ -27,11 +27,13 @@ def _clean(obj):
 class CsvLog:
     """Rows with a fixed header, flushed after each row."""
 
-    def __init__(self, path: Path, columns: list[str]):
+    def __init__(self, path: Path, columns: list[str], append: bool = False):
+        """``append``: go on writing a file with this header (a resumed run)."""
         self.columns = list(columns)
-        self._fh = open(path, "w", newline="")
+        self._fh = open(path, "a" if append else "w", newline="")
         self._w = csv.writer(self._fh)
-        self._w.writerow(self.columns)
+        if not append:
+            self._w.writerow(self.columns)
         self._fh.flush()
 
     def write(self, row: dict) -> None:

@@ -1,10 +1,13 @@
 """The run folder of contract.md: config.yaml, params.json, diagnostics.csv, frames/*.vtp,
-series.pvd and summary.json.
+series.pvd and summary.json, and checkpoint.npz (sph_taichi/checkpoint.py).
 
 Frames are written by a background thread (VTK's writer releases the GIL), so the solver
-only waits for the copy out of Taichi. summary.json says "running" until the run ends;
-a folder whose summary does not say "ok" is not a complete result.
+only waits for the copy out of Taichi; the checkpoint is written by the same thread after
+them. summary.json says "running" until the run ends; a folder whose summary does not say
+"ok" is not a complete result.
 """
+import csv
+import os
 import queue
 import shutil
 import threading
@@ -18,17 +21,18 @@ from .vtk import write_pvd, write_vtp
 
 STALE = ("config.yaml", "params.json", "diagnostics.csv", "series.pvd", "summary.json", "unstable.vtp")
 STALE_DIRS = ("frames", "probes")
+CHECKPOINT = "checkpoint.npz"
 
 
 class FrameWriter:
     """Writes frames in a worker thread; at most ``depth`` frames wait in memory."""
 
-    def __init__(self, folder: Path, compress: bool, depth: int = 2):
+    def __init__(self, folder: Path, compress: bool, depth: int = 2, entries=()):
         self.folder = folder
         self.frames_dir = folder / "frames"
         self.frames_dir.mkdir(parents=True, exist_ok=True)
         self.compress = compress
-        self.entries: list[tuple[float, str]] = []
+        self.entries: list[tuple[float, str]] = [tuple(e) for e in entries]  # those of a resumed run's frames
         self.write_s = 0.0
         self._q: queue.Queue = queue.Queue(maxsize=depth)
         self._error: BaseException | None = None
@@ -41,9 +45,11 @@ class FrameWriter:
             if item is None:
                 self._q.task_done()
                 return
-            index, t, points, data = item
             try:
-                if self._error is None:
+                if self._error is None and callable(item):  # a task queued behind the frames (a checkpoint)
+                    item()
+                elif self._error is None:
+                    index, t, points, data = item
                     t0 = time.perf_counter()
                     name = f"frame_{index:05d}.vtp"
                     write_vtp(self.frames_dir / name, points, data, self.compress)
@@ -60,6 +66,13 @@ class FrameWriter:
             raise RuntimeError(f"writing a frame failed: {self._error}") from self._error
         self._q.put((index, t, points, data))
 
+    def put_task(self, task) -> None:
+        """Run ``task()`` in the writer thread after the frames queued before it (so a checkpoint on disk
+        never names a frame that is not)."""
+        if self._error is not None:
+            raise RuntimeError(f"writing a frame failed: {self._error}") from self._error
+        self._q.put(task)
+
     def close(self) -> None:
         self._q.put(None)
         self._thread.join()
@@ -68,18 +81,57 @@ class FrameWriter:
 
 
 class RunFolder:
-    def __init__(self, path: Path, frames: bool = True, compress: bool = True):
+    def __init__(self, path: Path, frames: bool = True, compress: bool = True, resume: dict | None = None):
+        """A new run's folder (what an earlier run left there goes), or with ``resume`` (the checkpoint's
+        {"out_index", "entries", "step"}) the folder of a run going on from its checkpoint: the frames and the
+        diagnostics rows after it go, as do unstable.vtp and the renders, and the rest stays."""
         self.path = Path(path)
         self.path.mkdir(parents=True, exist_ok=True)
-        for name in STALE:
+        self.resume = resume
+        stale = STALE + (CHECKPOINT, CHECKPOINT + ".part") if resume is None else ("unstable.vtp", "series.pvd")
+        for name in stale:
             (self.path / name).unlink(missing_ok=True)
-        for name in STALE_DIRS:
-            shutil.rmtree(self.path / name, ignore_errors=True)
+        if resume is None:
+            for name in STALE_DIRS:
+                shutil.rmtree(self.path / name, ignore_errors=True)
+        else:
+            self._trim(resume)
         for pattern in ("animation.*", "still_t*.png"):
             for old in self.path.glob(pattern):
                 old.unlink()
-        self.frames = FrameWriter(self.path, compress) if frames else None
+        entries = resume["entries"] if resume is not None else ()
+        self.frames = FrameWriter(self.path, compress, entries=entries) if frames else None
+        if self.frames is not None and entries:
+            write_pvd(self.path / "series.pvd", self.frames.entries)
         self.diagnostics: CsvLog | None = None
+
+    def _trim(self, resume: dict) -> None:
+        """Drop what a run wrote after its checkpoint: later frames and diagnostics rows."""
+        keep = {rel for _, rel in resume["entries"]}
+        for f in (self.path / "frames").glob("frame_*.vtp"):
+            if f"frames/{f.name}" not in keep:
+                f.unlink()
+        diag = self.path / "diagnostics.csv"
+        if diag.is_file():
+            with open(diag, newline="") as fh:
+                rows = list(csv.reader(fh))
+            if rows:
+                col = rows[0].index("step")
+                tmp = diag.with_name(diag.name + ".part")
+                with open(tmp, "w", newline="") as fh:
+                    csv.writer(fh).writerows([rows[0]] + [r for r in rows[1:] if r and int(r[col]) <= resume["step"]])
+                os.replace(tmp, diag)
+
+    def write_checkpoint(self, arrays: dict) -> None:
+        """checkpoint.npz from the arrays of checkpoint.collect: in the frame writer's thread after the frames
+        before it, or here without frames."""
+        from ..checkpoint import write
+
+        path = self.path / CHECKPOINT
+        if self.frames is not None:
+            self.frames.put_task(lambda: write(path, arrays))
+        else:
+            write(path, arrays)
 
     def write_config(self, data: dict) -> None:
         (self.path / "config.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
@@ -91,7 +143,8 @@ class RunFolder:
         write_json(self.path / "summary.json", data)
 
     def open_diagnostics(self, columns: list[str]) -> None:
-        self.diagnostics = CsvLog(self.path / "diagnostics.csv", columns)
+        append = self.resume is not None and (self.path / "diagnostics.csv").is_file()
+        self.diagnostics = CsvLog(self.path / "diagnostics.csv", columns, append=append)
 
     def write_unstable(self, points, data, compress: bool = True) -> None:
         write_vtp(self.path / "unstable.vtp", points, data, compress)

@@ -1,0 +1,157 @@
+"""checkpoint.npz: everything a run needs to go on from an output time, bit for bit.
+
+A run writes it at every output time (output.checkpoint) and after its last step, replacing the one before;
+``python -m sph_taichi resume OUT`` continues from it. It holds every Taichi field of the solver (the particle
+state, the link cells, the counters and the parameters' struct: whatever a later step reads), the few numbers the
+solver keeps in Python (time, step count, the step before's length, the last step's maxima), the time loop's
+state (stage, output schedule, counters of earlier stages, step-limit counts), the probes' samples and sums,
+and for a run past its first stage the particle set that stage's solver was built from (field shapes, such as the
+capacity and the mixing length's raster, follow from it). A resumed run then takes the same steps as one that
+never stopped (tests/test_checkpoint.py compares them bit for bit).
+"""
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from .config.loader import scene_to_dict
+
+FORMAT = 1
+NAME = "checkpoint.npz"
+# the solver's state in Python attributes (everything else of it is set up from the params)
+SOLVER_ATTRS = ("t", "steps", "dt_prev", "added", "last_stats")
+# the run folder's keys that a resume may change: none of them is compiled in or held in a field
+RESUMABLE = ("numerics.t_end", "numerics.max_steps", "numerics.cfl", "numerics.cfl_force", "numerics.cfl_viscous",
+             "runtime.threads", "render")
+
+
+def _is_field(v) -> bool:
+    from taichi.lang.field import Field
+    from taichi.lang.struct import StructField
+
+    return isinstance(v, (Field, StructField))
+
+
+def solver_fields(solver) -> dict[str, object]:
+    """Every Taichi field reachable from the solver through its own objects (state, link cells, rasters), by a
+    dotted path, each once."""
+    out: dict[str, object] = {}
+    seen: set[int] = set()
+
+    def walk(obj, prefix: str, depth: int):
+        for name, v in vars(obj).items():
+            if _is_field(v):
+                if id(v) not in seen:
+                    seen.add(id(v))
+                    out[prefix + name] = v
+            elif depth < 3 and hasattr(v, "__dict__") and type(v).__module__.startswith("sph_taichi") \
+                    and name != "params":
+                walk(v, prefix + name + ".", depth + 1)
+
+    walk(solver, "", 0)
+    return out
+
+
+def _field_arrays(path: str, field) -> dict[str, np.ndarray]:
+    data = field.to_numpy()
+    if isinstance(data, dict):  # a struct field: one array per member
+        return {f"field/{path}/{k}": np.asarray(a) for k, a in data.items()}
+    return {f"field/{path}": np.asarray(data)}
+
+
+def collect(sim, loop: dict) -> dict[str, np.ndarray]:
+    """The arrays of a checkpoint of ``sim`` now, with the time loop's ``loop`` state (JSON-able)."""
+    solver = sim.solver
+    arrays: dict[str, np.ndarray] = {}
+    for path, field in solver_fields(solver).items():
+        arrays.update(_field_arrays(path, field))
+    meta = {
+        "format": FORMAT,
+        "config": scene_to_dict(sim.scene),
+        "stage_index": sim.stage_index,
+        "solver": {k: getattr(solver, k) for k in SOLVER_ATTRS},
+        "sim": {"limit_counts": sim.limit_counts, "dt": sim.dt, "limit": sim.limit, "events": sim.events,
+                "initial": sim.initial, "carried": {k: np.asarray(v).tolist() for k, v in sim._carried.items()}},
+        "loop": loop,
+    }
+    if sim.stage_index > 0:
+        for k, a in sim.stage_particles.items():
+            arrays[f"built/{k}"] = a
+    if sim.probes is not None:
+        for i, p in enumerate(sim.probes.probes):
+            arrays[f"probe/{i}/times"] = np.asarray(p.times, float)
+            arrays[f"probe/{i}/samples"] = (np.stack(p.samples) if p.samples
+                                            else np.zeros((0, len(p.points), p.sum.shape[1] + 1)))
+            for k in ("sum", "sum2", "sum_fluid", "count_fluid"):
+                arrays[f"probe/{i}/{k}"] = getattr(p, k)
+        meta["probes"] = [p.count for p in sim.probes.probes]
+    arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
+    return arrays
+
+
+def write(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    """Write atomically: a reader sees the old checkpoint or the new one, never part of one."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".part")
+    with open(tmp, "wb") as fh:
+        np.savez(fh, **arrays)
+    os.replace(tmp, path)
+
+
+def read(path: Path) -> tuple[dict, dict[str, np.ndarray]]:
+    """(meta, arrays) of a checkpoint file; ValueError if it is not one this version wrote."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+        meta = json.loads(arrays.pop("meta").tobytes().decode())
+    except (OSError, ValueError, KeyError) as exc:
+        raise ValueError(f"{path} is not a readable checkpoint ({exc})") from None
+    if meta.get("format") != FORMAT:
+        raise ValueError(f"{path} has checkpoint format {meta.get('format')}, this version reads {FORMAT}")
+    return meta, arrays
+
+
+def restore(sim, meta: dict, arrays: dict[str, np.ndarray]) -> None:
+    """Put a checkpoint's state into ``sim``, built for the same scene and stage."""
+    solver = sim.solver
+    fields = solver_fields(solver)
+    stored = {k.split("/")[1] for k in arrays if k.startswith("field/")}
+    if stored != set(fields):
+        missing, extra = sorted(set(fields) - stored), sorted(stored - set(fields))
+        raise ValueError(f"the checkpoint's fields do not match this build (missing {missing}, extra {extra})")
+    for path, field in fields.items():
+        data = field.to_numpy()
+        if isinstance(data, dict):
+            new = {k: arrays[f"field/{path}/{k}"] for k in data}
+            for k in data:
+                if np.shape(new[k]) != np.shape(data[k]):
+                    raise ValueError(f"field {path}.{k}: shape {np.shape(new[k])} in the checkpoint, "
+                                     f"{np.shape(data[k])} here")
+            field.from_numpy(new)
+        else:
+            new = arrays[f"field/{path}"]
+            if new.shape != data.shape:
+                raise ValueError(f"field {path}: shape {new.shape} in the checkpoint, {data.shape} here")
+            field.from_numpy(new)
+    for k, v in meta["solver"].items():
+        setattr(solver, k, v)
+    s = meta["sim"]
+    sim.limit_counts = dict(s["limit_counts"])
+    sim.dt, sim.limit, sim.events, sim.initial = s["dt"], s["limit"], list(s["events"]), dict(s["initial"])
+    sim._carried = {k: (np.asarray(v, int) if isinstance(v, list) else v) for k, v in s["carried"].items()}
+    if sim.probes is not None:
+        for i, p in enumerate(sim.probes.probes):
+            p.times = arrays[f"probe/{i}/times"].tolist()
+            p.samples = list(arrays[f"probe/{i}/samples"])
+            for k in ("sum", "sum2", "sum_fluid", "count_fluid"):
+                setattr(p, k, arrays[f"probe/{i}/{k}"].copy())
+            p.count = int(meta["probes"][i])
+
+
+def built_particles(arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray] | None:
+    """The particle set the checkpoint's stage was built from (None for the first stage)."""
+    keys = [k for k in arrays if k.startswith("built/")]
+    return {k.split("/", 1)[1]: arrays[k] for k in keys} or None

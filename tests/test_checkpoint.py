@@ -1,0 +1,202 @@
+"""checkpoint.npz and `python -m sph_taichi resume OUT`: a run that stops and goes on takes the same steps as one
+that never stopped, bit for bit; what a resume may not change is refused with exit 2."""
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import yaml
+
+from sph_taichi.output.vtk import read_pvd
+
+from conftest import CONFIGS, ROOT, run_cli
+
+DAM = ["--quiet", "--set", "numerics.dx=0.02", "--set", "output.interval=0.01", "--set", "render=null"]
+# the stepped channel switches from its open stage to the periodic one at t = 0.006 s, before the split at 0.01 s;
+# its probe samples every 2 steps and averages from the start; the air refill runs every 20 steps
+CHANNEL = ["--quiet", "--set", "numerics.dx=0.005", "--set", "output.interval=0.005", "--set", "render=null",
+           "--set", "boundaries.stages.1.t=0.006", "--set", "probes.0.every=2", "--set", "probes.0.average=[0.0,1.0]"]
+SCENES = {
+    "dam break": ("dam_break.yaml", DAM, 0.02, 0.04),
+    "dam break, verlet": ("dam_break.yaml", DAM + ["--set", "numerics.integrator=verlet",
+                                                   "--set", "numerics.link_cell_skin=0.05"], 0.02, 0.04),
+    "stepped channel, two stages and a probe": ("stepped_channel_d025.yaml", CHANNEL, 0.01, 0.02),
+}
+
+
+def checkpoint_arrays(folder):
+    with np.load(folder / "checkpoint.npz") as z:
+        arrays = {k: z[k] for k in z.files}
+    return json.loads(arrays.pop("meta").tobytes().decode()), arrays
+
+
+def diagnostics_rows(folder):
+    with open(folder / "diagnostics.csv", newline="") as fh:
+        rows = list(csv.reader(fh))
+    wall = rows[0].index("wall_s")
+    return [[v for i, v in enumerate(r) if i != wall] for r in rows]
+
+
+def assert_same_state(a, b):
+    """Every field of the two checkpoints equal bit for bit (the particle state, the link cells, the counters)."""
+    meta_a, fa = checkpoint_arrays(a)
+    meta_b, fb = checkpoint_arrays(b)
+    assert set(fa) == set(fb)
+    differ = [k for k in fa if fa[k].shape != fb[k].shape or not np.array_equal(fa[k], fb[k])]
+    assert not differ, differ
+    assert meta_a["solver"] == meta_b["solver"] and meta_a["stage_index"] == meta_b["stage_index"]
+    return meta_a, meta_b
+
+
+@pytest.mark.parametrize("scene", list(SCENES))
+def test_a_run_that_stops_and_resumes_takes_the_same_steps(tmp_path, scene):
+    """A run to t2 against the same run to t1 and then resumed to t2 (with what a crash after the checkpoint
+    leaves: a later frame and a later diagnostics row, which the resume drops): the same final state bit for bit,
+    the same diagnostics rows, frames and probe files. With a checkpoint that missed a field or a Python-side
+    number (the step before's length of verlet, the air added, a probe's sums, the stage's particle set) the
+    states part within a few steps."""
+    config, extra, t1, t2 = SCENES[scene]
+    straight, split = tmp_path / "straight", tmp_path / "split"
+    code, _, stderr = run_cli(CONFIGS / config, "--out", straight, *extra, "--set", f"numerics.t_end={t2}")
+    assert code == 0, stderr
+    code, _, stderr = run_cli(CONFIGS / config, "--out", split, *extra, "--set", f"numerics.t_end={t1}")
+    assert code == 0, stderr
+    (split / "frames" / "frame_00099.vtp").write_text("left by a run killed after its checkpoint")
+    with open(split / "diagnostics.csv", "a") as fh:
+        fh.write("99999" + ",0" * (len(diagnostics_rows(split)[0])) + "\n")
+    code, stdout, stderr = run_cli("resume", split, "--set", f"numerics.t_end={t2}", "--quiet")
+    assert code == 0, stderr
+    meta, _ = assert_same_state(straight, split)
+    assert abs(meta["solver"]["t"] - t2) < 1e-12
+    assert diagnostics_rows(straight) == diagnostics_rows(split)
+    assert [t for t, _ in read_pvd(straight / "series.pvd")] == [t for t, _ in read_pvd(split / "series.pvd")]
+    assert sorted(os.listdir(straight / "frames")) == sorted(os.listdir(split / "frames"))
+    if (straight / "probes").is_dir():
+        for name in sorted(os.listdir(straight / "probes")):
+            if name.endswith(".csv"):
+                assert (straight / "probes" / name).read_text() == (split / "probes" / name).read_text(), name
+    summary = json.loads((split / "summary.json").read_text())
+    assert summary["status"] == "ok" and summary["resumed"] == [{"t": t1, "step": summary["resumed"][0]["step"]}]
+    params = json.loads((split / "params.json").read_text())
+    assert params["resumes"][0]["overrides"] == [f"numerics.t_end={t2}"]
+    assert yaml.safe_load((split / "config.yaml").read_text())["numerics"]["t_end"] == t2
+
+
+def test_ctrl_c_stops_after_a_step_with_a_checkpoint_and_the_run_resumes(tmp_path):
+    """SIGINT once the run steps: exit 1, status interrupted, a last frame and a checkpoint at the step it stopped
+    after, and a message that says how to go on; the resumed run ends where an uninterrupted one does, bit for
+    bit (it has one frame more, the one at the interruption)."""
+    args = ["--set", "numerics.dx=0.01", "--set", "output.interval=0.05", "--set", "render=null",
+            "--set", "numerics.t_end=0.3"]
+    straight, stopped = tmp_path / "straight", tmp_path / "stopped"
+    code, _, stderr = run_cli(CONFIGS / "dam_break.yaml", "--out", straight, "--quiet", *args)
+    assert code == 0, stderr
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen([sys.executable, "-m", "sph_taichi", str(CONFIGS / "dam_break.yaml"), "--out",
+                             str(stopped), "--quiet", *args], cwd=ROOT, env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 300
+    while not (stopped / "checkpoint.npz").is_file() and time.monotonic() < deadline:  # the loop has started
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 1, err
+    assert "stopping after this step" in err and "interrupted at t =" in err and "Traceback" not in err
+    assert f"python -m sph_taichi resume {stopped}" in err
+    summary = json.loads((stopped / "summary.json").read_text())
+    assert summary["status"] == "interrupted" and 0 < summary["t"] < 0.3
+    meta, _ = checkpoint_arrays(stopped)
+    assert meta["solver"]["t"] == summary["t"] and meta["solver"]["steps"] == summary["steps"]
+    assert read_pvd(stopped / "series.pvd")[-1][0] == pytest.approx(summary["t"], rel=1e-9)
+    code, _, stderr = run_cli("resume", stopped, "--quiet")
+    assert code == 0, stderr
+    assert_same_state(straight, stopped)
+    assert len(read_pvd(stopped / "series.pvd")) == len(read_pvd(straight / "series.pvd")) + 1
+
+
+def test_an_unstable_run_resumes_from_its_last_good_output(tmp_path):
+    """The checkpoint of an unstable run is its last output before the guard fired, so the same run resumed from
+    it fails again at the same step on the same particle (test_cli's unstable scene); unstable.vtp is made anew."""
+    out = tmp_path / "run"
+    args = ["--set", "numerics.c0=0.3", "--set", "numerics.dx=0.01", "--set", "output.interval=0.01"]
+    code, _, stderr = run_cli(CONFIGS / "dam_break.yaml", "--out", out, "--quiet", *args)
+    assert code == 3, stderr
+    first = json.loads((out / "summary.json").read_text())
+    meta, _ = checkpoint_arrays(out)
+    assert meta["solver"]["t"] <= first["unstable"]["t"] and meta["solver"]["t"] == read_pvd(out / "series.pvd")[-1][0]
+    (out / "unstable.vtp").unlink()
+    code, _, stderr = run_cli("resume", out, "--quiet")
+    assert code == 3, stderr
+    assert "its checkpoint is the last output before" in stderr
+    again = json.loads((out / "summary.json").read_text())
+    assert again["unstable"] == first["unstable"] and again["steps"] == first["steps"]
+    assert (out / "unstable.vtp").is_file()
+
+
+@pytest.fixture(scope="module")
+def finished(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ckpt") / "run"
+    code, _, stderr = run_cli(CONFIGS / "dam_break.yaml", "--out", out, *DAM, "--set", "numerics.t_end=0.01")
+    assert code == 0, stderr
+    return out
+
+
+@pytest.mark.parametrize("setting, text", [
+    ("numerics.dx=0.01", "a resume can change only numerics.t_end"),
+    ("numerics.artificial_viscosity=0.1", "a resume can change only numerics.t_end"),
+    ("numerics.t_end=0.005", "the run is at t = 0.01 s already"),
+    ("numerics.cfl=2", "numerics.cfl"),
+])
+def test_a_resume_refuses_what_it_cannot_change(finished, setting, text):
+    code, _, stderr = run_cli("resume", finished, "--set", setting, "--quiet")
+    assert code == 2 and "Traceback" not in stderr
+    assert text in stderr, stderr
+    assert json.loads((finished / "summary.json").read_text())["status"] == "ok"  # the folder is left as it was
+
+
+def test_a_resume_refuses_an_edited_config_and_a_folder_without_checkpoint(finished, tmp_path):
+    code, _, stderr = run_cli("resume", finished, "--quiet")
+    assert code == 2 and "the run is at t = 0.01 s already" in stderr and "--set numerics.t_end" in stderr
+    edited = tmp_path / "edited"
+    edited.mkdir()
+    for name in ("config.yaml", "checkpoint.npz", "params.json", "summary.json"):
+        (edited / name).write_bytes((finished / name).read_bytes())
+    config = yaml.safe_load((edited / "config.yaml").read_text())
+    config["numerics"]["cfl"], config["numerics"]["c0_factor"] = 0.3, 12.0
+    (edited / "config.yaml").write_text(yaml.safe_dump(config))
+    code, _, stderr = run_cli("resume", edited, "--set", "numerics.t_end=0.02", "--quiet")
+    assert code == 2 and "numerics.c0_factor is 12.0 here and 10.0 in the checkpoint" in stderr, stderr
+    assert "numerics.cfl is" not in stderr  # a resume may change the CFL number
+    (edited / "config.yaml").write_bytes((finished / "config.yaml").read_bytes())
+    with np.load(finished / "checkpoint.npz") as z:  # one written by a build with other fields
+        np.savez(edited / "checkpoint.npz", **{k: z[k] for k in z.files if k != "field/state.rho"})
+    code, _, stderr = run_cli("resume", edited, "--set", "numerics.t_end=0.02", "--quiet")
+    assert code == 2 and "fields do not match this build (missing ['state.rho']" in stderr, stderr
+    assert json.loads((edited / "summary.json").read_text())["status"] == "ok"  # built before the folder is touched
+    (edited / "checkpoint.npz").write_bytes(b"not a checkpoint")
+    code, _, stderr = run_cli("resume", edited, "--set", "numerics.t_end=0.02", "--quiet")
+    assert code == 2 and "not a readable checkpoint" in stderr and "Traceback" not in stderr
+    none = tmp_path / "none"
+    code, _, stderr = run_cli(CONFIGS / "dam_break.yaml", "--out", none, *DAM, "--set", "numerics.t_end=0.01",
+                              "--set", "output.checkpoint=false")
+    assert code == 0 and not (none / "checkpoint.npz").exists()
+    code, _, stderr = run_cli("resume", none, "--set", "numerics.t_end=0.02", "--quiet")
+    assert code == 2 and "no checkpoint.npz" in stderr
+    code, _, stderr = run_cli("resume", tmp_path / "nothing_here", "--quiet")
+    assert code == 2 and "not a run folder" in stderr
+
+
+def test_a_new_run_in_the_folder_removes_the_old_checkpoint(finished, tmp_path):
+    out = tmp_path / "run"
+    for name in ("config.yaml", "checkpoint.npz"):
+        out.mkdir(exist_ok=True)
+        (out / name).write_bytes((finished / name).read_bytes())
+    code, _, stderr = run_cli(CONFIGS / "dam_break.yaml", "--out", out, *DAM, "--set", "numerics.max_steps=1",
+                              "--set", "output.checkpoint=false")
+    assert code == 0, stderr
+    assert not (out / "checkpoint.npz").exists()
