@@ -25,7 +25,7 @@ NAME = "checkpoint.npz"
 SOLVER_ATTRS = ("t", "steps", "dt_prev", "added", "last_stats")
 # the run folder's keys that a resume may change: none of them is compiled in or held in a field
 RESUMABLE = ("numerics.t_end", "numerics.max_steps", "numerics.cfl", "numerics.cfl_force", "numerics.cfl_viscous",
-             "runtime.threads", "render")
+             "output.interval", "runtime.threads", "render")
 
 
 def _is_field(v) -> bool:

@@ -222,6 +222,12 @@ def _resumable(key: str) -> bool:
     return any(key == r or key.startswith(r + ".") for r in RESUMABLE)
 
 
+def yaml_interval(config: Path):
+    import yaml
+
+    return ((yaml.safe_load(config.read_text()) or {}).get("output") or {}).get("interval")
+
+
 def cmd_resume(argv: list[str]) -> int:
     """``python -m sph_taichi resume OUT``: the run in OUT goes on from its checkpoint."""
     from .checkpoint import read
@@ -239,11 +245,15 @@ def cmd_resume(argv: list[str]) -> int:
                         f"before its first output)")
     if problems:
         raise ConfigError(problems)
-    scene = load_scene(config, list(args.overrides))
     try:
         meta, arrays = read(ck)
     except ValueError as exc:
         raise ConfigError([str(exc)]) from None
+    overrides = list(args.overrides)
+    if yaml_interval(config) is None and not any(o.split("=", 1)[0].strip() == "output.interval" for o in overrides):
+        # a null interval is t_end / 50: keep the run's own as t_end changes
+        overrides.append(f"output.interval={meta['loop']['interval']!r}")
+    scene = load_scene(config, overrides)
     was, now = _flat(meta["config"]), _flat(scene_to_dict(load_scene(config)))
     changed = sorted(k for k in set(was) | set(now) if was.get(k) != now.get(k) and not _resumable(k))
     if changed:
@@ -279,7 +289,7 @@ def cmd_resume(argv: list[str]) -> int:
                                "step": meta["solver"]["steps"]})
     started = time.strftime("%Y-%m-%dT%H:%M:%S")
     folder.write_config(scene_to_dict(scene))
-    at = {"t": t, "step": meta["solver"]["steps"], "overrides": list(args.overrides), "started": started}
+    at = {"t": t, "step": meta["solver"]["steps"], "overrides": overrides, "started": started}
     info = json.loads((out / "params.json").read_text()) if (out / "params.json").is_file() else {}
     info.update(params.to_dict())  # the step limits may have changed (numerics.cfl*)
     info["resumes"] = info.get("resumes", []) + [at]

@@ -245,12 +245,14 @@ class Simulation:
 
                 tb = time.perf_counter()
                 folder.write_checkpoint(checkpoint.collect(self, {
-                    "out_index": out_index, "next_out": next_out, "entries": [list(e) for e in entries],
-                    "resumes": self.resumes}))
+                    "out_index": out_index, "next_out": next_out, "interval": interval,
+                    "entries": [list(e) for e in entries], "resumes": self.resumes}))
                 blocked_s += time.perf_counter() - tb
 
         last_bar = wall0
-        next_out = float(resume["next_out"]) if resume else interval
+        next_out = interval
+        if resume:  # the checkpoint's schedule, or one from now at a changed interval
+            next_out = float(resume["next_out"]) if resume["interval"] == interval else self.t + interval
         last_row = {"t": self.t, "step": self.steps}  # a resumed run's output here was the checkpoint's
         stop = _StopOnInterrupt()
         try:

@@ -138,6 +138,30 @@ def test_an_unstable_run_resumes_from_its_last_good_output(tmp_path):
     assert (out / "unstable.vtp").is_file()
 
 
+def test_a_resume_may_change_the_output_interval_and_keeps_a_null_ones_own(tmp_path):
+    """A changed output.interval: the next output one new interval after the checkpoint; a null interval
+    (t_end / 50) stays the run's own as t_end grows."""
+    out = tmp_path / "run"
+    code, _, stderr = run_cli(CONFIGS / "dam_break.yaml", "--out", out, *DAM, "--set", "numerics.t_end=0.02")
+    assert code == 0, stderr
+    code, _, stderr = run_cli("resume", out, "--set", "numerics.t_end=0.04", "--set", "output.interval=0.005",
+                              "--quiet")
+    assert code == 0, stderr
+    times = [t for t, _ in read_pvd(out / "series.pvd")]
+    assert times == pytest.approx([0.0, 0.01, 0.02, 0.025, 0.03, 0.035, 0.04], abs=1e-12)
+    null = tmp_path / "null"
+    code, _, stderr = run_cli(CONFIGS / "dam_break.yaml", "--out", null, *DAM, "--set", "numerics.t_end=0.02",
+                              "--set", "output.interval=null", "--set", "numerics.max_steps=8")
+    assert code == 0, stderr
+    assert read_pvd(null / "series.pvd")[1][0] == pytest.approx(0.02 / 50)
+    code, _, stderr = run_cli("resume", null, "--set", "numerics.t_end=2.0", "--set", "numerics.max_steps=16",
+                              "--quiet")
+    assert code == 0, stderr
+    steps = np.diff([t for t, _ in read_pvd(null / "series.pvd")])
+    assert len(steps) > 3 and steps.max() < 0.02 / 50 * (1 + 1e-9)  # t_end / 50 would be 0.04 s now
+    assert yaml.safe_load((null / "config.yaml").read_text())["output"]["interval"] == pytest.approx(0.02 / 50)
+
+
 @pytest.fixture(scope="module")
 def finished(tmp_path_factory):
     out = tmp_path_factory.mktemp("ckpt") / "run"
