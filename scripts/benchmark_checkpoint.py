@@ -1,6 +1,6 @@
 """What output.checkpoint costs: the time and size of one checkpoint.npz, and a whole run with and without it.
 
-    python scripts/benchmark_checkpoint.py                 # 14k and 80k particles; the run to t = 0.1 s
+    python scripts/benchmark_checkpoint.py                 # 4k (the default dam break) and 80k particles
     python scripts/benchmark_checkpoint.py --sizes 0.004 --t-end 0.02 --no-doc
 
 For each spacing of the default dam break: the copy of every solver field out of Taichi (checkpoint.collect)

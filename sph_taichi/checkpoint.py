@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import __version__
 from .config.loader import scene_to_dict
 
 FORMAT = 1
@@ -62,14 +63,43 @@ def _field_arrays(path: str, field) -> dict[str, np.ndarray]:
     return {f"field/{path}": np.asarray(data)}
 
 
+PROBE_LOG = "checkpoint_probes"  # the probes' samples, appended at each checkpoint (one file per probe)
+
+
+def _probe_log(folder: Path, i: int) -> Path:
+    return Path(folder) / PROBE_LOG / f"probe_{i}.f8"
+
+
+def flush_probe_samples(sim, folder: Path) -> None:
+    """Append the probes' samples taken since the last checkpoint to their logs in ``folder`` (records of t and
+    the sampled values, float64): a checkpoint then names only how many there are, so its size does not grow
+    with the length of the run."""
+    if sim.probes is None:
+        return
+    for i, p in enumerate(sim.probes.probes):
+        new = p.samples[p.flushed:]
+        if not new:
+            continue
+        path = _probe_log(folder, i)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        records = np.concatenate([np.asarray(p.times[p.flushed:], float)[:, None],
+                                  np.stack(new).reshape(len(new), -1)], axis=1)
+        with open(path, "ab") as fh:
+            fh.write(records.astype("<f8").tobytes())
+        p.flushed = len(p.samples)
+
+
 def collect(sim, loop: dict) -> dict[str, np.ndarray]:
-    """The arrays of a checkpoint of ``sim`` now, with the time loop's ``loop`` state (JSON-able)."""
+    """The arrays of a checkpoint of ``sim`` now, with the time loop's ``loop`` state (JSON-able), each a copy
+    (the writer thread writes them while the run goes on). The probes' samples must be in their logs first
+    (flush_probe_samples)."""
     solver = sim.solver
     arrays: dict[str, np.ndarray] = {}
     for path, field in solver_fields(solver).items():
         arrays.update(_field_arrays(path, field))
     meta = {
         "format": FORMAT,
+        "sph_taichi": __version__,
         "config": scene_to_dict(sim.scene),
         "stage_index": sim.stage_index,
         "solver": {k: getattr(solver, k) for k in SOLVER_ATTRS},
@@ -82,12 +112,11 @@ def collect(sim, loop: dict) -> dict[str, np.ndarray]:
             arrays[f"built/{k}"] = a
     if sim.probes is not None:
         for i, p in enumerate(sim.probes.probes):
-            arrays[f"probe/{i}/times"] = np.asarray(p.times, float)
-            arrays[f"probe/{i}/samples"] = (np.stack(p.samples) if p.samples
-                                            else np.zeros((0, len(p.points), p.sum.shape[1] + 1)))
+            if p.flushed != len(p.samples):
+                raise RuntimeError(f"probe {p.spec.name}: samples not in the log before the checkpoint")
             for k in ("sum", "sum2", "sum_fluid", "count_fluid"):
-                arrays[f"probe/{i}/{k}"] = getattr(p, k)
-        meta["probes"] = [p.count for p in sim.probes.probes]
+                arrays[f"probe/{i}/{k}"] = getattr(p, k).copy()  # Probe.add adds to them in place
+        meta["probes"] = [{"count": p.count, "samples": len(p.samples)} for p in sim.probes.probes]
     arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
     return arrays
 
@@ -98,6 +127,8 @@ def write(path: Path, arrays: dict[str, np.ndarray]) -> None:
     tmp = path.with_name(path.name + ".part")
     with open(tmp, "wb") as fh:
         np.savez(fh, **arrays)
+        fh.flush()
+        os.fsync(fh.fileno())
     os.replace(tmp, path)
 
 
@@ -114,8 +145,9 @@ def read(path: Path) -> tuple[dict, dict[str, np.ndarray]]:
     return meta, arrays
 
 
-def restore(sim, meta: dict, arrays: dict[str, np.ndarray]) -> None:
-    """Put a checkpoint's state into ``sim``, built for the same scene and stage."""
+def restore(sim, meta: dict, arrays: dict[str, np.ndarray], folder: Path) -> None:
+    """Put a checkpoint's state into ``sim``, built for the same scene and stage; the probes' samples come from
+    their logs in ``folder``, cut back to the checkpoint's count (records appended after it go)."""
     solver = sim.solver
     fields = solver_fields(solver)
     stored = {k.split("/")[1] for k in arrays if k.startswith("field/")}
@@ -143,12 +175,25 @@ def restore(sim, meta: dict, arrays: dict[str, np.ndarray]) -> None:
     sim.dt, sim.limit, sim.events, sim.initial = s["dt"], s["limit"], list(s["events"]), dict(s["initial"])
     sim._carried = {k: (np.asarray(v, int) if isinstance(v, list) else v) for k, v in s["carried"].items()}
     if sim.probes is not None:
+        logs = []
         for i, p in enumerate(sim.probes.probes):
-            p.times = arrays[f"probe/{i}/times"].tolist()
-            p.samples = list(arrays[f"probe/{i}/samples"])
+            n = int(meta["probes"][i]["samples"])
+            width = 1 + len(p.points) * (p.dim + 3)  # t, then u, rho, sigma and sigma_wall at each point
+            path = _probe_log(folder, i)
+            records = np.fromfile(path, dtype="<f8") if path.is_file() else np.zeros(0)
+            if records.size < n * width:
+                raise ValueError(f"{path} holds {records.size // width} samples of probe {p.spec.name}, the "
+                                 f"checkpoint {n}")
+            logs.append((p, path, records[: n * width].reshape(n, width), n * width * 8))
+        for i, (p, path, records, size) in enumerate(logs):
+            p.times = records[:, 0].tolist()
+            p.samples = list(records[:, 1:].reshape(len(records), len(p.points), p.dim + 3))
+            p.flushed = len(p.samples)
+            if path.is_file():
+                os.truncate(path, size)
             for k in ("sum", "sum2", "sum_fluid", "count_fluid"):
                 setattr(p, k, arrays[f"probe/{i}/{k}"].copy())
-            p.count = int(meta["probes"][i])
+            p.count = int(meta["probes"][i]["count"])
 
 
 def built_particles(arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray] | None:

@@ -17,6 +17,7 @@ from pathlib import Path
 from . import __version__
 from .checkpoint import RESUMABLE
 from .config.loader import ConfigError, load_scene, scene_to_dict
+from .output.logs import write_json
 
 EXIT_OK, EXIT_ERROR, EXIT_CONFIG, EXIT_UNSTABLE = 0, 1, 2, 3
 
@@ -150,7 +151,7 @@ def _run_and_report(args, label: str, scene, out: Path, folder, started: str, ma
         walk = "once" if sim.solver.pair_once else "gather"
         _say(args.quiet, f"  compiled and initialised in {sim.setup_s:.1f} s (light passes {mode}, "
                          f"momentum pairs {walk})")
-        summary = sim.run(folder, progress=not args.quiet, resume=resume)
+        summary = sim.run(folder, progress=not args.quiet, resume=resume, graceful_interrupt=True)
     except BaseException as exc:
         summary.update({"status": "interrupted" if isinstance(exc, KeyboardInterrupt) else "error",
                         "message": f"{type(exc).__name__}: {exc}"})
@@ -222,12 +223,6 @@ def _resumable(key: str) -> bool:
     return any(key == r or key.startswith(r + ".") for r in RESUMABLE)
 
 
-def yaml_interval(config: Path):
-    import yaml
-
-    return ((yaml.safe_load(config.read_text()) or {}).get("output") or {}).get("interval")
-
-
 def cmd_resume(argv: list[str]) -> int:
     """``python -m sph_taichi resume OUT``: the run in OUT goes on from its checkpoint."""
     from .checkpoint import read
@@ -249,21 +244,26 @@ def cmd_resume(argv: list[str]) -> int:
         meta, arrays = read(ck)
     except ValueError as exc:
         raise ConfigError([str(exc)]) from None
+    own = load_scene(config)  # the run's config as its folder has it
     overrides = list(args.overrides)
-    if yaml_interval(config) is None and not any(o.split("=", 1)[0].strip() == "output.interval" for o in overrides):
+    if own.output.interval is None and not any(o.split("=", 1)[0].strip() == "output.interval" for o in overrides):
         # a null interval is t_end / 50: keep the run's own as t_end changes
         overrides.append(f"output.interval={meta['loop']['interval']!r}")
     scene = load_scene(config, overrides)
-    was, now = _flat(meta["config"]), _flat(scene_to_dict(load_scene(config)))
+    was, now = _flat(meta["config"]), _flat(scene_to_dict(own))
     changed = sorted(k for k in set(was) | set(now) if was.get(k) != now.get(k) and not _resumable(k))
     if changed:
         raise ConfigError([f"{config}: {k} is {now.get(k)!r} here and {was.get(k)!r} in the checkpoint; a resume "
                            f"takes the run's own config (change only {', '.join(RESUMABLE)} with --set)"
                            for k in changed])
-    t, t_end = meta["solver"]["t"], scene.numerics.t_end
+    t, t_end, steps = meta["solver"]["t"], scene.numerics.t_end, meta["solver"]["steps"]
     if t >= t_end * (1 - 1e-12):
         raise ConfigError([f"numerics.t_end: the run is at t = {t:.6g} s already (t_end = {t_end:g}); give a "
                            f"later one with --set numerics.t_end=... (got {t_end:g})"])
+    max_steps = scene.numerics.max_steps
+    if max_steps is not None and steps >= max_steps:
+        raise ConfigError([f"numerics.max_steps: the run has taken {steps} steps already (max_steps counts them "
+                           f"all); give more, or null, with --set numerics.max_steps=... (got {max_steps})"])
     from .params import derive, stages_of
 
     try:
@@ -279,23 +279,26 @@ def cmd_resume(argv: list[str]) -> int:
     from .simulation import Simulation
 
     try:  # built before the folder is touched: a checkpoint this build cannot take leaves the run as it was
-        sim = Simulation.from_checkpoint(scene, meta, arrays)
-    except ValueError as exc:
-        raise ConfigError([f"{ck}: {exc}"]) from None
+        sim = Simulation.from_checkpoint(scene, meta, arrays, out)
+    except (ValueError, KeyError, TypeError) as exc:
+        raise ConfigError([f"{ck}: this build cannot go on from it ({type(exc).__name__}: {exc})"]) from None
     del arrays
     loop = meta["loop"]
-    folder = RunFolder(out, frames=scene.output.frames, compress=scene.output.compress,
-                       resume={"out_index": loop["out_index"], "entries": loop["entries"],
-                               "step": meta["solver"]["steps"]})
     started = time.strftime("%Y-%m-%dT%H:%M:%S")
+    at = {"t": t, "step": steps, "overrides": overrides, "started": started, "backend": rt["arch"],
+          "threads": rt["threads"], "sph_taichi": __version__}
+    write_json(out / "summary.json", {"status": "running", "started": started, "resumed_at": at})  # first
+    folder = RunFolder(out, frames=scene.output.frames, compress=scene.output.compress,
+                       resume={"out_index": loop["out_index"], "entries": loop["entries"], "step": steps})
     folder.write_config(scene_to_dict(scene))
-    at = {"t": t, "step": meta["solver"]["steps"], "overrides": overrides, "started": started}
-    info = json.loads((out / "params.json").read_text()) if (out / "params.json").is_file() else {}
+    try:
+        info = json.loads((out / "params.json").read_text())
+    except (OSError, ValueError):
+        info = {}
     info.update(params.to_dict())  # the step limits may have changed (numerics.cfl*)
     info["resumes"] = info.get("resumes", []) + [at]
     folder.write_params(info)
-    folder.write_summary({"status": "running", "started": started, "resumed_at": at})
-    _say(args.quiet, f"sph_taichi {__version__}: resuming {out} at t = {t:.6g} s (step {meta['solver']['steps']}) "
+    _say(args.quiet, f"sph_taichi {__version__}: resuming {out} at t = {t:.6g} s (step {steps}) "
                      f"to t_end = {t_end:g} s on {rt['arch']} ({params.precision})")
     return _run_and_report(args, str(out), scene, out, folder, started, lambda: sim, loop)
 

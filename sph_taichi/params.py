@@ -166,16 +166,17 @@ def stages_of(scene: Scene) -> list[tuple[float, str]]:
 def integrator_viscous_factor(num, numax: float) -> float:
     """The factor on numerics.cfl_viscous for numerics.integrator (physics/integrators.py): 1 for midpoint,
     s* / 2 for verlet, s* the largest sigma dt at which its leapfrog keeps a decaying viscous mode from growing.
-    Refuses the centred leapfrog without the filter or Euler steps in a viscous fluid: it lets that mode grow
-    at any step."""
+    Refuses the centred leapfrog with too weak a filter in a viscous fluid: it lets that mode grow at any
+    step."""
     if num.integrator != "verlet":
         return 1.0
     factor = viscous_step_factor("verlet", num.verlet_damping, num.verlet_filter, num.verlet_steps)
     if factor <= 0.0 and numax > 0.0:
-        raise ConfigError([f"numerics.verlet_filter: 0 with numerics.verlet_damping 'centred' and no "
-                           f"numerics.verlet_steps lets the leapfrog's odd-even mode of the viscous terms grow at "
-                           f"any step length (nu = {numax:.3g} m^2/s); set the filter above 0 (0.05 by default), "
-                           f"numerics.verlet_damping lagged or numerics.verlet_steps (got 0)"])
+        raise ConfigError([f"numerics.verlet_filter: {num.verlet_filter:g} with numerics.verlet_damping "
+                           f"'centred' lets the leapfrog's odd-even mode of the viscous terms grow at any step "
+                           f"length (nu = {numax:.3g} m^2/s; Euler steps every numerics.verlet_steps only reset "
+                           f"it); set the filter higher (0.05 by default) or numerics.verlet_damping lagged "
+                           f"(got {num.verlet_filter:g})"])
     return factor
 
 

@@ -87,6 +87,7 @@ class Probe:
         self.rho_w, self.rho_a = rho_water, rho_air
         self.times: list[float] = []
         self.samples: list[np.ndarray] = []
+        self.flushed = 0  # of them, those in the checkpoint's log (checkpoint.flush_probe_samples)
         self.count = 0
         self.sum = np.zeros((n, dim + 2))         # u, rho, sigma_wall
         self.sum2 = np.zeros((n, dim, dim))       # u_i u_j

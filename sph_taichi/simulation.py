@@ -172,9 +172,9 @@ class Simulation:
                             "fluid_before": n_before})
 
     @classmethod
-    def from_checkpoint(cls, scene: Scene, meta: dict, arrays: dict) -> "Simulation":
-        """The run of a checkpoint (checkpoint.read) as it was at its output time, built for ``scene`` (the run's
-        own config, with at most the keys of checkpoint.RESUMABLE changed)."""
+    def from_checkpoint(cls, scene: Scene, meta: dict, arrays: dict, folder) -> "Simulation":
+        """The run of a checkpoint (checkpoint.read) in run folder ``folder`` as it was at its output time, built
+        for ``scene`` (the run's own config, with at most the keys of checkpoint.RESUMABLE changed)."""
         from . import checkpoint
 
         k = int(meta["stage_index"])
@@ -187,17 +187,18 @@ class Simulation:
             particles = ParticleSet(**{name: built[name] for name in _CORE})
             attach_geometry(particles, solids_of(scene, params), params)
         sim = cls(scene, params, particles, stage_index=k)
-        checkpoint.restore(sim, meta, arrays)
+        checkpoint.restore(sim, meta, arrays, folder)
         return sim
 
     # ------------------------------------------------------------------ loop
     def run(self, folder: RunFolder | None = None, progress: bool = True, observers: tuple[Observer, ...] = (),
-            t_end: float | None = None, max_steps: int | None = None, resume: dict | None = None) -> dict:
+            t_end: float | None = None, max_steps: int | None = None, resume: dict | None = None,
+            graceful_interrupt: bool = False) -> dict:
         """Step to t_end (or max_steps), with an output at t = 0 and at every output interval. ``resume``: the
         time loop's state of a checkpoint (its meta["loop"]); the run goes on from there and writes no output
-        at its start. With a folder and output.checkpoint, checkpoint.npz follows every output. A first Ctrl-C
-        (SIGINT) stops the run after the current step with an output and a checkpoint (status "interrupted"),
-        a second one at once."""
+        at its start. With a folder and output.checkpoint, checkpoint.npz follows every output. A Ctrl-C
+        (SIGINT) stops the run with status "interrupted"; with ``graceful_interrupt`` (the CLI) a first one
+        stops it after the current step with an output and a checkpoint, a second one at once."""
         P = self.params
         t_end = P.t_end if t_end is None else t_end
         max_steps = max_steps or self.scene.numerics.max_steps
@@ -244,6 +245,7 @@ class Simulation:
                 from . import checkpoint
 
                 tb = time.perf_counter()
+                checkpoint.flush_probe_samples(self, folder.path)
                 folder.write_checkpoint(checkpoint.collect(self, {
                     "out_index": out_index, "next_out": next_out, "interval": interval,
                     "entries": [list(e) for e in entries], "resumes": self.resumes}))
@@ -254,7 +256,7 @@ class Simulation:
         if resume:  # the checkpoint's schedule, or one from now at a changed interval
             next_out = float(resume["next_out"]) if resume["interval"] == interval else self.t + interval
         last_row = {"t": self.t, "step": self.steps}  # a resumed run's output here was the checkpoint's
-        stop = _StopOnInterrupt()
+        stop = _StopOnInterrupt(graceful_interrupt, "an output and a checkpoint" if checkpoints else "an output")
         try:
             if resume is None:
                 last_row = output()
@@ -388,23 +390,29 @@ def _core_arrays(particles: ParticleSet) -> dict[str, np.ndarray]:
 
 
 class _StopOnInterrupt:
-    """While a run steps in the main thread: a first SIGINT asks it to stop after the current step (with an
-    output and a checkpoint), a second raises KeyboardInterrupt at once."""
+    """While a run steps in the main thread (and ``enabled``): a first SIGINT asks it to stop after the current
+    step (with ``what``), a second raises KeyboardInterrupt at once. A SIGINT that the process ignores (a
+    background job) stays ignored."""
 
-    def __init__(self):
+    _UNSET = object()
+
+    def __init__(self, enabled: bool, what: str):
         self.requested = False
-        self._old = None
-        if threading.current_thread() is threading.main_thread():
+        self.what = what
+        self._old = self._UNSET
+        if enabled and threading.current_thread() is threading.main_thread() \
+                and signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
             self._old = signal.signal(signal.SIGINT, self._on_interrupt)
 
     def _on_interrupt(self, signum, frame):
         if self.requested:
             raise KeyboardInterrupt
         self.requested = True
-        print("\nstopping after this step with an output and a checkpoint (Ctrl-C again to stop at once)",
-              file=sys.stderr, flush=True)
+        print(f"\nstopping after this step with {self.what} (Ctrl-C again to stop at once)", file=sys.stderr,
+              flush=True)
 
     def restore(self):
-        if self._old is not None:
-            signal.signal(signal.SIGINT, self._old)
-            self._old = None
+        if self._old is not self._UNSET:
+            signal.signal(signal.SIGINT, self._old if self._old is not None else signal.default_int_handler)
+            self._old = self._UNSET
+

@@ -69,6 +69,10 @@ def test_a_run_that_stops_and_resumes_takes_the_same_steps(tmp_path, scene):
     (split / "frames" / "frame_00099.vtp").write_text("left by a run killed after its checkpoint")
     with open(split / "diagnostics.csv", "a") as fh:
         fh.write("99999" + ",0" * (len(diagnostics_rows(split)[0])) + "\n")
+        fh.write("3")  # a row cut short
+    for log in (split / "checkpoint_probes").glob("*.f8"):  # samples the checkpoint does not count
+        with open(log, "ab") as fh:
+            fh.write(np.full(32 * 6, 7.0).tobytes())
     code, stdout, stderr = run_cli("resume", split, "--set", f"numerics.t_end={t2}", "--quiet")
     assert code == 0, stderr
     meta, _ = assert_same_state(straight, split)
@@ -99,7 +103,8 @@ def test_ctrl_c_stops_after_a_step_with_a_checkpoint_and_the_run_resumes(tmp_pat
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     proc = subprocess.Popen([sys.executable, "-m", "sph_taichi", str(CONFIGS / "dam_break.yaml"), "--out",
                              str(stopped), "--quiet", *args], cwd=ROOT, env=env, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))  # not ignored
     deadline = time.monotonic() + 300
     while not (stopped / "checkpoint.npz").is_file() and time.monotonic() < deadline:  # the loop has started
         time.sleep(0.05)
@@ -162,6 +167,30 @@ def test_a_resume_may_change_the_output_interval_and_keeps_a_null_ones_own(tmp_p
     assert yaml.safe_load((null / "config.yaml").read_text())["output"]["interval"] == pytest.approx(0.02 / 50)
 
 
+def test_a_checkpoint_is_a_copy_that_later_steps_leave_alone(ti32):
+    """checkpoint.collect hands its arrays to the writer thread while the run goes on: the fields, the probes'
+    sums (which Probe.add adds to in place) and the stage's particle set must not change under it."""
+    from sph_taichi import checkpoint
+    from sph_taichi.config import load_scene
+    from sph_taichi.simulation import Simulation
+
+    scene = load_scene(CONFIGS / "lid_driven_cavity.yaml", ["numerics.dx=0.04", "probes.0.every=1",
+                                                            "probes.0.average=null", "numerics.t_end=0.05"])
+    sim = Simulation(scene)
+    sim.run(progress=False, max_steps=5)
+    sim.probes.sample(sim)  # a sample before the checkpoint
+    for p in sim.probes.probes:
+        p.flushed = len(p.samples)  # as after checkpoint.flush_probe_samples
+    arrays = checkpoint.collect(sim, {"out_index": 1, "next_out": 1.0, "interval": 1.0, "entries": []})
+    before = {k: v.copy() for k, v in arrays.items()}
+    assert any(k.startswith("probe/") for k in arrays)
+    for _ in range(3):
+        sim.solver.step(1e-3)
+        sim.probes.sample(sim)
+    changed = [k for k in arrays if not np.array_equal(arrays[k], before[k])]
+    assert not changed, changed
+
+
 @pytest.fixture(scope="module")
 def finished(tmp_path_factory):
     out = tmp_path_factory.mktemp("ckpt") / "run"
@@ -186,6 +215,9 @@ def test_a_resume_refuses_what_it_cannot_change(finished, setting, text):
 def test_a_resume_refuses_an_edited_config_and_a_folder_without_checkpoint(finished, tmp_path):
     code, _, stderr = run_cli("resume", finished, "--quiet")
     assert code == 2 and "the run is at t = 0.01 s already" in stderr and "--set numerics.t_end" in stderr
+    code, _, stderr = run_cli("resume", finished, "--set", "numerics.t_end=0.02", "--set", "numerics.max_steps=2",
+                              "--quiet")
+    assert code == 2 and "numerics.max_steps: the run has taken" in stderr and "(got 2)" in stderr, stderr
     edited = tmp_path / "edited"
     edited.mkdir()
     for name in ("config.yaml", "checkpoint.npz", "params.json", "summary.json"):
@@ -202,6 +234,10 @@ def test_a_resume_refuses_an_edited_config_and_a_folder_without_checkpoint(finis
     code, _, stderr = run_cli("resume", edited, "--set", "numerics.t_end=0.02", "--quiet")
     assert code == 2 and "fields do not match this build (missing ['state.rho']" in stderr, stderr
     assert json.loads((edited / "summary.json").read_text())["status"] == "ok"  # built before the folder is touched
+    (edited / "config.yaml").write_text("numerics: [1, 2\n")
+    code, _, stderr = run_cli("resume", edited, "--set", "numerics.t_end=0.02", "--quiet")
+    assert code == 2 and "not valid YAML" in stderr and "Traceback" not in stderr, stderr
+    (edited / "config.yaml").write_bytes((finished / "config.yaml").read_bytes())
     (edited / "checkpoint.npz").write_bytes(b"not a checkpoint")
     code, _, stderr = run_cli("resume", edited, "--set", "numerics.t_end=0.02", "--quiet")
     assert code == 2 and "not a readable checkpoint" in stderr and "Traceback" not in stderr

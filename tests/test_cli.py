@@ -153,6 +153,9 @@ def test_the_unfiltered_centred_leapfrog_in_a_viscous_fluid_exits_2(tmp_path):
     assert code == 2 and "Traceback" not in stderr
     assert "numerics.verlet_filter" in stderr and "grow at any step length" in stderr and "(got 0)" in stderr, stderr
     assert not out.exists()
+    code, _, stderr = run_cli(CONFIGS / "couette.yaml", "--check", "--set", "numerics.integrator=verlet",
+                              "--set", "numerics.verlet_filter=0", "--set", "numerics.verlet_steps=10")
+    assert code == 2 and "Euler steps every numerics.verlet_steps only reset it" in stderr, stderr
 
 
 def test_refill_max_fill_without_the_refill_exits_2(tmp_path):

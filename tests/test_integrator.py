@@ -295,3 +295,9 @@ def test_verlet_steps_the_viscous_terms_at_the_midpoint_schemes_margin():
         assert P.dt_viscous == pytest.approx(base.dt_viscous * P.viscous_factor, rel=1e-12)
         assert P.dt_governing == "viscous"
     assert base.viscous_factor == 1.0
+    # Euler steps every 40 reset a mode the leapfrog lets grow (the cycle alone would allow twice the step), so
+    # the leapfrog's own limit holds
+    from sph_taichi.physics.integrators import decay_step_limit, viscous_step_factor
+
+    assert decay_step_limit("verlet", "centred", 0.05, 40) > 2.0 * decay_step_limit("verlet", "centred", 0.05)
+    assert viscous_step_factor("verlet", "centred", 0.05, 40) == viscous_step_factor("verlet", "centred", 0.05)

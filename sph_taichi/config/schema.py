@@ -421,13 +421,16 @@ class Numerics(Strict):
         "scenes with the pair-once walk (runtime.pair_walk auto on the CPU, or once) and without the sub-grid "
         "viscosity, density diffusion (unless numerics.verlet_damping is lagged), wall separation rules other "
         "than stretch, inflow and outflow, particle shifting or the wall clearance. Sliding walls (solids[].velocity) "
-        "run with it: the start-up Couette flow is as close to the series as with midpoint (tests/test_validation.py).")
+        "run with it: the start-up Couette flow at 40 across is within 0.12 % of V0 of the series with the lagged "
+        "damping (tests/test_validation.py) and 0.10 % with the centred one (by hand, 119,600 steps against "
+        "12,000), as with midpoint.")
     verlet_filter: float = Field(
         0.05, ge=0.0, le=0.5, description="With numerics.integrator verlet: nu of the Robert-Asselin filter, "
         "y^n + nu (y^{n+1} - 2 y^n + y^{n-1}) kept as the velocity and density of the step before, which damps "
         "the leapfrog's odd-even mode (a sound wave at omega dt = 0.6 by 1.1 % per step, slow motion hardly at "
-        "all); 0 turns it off, which numerics.verlet_damping centred refuses in a viscous fluid unless "
-        "numerics.verlet_steps is set: the viscous terms' odd-even mode would grow at any step. Not used otherwise.")
+        "all); 0 turns it off, which numerics.verlet_damping centred refuses in a viscous fluid: the viscous "
+        "terms' odd-even mode would grow at any step, and Euler steps (numerics.verlet_steps) only reset it. Not "
+        "used otherwise.")
     verlet_damping: Literal["centred", "lagged"] = Field(
         "centred", description="With numerics.integrator verlet: where the leapfrog takes its damping terms "
         "(the viscosity, the artificial viscosity and the density diffusion). centred: from the walk at n, "
@@ -442,8 +445,8 @@ class Numerics(Strict):
         "ran with the density diffusion at CFL 0.6 and stopped later than centred at CFL 0.65 and 0.7, but it "
         "stopped there too (docs/benchmarks.md, section verlet). Not used otherwise.")
     verlet_steps: Optional[int] = Field(
-        None, ge=1, description="With numerics.integrator verlet: an Euler step every this many steps, the way "
-        "DualSPHysics ties the odd and even steps (its VerletSteps, 40 there); null: only the first step. An "
+        None, ge=1, le=1000, description="With numerics.integrator verlet: an Euler step every this many steps, "
+        "the way DualSPHysics ties the odd and even steps (its VerletSteps, 40 there); null: only the first step. An "
         "Euler step lets a sound wave grow: at CFL 0.6 with the filter off, an Euler step every 40 steps stopped the "
         "dam break at t = 0.43 s and every 10 at t = 0.098 s, where the filter alone ran to 1 s. Not used otherwise.")
     c0: Optional[float] = Field(None, gt=0, description="[m/s] Sound speed; null derives c0_factor * u_ref.")
@@ -484,10 +487,10 @@ class Output(Strict):
                              "on: after a crash, a Ctrl-C (which stops after the current step and writes one), an "
                              "unstable end (from the last output before it, e.g. with a smaller numerics.cfl) or to "
                              "run a finished run further (a larger numerics.t_end). It holds every solver field at the "
-                             "capacity: 85 to 90 bytes per particle in the dam break. The first of a process "
-                             "compiles Taichi's copies out of the fields (0.6 to 0.7 s); later ones copy in 8 to 10 "
-                             "ms at 4k to 80k particles and are written behind the frames (docs/benchmarks.md, "
-                             "section checkpoint).")
+                             "capacity: 85 to 90 bytes per particle in the dam break; the probes' samples are appended "
+                             "to checkpoint_probes/. The first of a process compiles Taichi's copies out of the "
+                             "fields (0.6 to 0.7 s); later ones copy in 7 to 9 ms at 4k to 80k particles and are "
+                             "written behind the frames (docs/benchmarks.md, section checkpoint).")
 
 
 class Runtime(Strict):

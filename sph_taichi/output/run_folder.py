@@ -16,11 +16,12 @@ from pathlib import Path
 
 import yaml
 
+from ..config.loader import ConfigError
 from .logs import CsvLog, write_json
 from .vtk import write_pvd, write_vtp
 
 STALE = ("config.yaml", "params.json", "diagnostics.csv", "series.pvd", "summary.json", "unstable.vtp")
-STALE_DIRS = ("frames", "probes")
+STALE_DIRS = ("frames", "probes", "checkpoint_probes")
 CHECKPOINT = "checkpoint.npz"
 
 
@@ -63,21 +64,21 @@ class FrameWriter:
 
     def put(self, index: int, t: float, points, data) -> None:
         if self._error is not None:
-            raise RuntimeError(f"writing a frame failed: {self._error}") from self._error
+            raise RuntimeError(f"writing a frame or the checkpoint failed: {self._error}") from self._error
         self._q.put((index, t, points, data))
 
     def put_task(self, task) -> None:
         """Run ``task()`` in the writer thread after the frames queued before it (so a checkpoint on disk
         never names a frame that is not)."""
         if self._error is not None:
-            raise RuntimeError(f"writing a frame failed: {self._error}") from self._error
+            raise RuntimeError(f"writing a frame or the checkpoint failed: {self._error}") from self._error
         self._q.put(task)
 
     def close(self) -> None:
         self._q.put(None)
         self._thread.join()
         if self._error is not None:
-            raise RuntimeError(f"writing a frame failed: {self._error}") from self._error
+            raise RuntimeError(f"writing a frame or the checkpoint failed: {self._error}") from self._error
 
 
 class RunFolder:
@@ -88,6 +89,7 @@ class RunFolder:
         self.path = Path(path)
         self.path.mkdir(parents=True, exist_ok=True)
         self.resume = resume
+        kept_rows = self._kept_diagnostics(resume["step"]) if resume is not None else None  # before any change
         stale = STALE + (CHECKPOINT, CHECKPOINT + ".part") if resume is None else ("unstable.vtp", "series.pvd")
         for name in stale:
             (self.path / name).unlink(missing_ok=True)
@@ -95,7 +97,7 @@ class RunFolder:
             for name in STALE_DIRS:
                 shutil.rmtree(self.path / name, ignore_errors=True)
         else:
-            self._trim(resume)
+            self._trim(resume, kept_rows)
         for pattern in ("animation.*", "still_t*.png"):
             for old in self.path.glob(pattern):
                 old.unlink()
@@ -105,22 +107,43 @@ class RunFolder:
             write_pvd(self.path / "series.pvd", self.frames.entries)
         self.diagnostics: CsvLog | None = None
 
-    def _trim(self, resume: dict) -> None:
+    def _kept_diagnostics(self, step: int) -> list[list[str]] | None:
+        """diagnostics.csv's header and its rows up to ``step`` (the checkpoint's); a row that is cut short or
+        has no step number (a crash while it was written) goes. ConfigError if the file has no step column."""
+        diag = self.path / "diagnostics.csv"
+        if not diag.is_file():
+            return None
+        with open(diag, newline="") as fh:
+            rows = list(csv.reader(fh))
+        if not rows:
+            return None
+        head = rows[0]
+        if "step" not in head:
+            raise ConfigError([f"{diag}: no step column in its header, so not this run's diagnostics"])
+        col = head.index("step")
+        kept = [head]
+        for r in rows[1:]:
+            if len(r) != len(head):
+                continue
+            try:
+                if int(r[col]) <= step:
+                    kept.append(r)
+            except ValueError:
+                continue
+        return kept
+
+    def _trim(self, resume: dict, kept_rows: list[list[str]] | None) -> None:
         """Drop what a run wrote after its checkpoint: later frames and diagnostics rows."""
         keep = {rel for _, rel in resume["entries"]}
         for f in (self.path / "frames").glob("frame_*.vtp"):
             if f"frames/{f.name}" not in keep:
                 f.unlink()
-        diag = self.path / "diagnostics.csv"
-        if diag.is_file():
-            with open(diag, newline="") as fh:
-                rows = list(csv.reader(fh))
-            if rows:
-                col = rows[0].index("step")
-                tmp = diag.with_name(diag.name + ".part")
-                with open(tmp, "w", newline="") as fh:
-                    csv.writer(fh).writerows([rows[0]] + [r for r in rows[1:] if r and int(r[col]) <= resume["step"]])
-                os.replace(tmp, diag)
+        if kept_rows is not None:
+            diag = self.path / "diagnostics.csv"
+            tmp = diag.with_name(diag.name + ".part")
+            with open(tmp, "w", newline="") as fh:
+                csv.writer(fh).writerows(kept_rows)
+            os.replace(tmp, diag)
 
     def write_checkpoint(self, arrays: dict) -> None:
         """checkpoint.npz from the arrays of checkpoint.collect: in the frame writer's thread after the frames

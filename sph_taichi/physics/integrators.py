@@ -12,7 +12,8 @@ Each scheme keeps the mode from growing only up to some s*:
   nu = 0.05;
 - verlet, damping lagged (the damping summed by the walk of the step before, a forward step over 2 dt):
   s* = 1 without the filter, 1 - nu to first order with it (0.950 at nu = 0.05);
-- an Euler step every numerics.verlet_steps steps between leapfrog steps: the cycle's map.
+- an Euler step every numerics.verlet_steps steps between leapfrog steps: the cycle's map, and the leapfrog's
+  own limit as well (viscous_step_factor takes the smaller).
 
 The configured cfl_viscous is the midpoint scheme's; the others step at cfl_viscous s* / 2, which keeps the same
 margin. Runs of configs/poiseuille.yaml (h/dx 1.5) at effective values c bear this out (scripts/viscous_step.py,
@@ -66,15 +67,16 @@ def decay_map(s: float, integrator: str, damping: str = "centred", nu: float = 0
     L = _map(leapfrog, n)
     if euler_every is None:
         return L, 1
-    M = _map(euler, n)
-    for _ in range(euler_every - 1):
-        M = L @ M
-    return M, euler_every
+    with np.errstate(over="ignore", invalid="ignore"):  # a map that overflows grows: decay_growth says so
+        return np.linalg.matrix_power(L, euler_every - 1) @ _map(euler, n), euler_every
 
 
 def decay_growth(s: float, *args, **kw) -> float:
-    """The largest growth per step of the decaying mode (the map's spectral radius over a cycle, to 1/steps)."""
+    """The largest growth per step of the decaying mode (the map's spectral radius over a cycle, to 1/steps;
+    inf where the cycle's map overflows)."""
     M, steps = decay_map(s, *args, **kw)
+    if not np.all(np.isfinite(M)):
+        return float("inf")
     return float(np.max(np.abs(np.linalg.eigvals(M)))) ** (1.0 / steps)
 
 
@@ -82,13 +84,18 @@ def decay_growth(s: float, *args, **kw) -> float:
 def decay_step_limit(integrator: str, damping: str = "centred", nu: float = 0.0,
                      euler_every: int | None = None, tol: float = 1e-9) -> float:
     """s*: the largest s = sigma dt below which the scheme keeps every decaying mode from growing (0 if it
-    grows at any step). Scanned on a grid of 0.001 up to 2.5, then bisected to 1e-6 at the first crossing."""
+    grows at any step, or already at s = 1e-6). Scanned on a grid of 0.001 up to 2.5, then bisected to a
+    millionth of the crossing."""
     args = (integrator, damping, nu, euler_every)
     last = 0.0
     for s in np.arange(0.001, 2.5, 0.001):
         if decay_growth(float(s), *args) > 1.0 + tol:
             lo, hi = last, float(s)
-            while hi - lo > 1e-6:
+            if lo == 0.0:  # below the grid's first point: at s = 1e-6 or not at all
+                if decay_growth(1e-6, *args) > 1.0 + tol:
+                    return 0.0
+                lo = 1e-6
+            while hi - lo > 1e-6 * hi:
                 mid = 0.5 * (lo + hi)
                 if decay_growth(mid, *args) > 1.0 + tol:
                     hi = mid
@@ -101,7 +108,13 @@ def decay_step_limit(integrator: str, damping: str = "centred", nu: float = 0.0,
 
 def viscous_step_factor(integrator: str, damping: str = "centred", nu: float = 0.0,
                         euler_every: int | None = None) -> float:
-    """The factor on numerics.cfl_viscous that gives this scheme the midpoint scheme's margin: s* / 2."""
+    """The factor on numerics.cfl_viscous that gives this scheme the midpoint scheme's margin: s* / 2. With Euler
+    steps every ``euler_every`` steps the leapfrog between them must keep the mode from growing too: a cycle
+    whose Euler step resets a mode that the leapfrog lets grow is bounded, but the mode may grow 36 to 114 times
+    within it (filter 0.05 and 0, 40 steps)."""
     if integrator == "midpoint":
         return 1.0
-    return decay_step_limit(integrator, damping, float(nu), euler_every) / MIDPOINT_DECAY_LIMIT
+    s_star = decay_step_limit(integrator, damping, float(nu))
+    if euler_every is not None:
+        s_star = min(s_star, decay_step_limit(integrator, damping, float(nu), euler_every))
+    return s_star / MIDPOINT_DECAY_LIMIT
