@@ -4,9 +4,10 @@ A run writes it at every output time (output.checkpoint) and after its last step
 ``python -m sph_taichi resume OUT`` continues from it. It holds every Taichi field of the solver (the particle
 state, the link cells, the counters and the parameters' struct: whatever a later step reads), the few numbers the
 solver keeps in Python (time, step count, the step before's length, the last step's maxima), the time loop's
-state (stage, output schedule, counters of earlier stages, step-limit counts), the probes' samples and sums,
-and for a run past its first stage the particle set that stage's solver was built from (field shapes, such as the
-capacity and the mixing length's raster, follow from it). A resumed run then takes the same steps as one that
+state (stage, output schedule, counters of earlier stages, step-limit counts), the probes' sums and how many
+samples their logs in checkpoint_probes/ hold (appended at each checkpoint), and for a run past its first stage
+the particle set that stage's solver was built from (field shapes, such as the capacity and the mixing length's
+raster, follow from it). A resumed run then takes the same steps as one that
 never stopped (tests/test_checkpoint.py compares them bit for bit).
 """
 from __future__ import annotations

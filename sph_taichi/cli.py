@@ -287,9 +287,15 @@ def cmd_resume(argv: list[str]) -> int:
     started = time.strftime("%Y-%m-%dT%H:%M:%S")
     at = {"t": t, "step": steps, "overrides": overrides, "started": started, "backend": rt["arch"],
           "threads": rt["threads"], "sph_taichi": __version__}
+    before = (out / "summary.json").read_bytes() if (out / "summary.json").is_file() else None
     write_json(out / "summary.json", {"status": "running", "started": started, "resumed_at": at})  # first
-    folder = RunFolder(out, frames=scene.output.frames, compress=scene.output.compress,
-                       resume={"out_index": loop["out_index"], "entries": loop["entries"], "step": steps})
+    try:
+        folder = RunFolder(out, frames=scene.output.frames, compress=scene.output.compress,
+                           resume={"out_index": loop["out_index"], "entries": loop["entries"], "step": steps})
+    except ConfigError:  # refused before it changed anything: the folder's own summary again
+        if before is not None:
+            (out / "summary.json").write_bytes(before)
+        raise
     folder.write_config(scene_to_dict(scene))
     try:
         info = json.loads((out / "params.json").read_text())

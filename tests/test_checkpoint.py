@@ -238,6 +238,11 @@ def test_a_resume_refuses_an_edited_config_and_a_folder_without_checkpoint(finis
     code, _, stderr = run_cli("resume", edited, "--set", "numerics.t_end=0.02", "--quiet")
     assert code == 2 and "not valid YAML" in stderr and "Traceback" not in stderr, stderr
     (edited / "config.yaml").write_bytes((finished / "config.yaml").read_bytes())
+    (edited / "checkpoint.npz").write_bytes((finished / "checkpoint.npz").read_bytes())
+    (edited / "diagnostics.csv").write_text("t,dt\n0,0\n")  # not this run's
+    code, _, stderr = run_cli("resume", edited, "--set", "numerics.t_end=0.02", "--quiet")
+    assert code == 2 and "no step column" in stderr and "Traceback" not in stderr, stderr
+    assert json.loads((edited / "summary.json").read_text())["status"] == "ok"  # the folder's own summary again
     (edited / "checkpoint.npz").write_bytes(b"not a checkpoint")
     code, _, stderr = run_cli("resume", edited, "--set", "numerics.t_end=0.02", "--quiet")
     assert code == 2 and "not a readable checkpoint" in stderr and "Traceback" not in stderr
