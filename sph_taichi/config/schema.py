@@ -489,8 +489,9 @@ class Output(Strict):
                              "run a finished run further (a larger numerics.t_end). It holds every solver field at the "
                              "capacity: 85 to 90 bytes per particle in the dam break; the probes' samples are appended "
                              "to checkpoint_probes/. The first of a process compiles Taichi's copies out of the "
-                             "fields (0.6 to 0.7 s); later ones copy in 7 to 9 ms at 4k to 80k particles and are "
-                             "written behind the frames (docs/benchmarks.md, section checkpoint).")
+                             "fields (0.6 s with the kernel cache filled, 3.3 s without); later ones copy in 6 to 8 "
+                             "ms at 4k to 80k particles and are written behind the frames (docs/benchmarks.md, "
+                             "section checkpoint).")
 
 
 class Runtime(Strict):
