@@ -110,8 +110,8 @@ def viscous_step_factor(integrator: str, damping: str = "centred", nu: float = 0
                         euler_every: int | None = None) -> float:
     """The factor on numerics.cfl_viscous that gives this scheme the midpoint scheme's margin: s* / 2. With Euler
     steps every ``euler_every`` steps the leapfrog between them must keep the mode from growing too: a cycle
-    whose Euler step resets a mode that the leapfrog lets grow is bounded, but the mode may grow 36 to 114 times
-    within it (filter 0.05 and 0, 40 steps)."""
+    whose Euler step resets a mode that the leapfrog lets grow is bounded, but the mode may grow 40 and 130 times
+    within it (the leapfrog's map over up to 40 steps at 0.9 of the cycle's limit, filter 0.05 and 0)."""
     if integrator == "midpoint":
         return 1.0
     s_star = decay_step_limit(integrator, damping, float(nu))
