@@ -34,11 +34,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from sph_taichi.analysis import write_doc_section  # noqa: E402
-
-
-def _matrix(step, n: int) -> np.ndarray:
-    """The linear map of ``step`` (a function of an n-vector state) as a matrix."""
-    return np.array([step(e) for e in np.eye(n)]).T
+from sph_taichi.physics.integrators import linear_map  # noqa: E402
 
 
 def midpoint(y: float, zeta: float) -> np.ndarray:
@@ -49,7 +45,7 @@ def midpoint(y: float, zeta: float) -> np.ndarray:
         rho1 = rho - y * vh
         A1 = y * rho1 - zeta * y * vh  # the damping acts on the velocity it sees, the half-step one
         return [rho1, vh + A1 / 2, A1]
-    return _matrix(step, 3)
+    return linear_map(step, 3)
 
 
 def leapfrog_euler(y: float, zeta: float, every: int) -> np.ndarray:
@@ -61,8 +57,8 @@ def leapfrog_euler(y: float, zeta: float, every: int) -> np.ndarray:
     def euler(s):
         r, v, _, _ = s
         return [r - y * v, v + y * (r - zeta * v), r, v]
-    M = _matrix(euler, 4)
-    L = _matrix(lf, 4)
+    M = linear_map(euler, 4)
+    L = linear_map(lf, 4)
     for _ in range(every - 1):
         M = L @ M
     return M
@@ -79,7 +75,7 @@ def leapfrog_filter(y: float, zeta: float, nu: float, lagged: bool = False) -> n
         v1 = vp + 2 * y * (r - damping)
         out = [r1, v1, r + nu * (r1 - 2 * r + rp), v + nu * (v1 - 2 * v + vp)]
         return out + [zeta * v] if lagged else out
-    return _matrix(step, 5 if lagged else 4)
+    return linear_map(step, 5 if lagged else 4)
 
 
 def predictor_corrector(y: float, zeta: float) -> np.ndarray:
@@ -91,7 +87,7 @@ def predictor_corrector(y: float, zeta: float) -> np.ndarray:
         A1 = y * rho_p - zeta * y * vh
         D1 = -y * vh
         return [rho + (D + D1) / 2, vh + A1 / 2, D1, A1]
-    return _matrix(step, 4)
+    return linear_map(step, 4)
 
 
 SCHEMES = [

@@ -25,13 +25,12 @@ from sph_taichi.analysis import poiseuille_series, row_profile
 from sph_taichi.params import derive
 from sph_taichi.physics.integrators import decay_step_limit, viscous_step_factor
 
-# (label, overrides, the effective cfl_viscous values to run)
+FILTER = 0.05  # numerics.verlet_filter's default, which the verlet runs keep
+# (label, integrator, damping, the effective cfl_viscous values to run)
 SCHEMES = [
-    ("midpoint", [], (0.125, 0.16, 0.17, 0.18, 0.2)),
-    ("verlet, centred, filter 0.05", ["numerics.integrator=verlet", "numerics.verlet_damping=centred"],
-     (0.0025, 0.005, 0.0075, 0.01)),
-    ("verlet, lagged, filter 0.05", ["numerics.integrator=verlet", "numerics.verlet_damping=lagged"],
-     (0.05, 0.0625, 0.07, 0.08)),
+    ("midpoint", "midpoint", "centred", (0.125, 0.16, 0.17, 0.18, 0.2)),
+    ("verlet, centred, filter 0.05", "verlet", "centred", (0.0025, 0.005, 0.0075, 0.01)),
+    ("verlet, lagged, filter 0.05", "verlet", "lagged", (0.05, 0.0625, 0.07, 0.08)),
 ]
 # a run holds if it reaches t_end with the profile within this of the series (those that held gave 0.07 to 0.08 %
 # at t = 0.2 s): a grown mode need not trip the guard, since the speed it gains shortens the step through the
@@ -41,15 +40,10 @@ QUICK = {"midpoint": (0.125, 0.16), "verlet, centred, filter 0.05": (0.005, 0.01
          "verlet, lagged, filter 0.05": (0.0625, 0.08)}
 
 
-def _scheme_args(overrides):
-    damping = next((o.split("=")[1] for o in overrides if o.startswith("numerics.verlet_damping=")), "centred")
-    integrator = "verlet" if "numerics.integrator=verlet" in overrides else "midpoint"
-    return integrator, damping, 0.05
-
-
-def run_one(overrides, c_eff: float, t_end: float, threads):
-    integrator, damping, nu_f = _scheme_args(overrides)
-    factor = viscous_step_factor(integrator, damping, nu_f)
+def run_one(integrator: str, damping: str, c_eff: float, t_end: float, threads):
+    factor = viscous_step_factor(integrator, damping, FILTER)
+    overrides = [] if integrator == "midpoint" else ["numerics.integrator=verlet",
+                                                      f"numerics.verlet_damping={damping}"]
     L, nu, F = 1e-3, 1e-6, 2e-4
     vref = F * L * L / (8 * nu)
     last = {}
@@ -84,9 +78,10 @@ def main(argv=None) -> int:
     started = time.perf_counter()
     t_end = args.t_end or (0.05 if args.quick else 0.2)
     results, rows, bounds = [], [], []
-    for label, overrides, values in SCHEMES:
-        s_star = decay_step_limit(*_scheme_args(overrides))
-        runs = [run_one(overrides, c, t_end, args.threads) for c in (QUICK[label] if args.quick else values)]
+    for label, integrator, damping, values in SCHEMES:
+        s_star = decay_step_limit(integrator, damping, FILTER)
+        runs = [run_one(integrator, damping, c, t_end, args.threads)
+                for c in (QUICK[label] if args.quick else values)]
         ok = [r["c"] for r in runs if r["held"]]
         bad = [r["c"] for r in runs if not r["held"]]
         lo = s_star / min(bad) if bad else 0.0
@@ -108,8 +103,9 @@ def main(argv=None) -> int:
     lo, hi = max(b[0] for b in bounds), min(b[1] for b in bounds)
     dam = derive(C.load_scene(C.CONFIGS / "dam_break.yaml", ["numerics.integrator=verlet"]))
     table = C.markdown_table(["scheme", "s*", "factor s*/2", "effective cfl_viscous c", "config cfl_viscous",
-                              "outcome", "steps (at the viscous limit)", "largest error of the profile (of F L^2 / 8 nu)"], rows)
-    per = "; ".join(f"{label}: ({b[0]:.2f}, {b[1]:.2f}]" for (label, _, _), b in zip(SCHEMES, bounds))
+                              "outcome", "steps (at the viscous limit)",
+                              "largest error of the profile (of F L^2 / 8 nu)"], rows)
+    per = "; ".join(f"{label}: ({b[0]:.2f}, {b[1]:.2f}]" for (label, *_), b in zip(SCHEMES, bounds))
     verdict = (f"The three bounds overlap in ({lo:.2f}, {hi:.2f}], so one C explains every run and the analysis's "
                f"ratios between the schemes hold. The default cfl_viscous 0.125 is then {0.125 * lo / 2:.2f} to "
                f"{0.125 * hi / 2:.2f} of the midpoint scheme's limit, and the factor gives verlet the same margin."

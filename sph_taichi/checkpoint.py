@@ -65,6 +65,7 @@ def _field_arrays(path: str, field) -> dict[str, np.ndarray]:
 
 
 PROBE_LOG = "checkpoint_probes"  # the probes' samples, appended at each checkpoint (one file per probe)
+PROBE_SUMS = ("sum", "sum2", "sum_fluid", "count_fluid")  # a probe's running sums (probes.Probe.add)
 
 
 def _probe_log(folder: Path, i: int) -> Path:
@@ -115,7 +116,7 @@ def collect(sim, loop: dict) -> dict[str, np.ndarray]:
         for i, p in enumerate(sim.probes.probes):
             if p.flushed != len(p.samples):
                 raise RuntimeError(f"probe {p.spec.name}: samples not in the log before the checkpoint")
-            for k in ("sum", "sum2", "sum_fluid", "count_fluid"):
+            for k in PROBE_SUMS:
                 arrays[f"probe/{i}/{k}"] = getattr(p, k).copy()  # Probe.add adds to them in place
         meta["probes"] = [{"count": p.count, "samples": len(p.samples)} for p in sim.probes.probes]
     arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
@@ -192,7 +193,7 @@ def restore(sim, meta: dict, arrays: dict[str, np.ndarray], folder: Path) -> Non
             p.flushed = len(p.samples)
             if path.is_file():
                 os.truncate(path, size)
-            for k in ("sum", "sum2", "sum_fluid", "count_fluid"):
+            for k in PROBE_SUMS:
                 setattr(p, k, arrays[f"probe/{i}/{k}"].copy())
             p.count = int(meta["probes"][i]["count"])
 

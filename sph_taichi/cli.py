@@ -116,11 +116,7 @@ def cmd_run(argv: list[str]) -> int:
         return EXIT_OK
 
     out = Path(args.out) if args.out else Path("runs") / Path(args.config).stem
-    from .runtime import init_taichi
-
-    rt = init_taichi(scene.runtime.arch, params.precision, scene.runtime.threads, scene.runtime.offline_cache,
-                     fast_math=scene.runtime.fast_math,
-                     advanced_optimization=scene.runtime.advanced_optimization)
+    rt = _start_taichi(scene, params)
     from .output.run_folder import RunFolder
     from .simulation import Simulation
 
@@ -138,6 +134,14 @@ def cmd_run(argv: list[str]) -> int:
     _say(args.quiet, "\n".join(describe(params, counts)))
     return _run_and_report(args, str(args.config), scene, out, folder, started,
                            lambda: Simulation(scene, params, particles), None)
+
+
+def _start_taichi(scene, params) -> dict:
+    """Taichi started as the scene's runtime section asks, at the params' precision."""
+    from .runtime import init_taichi
+
+    return init_taichi(scene.runtime.arch, params.precision, scene.runtime.threads, scene.runtime.offline_cache,
+                       fast_math=scene.runtime.fast_math, advanced_optimization=scene.runtime.advanced_optimization)
 
 
 def _run_and_report(args, label: str, scene, out: Path, folder, started: str, make_sim, resume: dict | None) -> int:
@@ -270,11 +274,7 @@ def cmd_resume(argv: list[str]) -> int:
         params = derive(scene, stages_of(scene)[int(meta["stage_index"])][1])
     except ConfigError as exc:
         raise ConfigError([f"{config}: {p}" for p in exc.problems]) from None
-    from .runtime import init_taichi
-
-    rt = init_taichi(scene.runtime.arch, params.precision, scene.runtime.threads, scene.runtime.offline_cache,
-                     fast_math=scene.runtime.fast_math,
-                     advanced_optimization=scene.runtime.advanced_optimization)
+    rt = _start_taichi(scene, params)
     from .output.run_folder import RunFolder
     from .simulation import Simulation
 

@@ -30,7 +30,7 @@ import numpy as np
 MIDPOINT_DECAY_LIMIT = 2.0  # s* of the midpoint scheme: v^{n+1} = (1 - s) v^n
 
 
-def _map(step, n: int) -> np.ndarray:
+def linear_map(step, n: int) -> np.ndarray:
     """The linear map of ``step`` (a function of an n-vector state) as a matrix."""
     return np.array([step(e) for e in np.eye(n)]).T
 
@@ -46,7 +46,7 @@ def decay_map(s: float, integrator: str, damping: str = "centred", nu: float = 0
             vh = v + 0.5 * a
             a1 = -s * vh
             return [vh + 0.5 * a1, a1]
-        return _map(mid, 2), 1
+        return linear_map(mid, 2), 1
     if integrator != "verlet":
         raise ValueError(f"unknown integrator {integrator!r}")
     lagged = damping == "lagged"
@@ -64,11 +64,11 @@ def decay_map(s: float, integrator: str, damping: str = "centred", nu: float = 0
         return out + [s * v] if lagged else out
 
     n = 3 if lagged else 2
-    L = _map(leapfrog, n)
+    L = linear_map(leapfrog, n)
     if euler_every is None:
         return L, 1
     with np.errstate(over="ignore", invalid="ignore"):  # a map that overflows grows: decay_growth says so
-        return np.linalg.matrix_power(L, euler_every - 1) @ _map(euler, n), euler_every
+        return np.linalg.matrix_power(L, euler_every - 1) @ linear_map(euler, n), euler_every
 
 
 def decay_growth(s: float, *args, **kw) -> float:
