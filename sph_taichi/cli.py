@@ -116,6 +116,14 @@ def cmd_run(argv: list[str]) -> int:
         return EXIT_OK
 
     out = Path(args.out) if args.out else Path("runs") / Path(args.config).stem
+    from .output.lock import FolderLock
+
+    with FolderLock(out, f"python -m sph_taichi {args.config}"):  # before anything in the folder changes
+        return _run_new(args, scene, params, particles, counts, name, overrides, out)
+
+
+def _run_new(args, scene, params, particles, counts, name, overrides, out: Path) -> int:
+    """cmd_run's run into ``out``, whose lock it holds."""
     rt = _start_taichi(scene, params)
     from .output.run_folder import RunFolder
     from .simulation import Simulation
@@ -229,8 +237,6 @@ def _resumable(key: str) -> bool:
 
 def cmd_resume(argv: list[str]) -> int:
     """``python -m sph_taichi resume OUT``: the run in OUT goes on from its checkpoint."""
-    from .checkpoint import read
-
     args = resume_parser().parse_args(argv)
     out = Path(args.out)
     config = out / "config.yaml"
@@ -244,6 +250,16 @@ def cmd_resume(argv: list[str]) -> int:
                         f"before its first output)")
     if problems:
         raise ConfigError(problems)
+    from .output.lock import FolderLock
+
+    with FolderLock(out, f"python -m sph_taichi resume {out}"):  # before the checkpoint is read
+        return _resume(args, out, config, ck)
+
+
+def _resume(args, out: Path, config: Path, ck: Path) -> int:
+    """cmd_resume's run in ``out``, whose lock it holds."""
+    from .checkpoint import read
+
     try:
         meta, arrays = read(ck)
     except ValueError as exc:

@@ -263,7 +263,7 @@ class Simulation:
                 save_checkpoint()
             while self.t < t_end * (1 - 1e-12) and (max_steps is None or self.steps < max_steps):
                 if stop.requested:
-                    status, message = "interrupted", f"interrupted at t = {self.t:.6g} s (step {self.steps})"
+                    status, message = "interrupted", stop.message(self.t, self.steps)
                     break
                 next_stage = self.stages[self.stage_index + 1][0] if self.stage_index + 1 < len(self.stages) \
                     else math.inf
@@ -310,7 +310,7 @@ class Simulation:
         except CapacityExceeded as exc:
             status, message = "capacity", str(exc)
         except KeyboardInterrupt:
-            status, message = "interrupted", f"interrupted at t = {self.t:.6g} s (step {self.steps})"
+            status, message = "interrupted", stop.message(self.t, self.steps)
         finally:
             stop.restore()
             if bar is not None:
@@ -390,29 +390,37 @@ def _core_arrays(particles: ParticleSet) -> dict[str, np.ndarray]:
 
 
 class _StopOnInterrupt:
-    """While a run steps in the main thread (and ``enabled``): a first SIGINT asks it to stop after the current
-    step (with ``what``), a second raises KeyboardInterrupt at once. A SIGINT that the process ignores (a
-    background job) stays ignored."""
+    """While a run steps in the main thread (and ``enabled``): a first SIGINT (Ctrl-C) or SIGTERM (a batch
+    system's end of the job, a plain ``kill``) asks it to stop after the current step (with ``what``), a second
+    raises KeyboardInterrupt at once. A signal that the process ignores (SIGINT in a background job) stays
+    ignored."""
 
-    _UNSET = object()
+    SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM") if hasattr(signal, n))
 
     def __init__(self, enabled: bool, what: str):
-        self.requested = False
+        self.requested = None  # the name of the signal that asked for the stop
         self.what = what
-        self._old = self._UNSET
-        if enabled and threading.current_thread() is threading.main_thread() \
-                and signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
-            self._old = signal.signal(signal.SIGINT, self._on_interrupt)
+        self._old: dict = {}
+        if enabled and threading.current_thread() is threading.main_thread():
+            for sig in self.SIGNALS:
+                if signal.getsignal(sig) is not signal.SIG_IGN:
+                    self._old[sig] = signal.signal(sig, self._on_signal)
 
-    def _on_interrupt(self, signum, frame):
+    def _on_signal(self, signum, frame):
         if self.requested:
             raise KeyboardInterrupt
-        self.requested = True
-        print(f"\nstopping after this step with {self.what} (Ctrl-C again to stop at once)", file=sys.stderr,
+        self.requested = signal.Signals(signum).name
+        by = "Ctrl-C" if signum == signal.SIGINT else self.requested
+        print(f"\n{by}: stopping after this step with {self.what} ({by} again to stop at once)", file=sys.stderr,
               flush=True)
 
+    def message(self, t: float, steps: int) -> str:
+        how = "interrupted" if self.requested in (None, "SIGINT") else f"stopped by {self.requested}"
+        return f"{how} at t = {t:.6g} s (step {steps})"
+
     def restore(self):
-        if self._old is not self._UNSET:
-            signal.signal(signal.SIGINT, self._old if self._old is not None else signal.default_int_handler)
-            self._old = self._UNSET
+        for sig, old in self._old.items():
+            signal.signal(sig, old if old is not None else
+                          (signal.default_int_handler if sig == signal.SIGINT else signal.SIG_DFL))
+        self._old = {}
 

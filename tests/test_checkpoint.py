@@ -117,12 +117,38 @@ def test_ctrl_c_stops_after_a_step_with_a_checkpoint_and_the_run_resumes(tmp_pat
     assert summary["status"] == "interrupted" and 0 < summary["t"] < 0.3
     meta, _ = checkpoint_arrays(stopped)
     assert meta["solver"]["t"] == summary["t"] and meta["solver"]["steps"] == summary["steps"]
-    assert read_pvd(stopped / "series.pvd")[-1][0] == pytest.approx(summary["t"], rel=1e-9)
+    assert read_pvd(stopped / "series.pvd")[-1][0] == summary["t"]
     code, _, stderr = run_cli("resume", stopped, "--quiet")
     assert code == 0, stderr
     assert_same_state(straight, stopped)
-    assert len(read_pvd(stopped / "series.pvd")) == len(read_pvd(straight / "series.pvd")) + 1
+    # one frame more, the one at the interruption, unless the stop came right after an output (the signal often
+    # arrives there: the test sees the first checkpoint when the writer thread, which the outputs wait for, is done)
+    times = [t for t, _ in read_pvd(straight / "series.pvd")]
+    assert [t for t, _ in read_pvd(stopped / "series.pvd")] == sorted(set(times) | {summary["t"]})
 
+
+
+def test_sigterm_stops_after_a_step_with_a_checkpoint(tmp_path):
+    """A batch system ends a job with SIGTERM: the run stops as after a Ctrl-C (exit 1, status interrupted, a last
+    frame and a checkpoint at the step it stopped after, the resume command), and the message names the signal."""
+    out = tmp_path / "terminated"
+    proc = subprocess.Popen([sys.executable, "-m", "sph_taichi", str(CONFIGS / "dam_break.yaml"), "--out", str(out),
+                             "--quiet", *DAM, "--set", "numerics.t_end=100"], cwd=ROOT,
+                            env=dict(os.environ, PYTHONUNBUFFERED="1"), stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 300
+    while not (out / "checkpoint.npz").is_file() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 1, err
+    assert "SIGTERM: stopping after this step" in err and "stopped by SIGTERM at t =" in err, err
+    assert f"python -m sph_taichi resume {out}" in err and "Traceback" not in err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "interrupted" and 0 < summary["t"] < 100
+    meta, _ = checkpoint_arrays(out)
+    assert meta["solver"]["t"] == summary["t"] and meta["solver"]["steps"] == summary["steps"]
+    assert read_pvd(out / "series.pvd")[-1][0] == summary["t"]
 
 def test_an_unstable_run_resumes_from_its_last_good_output(tmp_path):
     """The checkpoint of an unstable run is its last output before the guard fired, so the same run resumed from
@@ -265,3 +291,53 @@ def test_a_new_run_in_the_folder_removes_the_old_checkpoint(finished, tmp_path):
                               "--set", "output.checkpoint=false")
     assert code == 0, stderr
     assert not (out / "checkpoint.npz").exists()
+
+
+def _snapshot(folder):
+    return {p.relative_to(folder): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def test_a_folder_in_use_is_refused_and_left_alone(finished, tmp_path):
+    """While one process holds a run folder, a resume of it and a new run into it exit 2 naming the holder and
+    change nothing there; the lock goes with its process, also after a kill -9; a running run holds its folder."""
+    from sph_taichi.config.loader import ConfigError
+    from sph_taichi.output.lock import FolderLock
+
+    busy = tmp_path / "busy"
+    busy.mkdir()
+    for name in ("config.yaml", "checkpoint.npz", "params.json", "summary.json", "diagnostics.csv"):
+        (busy / name).write_bytes((finished / name).read_bytes())
+    holder = subprocess.Popen([sys.executable, "-c", "import sys; from sph_taichi.output.lock import FolderLock; "
+                               f"held = FolderLock({str(busy)!r}, 'the holder of this test').acquire(); "
+                               "print('held', flush=True); sys.stdin.read()"],
+                              cwd=ROOT, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        before = _snapshot(busy)
+        for args in (("resume", busy, "--set", "numerics.t_end=0.02", "--quiet"),
+                     (CONFIGS / "dam_break.yaml", "--out", busy, *DAM, "--set", "numerics.max_steps=1")):
+            code, _, stderr = run_cli(*args)
+            assert code == 2 and "Traceback" not in stderr, stderr
+            assert f"{busy}: in use by another run (the holder of this test, process {holder.pid} on " in stderr
+        assert _snapshot(busy) == before
+    finally:
+        holder.kill()
+        holder.wait(timeout=60)
+    FolderLock(busy, "after the kill").acquire().release()  # the operating system dropped the holder's lock
+
+    running = tmp_path / "running"
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen([sys.executable, "-m", "sph_taichi", str(CONFIGS / "dam_break.yaml"), "--out",
+                             str(running), *DAM, "--set", "numerics.t_end=100"], cwd=ROOT, env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 300
+        while not (running / "checkpoint.npz").is_file() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert proc.poll() is None
+        with pytest.raises(ConfigError, match=f"in use by another run \\(python -m sph_taichi .*dam_break.yaml, "
+                                              f"process {proc.pid} on "):
+            FolderLock(running, "this test").acquire()
+    finally:
+        proc.kill()
+        proc.wait(timeout=60)

@@ -64,7 +64,8 @@ def write_pvd(path: Path, entries: list[tuple[float, str]]) -> None:
              '<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">',
              "  <Collection>"]
     for t, rel in entries:
-        lines.append(f'    <DataSet timestep="{t:.9g}" group="" part="0" file={quoteattr(rel)}/>')
+        # the shortest decimal that reads back as the same double: a frame's time as the run had it
+        lines.append(f'    <DataSet timestep="{float(t)!r}" group="" part="0" file={quoteattr(rel)}/>')
     lines += ["  </Collection>", "</VTKFile>", ""]
     tmp = Path(str(path) + ".part")
     tmp.write_text("\n".join(lines))

@@ -1,0 +1,79 @@
+"""One process at a time in a run folder.
+
+A run or a resume holds an exclusive advisory lock (flock) on ``OUT/.sph_taichi.lock`` from before it changes
+anything in OUT until it has finished (render included). A second run or resume of the same folder is refused
+with the holder's process id and start time, and the folder is left alone. The operating system drops the lock
+when its process ends, however it ends (a kill -9 too), so a lock is never left behind; the file itself stays,
+and is never deleted (a new file would be a new lock beside one still held). Where flock does not exist (not
+POSIX) the folder is not locked.
+"""
+from __future__ import annotations
+
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+from ..config.loader import ConfigError
+
+NAME = ".sph_taichi.lock"
+
+try:
+    import fcntl
+except ImportError:  # not POSIX: no lock
+    fcntl = None
+
+
+class FolderLock:
+    """``with FolderLock(out, "run configs/x.yaml"):`` holds OUT's lock, or raises ConfigError naming the run
+    that holds it. ``what`` says in the lock file what the holder is doing."""
+
+    def __init__(self, folder: Path, what: str):
+        self.folder = Path(folder)
+        self.what = what
+        self._fh = None
+
+    def acquire(self) -> "FolderLock":
+        if fcntl is None:
+            return self
+        self.folder.mkdir(parents=True, exist_ok=True)
+        path = self.folder / NAME
+        fh = open(path, "a+")
+        try:
+            fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            fh.seek(0)
+            holder = _describe(fh.read())
+            fh.close()
+            raise ConfigError([f"{self.folder}: in use by another run ({holder}); wait until it ends, or give "
+                               f"this one another folder (--out)"]) from None
+        fh.seek(0)
+        fh.truncate()
+        fh.write(json.dumps({"pid": os.getpid(), "host": platform.node(), "what": self.what,
+                             "since": time.strftime("%Y-%m-%dT%H:%M:%S"), "argv": sys.argv}) + "\n")
+        fh.flush()
+        self._fh = fh
+        return self
+
+    def release(self) -> None:
+        if self._fh is not None:
+            fcntl.flock(self._fh.fileno(), fcntl.LOCK_UN)
+            self._fh.close()
+            self._fh = None
+
+    def __enter__(self) -> "FolderLock":
+        return self.acquire()
+
+    def __exit__(self, *exc) -> None:
+        self.release()
+
+
+def _describe(text: str) -> str:
+    """The holder as its lock file names it (it may be empty: the holder had not written it yet)."""
+    try:
+        d = json.loads(text)
+        return f"{d['what']}, process {d['pid']} on {d['host']} since {d['since']}"
+    except (ValueError, KeyError, TypeError):
+        return "a process that has not said which yet"
