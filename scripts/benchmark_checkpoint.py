@@ -85,6 +85,40 @@ def one_run(flag: bool, t_end: float, interval: float, threads: int) -> dict:
             "later_ms": 1e3 * st.median(times[1:]) if len(times) > 1 else None}
 
 
+def first_copy_here(threads: int) -> None:
+    """(--first-copy, in a fresh process) the first checkpoint.collect of the default dam break, printed as JSON."""
+    import json
+
+    from sph_taichi import checkpoint
+    from sph_taichi.config import load_scene
+    from sph_taichi.simulation import Simulation
+
+    sim = Simulation(load_scene(ROOT / "configs" / "dam_break.yaml", [f"runtime.threads={threads}"]))
+    t0 = time.perf_counter()
+    checkpoint.collect(sim, {"out_index": 1, "next_out": 0.02, "entries": [], "resumes": []})
+    print(json.dumps({"first_ms": 1e3 * (time.perf_counter() - t0)}))
+
+
+def first_copies(threads: int, repeats: int) -> list[dict]:
+    """The first copy of a fresh process with Taichi's kernel cache empty, then filled by that process, in a
+    cache of its own (``repeats`` times each)."""
+    import json
+    import os
+    import subprocess
+
+    out = []
+    for _ in range(repeats):
+        with tempfile.TemporaryDirectory() as cache:
+            for state in ("empty", "filled"):
+                proc = subprocess.run([sys.executable, __file__, "--first-copy", "--threads", str(threads)],
+                                      capture_output=True, text=True, check=True,
+                                      env=dict(os.environ, TI_OFFLINE_CACHE_FILE_PATH=cache))
+                ms = json.loads(proc.stdout.strip().splitlines()[-1])["first_ms"]
+                out.append({"kernel_cache": state, "first_ms": ms})
+                print(out[-1], flush=True)
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=float, nargs="+", default=[0.004, 0.00077], help="dx of the dam break")
@@ -95,12 +129,19 @@ def main(argv=None) -> int:
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--no-doc", action="store_true")
     ap.add_argument("--out", default=str(ROOT / "docs"))
+    ap.add_argument("--first-copy", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.first_copy:
+        first_copy_here(args.threads)
+        return 0
     import os
 
     os.chdir(ROOT)
     started = time.perf_counter()
     sizes = [one_checkpoint(dx, args.repeats, args.threads) for dx in args.sizes]
+    fresh = first_copies(args.threads, args.rounds)
+    cold = statistics.median(r["first_ms"] for r in fresh if r["kernel_cache"] == "empty")
+    warm = statistics.median(r["first_ms"] for r in fresh if r["kernel_cache"] == "filled")
     runs = []
     for _ in range(args.rounds):
         for flag in (True, False):
@@ -139,8 +180,10 @@ frame; the loop waits for the copy (part of "blocked", the time the loop spent o
 {markdown_table(["output.checkpoint", "frames", "steps", "loop [s]", "blocked on outputs [s]",
                  "first checkpoint's copy [ms]", "later copies, median [ms]"], run_rows)}
 
-- The first checkpoint of a process takes {statistics.median(firsts):.0f} ms: Taichi compiles a copy kernel for
-  each field. The later copies take {statistics.median(laters):.1f} ms each.
+- The first checkpoint of a process takes {statistics.median(firsts):.0f} ms here: Taichi compiles (or loads from
+  its kernel cache) the copy kernels, one per direction for each group of fields of one shape and type. In fresh
+  processes ({args.rounds} each, the default dam break) it takes {cold:.0f} ms with the kernel cache empty and
+  {warm:.0f} ms with it filled. The later copies take {statistics.median(laters):.1f} ms each.
 - The loop medians are {statistics.median(with_ck):.2f} s with and {statistics.median(without):.2f} s without
   ({100 * extra:+.1f} %, {1e3 * per_output:.1f} ms per output); the time the loop waited on its outputs differs
   by {statistics.median(blocked_with) - statistics.median(blocked_without):.2f} s (medians), the first copy and
@@ -151,7 +194,8 @@ frame; the loop waits for the copy (part of "blocked", the time the loop spent o
 """
     print(text)
     if not args.no_doc:
-        save_benchmark(args.out, "checkpoint", short_machine(), {"sizes": sizes, "runs": runs}, text)
+        save_benchmark(args.out, "checkpoint", short_machine(), {"sizes": sizes, "runs": runs, "first_copies": fresh},
+                       text)
     return 0
 
 

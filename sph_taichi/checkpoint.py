@@ -20,6 +20,7 @@ import numpy as np
 
 from . import __version__
 from .config.loader import scene_to_dict
+from .field_copy import CopyGroup, element_shape, leaves
 
 FORMAT = 1
 NAME = "checkpoint.npz"
@@ -57,11 +58,16 @@ def solver_fields(solver) -> dict[str, object]:
     return out
 
 
-def _field_arrays(path: str, field) -> dict[str, np.ndarray]:
-    data = field.to_numpy()
-    if isinstance(data, dict):  # a struct field: one array per member
-        return {f"field/{path}/{k}": np.asarray(a) for k, a in data.items()}
-    return {f"field/{path}": np.asarray(data)}
+def _groups(solver) -> list[CopyGroup]:
+    """The solver's fields in copy groups, made once per solver (kept on it, outside the fields' walk)."""
+    got = solver.__dict__.get("_checkpoint_groups")
+    if got is None:
+        by: dict[tuple, list] = {}
+        for name, f in leaves(solver_fields(solver)):
+            by.setdefault((tuple(f.shape), element_shape(f), f.dtype), []).append((name, f))
+        got = [CopyGroup([n for n, _ in items], [f for _, f in items], *key) for key, items in by.items()]
+        solver.__dict__["_checkpoint_groups"] = got  # a list: solver_fields does not look into it
+    return got
 
 
 PROBE_LOG = "checkpoint_probes"  # the probes' samples, appended at each checkpoint (one file per probe)
@@ -97,8 +103,8 @@ def collect(sim, loop: dict) -> dict[str, np.ndarray]:
     (flush_probe_samples)."""
     solver = sim.solver
     arrays: dict[str, np.ndarray] = {}
-    for path, field in solver_fields(solver).items():
-        arrays.update(_field_arrays(path, field))
+    for group in _groups(solver):
+        arrays.update(group.copy_out())
     meta = {
         "format": FORMAT,
         "sph_taichi": __version__,
@@ -151,25 +157,21 @@ def restore(sim, meta: dict, arrays: dict[str, np.ndarray], folder: Path) -> Non
     """Put a checkpoint's state into ``sim``, built for the same scene and stage; the probes' samples come from
     their logs in ``folder``, cut back to the checkpoint's count (records appended after it go)."""
     solver = sim.solver
-    fields = solver_fields(solver)
-    stored = {k.split("/")[1] for k in arrays if k.startswith("field/")}
-    if stored != set(fields):
-        missing, extra = sorted(set(fields) - stored), sorted(stored - set(fields))
-        raise ValueError(f"the checkpoint's fields do not match this build (missing {missing}, extra {extra})")
-    for path, field in fields.items():
-        data = field.to_numpy()
-        if isinstance(data, dict):
-            new = {k: arrays[f"field/{path}/{k}"] for k in data}
-            for k in data:
-                if np.shape(new[k]) != np.shape(data[k]):
-                    raise ValueError(f"field {path}.{k}: shape {np.shape(new[k])} in the checkpoint, "
-                                     f"{np.shape(data[k])} here")
-            field.from_numpy(new)
-        else:
-            new = arrays[f"field/{path}"]
-            if new.shape != data.shape:
-                raise ValueError(f"field {path}: shape {new.shape} in the checkpoint, {data.shape} here")
-            field.from_numpy(new)
+    groups = _groups(solver)
+    names = {n for g in groups for n in g.names}
+    stored = {k for k in arrays if k.startswith("field/")}
+    if stored != names:
+        def fields(keys):
+            return sorted({k.split("/")[1] for k in keys})
+        raise ValueError(f"the checkpoint's fields do not match this build (missing {fields(names - stored)}, "
+                         f"extra {fields(stored - names)})")
+    for g in groups:
+        for k in g.names:
+            if np.shape(arrays[k]) != g.entry_shape():
+                raise ValueError(f"field {k[len('field/'):].replace('/', '.')}: shape {np.shape(arrays[k])} in the "
+                                 f"checkpoint, {g.entry_shape()} here")
+    for g in groups:
+        g.copy_in(arrays)
     for k, v in meta["solver"].items():
         setattr(solver, k, v)
     s = meta["sim"]

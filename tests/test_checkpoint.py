@@ -217,6 +217,55 @@ def test_a_checkpoint_is_a_copy_that_later_steps_leave_alone(ti32):
     assert not changed, changed
 
 
+
+def test_the_grouped_copies_give_what_to_numpy_gives_and_put_it_back(ti64):
+    """field_copy's kernels against Taichi's own to_numpy and from_numpy, for every kind of field a solver has:
+    scalars of several types, vectors, matrices, 0-d fields and struct members, with groups of one and of several
+    fields; a copy back in restores each field."""
+    import taichi as ti
+
+    from sph_taichi import checkpoint
+    from sph_taichi.field_copy import CopyGroup, element_shape, leaves
+
+    rng = np.random.default_rng(7)
+    fields = {"a": ti.field(ti.f64, 37), "b": ti.field(ti.f64, 37), "c": ti.field(ti.i32, 37),
+              "d": ti.field(ti.u8, (3, 5)), "v": ti.Vector.field(2, ti.f64, 37), "w": ti.Vector.field(2, ti.f64, 37),
+              "m": ti.Matrix.field(2, 3, ti.f32, 4), "zero_d": ti.field(ti.i32, ()),
+              "s": ti.Struct.field({"x": ti.f64, "n": ti.types.vector(3, ti.i32), "k": ti.types.matrix(2, 2, ti.f64)},
+                                   shape=())}
+    for f in list(fields.values())[:-1]:
+        f.from_numpy(rng.integers(0, 200, f.shape + element_shape(f)).astype(f.to_numpy().dtype))
+    fields["s"].from_numpy({"x": np.array(2.5), "n": np.array([1, -2, 3], np.int32),
+                            "k": np.array([[1.0, 2.0], [3.0, 4.0]])})
+
+    class Holder:  # what checkpoint.solver_fields walks
+        pass
+
+    holder = Holder()
+    vars(holder).update(fields)
+    by: dict = {}
+    for name, f in leaves(checkpoint.solver_fields(holder)):
+        by.setdefault((tuple(f.shape), element_shape(f), f.dtype), []).append((name, f))
+    groups = [CopyGroup([n for n, _ in it], [f for _, f in it], *key) for key, it in by.items()]
+    assert max(len(g.names) for g in groups) >= 2 and len(groups) < len(leaves(checkpoint.solver_fields(holder)))
+    got = {k: v for g in groups for k, v in g.copy_out().items()}
+    want = {}
+    for name, f in fields.items():
+        data = f.to_numpy()
+        want.update({f"field/{name}/{k}": v for k, v in data.items()} if isinstance(data, dict)
+                    else {f"field/{name}": data})
+    assert set(got) == set(want)
+    for k in want:
+        assert got[k].dtype == want[k].dtype and got[k].shape == want[k].shape and np.array_equal(got[k], want[k]), k
+    saved = {k: v.copy() for k, v in got.items()}
+    for f in list(fields.values())[:-1]:
+        f.fill(0)
+    for g in groups:
+        g.copy_in(saved)
+    again = {k: v for g in groups for k, v in g.copy_out().items()}
+    assert all(np.array_equal(again[k], saved[k]) for k in saved)
+    assert fields["v"].to_numpy().tolist() == saved["field/v"].tolist()  # Taichi's own reading agrees
+
 @pytest.fixture(scope="module")
 def finished(tmp_path_factory):
     out = tmp_path_factory.mktemp("ckpt") / "run"

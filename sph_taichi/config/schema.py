@@ -486,12 +486,13 @@ class Output(Strict):
                              "every output time and at the end, from which `python -m sph_taichi resume OUT` goes "
                              "on: after a crash, a Ctrl-C (which stops after the current step and writes one), an "
                              "unstable end (from the last output before it, e.g. with a smaller numerics.cfl) or to "
-                             "run a finished run further (a larger numerics.t_end). It holds every solver field at the "
-                             "capacity: 85 to 90 bytes per particle in the dam break; the probes' samples are appended "
-                             "to checkpoint_probes/. The first of a process compiles Taichi's copies out of the "
-                             "fields (0.6 s with the kernel cache filled, 3.3 s without); later ones copy in 6 to 8 "
-                             "ms at 4k to 80k particles and are written behind the frames (docs/benchmarks.md, "
-                             "section checkpoint).")
+                             "run a finished run further (a larger numerics.t_end); SIGTERM stops a run as a Ctrl-C "
+                             "does. It holds every solver field at the capacity: 85 to 90 bytes per particle in the "
+                             "dam break; the probes' samples are appended to checkpoint_probes/. The first of a "
+                             "process compiles Taichi's copies out of the fields, one kernel per group of fields of "
+                             "one shape and type (0.2 s with the kernel cache filled, 0.8 s without); later ones copy "
+                             "in 2 to 4 ms at 4k to 80k particles and are written behind the frames "
+                             "(docs/benchmarks.md, section checkpoint).")
 
 
 class Runtime(Strict):
