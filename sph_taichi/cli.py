@@ -9,7 +9,9 @@ from __future__ import annotations
 import argparse
 import json
 import platform
+import signal
 import sys
+import threading
 import time
 import traceback
 from pathlib import Path
@@ -166,7 +168,7 @@ def _run_and_report(args, label: str, scene, out: Path, folder, started: str, ma
         summary = sim.run(folder, progress=not args.quiet, resume=resume, graceful_interrupt=True)
     except BaseException as exc:
         summary.update({"status": "interrupted" if isinstance(exc, KeyboardInterrupt) else "error",
-                        "message": f"{type(exc).__name__}: {exc}"})
+                        "message": str(exc) if isinstance(exc, _Terminated) else f"{type(exc).__name__}: {exc}"})
         folder.write_summary(summary)
         raise
     summary["started"] = started
@@ -325,8 +327,25 @@ def _resume(args, out: Path, config: Path, ck: Path) -> int:
     return _run_and_report(args, str(out), scene, out, folder, started, lambda: sim, loop)
 
 
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM outside a run's time loop (while Taichi compiles, during a render)."""
+
+    def __str__(self):
+        return "stopped by SIGTERM"
+
+
+def _on_sigterm(signum, frame):
+    raise _Terminated
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    # SIGTERM stops the command as Ctrl-C does: within a run's time loop after the current step, with a checkpoint
+    # (simulation._StopOnInterrupt), elsewhere at once with the summary saying interrupted, not left "running"
+    term = signal.getsignal(signal.SIGTERM) if hasattr(signal, "SIGTERM") else None
+    own = term is signal.SIG_DFL and threading.current_thread() is threading.main_thread()
+    if own:
+        signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         if argv and argv[0] == "render":
             from .output.render import cmd_render
@@ -339,9 +358,12 @@ def main(argv: list[str] | None = None) -> int:
         for line in (exc.problems if isinstance(exc, ConfigError) else [str(exc)]):
             print(line, file=sys.stderr)
         return EXIT_CONFIG
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
+    except KeyboardInterrupt as exc:
+        print("terminated (SIGTERM)" if isinstance(exc, _Terminated) else "interrupted", file=sys.stderr)
         return EXIT_ERROR
     except Exception:
         traceback.print_exc()
         return EXIT_ERROR
+    finally:
+        if own:
+            signal.signal(signal.SIGTERM, term)

@@ -150,6 +150,29 @@ def test_sigterm_stops_after_a_step_with_a_checkpoint(tmp_path):
     assert meta["solver"]["t"] == summary["t"] and meta["solver"]["steps"] == summary["steps"]
     assert read_pvd(out / "series.pvd")[-1][0] == summary["t"]
 
+
+def test_sigterm_before_the_time_loop_leaves_an_interrupted_summary(tmp_path):
+    """SIGTERM while Taichi compiles (an empty kernel cache makes that long): exit 1 at once, no traceback, and
+    summary.json says interrupted, not "running" as after a plain kill."""
+    from sph_taichi.output.lock import FolderLock
+
+    out = tmp_path / "early"
+    proc = subprocess.Popen([sys.executable, "-m", "sph_taichi", str(CONFIGS / "dam_break.yaml"), "--out", str(out),
+                             "--quiet", *DAM], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            env=dict(os.environ, PYTHONUNBUFFERED="1",
+                                     TI_OFFLINE_CACHE_FILE_PATH=str(tmp_path / "empty_kernel_cache")))
+    deadline = time.monotonic() + 300
+    while not (out / "summary.json").is_file() and time.monotonic() < deadline:
+        time.sleep(0.01)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 1 and "terminated (SIGTERM)" in err and "Traceback" not in err, err
+    assert "stopping after this step" not in err  # it had not reached the time loop
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "interrupted" and summary["message"] == "stopped by SIGTERM", summary
+    assert not (out / "checkpoint.npz").exists()
+    FolderLock(out, "after the run").acquire().release()
+
 def test_an_unstable_run_resumes_from_its_last_good_output(tmp_path):
     """The checkpoint of an unstable run is its last output before the guard fired, so the same run resumed from
     it fails again at the same step on the same particle (test_cli's unstable scene); unstable.vtp is made anew."""
