@@ -44,7 +44,7 @@ class CopyGroup:
 
         self.names, self.shape, self.element = names, shape, element
         self.np_dtype = to_numpy_type(dtype)
-        fs, nk, scalar = tuple(fields), len(fields), ti.static(len(element) == 0)
+        fs, nk, scalar = tuple(fields), len(fields), len(element) == 0
         vector, n = len(element) == 1, (element + (1, 1))[0]
         m = element[1] if len(element) == 2 else 1
 

@@ -5,15 +5,17 @@ anything in OUT until it has finished (render included). A second run or resume 
 with the holder's process id and start time, and the folder is left alone. The operating system drops the lock
 when its process ends, however it ends (a kill -9 too), so a lock is never left behind; the file itself stays,
 and is never deleted (a new file would be a new lock beside one still held). Where flock does not exist (not
-POSIX) the folder is not locked.
+POSIX), or the file system refuses locks, the folder is not locked (with a warning in the second case).
 """
 from __future__ import annotations
 
+import errno
 import json
 import os
 import platform
 import sys
 import time
+import warnings
 from pathlib import Path
 
 from ..config.loader import ConfigError
@@ -43,7 +45,12 @@ class FolderLock:
         fh = open(path, "a+")
         try:
             fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
+        except OSError as exc:
+            if exc.errno not in (errno.EAGAIN, errno.EACCES, errno.EWOULDBLOCK):  # no locks here (some NFS mounts)
+                fh.close()
+                warnings.warn(f"{path}: cannot lock the run folder ({exc}); nothing stops a second run in it",
+                              stacklevel=2)
+                return self
             fh.seek(0)
             holder = _describe(fh.read())
             fh.close()
