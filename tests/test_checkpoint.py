@@ -413,3 +413,28 @@ def test_a_folder_in_use_is_refused_and_left_alone(finished, tmp_path):
     finally:
         proc.kill()
         proc.wait(timeout=60)
+
+
+def test_a_file_system_without_locks_warns_and_runs_unlocked(tmp_path, monkeypatch):
+    """flock failing for another reason than a holder (ENOLCK on some NFS mounts) is a warning, not a refusal
+    naming a holder that does not exist; a held lock with an empty file (its holder had not written yet) is still
+    refused."""
+    import errno
+    import fcntl
+
+    from sph_taichi.config.loader import ConfigError
+    from sph_taichi.output import lock
+
+    def no_locks(fd, op):
+        raise OSError(errno.ENOLCK, "No locks available")
+
+    monkeypatch.setattr(lock.fcntl, "flock", no_locks)
+    with pytest.warns(UserWarning, match="cannot lock the run folder .*No locks available"):
+        held = lock.FolderLock(tmp_path / "nfs", "this test").acquire()
+    held.release()
+    monkeypatch.undo()
+    (tmp_path / "fresh").mkdir()
+    with open(tmp_path / "fresh" / lock.NAME, "w") as fh:
+        fcntl.flock(fh.fileno(), fcntl.LOCK_EX)
+        with pytest.raises(ConfigError, match="in use by another run \\(a process that has not said which yet\\)"):
+            lock.FolderLock(tmp_path / "fresh", "this test").acquire()

@@ -3,6 +3,7 @@ real command line; stills of known particle layouts put their colours where the 
 their size in metres; bad input exits 2 naming the option; a machine without OpenGL gets told
 what to install."""
 import ctypes.util
+import os
 import subprocess
 import sys
 
@@ -83,10 +84,14 @@ def test_render_command_writes_gif_and_stills(tiny_run):
     code, stdout, stderr = run_cli("render", tiny_run, "--output", "movie.gif", "--size", "240x160", "--fps", "5")
     assert code == 0, stderr
     assert "Traceback" not in stderr and "bad X server" not in stderr
-    assert "movie.gif" in stdout
+    assert "movie.gif" in stdout and "still going" not in stderr
     check_movie(read_gif(tiny_run / "movie.gif"), len(read_pvd(tiny_run / "series.pvd")), (240, 160))
-    code, stdout, stderr = run_cli("render", tiny_run, "--frames", "0.02,0.05", "--field", "speed", "--quiet")
+    from sph_taichi.output.lock import FolderLock
+
+    with FolderLock(tiny_run, "a run of this test"):  # a preview of a run still going: said, and rendered
+        code, stdout, stderr = run_cli("render", tiny_run, "--frames", "0.02,0.05", "--field", "speed", "--quiet")
     assert code == 0, stderr
+    assert f"{tiny_run}: a run is still going there (a run of this test, process {os.getpid()} on " in stderr
     for name in ("still_t0.020.png", "still_t0.050.png"):
         img = read_png(tiny_run / name)
         assert img.shape[:2] == (240, 320)  # the size of the config's render section

@@ -84,3 +84,18 @@ def _describe(text: str) -> str:
         return f"{d['what']}, process {d['pid']} on {d['host']} since {d['since']}"
     except (ValueError, KeyError, TypeError):
         return "a process that has not said which yet"
+
+
+def holder(folder: Path) -> str | None:
+    """The process that holds ``folder``'s lock now, as its lock file names it; None if none does (or locks do
+    not work here). Asks with a shared lock, taken and dropped at once."""
+    path = Path(folder) / NAME
+    if fcntl is None or not path.is_file():
+        return None
+    with open(path) as fh:
+        try:
+            fcntl.flock(fh.fileno(), fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except OSError as exc:
+            return _describe(fh.read()) if exc.errno in (errno.EAGAIN, errno.EACCES, errno.EWOULDBLOCK) else None
+        fcntl.flock(fh.fileno(), fcntl.LOCK_UN)
+    return None

@@ -699,6 +699,12 @@ def cmd_render(argv: list[str]) -> int:
     flags = {key: getattr(args, key) for key in FLAGS if getattr(args, key) is not None}
     if "stills" in flags and "output" not in flags:
         flags["output"] = None
+    from .lock import holder
+
+    busy = holder(args.out)
+    if busy is not None:  # a preview: the run renders its own movie at its end (if its config asks for one)
+        print(f"{args.out}: a run is still going there ({busy}); rendering the frames written so far",
+              file=sys.stderr)
     try:
         render_folder(args.out, flags, args.overrides, quiet=args.quiet)
     except RenderError as exc:
