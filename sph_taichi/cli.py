@@ -1,6 +1,7 @@
 """Command line: ``python -m sph_taichi CONFIG [options]`` runs a scene;
 ``python -m sph_taichi render OUT [options]`` renders a finished run;
-``python -m sph_taichi resume OUT [--set KEY=VALUE]`` goes on from a run's checkpoint.
+``python -m sph_taichi resume OUT [--set KEY=VALUE]`` goes on from a run's checkpoint;
+``python -m sph_taichi status OUT`` says where the run in a folder stands.
 
 Exit codes (contract.md): 0 success, 2 invalid config or arguments, 3 unstable, 1 other.
 """
@@ -36,7 +37,8 @@ class _Parser(argparse.ArgumentParser):
 def run_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="python -m sph_taichi", description="Run an SPH scene described by a YAML file.",
                 epilog="Render a finished run with: python -m sph_taichi render OUT; go on from a run's "
-                       "checkpoint with: python -m sph_taichi resume OUT")
+                       "checkpoint with: python -m sph_taichi resume OUT; see where a run stands with: "
+                       "python -m sph_taichi status OUT")
     p.add_argument("config", help="scene YAML file")
     p.add_argument("--out", help="output folder (default runs/<config stem>/)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
@@ -353,6 +355,10 @@ def main(argv: list[str] | None = None) -> int:
             return cmd_render(argv[1:])
         if argv and argv[0] == "resume":
             return cmd_resume(argv[1:])
+        if argv and argv[0] == "status":
+            from .output.status import cmd_status
+
+            return cmd_status(argv[1:])
         return cmd_run(argv)
     except (ConfigError, ArgumentError) as exc:
         for line in (exc.problems if isinstance(exc, ConfigError) else [str(exc)]):

@@ -371,7 +371,9 @@ def _snapshot(folder):
 
 def test_a_folder_in_use_is_refused_and_left_alone(finished, tmp_path):
     """While one process holds a run folder, a resume of it and a new run into it exit 2 naming the holder and
-    change nothing there; the lock goes with its process, also after a kill -9; a running run holds its folder."""
+    change nothing there; the lock goes with its process, also after a kill -9; a running run holds its folder.
+    `status` tells a running run (its process, how far) from a killed one (with the resume command) and a
+    finished one."""
     from sph_taichi.config.loader import ConfigError
     from sph_taichi.output.lock import FolderLock
 
@@ -410,9 +412,20 @@ def test_a_folder_in_use_is_refused_and_left_alone(finished, tmp_path):
         with pytest.raises(ConfigError, match=f"in use by another run \\(python -m sph_taichi .*dam_break.yaml, "
                                               f"process {proc.pid} on "):
             FolderLock(running, "this test").acquire()
+        code, stdout, stderr = run_cli("status", running)  # what status says of it: running, how far
+        assert code == 0, stderr
+        assert f"{running}: running (python -m sph_taichi " in stdout and f"process {proc.pid} on " in stdout
+        assert " s of 100 s (" in stdout and "resume" not in stdout, stdout
     finally:
         proc.kill()
         proc.wait(timeout=60)
+    code, stdout, _ = run_cli("status", running)  # killed: the summary still says running, no process holds it
+    assert code == 0 and f"{running}: gone: summary.json says running, but no process holds the folder" in stdout
+    assert f"go on with python -m sph_taichi resume {running}\n" in stdout, stdout
+    code, stdout, _ = run_cli("status", finished)
+    assert code == 0 and stdout.startswith(f"{finished}: ok: t = 0.01 s in ") and "--set numerics.t_end=" in stdout
+    code, _, stderr = run_cli("status", tmp_path / "nothing")
+    assert code == 2 and "not a run folder" in stderr and "Traceback" not in stderr
 
 
 def test_a_file_system_without_locks_warns_and_runs_unlocked(tmp_path, monkeypatch):

@@ -1,0 +1,143 @@
+"""``python -m sph_taichi status OUT [--json]``: where the run in a folder stands.
+
+Running (a process holds the folder's lock: which one, how far, how fast, about how long to go), ended (the
+summary's status and message), or gone without a word: summary.json says "running" but no process holds the
+folder, as after a kill -9 or a machine that went down. Where the folder has a checkpoint to go on from, the
+resume command is printed. Reads only the small files (and the checkpoint's meta entry); runs no Taichi.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import sys
+from pathlib import Path
+
+import yaml
+
+from ..config.loader import ConfigError
+
+
+def _parser():
+    from ..cli import _Parser
+
+    p = _Parser(prog="python -m sph_taichi status", description="Say where the run in a folder stands: running "
+                "(and how far), ended (how), or gone without a word (killed); and how to go on.")
+    p.add_argument("out", help="the run's folder")
+    p.add_argument("--json", action="store_true", help="print it as JSON")
+    return p
+
+
+def _last_segment(folder: Path) -> list[dict]:
+    """diagnostics.csv's rows since the run's last start (a resume starts its wall clock again), as numbers."""
+    path = folder / "diagnostics.csv"
+    if not path.is_file():
+        return []
+    rows = []
+    with open(path, newline="") as fh:
+        for r in csv.DictReader(fh):
+            try:
+                rows.append({"t": float(r["t"]), "step": int(r["step"]), "wall_s": float(r["wall_s"]),
+                             "n_active": int(r["n_active"])})
+            except (KeyError, TypeError, ValueError):  # a row cut short by a crash
+                continue
+    start = 0
+    for i in range(1, len(rows)):
+        if rows[i]["wall_s"] < rows[i - 1]["wall_s"]:
+            start = i
+    return rows[start:]
+
+
+def _checkpoint_time(folder: Path) -> float | None:
+    import numpy as np
+
+    path = folder / "checkpoint.npz"
+    if not path.is_file():
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return float(json.loads(z["meta"].tobytes().decode())["solver"]["t"])
+    except (OSError, ValueError, KeyError):
+        return None
+
+
+def folder_status(out: Path) -> dict:
+    """What status prints, as a dict; ConfigError if ``out`` is not a run folder."""
+    from .lock import NAME, holder
+
+    out = Path(out)
+    if not (out / "config.yaml").is_file():
+        raise ConfigError([f"{out}: no config.yaml, so not a run folder"])
+    try:
+        summary = json.loads((out / "summary.json").read_text())
+    except (OSError, ValueError):
+        summary = {}
+    try:
+        t_end = float(yaml.safe_load((out / "config.yaml").read_text())["numerics"]["t_end"])
+    except (OSError, ValueError, KeyError, TypeError, yaml.YAMLError):
+        t_end = None
+    busy = holder(out)
+    said = summary.get("status")
+    if busy is not None:
+        state = "running"
+    elif said == "running":
+        state = "gone" if (out / NAME).is_file() else "unknown"
+    else:
+        state = said or "unknown"
+    rows = _last_segment(out)
+    info = {"folder": str(out), "state": state, "summary_status": said, "held_by": busy, "t_end": t_end,
+            "message": summary.get("message"), "checkpoint_t": _checkpoint_time(out)}
+    if rows:
+        last = rows[-1]
+        info.update({"t": last["t"], "step": last["step"], "n_active": last["n_active"], "wall_s": last["wall_s"]})
+        if state == "running" and len(rows) > 1 and last["wall_s"] > rows[0]["wall_s"] and t_end is not None:
+            rate = (last["t"] - rows[0]["t"]) / (last["wall_s"] - rows[0]["wall_s"])
+            info["simulated_s_per_wall_s"] = rate
+            info["wall_s_to_go"] = (t_end - last["t"]) / rate if rate > 0 else None
+    for k in ("t", "steps", "loop_s", "started", "finished"):
+        if k in summary and state != "running":
+            info["summary_" + k] = summary[k]
+    return info
+
+
+def _lines(info: dict) -> list[str]:
+    out, state = info["folder"], info["state"]
+    t_end = info["t_end"]
+    of = f" of {t_end:g} s ({100 * info['t'] / t_end:.1f} %)" if t_end and "t" in info else ""
+    where = (f"t = {info['t']:.6g} s{of}, step {info['step']:,}, {info['n_active']:,} particles"
+             if "t" in info else "no output yet")
+    if state == "running":
+        lines = [f"{out}: running ({info['held_by']})", f"  at its last output: {where}, {info['wall_s']:.0f} s of "
+                                                         f"wall time since it started"]
+        if info.get("simulated_s_per_wall_s"):
+            go = info.get("wall_s_to_go")
+            lines.append(f"  {info['simulated_s_per_wall_s']:.4g} simulated s per wall s"
+                         + (f": about {go / 60:.1f} min to go" if go is not None else ""))
+    elif state == "gone":
+        lines = [f"{out}: gone: summary.json says running, but no process holds the folder (killed, or the "
+                 f"machine went down)", f"  its last output: {where}"]
+    elif state == "unknown":
+        lines = [f"{out}: summary.json says {info['summary_status']!r}, and the folder has no lock file to tell "
+                 f"whether a run is going (a run of an older version)", f"  its last output: {where}"]
+    else:
+        t = info.get("summary_t")
+        done = f": t = {t:.6g} s in {info.get('summary_steps', 0):,} steps" if t is not None else ""
+        lines = [f"{out}: {state}{done}" + (f" (finished {info['summary_finished']})"
+                                            if info.get("summary_finished") else "")]
+        if info.get("message") and state != "ok":
+            lines.append(f"  {info['message']}")
+    if info["checkpoint_t"] is not None and state != "running":
+        more = " --set numerics.t_end=..." if state == "ok" else ""
+        lines.append(f"  checkpoint at t = {info['checkpoint_t']:.6g} s: go on with python -m sph_taichi resume "
+                     f"{out}{more}")
+    return lines
+
+
+def cmd_status(argv: list[str]) -> int:
+    args = _parser().parse_args(argv)
+    info = folder_status(Path(args.out))
+    if args.json:
+        json.dump(info, sys.stdout, indent=2)
+        print()
+    else:
+        print("\n".join(_lines(info)))
+    return 0
