@@ -14,13 +14,14 @@ from __future__ import annotations
 
 import json
 import os
+import zipfile
 from pathlib import Path
 
 import numpy as np
 
 from . import __version__
 from .config.loader import scene_to_dict
-from .field_copy import CopyGroup, element_shape, leaves
+from .field_copy import CopyGroup, group_key, leaves
 
 FORMAT = 1
 NAME = "checkpoint.npz"
@@ -64,7 +65,7 @@ def _groups(solver) -> list[CopyGroup]:
     if got is None:
         by: dict[tuple, list] = {}
         for name, f in leaves(solver_fields(solver)):
-            by.setdefault((tuple(f.shape), element_shape(f), f.dtype), []).append((name, f))
+            by.setdefault(group_key(f), []).append((name, f))
         got = [CopyGroup([n for n, _ in items], [f for _, f in items], *key) for key, items in by.items()]
         solver.__dict__["_checkpoint_groups"] = got  # a list: solver_fields does not look into it
     return got
@@ -146,7 +147,7 @@ def read(path: Path) -> tuple[dict, dict[str, np.ndarray]]:
         with np.load(path, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
         meta = json.loads(arrays.pop("meta").tobytes().decode())
-    except (OSError, ValueError, KeyError) as exc:
+    except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
         raise ValueError(f"{path} is not a readable checkpoint ({exc})") from None
     if meta.get("format") != FORMAT:
         raise ValueError(f"{path} has checkpoint format {meta.get('format')}, this version reads {FORMAT}")
@@ -161,8 +162,8 @@ def restore(sim, meta: dict, arrays: dict[str, np.ndarray], folder: Path) -> Non
     names = {n for g in groups for n in g.names}
     stored = {k for k in arrays if k.startswith("field/")}
     if stored != names:
-        def fields(keys):
-            return sorted({k.split("/")[1] for k in keys})
+        def fields(keys):  # field/state.rho -> state.rho, field/prm/h -> prm.h
+            return sorted(k[len("field/"):].replace("/", ".") for k in keys)
         raise ValueError(f"the checkpoint's fields do not match this build (missing {fields(names - stored)}, "
                          f"extra {fields(stored - names)})")
     for g in groups:

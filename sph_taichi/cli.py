@@ -141,11 +141,10 @@ def _run_new(args, scene, params, particles, counts, name, overrides, out: Path)
             "backend": rt["arch"], "requested_arch": scene.runtime.arch, "threads": rt["threads"],
             "counts": counts, **params.to_dict()}
     folder.write_params(info)
-    folder.write_summary({"status": "running", "started": started})
     _say(args.quiet, f"sph_taichi {__version__}: scene '{name}' on {rt['arch']} ({params.precision}) -> {out}")
     _say(args.quiet, "\n".join(describe(params, counts)))
     return _run_and_report(args, str(args.config), scene, out, folder, started,
-                           lambda: Simulation(scene, params, particles), None)
+                           lambda: Simulation(scene, params, particles), None, running=True)
 
 
 def _start_taichi(scene, params) -> dict:
@@ -156,11 +155,15 @@ def _start_taichi(scene, params) -> dict:
                        fast_math=scene.runtime.fast_math, advanced_optimization=scene.runtime.advanced_optimization)
 
 
-def _run_and_report(args, label: str, scene, out: Path, folder, started: str, make_sim, resume: dict | None) -> int:
-    """Build the simulation (``make_sim``), run it into ``folder``, write the summary, say how it ended and
-    render; the exit code. ``label`` names the run in messages (the config, or the folder of a resume)."""
+def _run_and_report(args, label: str, scene, out: Path, folder, started: str, make_sim, resume: dict | None,
+                    running: bool = False) -> int:
+    """Build the simulation (``make_sim``), run it into ``folder``, write the summary (first "running" if
+    ``running``), say how it ended and render; the exit code. ``label`` names the run in messages (the config, or
+    the folder of a resume)."""
     summary = {"status": "error", "started": started}
     try:
+        if running:
+            folder.write_summary({"status": "running", "started": started})
         sim = make_sim()
         summary["setup_s"] = sim.setup_s
         mode = "serial" if sim.solver.serial_light else "parallel"
@@ -316,14 +319,20 @@ def _resume(args, out: Path, config: Path, ck: Path) -> int:
         if before is not None:
             (out / "summary.json").write_bytes(before)
         raise
-    folder.write_config(scene_to_dict(scene))
     try:
-        info = json.loads((out / "params.json").read_text())
-    except (OSError, ValueError):
-        info = {}
-    info.update(params.to_dict())  # the step limits may have changed (numerics.cfl*)
-    info["resumes"] = info.get("resumes", []) + [at]
-    folder.write_params(info)
+        folder.write_config(scene_to_dict(scene))
+        try:
+            info = json.loads((out / "params.json").read_text())
+        except (OSError, ValueError):
+            info = {}
+        info.update(params.to_dict())  # the step limits may have changed (numerics.cfl*)
+        info["resumes"] = info.get("resumes", []) + [at]
+        folder.write_params(info)
+    except KeyboardInterrupt as exc:  # not left "running"
+        folder.write_summary({"status": "interrupted", "started": started, "resumed_at": at,
+                              "message": str(exc) or "interrupted"})
+        folder.close_after_error()
+        raise
     _say(args.quiet, f"sph_taichi {__version__}: resuming {out} at t = {t:.6g} s (step {steps}) "
                      f"to t_end = {t_end:g} s on {rt['arch']} ({params.precision})")
     return _run_and_report(args, str(out), scene, out, folder, started, lambda: sim, loop)

@@ -30,7 +30,20 @@ def element_shape(field) -> tuple[int, ...]:
 
     if not isinstance(field, MatrixField):
         return ()
-    return (field.n,) if field.m == 1 and field.ndim == 1 else (field.n, field.m)
+    return (field.n,) if field.m == 1 else (field.n, field.m)  # an n x 1 matrix as a vector, as to_numpy has it
+
+
+def group_key(field) -> tuple:
+    """What fields copied by one CopyGroup share: (shape, element shape, type, whether n x 1 matrices)."""
+    from taichi.lang.matrix import MatrixField
+
+    column = isinstance(field, MatrixField) and field.m == 1 and field.ndim == 2
+    return tuple(field.shape), element_shape(field), field.dtype, column
+
+
+def _ix(c: int, column: bool):
+    """The index of entry c of a vector, or of an n x 1 matrix."""
+    return (c, 0) if column else c
 
 
 class CopyGroup:
@@ -38,7 +51,8 @@ class CopyGroup:
     kernel per field would be compiled per field: about 80 of them in the dam break, 3.6 s from an empty kernel
     cache). The array is (fields, *shape, *element)."""
 
-    def __init__(self, names: list[str], fields: list, shape: tuple, element: tuple, dtype):
+    def __init__(self, names: list[str], fields: list, shape: tuple, element: tuple, dtype, column: bool = False):
+        """``column``: the fields are n x 1 matrices (element (n,), each entry indexed [c, 0])."""
         import taichi as ti
         from taichi.lang.util import to_numpy_type
 
@@ -56,7 +70,7 @@ class CopyGroup:
                         arr[k] = fs[k][None]
                     elif ti.static(vector):
                         for c in ti.static(range(n)):
-                            arr[k, c] = fs[k][None][c]
+                            arr[k, c] = fs[k][None][ti.static(_ix(c, column))]
                     else:
                         for r, c in ti.static(ti.ndrange(n, m)):
                             arr[k, r, c] = fs[k][None][r, c]
@@ -68,7 +82,7 @@ class CopyGroup:
                         fs[k][None] = arr[k]
                     elif ti.static(vector):
                         for c in ti.static(range(n)):
-                            fs[k][None][c] = arr[k, c]
+                            fs[k][None][ti.static(_ix(c, column))] = arr[k, c]
                     else:
                         for r, c in ti.static(ti.ndrange(n, m)):
                             fs[k][None][r, c] = arr[k, r, c]
@@ -81,7 +95,7 @@ class CopyGroup:
                             arr[k, idx] = fs[k][idx]
                         elif ti.static(vector):
                             for c in ti.static(range(n)):
-                                arr[k, idx, c] = fs[k][idx][c]
+                                arr[k, idx, c] = fs[k][idx][ti.static(_ix(c, column))]
                         else:
                             for r, c in ti.static(ti.ndrange(n, m)):
                                 arr[k, idx, r, c] = fs[k][idx][r, c]
@@ -94,7 +108,7 @@ class CopyGroup:
                             fs[k][idx] = arr[k, idx]
                         elif ti.static(vector):
                             for c in ti.static(range(n)):
-                                fs[k][idx][c] = arr[k, idx, c]
+                                fs[k][idx][ti.static(_ix(c, column))] = arr[k, idx, c]
                         else:
                             for r, c in ti.static(ti.ndrange(n, m)):
                                 fs[k][idx][r, c] = arr[k, idx, r, c]

@@ -311,6 +311,10 @@ class Simulation:
             status, message = "capacity", str(exc)
         except KeyboardInterrupt:
             status, message = "interrupted", stop.message(self.t, self.steps)
+        except BaseException:  # anything else: the frame writer finishes what it has before the error goes on
+            if folder is not None:
+                folder.close_after_error()
+            raise
         finally:
             stop.restore()
             if bar is not None:

@@ -248,12 +248,13 @@ def test_the_grouped_copies_give_what_to_numpy_gives_and_put_it_back(ti64):
     import taichi as ti
 
     from sph_taichi import checkpoint
-    from sph_taichi.field_copy import CopyGroup, element_shape, leaves
+    from sph_taichi.field_copy import CopyGroup, element_shape, group_key, leaves
 
     rng = np.random.default_rng(7)
     fields = {"a": ti.field(ti.f64, 37), "b": ti.field(ti.f64, 37), "c": ti.field(ti.i32, 37),
               "d": ti.field(ti.u8, (3, 5)), "v": ti.Vector.field(2, ti.f64, 37), "w": ti.Vector.field(2, ti.f64, 37),
-              "m": ti.Matrix.field(2, 3, ti.f32, 4), "zero_d": ti.field(ti.i32, ()),
+              "m": ti.Matrix.field(2, 3, ti.f32, 4), "col": ti.Matrix.field(3, 1, ti.f64, 37),
+              "col2": ti.Matrix.field(3, 1, ti.f64, 37), "zero_d": ti.field(ti.i32, ()),
               "s": ti.Struct.field({"x": ti.f64, "n": ti.types.vector(3, ti.i32), "k": ti.types.matrix(2, 2, ti.f64)},
                                    shape=())}
     for f in list(fields.values())[:-1]:
@@ -268,7 +269,7 @@ def test_the_grouped_copies_give_what_to_numpy_gives_and_put_it_back(ti64):
     vars(holder).update(fields)
     by: dict = {}
     for name, f in leaves(checkpoint.solver_fields(holder)):
-        by.setdefault((tuple(f.shape), element_shape(f), f.dtype), []).append((name, f))
+        by.setdefault(group_key(f), []).append((name, f))
     groups = [CopyGroup([n for n, _ in it], [f for _, f in it], *key) for key, it in by.items()]
     assert max(len(g.names) for g in groups) >= 2 and len(groups) < len(leaves(checkpoint.solver_fields(holder)))
     got = {k: v for g in groups for k, v in g.copy_out().items()}
@@ -283,6 +284,7 @@ def test_the_grouped_copies_give_what_to_numpy_gives_and_put_it_back(ti64):
     saved = {k: v.copy() for k, v in got.items()}
     for f in list(fields.values())[:-1]:
         f.fill(0)
+    fields["s"].from_numpy({"x": np.array(0.0), "n": np.zeros(3, np.int32), "k": np.zeros((2, 2))})
     for g in groups:
         g.copy_in(saved)
     again = {k: v for g in groups for k, v in g.copy_out().items()}
@@ -451,3 +453,30 @@ def test_a_file_system_without_locks_warns_and_runs_unlocked(tmp_path, monkeypat
         fcntl.flock(fh.fileno(), fcntl.LOCK_EX)
         with pytest.raises(ConfigError, match="in use by another run \\(a process that has not said which yet\\)"):
             lock.FolderLock(tmp_path / "fresh", "this test").acquire()
+
+
+def test_status_of_a_run_before_its_first_output_and_of_odd_folders(finished, tmp_path, capsys):
+    """status while the run still compiles (no diagnostics row yet), of a folder with a truncated checkpoint, and a
+    run whose --out is a file: a clear line each, no traceback."""
+    from sph_taichi.cli import main
+    from sph_taichi.output.lock import FolderLock
+
+    early = tmp_path / "early"
+    early.mkdir()
+    (early / "config.yaml").write_bytes((finished / "config.yaml").read_bytes())
+    (early / "summary.json").write_text('{"status": "running"}')
+    with FolderLock(early, "a run still compiling"):
+        assert main(["status", str(early)]) == 0
+    out = capsys.readouterr().out
+    assert f"{early}: running (a run still compiling, process {os.getpid()} on " in out
+    assert "at its last output: no output yet" in out and "resume" not in out
+    (early / "checkpoint.npz").write_bytes((finished / "checkpoint.npz").read_bytes()[:1000])
+    assert main(["status", str(early)]) == 0
+    out = capsys.readouterr().out
+    assert f"{early}: gone: summary.json says running" in out and "checkpoint at" not in out
+    code, _, stderr = run_cli("resume", early, "--set", "numerics.t_end=0.02", "--quiet")
+    assert code == 2 and "not a readable checkpoint" in stderr and "Traceback" not in stderr
+    a_file = tmp_path / "a_file"
+    a_file.write_text("not a folder")
+    code, _, stderr = run_cli(CONFIGS / "dam_break.yaml", "--out", a_file, *DAM)
+    assert code == 2 and f"{a_file}: cannot be the run folder" in stderr and "Traceback" not in stderr, stderr

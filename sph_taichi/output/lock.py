@@ -14,6 +14,7 @@ import json
 import os
 import platform
 import sys
+import threading
 import time
 import warnings
 from pathlib import Path
@@ -21,6 +22,7 @@ from pathlib import Path
 from ..config.loader import ConfigError
 
 NAME = ".sph_taichi.lock"
+HELD = (errno.EAGAIN, errno.EACCES, errno.EWOULDBLOCK)  # flock's answers when another process holds the lock
 
 try:
     import fcntl
@@ -37,25 +39,35 @@ class FolderLock:
         self.what = what
         self._fh = None
 
-    def acquire(self) -> "FolderLock":
+    def acquire(self, patience_s: float = 1.0) -> "FolderLock":
+        """Take the lock, trying for ``patience_s`` (holder() takes a shared lock for a moment) before refusing."""
         if fcntl is None:
             return self
-        self.folder.mkdir(parents=True, exist_ok=True)
         path = self.folder / NAME
-        fh = open(path, "a+")
         try:
-            fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError as exc:
-            if exc.errno not in (errno.EAGAIN, errno.EACCES, errno.EWOULDBLOCK):  # no locks here (some NFS mounts)
+            self.folder.mkdir(parents=True, exist_ok=True)
+            fh = open(path, "a+")
+        except OSError as exc:  # a file where the folder should be, no permission to write there
+            raise ConfigError([f"{self.folder}: cannot be the run folder ({exc.strerror}: {exc.filename})"]) from None
+        deadline = time.monotonic() + patience_s
+        while True:
+            try:
+                fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except OSError as exc:
+                if exc.errno not in HELD:  # no locks here (some NFS mounts)
+                    fh.close()
+                    warnings.warn(f"{path}: cannot lock the run folder ({exc}); nothing stops a second run in it",
+                                  stacklevel=2)
+                    return self
+                if time.monotonic() < deadline:
+                    time.sleep(0.05)
+                    continue
+                fh.seek(0)
+                holder = _describe(fh.read())
                 fh.close()
-                warnings.warn(f"{path}: cannot lock the run folder ({exc}); nothing stops a second run in it",
-                              stacklevel=2)
-                return self
-            fh.seek(0)
-            holder = _describe(fh.read())
-            fh.close()
-            raise ConfigError([f"{self.folder}: in use by another run ({holder}); wait until it ends, or give "
-                               f"this one another folder (--out)"]) from None
+                raise ConfigError([f"{self.folder}: in use by another run ({holder}); wait until it ends, or give "
+                                   f"this one another folder (--out)"]) from None
         fh.seek(0)
         fh.truncate()
         fh.write(json.dumps({"pid": os.getpid(), "host": platform.node(), "what": self.what,
@@ -65,6 +77,10 @@ class FolderLock:
         return self
 
     def release(self) -> None:
+        """Drop the lock, unless a frame writer of this process still writes into the folder (a second Ctrl-C
+        or SIGTERM while it finished): then the lock goes with the process."""
+        if any(t.name == "frame-writer" and t.is_alive() for t in threading.enumerate()):
+            return
         if self._fh is not None:
             fcntl.flock(self._fh.fileno(), fcntl.LOCK_UN)
             self._fh.close()
@@ -96,6 +112,6 @@ def holder(folder: Path) -> str | None:
         try:
             fcntl.flock(fh.fileno(), fcntl.LOCK_SH | fcntl.LOCK_NB)
         except OSError as exc:
-            return _describe(fh.read()) if exc.errno in (errno.EAGAIN, errno.EACCES, errno.EWOULDBLOCK) else None
+            return _describe(fh.read()) if exc.errno in HELD else None
         fcntl.flock(fh.fileno(), fcntl.LOCK_UN)
     return None

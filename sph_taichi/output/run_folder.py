@@ -172,6 +172,14 @@ class RunFolder:
     def write_unstable(self, points, data, compress: bool = True) -> None:
         write_vtp(self.path / "unstable.vtp", points, data, compress)
 
+    def close_after_error(self) -> None:
+        """close() on the way out of an error: the writer finishes what is queued, its own error (if any) is left
+        to the one under way."""
+        try:
+            self.close()
+        except RuntimeError:
+            pass
+
     def close(self) -> None:
         try:
             if self.frames is not None:

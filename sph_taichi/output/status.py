@@ -10,6 +10,7 @@ from __future__ import annotations
 import csv
 import json
 import sys
+import zipfile
 from pathlib import Path
 
 import yaml
@@ -27,8 +28,9 @@ def _parser():
     return p
 
 
-def _last_segment(folder: Path) -> list[dict]:
-    """diagnostics.csv's rows since the run's last start (a resume starts its wall clock again), as numbers."""
+def _last_segment(folder: Path, after_step: int | None) -> list[dict]:
+    """diagnostics.csv's rows of the process that wrote the folder last, as numbers: those after ``after_step``
+    for a resume (the step it went on from), else those since the wall clock last started again."""
     path = folder / "diagnostics.csv"
     if not path.is_file():
         return []
@@ -40,6 +42,8 @@ def _last_segment(folder: Path) -> list[dict]:
                              "n_active": int(r["n_active"])})
             except (KeyError, TypeError, ValueError):  # a row cut short by a crash
                 continue
+    if after_step is not None:
+        return [r for r in rows if r["step"] > after_step]
     start = 0
     for i in range(1, len(rows)):
         if rows[i]["wall_s"] < rows[i - 1]["wall_s"]:
@@ -56,7 +60,7 @@ def _checkpoint_time(folder: Path) -> float | None:
     try:
         with np.load(path, allow_pickle=False) as z:
             return float(json.loads(z["meta"].tobytes().decode())["solver"]["t"])
-    except (OSError, ValueError, KeyError):
+    except (OSError, ValueError, KeyError, zipfile.BadZipFile):
         return None
 
 
@@ -79,11 +83,12 @@ def folder_status(out: Path) -> dict:
     said = summary.get("status")
     if busy is not None:
         state = "running"
-    elif said == "running":
+    elif said in (None, "running"):  # no process says so: it went without writing its end
         state = "gone" if (out / NAME).is_file() else "unknown"
     else:
-        state = said or "unknown"
-    rows = _last_segment(out)
+        state = said
+    resumed = summary.get("resumed_at") if said == "running" else None
+    rows = _last_segment(out, int(resumed["step"]) if isinstance(resumed, dict) and "step" in resumed else None)
     info = {"folder": str(out), "state": state, "summary_status": said, "held_by": busy, "t_end": t_end,
             "message": summary.get("message"), "checkpoint_t": _checkpoint_time(out)}
     if rows:
@@ -106,18 +111,19 @@ def _lines(info: dict) -> list[str]:
     where = (f"t = {info['t']:.6g} s{of}, step {info['step']:,}, {info['n_active']:,} particles"
              if "t" in info else "no output yet")
     if state == "running":
-        lines = [f"{out}: running ({info['held_by']})", f"  at its last output: {where}, {info['wall_s']:.0f} s of "
-                                                         f"wall time since it started"]
+        since = f", {info['wall_s']:.0f} s of wall time since it started" if "t" in info else ""
+        lines = [f"{out}: running ({info['held_by']})", f"  at its last output: {where}{since}"]
         if info.get("simulated_s_per_wall_s"):
             go = info.get("wall_s_to_go")
             lines.append(f"  {info['simulated_s_per_wall_s']:.4g} simulated s per wall s"
                          + (f": about {go / 60:.1f} min to go" if go is not None else ""))
     elif state == "gone":
-        lines = [f"{out}: gone: summary.json says running, but no process holds the folder (killed, or the "
-                 f"machine went down)", f"  its last output: {where}"]
+        says = "says running" if info["summary_status"] == "running" else "is missing"
+        lines = [f"{out}: gone: summary.json {says}, but no process holds the folder (killed, or the machine "
+                 f"went down)", f"  its last output: {where}"]
     elif state == "unknown":
-        lines = [f"{out}: summary.json says {info['summary_status']!r}, and the folder has no lock file to tell "
-                 f"whether a run is going (a run of an older version)", f"  its last output: {where}"]
+        lines = [f"{out}: summary.json says {info['summary_status'] or 'nothing'}, and the folder has no lock "
+                 f"file to tell whether a run is going (a run of an older version)", f"  its last output: {where}"]
     else:
         t = info.get("summary_t")
         done = f": t = {t:.6g} s in {info.get('summary_steps', 0):,} steps" if t is not None else ""
