@@ -28,9 +28,8 @@ def _parser():
     return p
 
 
-def _last_segment(folder: Path, after_step: int | None) -> list[dict]:
-    """diagnostics.csv's rows of the process that wrote the folder last, as numbers: those after ``after_step``
-    for a resume (the step it went on from), else those since the wall clock last started again."""
+def _rows(folder: Path) -> list[dict]:
+    """diagnostics.csv's rows, as numbers (a row cut short by a crash left out)."""
     path = folder / "diagnostics.csv"
     if not path.is_file():
         return []
@@ -40,8 +39,14 @@ def _last_segment(folder: Path, after_step: int | None) -> list[dict]:
             try:
                 rows.append({"t": float(r["t"]), "step": int(r["step"]), "wall_s": float(r["wall_s"]),
                              "n_active": int(r["n_active"])})
-            except (KeyError, TypeError, ValueError):  # a row cut short by a crash
+            except (KeyError, TypeError, ValueError):
                 continue
+    return rows
+
+
+def _last_segment(rows: list[dict], after_step: int | None) -> list[dict]:
+    """The rows of the process that wrote the folder last: those after ``after_step`` for a resume (the step it
+    went on from), else those since the wall clock last started again."""
     if after_step is not None:
         return [r for r in rows if r["step"] > after_step]
     start = 0
@@ -88,14 +93,17 @@ def folder_status(out: Path) -> dict:
     else:
         state = said
     resumed = summary.get("resumed_at") if said == "running" else None
-    rows = _last_segment(out, int(resumed["step"]) if isinstance(resumed, dict) and "step" in resumed else None)
+    rows = _rows(out)
     info = {"folder": str(out), "state": state, "summary_status": said, "held_by": busy, "t_end": t_end,
             "message": summary.get("message"), "checkpoint_t": _checkpoint_time(out)}
     if rows:
         last = rows[-1]
-        info.update({"t": last["t"], "step": last["step"], "n_active": last["n_active"], "wall_s": last["wall_s"]})
-        if state == "running" and len(rows) > 1 and last["wall_s"] > rows[0]["wall_s"] and t_end is not None:
-            rate = (last["t"] - rows[0]["t"]) / (last["wall_s"] - rows[0]["wall_s"])
+        info.update({"t": last["t"], "step": last["step"], "n_active": last["n_active"]})
+    own = _last_segment(rows, int(resumed["step"]) if isinstance(resumed, dict) and "step" in resumed else None)
+    if own and state == "running":  # the pace of the process now running, from its own rows
+        info["wall_s"] = own[-1]["wall_s"]
+        if len(own) > 1 and own[-1]["wall_s"] > own[0]["wall_s"] and t_end is not None:
+            rate = (own[-1]["t"] - own[0]["t"]) / (own[-1]["wall_s"] - own[0]["wall_s"])
             info["simulated_s_per_wall_s"] = rate
             info["wall_s_to_go"] = (t_end - last["t"]) / rate if rate > 0 else None
     for k in ("t", "steps", "loop_s", "started", "finished"):
@@ -111,7 +119,7 @@ def _lines(info: dict) -> list[str]:
     where = (f"t = {info['t']:.6g} s{of}, step {info['step']:,}, {info['n_active']:,} particles"
              if "t" in info else "no output yet")
     if state == "running":
-        since = f", {info['wall_s']:.0f} s of wall time since it started" if "t" in info else ""
+        since = f", {info['wall_s']:.0f} s of wall time since it started" if "wall_s" in info else ""
         lines = [f"{out}: running ({info['held_by']})", f"  at its last output: {where}{since}"]
         if info.get("simulated_s_per_wall_s"):
             go = info.get("wall_s_to_go")
