@@ -181,7 +181,7 @@ frame; the loop waits for the copy (part of "blocked", the time the loop spent o
                  "first checkpoint's copy [ms]", "later copies, median [ms]"], run_rows)}
 
 - The first checkpoint of a process takes {statistics.median(firsts):.0f} ms here: Taichi compiles (or loads from
-  its kernel cache) the copy kernels, one per direction for each group of fields of one shape and type. In fresh
+  its kernel cache) the kernels that copy the fields out, one for each group of fields of one shape and type. In fresh
   processes ({args.rounds} each, the default dam break) it takes {cold:.0f} ms with the kernel cache empty and
   {warm:.0f} ms with it filled. The later copies take {statistics.median(laters):.1f} ms each.
 - The loop medians are {statistics.median(with_ck):.2f} s with and {statistics.median(without):.2f} s without
