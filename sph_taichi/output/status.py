@@ -112,6 +112,10 @@ def folder_status(out: Path) -> dict:
     return info
 
 
+def _duration(s: float) -> str:
+    return f"{s:.0f} s" if s < 120 else f"{s / 60:.0f} min" if s < 7200 else f"{s / 3600:.1f} h"
+
+
 def _lines(info: dict) -> list[str]:
     out, state = info["folder"], info["state"]
     t_end = info["t_end"]
@@ -124,7 +128,7 @@ def _lines(info: dict) -> list[str]:
         if info.get("simulated_s_per_wall_s"):
             go = info.get("wall_s_to_go")
             lines.append(f"  {info['simulated_s_per_wall_s']:.4g} simulated s per wall s"
-                         + (f": about {go / 60:.1f} min to go" if go is not None else ""))
+                         + (f": about {_duration(go)} to go" if go is not None else ""))
     elif state == "gone":
         says = "says running" if info["summary_status"] == "running" else "is missing"
         lines = [f"{out}: gone: summary.json {says}, but no process holds the folder (killed, or the machine "
