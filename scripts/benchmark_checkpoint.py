@@ -2,6 +2,7 @@
 
     python scripts/benchmark_checkpoint.py                 # 4k (the default dam break) and 80k particles
     python scripts/benchmark_checkpoint.py --sizes 0.004 --t-end 0.02 --no-doc
+    python scripts/benchmark_checkpoint.py --sizes 0.004 --t-end 1 --interval 0.02 --section checkpoint_default
 
 For each spacing of the default dam break: the copy of every solver field out of Taichi (checkpoint.collect)
 and the write of the file (checkpoint.write), the median of --repeats, and the file's size per particle. Then the
@@ -129,6 +130,8 @@ def main(argv=None) -> int:
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--no-doc", action="store_true")
     ap.add_argument("--out", default=str(ROOT / "docs"))
+    ap.add_argument("--section", default="checkpoint",
+                    help="section of docs/benchmarks.md (and docs/benchmark_<section>.json) to write")
     ap.add_argument("--first-copy", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.first_copy:
@@ -161,7 +164,11 @@ def main(argv=None) -> int:
     blocked_with = [r["blocked_s"] for r in runs if r["checkpoint"]]
     blocked_without = [r["blocked_s"] for r in runs if not r["checkpoint"]]
     per_output = (statistics.median(with_ck) - statistics.median(without)) / max(runs[0]["frames"], 1)
-    text = f"""## What a checkpoint costs (output.checkpoint)
+    every = runs[0]["steps"] / max(runs[0]["frames"] - 1, 1)
+    worst = (", a worst case. At the default interval (t_end / 50) a run has 50 outputs over thousands of steps "
+             "(section checkpoint_default: the default dam break)") if every < 100 else ""
+    title = "" if args.section == "checkpoint" else f", {args.section}"
+    text = f"""## What a checkpoint costs (output.checkpoint{title})
 
 Command: `{command()}` ({time.strftime('%Y-%m-%d %H:%M')}, {short_machine()}, {args.threads} threads, load average
 {load_average():.2f}; {(time.perf_counter() - started) / 60:.1f} min).
@@ -187,14 +194,12 @@ frame; the loop waits for the copy (part of "blocked", the time the loop spent o
 - The loop medians are {statistics.median(with_ck):.2f} s with and {statistics.median(without):.2f} s without
   ({100 * extra:+.1f} %, {1e3 * per_output:.1f} ms per output); the time the loop waited on its outputs differs
   by {statistics.median(blocked_with) - statistics.median(blocked_without):.2f} s (medians), the first copy and
-  the later ones. Here an output comes every {runs[0]['steps'] / max(runs[0]['frames'] - 1, 1):.0f} steps of a
-  {sizes[0]['particles']:,}-particle scene, a worst case.
-- At the default interval (t_end / 50) a run has 50 outputs over thousands of steps, so a checkpoint's share of
-  a real run is far smaller.
+  the later ones. Here an output comes every {every:.0f} steps of a
+  {sizes[0]['particles']:,}-particle scene{worst}.
 """
     print(text)
     if not args.no_doc:
-        save_benchmark(args.out, "checkpoint", short_machine(), {"sizes": sizes, "runs": runs, "first_copies": fresh},
+        save_benchmark(args.out, args.section, short_machine(), {"sizes": sizes, "runs": runs, "first_copies": fresh},
                        text)
     return 0
 
