@@ -161,16 +161,17 @@ def restore(sim, meta: dict, arrays: dict[str, np.ndarray], folder: Path) -> Non
     groups = _groups(solver)
     names = {n for g in groups for n in g.names}
     stored = {k for k in arrays if k.startswith("field/")}
+    def label(k):  # field/state.rho -> state.rho, field/prm/h -> prm.h
+        return k[len("field/"):].replace("/", ".")
+
     if stored != names:
-        def fields(keys):  # field/state.rho -> state.rho, field/prm/h -> prm.h
-            return sorted(k[len("field/"):].replace("/", ".") for k in keys)
-        raise ValueError(f"the checkpoint's fields do not match this build (missing {fields(names - stored)}, "
-                         f"extra {fields(stored - names)})")
+        raise ValueError(f"the checkpoint's fields do not match this build (missing "
+                         f"{sorted(map(label, names - stored))}, extra {sorted(map(label, stored - names))})")
     for g in groups:
         for k in g.names:
             if np.shape(arrays[k]) != g.entry_shape():
-                raise ValueError(f"field {k[len('field/'):].replace('/', '.')}: shape {np.shape(arrays[k])} in the "
-                                 f"checkpoint, {g.entry_shape()} here")
+                raise ValueError(f"field {label(k)}: shape {np.shape(arrays[k])} in the checkpoint, "
+                                 f"{g.entry_shape()} here")
     for g in groups:
         g.copy_in(arrays)
     for k, v in meta["solver"].items():

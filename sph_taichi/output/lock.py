@@ -14,7 +14,6 @@ import json
 import os
 import platform
 import sys
-import threading
 import time
 import warnings
 from pathlib import Path
@@ -77,10 +76,6 @@ class FolderLock:
         return self
 
     def release(self) -> None:
-        """Drop the lock, unless a frame writer of this process still writes into the folder (a second Ctrl-C
-        or SIGTERM while it finished): then the lock goes with the process."""
-        if any(t.name == "frame-writer" and t.is_alive() for t in threading.enumerate()):
-            return
         if self._fh is not None:
             fcntl.flock(self._fh.fileno(), fcntl.LOCK_UN)
             self._fh.close()

@@ -64,3 +64,16 @@ def read_csv(path) -> dict[str, list]:
             except (TypeError, ValueError):
                 out[k].append(v)
     return out
+
+
+def csv_rows(path) -> tuple[list[str], list[list[str]]]:
+    """A CSV log's header and its complete rows (one cut short by a crash, or blank, left out); ([], []) for an
+    empty or missing file."""
+    path = Path(path)
+    if not path.is_file():
+        return [], []
+    with open(path, newline="") as fh:
+        rows = list(csv.reader(fh))
+    if not rows:
+        return [], []
+    return rows[0], [r for r in rows[1:] if len(r) == len(rows[0])]

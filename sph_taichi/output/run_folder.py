@@ -17,7 +17,7 @@ from pathlib import Path
 import yaml
 
 from ..config.loader import ConfigError
-from .logs import CsvLog, write_json
+from .logs import CsvLog, csv_rows, write_json
 from .vtk import write_pvd, write_vtp
 
 STALE = ("config.yaml", "params.json", "diagnostics.csv", "series.pvd", "summary.json", "unstable.vtp")
@@ -76,7 +76,11 @@ class FrameWriter:
 
     def close(self) -> None:
         self._q.put(None)
-        self._thread.join()
+        try:
+            self._thread.join()
+        except KeyboardInterrupt:  # a second Ctrl-C or SIGTERM: what is queued (a frame or two, a checkpoint) is
+            self._thread.join()    # still written whole before the stop goes on, so the folder can be resumed
+            raise
         if self._error is not None:
             raise RuntimeError(f"writing a frame or the checkpoint failed: {self._error}") from self._error
 
@@ -111,20 +115,14 @@ class RunFolder:
         """diagnostics.csv's header and its rows up to ``step`` (the checkpoint's); a row that is cut short or
         has no step number (a crash while it was written) goes. ConfigError if the file has no step column."""
         diag = self.path / "diagnostics.csv"
-        if not diag.is_file():
+        head, rows = csv_rows(diag)
+        if not head:
             return None
-        with open(diag, newline="") as fh:
-            rows = list(csv.reader(fh))
-        if not rows:
-            return None
-        head = rows[0]
         if "step" not in head:
             raise ConfigError([f"{diag}: no step column in its header, so not this run's diagnostics"])
         col = head.index("step")
         kept = [head]
-        for r in rows[1:]:
-            if len(r) != len(head):
-                continue
+        for r in rows:
             try:
                 if int(r[col]) <= step:
                     kept.append(r)

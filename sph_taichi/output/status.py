@@ -7,7 +7,6 @@ resume command is printed. Reads only the small files (and the checkpoint's meta
 """
 from __future__ import annotations
 
-import csv
 import json
 import sys
 import zipfile
@@ -16,6 +15,7 @@ from pathlib import Path
 import yaml
 
 from ..config.loader import ConfigError
+from .logs import csv_rows
 
 
 def _parser():
@@ -29,19 +29,17 @@ def _parser():
 
 
 def _rows(folder: Path) -> list[dict]:
-    """diagnostics.csv's rows, as numbers (a row cut short by a crash left out)."""
-    path = folder / "diagnostics.csv"
-    if not path.is_file():
-        return []
-    rows = []
-    with open(path, newline="") as fh:
-        for r in csv.DictReader(fh):
-            try:
-                rows.append({"t": float(r["t"]), "step": int(r["step"]), "wall_s": float(r["wall_s"]),
-                             "n_active": int(r["n_active"])})
-            except (KeyError, TypeError, ValueError):
-                continue
-    return rows
+    """diagnostics.csv's complete rows, as numbers."""
+    head, rows = csv_rows(folder / "diagnostics.csv")
+    out = []
+    for r in rows:
+        d = dict(zip(head, r))
+        try:
+            out.append({"t": float(d["t"]), "step": int(d["step"]), "wall_s": float(d["wall_s"]),
+                        "n_active": int(d["n_active"])})
+        except (KeyError, ValueError):
+            continue
+    return out
 
 
 def _last_segment(rows: list[dict], after_step: int | None) -> list[dict]:
