@@ -258,7 +258,7 @@ def test_solver_package_imports_without_pyvista():
 
 def test_a_preview_movie_is_named_so_and_a_short_run_renders_what_its_frames_reach(tmp_path):
     """render while a run holds the folder writes animation_preview.mp4, never the final name, and the run's end
-    removes it; render of a run shorter than its config's stills leaves those stills out with a note (exit 0),
+    removes it; a resume removes the movies render wrote in the folder under other names, not those outside; render of a run shorter than its config's stills leaves those stills out with a note (exit 0),
     while a still asked for on the command line that no frame reaches is an error (exit 2)."""
     from sph_taichi.output.lock import FolderLock
 
@@ -277,9 +277,15 @@ def test_a_preview_movie_is_named_so_and_a_short_run_renders_what_its_frames_rea
     (out / "summary.json").write_text(json.dumps({**summary, "status": "interrupted"}))
     code, _, stderr = run_cli("render", out, "--stills", "0.02", "--quiet")
     assert code == 0 and "the run did not end ok (interrupted)" in stderr, stderr
+    for movie in ("clips/dam.gif", tmp_path / "outside.gif"):  # movies under names of their own, in and out
+        code, _, stderr = run_cli("render", out, "--output", movie, "--size", "80x60", "--quiet")
+        assert code == 0, stderr
+    assert (out / "clips" / "dam.gif").is_file() and (tmp_path / "outside.gif").is_file()
     code, _, stderr = run_cli("resume", out, "--set", "numerics.t_end=0.06", *run[:1])
     assert code == 0, stderr
     assert not (out / "animation_preview.mp4").exists()  # the resumed run removed the partial movie
+    # and the old run's movie rendered in its folder, not the one the user put elsewhere
+    assert not (out / "clips" / "dam.gif").exists() and (tmp_path / "outside.gif").is_file()
 
 
 def test_a_preview_whose_run_ends_while_it_is_drawn_is_removed(tmp_path, monkeypatch, capsys):

@@ -612,6 +612,7 @@ def render_folder(folder, flags: dict | None = None, overrides: list[str] | None
                     raise
                 raise RenderError([f"{path}: writing the movie failed: {type(exc).__name__}: {exc}"]) from None
             written.append(path)
+            run_folder.note_rendered(run.folder, path)
             if not quiet:
                 what = opts.field if opts.field == "phase" else f"{opts.field} in [{clim[0]:.4g}, {clim[1]:.4g}]"
                 print(f"movie: {path} ({movie.count} frames, {W}x{H}, {opts.fps} fps, coloured by {what})",

@@ -38,6 +38,37 @@ def remove_previews(path: Path) -> None:
             old.unlink(missing_ok=True)
 
 
+RENDERED = "rendered.txt"  # the movies render wrote in this folder, one path relative to it a line
+
+
+def note_rendered(folder: Path, movie: Path) -> None:
+    """Remember a movie render wrote inside ``folder`` (under whatever name --output gave it), so that the next
+    run or resume there removes it with the rest of the old renders; one outside the folder is the user's."""
+    folder = Path(folder).resolve()
+    try:
+        rel = Path(movie).resolve().relative_to(folder)
+    except ValueError:
+        return
+    listed = folder / RENDERED
+    known = listed.read_text().splitlines() if listed.is_file() else []
+    if rel.as_posix() not in known:
+        with open(listed, "a") as fh:
+            fh.write(rel.as_posix() + "\n")
+
+
+def remove_rendered(folder: Path) -> None:
+    """The movies of rendered.txt (none outside the folder, whatever the file says), then the list itself."""
+    folder = Path(folder).resolve()
+    listed = folder / RENDERED
+    if not listed.is_file():
+        return
+    for line in listed.read_text().splitlines():
+        movie = (folder / line.strip()).resolve()
+        if line.strip() and movie.is_relative_to(folder) and movie.is_file():
+            movie.unlink()
+    listed.unlink()
+
+
 RUN_MADE = ("summary.json", "params.json", "diagnostics.csv", "series.pvd", CHECKPOINT, LOCK_NAME)
 
 
@@ -138,6 +169,7 @@ class RunFolder:
         for pattern in ("animation.*", "still_t*.png"):
             for old in self.path.glob(pattern):
                 old.unlink()
+        remove_rendered(self.path)
         remove_previews(self.path)
         entries = resume["entries"] if resume is not None else ()
         self.frames = FrameWriter(self.path, compress, entries=entries) if frames else None
