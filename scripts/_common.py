@@ -373,6 +373,14 @@ def checkout_commit(root: Path) -> str:
         return "?"
 
 
+def check_scene(config, sets=()) -> None:
+    """A ConfigError (exit 2 through run_main, naming the file or the key) for a config that does not load with
+    these overrides: checked before a script starts the child processes or runs that would each fail on it."""
+    from sph_taichi.config import load_scene
+
+    load_scene(config, list(sets))
+
+
 def run_main(main) -> int:
     """A script's exit code from ``main()``: a ConfigError (a missing config, an unknown key in --set) is the
     package's one line per problem and exit 2, as on its command line, not a traceback."""

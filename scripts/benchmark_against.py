@@ -40,7 +40,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from _common import checkout_commit  # noqa: E402
+from _common import check_scene, checkout_commit  # noqa: E402
 
 QUIET = ["output.frames=false", "render=null"]
 NEEDED = ("status", "t", "steps", "n_particles", "loop_s", "particle_steps_per_s", "wall_s_per_simulated_s", "final")
@@ -104,6 +104,7 @@ def main(argv=None) -> int:
     section = args.section or "against_" + Path(args.config).stem
     trees = [("against", other), ("this tree", ROOT)]
     tree_sets = {"against": sets, "this tree": sets + list(args.this_sets)}
+    check_scene(ROOT / "configs" / args.config, tree_sets["this tree"])  # the other tree's schema may differ
     started = time.time()
     runs = {label: [] for label, _ in trees}
     cli_runs = 0

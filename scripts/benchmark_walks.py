@@ -33,6 +33,8 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "scripts"))
 
+from _common import check_scene  # noqa: E402
+
 WALKS = ("continuity, gathering", "continuity, each pair once", "candidates only", "walls", "momentum, each pair once", "momentum, gathering")
 
 
@@ -154,6 +156,7 @@ def main(argv=None) -> int:
     if args.child:
         print("RESULT " + json.dumps(child(args.dx, args.child, args.calls, args.config, args.sets)))
         return 0
+    check_scene(ROOT / "configs" / args.config, args.sets)
     runs = {1: [], 2: []}
     for _ in range(args.rounds):
         for threads in (1, 2):

@@ -38,7 +38,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "scripts"))
 
 import validate_stepped_channel as vsc  # noqa: E402
-from _common import parse_variants, plt  # noqa: E402
+from _common import check_scene, parse_variants, plt  # noqa: E402
 from sph_taichi.analysis import write_doc_section  # noqa: E402
 
 SECTION = "stepped_channel_terminal"
@@ -73,6 +73,8 @@ def parse(argv=None):
         args.windows = []
     if not args.windows or not all(len(w) == 2 and 0 <= w[0] < w[1] <= args.t_end for w in args.windows):
         ap.error(f"--windows {raw!r}: give T0:T1 pairs with 0 <= T0 < T1 <= --t-end, comma-separated")
+    if not (ROOT / "configs" / f"{args.config}.yaml").is_file():
+        ap.error(f"--config {args.config}: no configs/{args.config}.yaml (give a shipped config's stem)")
     args.variants = parse_variants(ap, args.variant or default_variants(args.config))
     return args
 
@@ -222,6 +224,9 @@ def plot(results: list[dict], path: Path) -> None:
 
 def main(argv=None) -> int:
     args = parse(argv)
+    if not args.reuse:
+        for overrides in args.variants.values():
+            check_scene(ROOT / "configs" / f"{args.config}.yaml", overrides)
     args.runs.mkdir(parents=True, exist_ok=True)
     results = []
     for label, overrides in args.variants.items():
@@ -247,4 +252,6 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from _common import run_main
+
+    raise SystemExit(run_main(main))

@@ -126,7 +126,6 @@ its rows without the first and last.
 
 
 if __name__ == "__main__":
-    if "--two-phase" in sys.argv[1:]:
-        two_phase()
-    else:
-        P.main(flow=COUETTE)
+    from _common import run_main
+
+    raise SystemExit(run_main(two_phase if "--two-phase" in sys.argv[1:] else lambda: P.main(flow=COUETTE)))

@@ -249,4 +249,6 @@ def figures(args, results, front_table, height_table) -> dict:
 
 
 if __name__ == "__main__":
-    main()
+    from _common import run_main
+
+    raise SystemExit(run_main(main))

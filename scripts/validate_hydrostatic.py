@@ -209,4 +209,6 @@ def figures(args, results, reference, H, floor, scale) -> dict:
 
 
 if __name__ == "__main__":
-    main()
+    from _common import run_main
+
+    raise SystemExit(run_main(main))

@@ -191,4 +191,6 @@ def figure(args, results, window, G, re, name) -> str:
 
 
 if __name__ == "__main__":
-    main()
+    from _common import run_main
+
+    raise SystemExit(run_main(main))

@@ -290,4 +290,6 @@ def figures(args, results, table, base, L, y0, flow=POISEUILLE) -> dict:
 
 
 if __name__ == "__main__":
-    main()
+    from _common import run_main
+
+    raise SystemExit(run_main(main))

@@ -436,6 +436,11 @@ notes give each run's kinetic energy at its window's ends.
 
 def main(argv=None):
     args = parse(argv)
+    if not args.reuse:
+        from _common import check_scene
+
+        for d in args.depths:
+            check_scene(ROOT / "configs" / f"stepped_channel_d{d}.yaml", args.set)
     started = time.time()
     runs = Path(args.runs)
     results = []
@@ -470,4 +475,6 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    from _common import run_main
+
+    raise SystemExit(run_main(main))

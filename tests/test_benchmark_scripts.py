@@ -917,7 +917,8 @@ def test_validate_lid_driven_cavity_quick_writes_its_section_and_figure(tmp_path
 def test_a_quick_validation_leaves_the_shipped_study_alone_and_bad_script_arguments_are_usage_errors(tmp_path):
     """validate_*.py --quick without --doc prints its table and writes neither docs/validation.md nor its
     figures (it would replace the full study with one row); a bad value for a script's list option is exit 2
-    with argparse's message, not a traceback."""
+    with argparse's message, not a traceback, and so is a config or override that does not load, before the
+    script starts its runs."""
     doc, images = ROOT / "docs" / "validation.md", ROOT / "docs" / "images" / "poiseuille_profiles.png"
     before = (doc.read_bytes(), images.read_bytes() if images.is_file() else None)
     out = run_script("scripts/validate_poiseuille.py", "--quick", "--quiet")
@@ -926,8 +927,18 @@ def test_a_quick_validation_leaves_the_shipped_study_alone_and_bad_script_argume
     for script, args in (("benchmark_throughput.py", ["--sizes", "abc"]), ("benchmark.py", ["--jobs", "0"]),
                          ("benchmark_pair_walk.py", ["--sizes", "abc"]), ("gen_config_reference.py", ["--bad"]),
                          ("profile_step.py", ["--set", "foo.bar=1", "--no-doc"]),
-                         ("benchmark_half_stencil.py", ["--sizes", "abc"])):
+                         ("benchmark_half_stencil.py", ["--sizes", "abc"]),
+                         # a config that does not load is found before any child process or run starts
+                         ("benchmark_walks.py", ["--set", "foo.bar=1", "--no-doc"]),
+                         ("benchmark_walks.py", ["--config", "nope.yaml", "--no-doc"]),
+                         ("benchmark_against.py", ["--against", ROOT, "--config", "dam_break.yaml", "--set",
+                                                   "foo.bar=1", "--no-doc"]),
+                         ("stepped_channel_terminal.py", ["--runs", tmp_path / "r", "--variant", "a=foo.bar=1"]),
+                         ("stepped_channel_terminal.py", ["--runs", tmp_path / "r", "--config", "nope"]),
+                         ("validate_stepped_channel.py", ["--runs", tmp_path / "r", "--set", "foo.bar=1"])):
         proc = subprocess.run([sys.executable, f"scripts/{script}", *args], cwd=ROOT, capture_output=True,
                               text=True, timeout=120)
-        said = "error:" in proc.stderr or "foo: unknown key" in proc.stderr  # argparse's, or the config's
+        said = "error:" in proc.stderr or "foo: unknown key" in proc.stderr or "nope.yaml: no such file" in \
+            proc.stderr  # argparse's, or the config's
         assert proc.returncode == 2 and "Traceback" not in proc.stderr and said, (script, proc.stderr)
+    assert not (tmp_path / "r").exists()  # no run folder made
