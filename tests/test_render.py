@@ -259,7 +259,8 @@ def test_solver_package_imports_without_pyvista():
 def test_a_preview_movie_is_named_so_and_a_short_run_renders_what_its_frames_reach(tmp_path):
     """render while a run holds the folder writes animation_preview.mp4, never the final name, and the run's end
     removes it; a resume removes the movies render wrote in the folder under other names, not those outside;
-    render of a run shorter than its config's stills leaves those stills out with a note (exit 0), while a still asked for on the command line that no frame reaches is an error (exit 2)."""
+    render of a run shorter than its config's stills leaves those stills out with a note (exit 0), while a still
+    asked for on the command line that no frame reaches is an error (exit 2)."""
     from sph_taichi.output.lock import FolderLock
 
     out = tmp_path / "run"
