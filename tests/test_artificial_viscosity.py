@@ -34,15 +34,48 @@ def first_accelerations(scene, velocity):
     snap = sim.snapshot()
     n = len(snap["x"])
     order = np.argsort(snap["id"])
-    return (snap["x"][order], snap["kind"][order], sim.solver.state.a.to_numpy()[:n][order], params)
+    return (snap["x"][order], snap["kind"][order], sim.solver.state.a.to_numpy()[:n][order], params,
+            {k: snap[k][order] for k in ("rho", "v")})
+
+
+def grad_w_cubic(r, h):
+    """grad_a W_ab of the paper's cubic spline in 2D (physics.md section 2: W = 15/(7 pi h^2) f(q),
+    f = [(2-q)^3 - 4(1-q)^3]/6 for q <= 1, (2-q)^3/6 for 1 <= q <= 2), for rows r = x_a - x_b."""
+    d = np.linalg.norm(r, axis=1)
+    q = d / h
+    dfdq = np.where(q <= 1.0, 2.0 * (1.0 - q) ** 2 - 0.5 * (2.0 - q) ** 2, -0.5 * (2.0 - q) ** 2)
+    dfdq = np.where(q < 2.0, dfdq, 0.0)
+    return (15.0 / (7.0 * np.pi * h**2) * dfdq / (h * d))[:, None] * r
+
+
+def wall_artificial_viscosity(x, v, rho, kind, params, alpha):
+    """Brute force over the wall neighbours of each fluid particle a, from the documented term
+    (terms.artificial_viscosity_monaghan and the solver's wall neighbour): the wall b enters with
+    m_b = rho_b dx^2 (rho_b its extrapolated density), its own velocity v_b (zero at rest), and
+    -m_b Pi_ab grad_a W_ab, Pi_ab = -alpha c0 h min(v_ab . r_ab, 0) / (rho_ab (r^2 + 0.01 h^2)),
+    rho_ab = (rho_a + rho_b)/2."""
+    h, dx = params.h, params.dx
+    walls = np.flatnonzero(kind == WALL)
+    out = np.zeros((int(np.sum(kind == FLUID)), 2))
+    for n, a in enumerate(np.flatnonzero(kind == FLUID)):
+        r = x[a] - x[walls]
+        r2 = np.sum(r * r, axis=1)
+        near = (r2 < (2.0 * h) ** 2) & (r2 > 0.0)
+        b = walls[near]
+        r, r2 = r[near], r2[near]
+        vr = np.sum((v[a] - v[b]) * r, axis=1)
+        m_b = rho[b] * dx**2
+        pi_ab = -alpha * params.c0 * h * np.minimum(vr, 0.0) / (0.5 * (rho[a] + rho[b]) * (r2 + 0.01 * h * h))
+        out[n] = np.sum((-m_b * pi_ab)[:, None] * grad_w_cubic(r, h), axis=0)
+    return out
 
 
 @pytest.mark.parametrize("walk", ["gather", "once"])
 def test_walls_take_part_in_the_artificial_viscosity_only_when_asked(ti64_exact, walk):
     u = (0.5, 0.0)  # the block slides along the floor; its own pairs have v_ab = 0
-    x, kind, a_on, params = first_accelerations(sliding_block(0.05, True, walk), u)
-    _, _, a_off, _ = first_accelerations(sliding_block(0.05, False, walk), u)
-    _, _, a_none, _ = first_accelerations(sliding_block(0.0, True, walk), u)
+    x, kind, a_on, params, st = first_accelerations(sliding_block(0.05, True, walk), u)
+    _, _, a_off, _, _ = first_accelerations(sliding_block(0.05, False, walk), u)
+    _, _, a_none, _, _ = first_accelerations(sliding_block(0.0, True, walk), u)
     fluid = kind == FLUID
     # off: the fluid pairs' artificial viscosity is there but zero (v_ab = 0), and the walls add none,
     # so the accelerations are those of no artificial viscosity at all, to the bit
@@ -56,9 +89,15 @@ def test_walls_take_part_in_the_artificial_viscosity_only_when_asked(ti64_exact,
     np.testing.assert_array_equal(drag[~near], 0.0)
     floor = near & (x[fluid][:, 1] < params.support)
     assert np.all(drag[floor, 0] < 0.0)
-    # about alpha c0 h u / h^2 in size: the scale of the wall friction it makes
-    scale = 0.05 * params.c0 * params.h * u[0] / params.h ** 2
-    assert 0.01 * scale < np.abs(drag[floor, 0]).max() < 10 * scale
+    # the size: the documented term summed over each particle's wall neighbours in numpy (the fluid pairs
+    # add nothing, v_ab = 0); the walls at rest, at the density of the fluid at rest (p = 0, no gravity)
+    assert params.kernel == "cubic_spline"
+    wall = kind == WALL
+    np.testing.assert_array_equal(st["v"][wall], 0.0)
+    np.testing.assert_allclose(st["rho"], 1000.0, rtol=1e-12)
+    want = wall_artificial_viscosity(x, st["v"], st["rho"], kind, params, 0.05)
+    assert np.abs(want[floor, 0]).min() > 0.0
+    np.testing.assert_allclose(drag, want, rtol=1e-9, atol=1e-12 * np.abs(want).max())
 
 
 @pytest.mark.parametrize("walk", ["gather", "once"])
@@ -66,9 +105,9 @@ def test_fluid_pairs_keep_their_artificial_viscosity_without_the_walls(ti64_exac
     def squeeze(x):  # the block compressed along x: its own pairs approach each other
         return np.stack([-2.0 * (x[:, 0] - 0.08), np.zeros(len(x))], axis=1)
 
-    x, kind, a_on, params = first_accelerations(sliding_block(0.05, True, walk), squeeze)
-    _, _, a_off, _ = first_accelerations(sliding_block(0.05, False, walk), squeeze)
-    _, _, a_none, _ = first_accelerations(sliding_block(0.0, True, walk), squeeze)
+    x, kind, a_on, params, _ = first_accelerations(sliding_block(0.05, True, walk), squeeze)
+    _, _, a_off, _, _ = first_accelerations(sliding_block(0.05, False, walk), squeeze)
+    _, _, a_none, _, _ = first_accelerations(sliding_block(0.0, True, walk), squeeze)
     fluid = kind == FLUID
     wall_x = x[kind == WALL]
     far = np.array([np.min(np.linalg.norm(wall_x - p, axis=1)) >= params.support for p in x[fluid]])

@@ -30,20 +30,23 @@ def test_injection_and_deletion_keep_ids_unique_arrays_compact_and_mass_booked(t
     n_fluid0 = int(np.sum(start["kind"] == FLUID))
     max_id0 = int(start["id"].max())
     rows = solver.n_rows
-    t = 0.0
+    prev, dropped = start, 0
     for step in range(400):
-        dt, _ = solver.next_dt()
-        solver.step(dt)
-        t += dt
-        a = raw(sim)
+        solver.step(solver.next_dt()[0])
+        a = raw(sim)  # the active range [0, n)
         assert solver.state.n_active <= solver.capacity
-        # ids stay unique; particles marked in this step's kick are dropped by the next binning
         assert len(np.unique(a["id"])) == len(a["id"])
         assert set(np.unique(a["kind"])) <= {FLUID, WALL, INFLOW, OUTFLOW, REMOVED}
-    solver.step(solver.next_dt()[0])  # one more binning compacts the last removals
-    a = raw(sim)
-    removed_now = int(np.sum(a["kind"] == REMOVED))
-    assert removed_now == int(np.sum(a["kind"][: solver.state.n_active] == REMOVED))
+        # the particles that the step before marked (kind REMOVED, still in the active range) are gone after
+        # this step's binning, and nothing else is: the active range lost exactly those and gained the new ids
+        marked = prev["id"][prev["kind"] == REMOVED]
+        assert not np.any(np.isin(marked, a["id"])), step
+        assert np.all(np.isin(prev["id"][prev["kind"] != REMOVED], a["id"])), step
+        new = int(np.sum(~np.isin(a["id"], prev["id"])))
+        assert len(a["id"]) == len(prev["id"]) - len(marked) + new, step
+        dropped += len(marked)
+        prev = a
+    assert dropped > 0
     c = sim.counters()
     n_fluid = int(np.sum(a["kind"] == FLUID))
     # every change of the main region's fluid is a crossing counted at a boundary

@@ -342,10 +342,21 @@ def test_air_refill_open_leaves_the_enclosed_hole_and_fills_the_slot_open_to_the
 
 
 def test_air_refill_is_counted_in_the_diagnostics_and_off_by_default(ti32):
+    """The refill tank run a step at a time through the time loop (a refill after each): added_air in the
+    diagnostics is the number of new ids seen after either step, each an air particle."""
     sim = Simulation(refill_tank(1))
-    summary = sim.run(progress=False)
-    row = sim.diagnostics(sim.snapshot(), 0.0)
-    assert summary["status"] == "ok" and row["added_air"] == sim.counters()["added"] > 0
+    start = sim.snapshot()
+    new_ids = []
+    for steps in (1, 2):  # the air deleted in step 2 (remove_escaped) has been seen after step 1
+        summary = sim.run(progress=False, max_steps=steps)
+        assert summary["status"] == "ok" and summary["steps"] == steps
+        snap = sim.snapshot()
+        new = ~np.isin(snap["id"], start["id"])
+        assert np.all(snap["phase"][new] == 1)
+        new_ids.append(snap["id"][new])
+    assert len(new_ids[0]) > 0 and len(np.setdiff1d(new_ids[1], new_ids[0])) > 0  # both refills added air
+    row = sim.diagnostics(snap, 0.0)
+    assert row["added_air"] == len(np.union1d(*new_ids))
     assert "added_air" not in Simulation(refill_tank(None)).diagnostics(sim.snapshot(), 0.0)
 
 
