@@ -259,7 +259,8 @@ class Solver:
         self.serial_light = serial_light_passes(params.light_passes, self.capacity)
         self.state = ParticleState(dim, self.capacity, real, self.n_phases, sgs=self.sgs, clearance=self.clear,
                                    shifting=self.shift, fluid_share=self.wall_isolated, verlet=self.verlet,
-                                   lagged=self.lag, lagged_drho=self.lag_dd)
+                                   lagged=self.lag, lagged_drho=self.lag_dd,
+                                   pressure=self.wall_free or self.out_extrapolate)
         self.cell_min = params.support + params.link_cell_skin * params.h
         reach = params.link_cell_reach
         self.grid_spec = grid_spec_of(params, particles)
@@ -923,6 +924,8 @@ class Solver:
             for i in range(s.n[None]):
                 if s.kind[i] == FLUID:
                     s.mu_t[i] = terms.smagorinsky_mu_t(s.rho[i], self._sgs_length2(s.x[i]), self.grad_v[i])
+                else:  # an inflow or outflow neighbour adds its phase's viscosity only (walls take a's)
+                    s.mu_t[i] = 0.0
 
     @ti.func
     def _clear_continuity_sums(self, i):
@@ -950,6 +953,8 @@ class Solver:
                 s.drho[i] = acc.drho
                 if ti.static(self.sgs):
                     s.mu_t[i] = terms.smagorinsky_mu_t(acc.rho, self._sgs_length2(s.x[i]), acc.gv)
+            elif ti.static(self.sgs):  # an inflow or outflow neighbour adds its phase's viscosity only
+                s.mu_t[i] = 0.0
 
     @ti.func
     def _wall_task(self, i, j, r, acc: ti.template()):

@@ -62,7 +62,8 @@ class ParticleState:
 
     def __init__(self, dim: int, capacity: int, real, n_phases: int, *, sgs: bool = False,
                  clearance: bool = False, shifting: bool = False, fluid_share: bool = False,
-                 verlet: bool = False, lagged: bool = False, lagged_drho: bool = False):
+                 verlet: bool = False, lagged: bool = False, lagged_drho: bool = False,
+                 pressure: bool = False):
         self.dim = dim
         self.capacity = capacity
         self.real = real
@@ -109,6 +110,8 @@ class ParticleState:
         # The acceleration does not: the first kick reads it before the binning and the momentum
         # walk writes it anew after, for every particle that the next kick moves.
         persistent = [self.x, self.v, self.rho, self.phase, self.kind, self.slip, self.id]
+        if pressure:  # read before the equation of state runs anew (wall separation's tension test, the outlet)
+            persistent.append(self.p)
         if sgs:
             persistent.append(self.v_ghost)
         if multi:

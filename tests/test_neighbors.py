@@ -463,3 +463,55 @@ def test_pair_once_walk_takes_its_pairs_off_the_binned_positions(ti64, case, rea
     assert len(unordered) == len(set(unordered)), "a pair was visited twice"
     assert set(unordered) == {(i, j) for i in range(len(x)) for j in want[i] if i < j}
     assert not clash
+
+
+@pytest.mark.parametrize("config,sets", [
+    # numerics.wall_separation isolated: the continuity walk's tension test reads the fluid end's pressure
+    ("dam_break_obstacle.yaml", ["numerics.dx=0.02"]),
+    # the zero-gradient outlet: outflow particles take the pressure of the fluid at their mirror image
+    ("channel_inflow_outflow.yaml", ["numerics.dx=0.02"]),
+])
+def test_the_pressure_moves_with_its_particle_where_it_is_read_before_the_equation_of_state(ti64, config, sets):
+    """A step reads p in the continuity walk (wall separation) or the outlet before the equation of state runs
+    anew, after the binning has reordered the particles: p must be permuted with them, or a particle takes the
+    pressure of whichever particle had its slot before."""
+    from sph_taichi.config import load_scene
+    from sph_taichi.simulation import Simulation
+
+    sim = Simulation(load_scene(ROOT / "configs" / config, sets))
+    st = sim.solver.state
+    n = st.n_active
+    ids = st.id.to_numpy()
+    p = st.p.to_numpy()
+    p[:n] = ids[:n]  # a tag that names its particle
+    st.p.from_numpy(p)
+    x = st.x.to_numpy()
+    x[:n] = x[:n][::-1]  # every particle (its id, rho, ...) sent to another cell's slot by the next binning
+    st.x.from_numpy(x)
+    sim.solver.cells.bin_and_reorder(st.x, st.n)
+    moved = st.id.to_numpy()[:n]
+    assert (moved != ids[:n]).mean() > 0.9
+    np.testing.assert_array_equal(st.p.to_numpy()[:n], moved)
+
+
+def test_inflow_and_outflow_particles_carry_no_sub_grid_viscosity(ti64):
+    """The sub-grid viscosity is the fluid's: inflow and outflow neighbours add their phase's viscosity only, not
+    a value left in their slot by a fluid particle before the reorder (mu_t is not reordered, so every step
+    writes it for every particle)."""
+    from sph_taichi.config import load_scene
+    from sph_taichi.simulation import Simulation
+
+    scene = load_scene(ROOT / "configs" / "channel_inflow_outflow.yaml",
+                       ["numerics.dx=0.02", "numerics.sgs.enabled=true", "numerics.max_steps=40"])
+    sim = Simulation(scene)
+    sim.run(progress=False)
+    st = sim.solver.state
+    st.mu_t.fill(1.0)  # what slots may hold from before the reorder
+    sim.run(progress=False, max_steps=41)
+    assert sim.steps == 41
+    n = st.n_active
+    kind, mu_t = st.kind.to_numpy()[:n], st.mu_t.to_numpy()[:n]
+    fluid = kind == 0
+    assert (mu_t[fluid] > 0).sum() > 10  # the fluid's shear makes a sub-grid viscosity
+    assert ((kind == 2) | (kind == 3)).sum() > 10
+    np.testing.assert_array_equal(mu_t[~fluid], 0.0)
