@@ -61,6 +61,49 @@ def test_injection_and_deletion_keep_ids_unique_arrays_compact_and_mass_booked(t
     assert len(ids_alive) == len(np.unique(ids_alive))
 
 
+def test_inflow_injects_water_below_the_depth_and_air_above_it_at_the_profile_speed(ti32):
+    """The flat channel's inflow region on a floor raised by 2 cm (so that a height above the region's floor is
+    not one above y = 0), 0.08 m high, with water 0.05 m deep under air (boundaries.inflow.air_phase) and the
+    profile u = U (1/2 + y/d) (mean U over the depth), dx = 1 cm: 5 water rows at 0.3 ... 0.7 m/s and 3
+    air rows, which move at the surface speed (that of the top water row, 0.7 m/s). To t = 0.085 s, before an
+    injected particle reaches the main region: every inflow particle, the injected ones too, is water below
+    the depth and air above it, on its row's height, at its row's speed; each row got a particle for every dx
+    that its lattice advanced (u t / dx of them, less than one short), dx apart along x."""
+    U, d, dx = 0.5, 0.05, 0.01
+    scene = load_scene(CONFIGS / "channel_inflow_outflow.yaml", [
+        f"numerics.dx={dx}", "numerics.t_end=1", "phases.1={name: air, rho0: 1.0, mu: 1.8e-5}",
+        "boundaries.inflow.min=[-0.1, 0.02]", "boundaries.inflow.size=[0.1, 0.08]", "boundaries.inflow.air_phase=air",
+        "solids.1={type: box, name: sill, min: [-0.15, 0.0], size: [0.15, 0.02]}",
+        "boundaries.inflow.profile=U*(0.5 + y/d)", "numerics.momentum=hu_adams", "numerics.mass_modification=light",
+        "numerics.guard.remove_escaped=[air]"])
+    sim = Simulation(scene)
+    solver = sim.solver
+    y0, x1 = scene.boundaries.inflow.min[1], scene.boundaries.inflow.min[0] + scene.boundaries.inflow.size[0]
+    start = sim.snapshot()
+    max_id0 = int(start["id"].max())
+    while solver.t < 0.085:
+        solver.step(solver.next_dt()[0])
+    snap = sim.snapshot()
+    new = snap["id"] > max_id0
+    assert np.all(snap["kind"][new] == INFLOW) and np.all(snap["x"][new, 0] < x1)
+    rows = (np.arange(8) + 0.5) * dx  # heights above the region's floor
+    speed = U * (0.5 + np.where(rows < d, rows, rows[4]) / d)
+    for initial, (src, sel) in ((True, (start, start["kind"] == INFLOW)), (False, (snap, new))):
+        x, v, phase = src["x"][sel], src["v"][sel], src["phase"][sel]
+        row = np.rint((x[:, 1] - y0) / dx - 0.5).astype(int)
+        np.testing.assert_allclose(x[:, 1] - y0, rows[row], rtol=0, atol=1e-6)
+        assert set(row) == set(range(8))  # every row has particles, the injected ones too
+        np.testing.assert_array_equal(phase, np.where(rows[row] < d, 0, 1))  # water, air
+        np.testing.assert_allclose(v[:, 0], speed[row], rtol=1e-6)
+        np.testing.assert_array_equal(v[:, 1], 0.0)
+        if not initial:
+            count = np.bincount(row, minlength=8)
+            lag = speed * solver.t / dx - count
+            assert np.all((lag >= 0) & (lag < 1)), (count, speed * solver.t / dx)
+            for r in range(8):  # two or more in each row
+                np.testing.assert_allclose(np.diff(np.sort(x[row == r, 0])), dx, rtol=1e-4)
+
+
 def test_capacity_overflow_stops_with_a_message(ti32):
     scene = load_scene(CONFIGS / "channel_inflow_outflow.yaml", ["numerics.dx=0.01", "numerics.t_end=1"])
     scene = load_scene(CONFIGS / "channel_inflow_outflow.yaml",

@@ -8,7 +8,7 @@ from sph_taichi.config import load_scene, scene_from_dict
 from sph_taichi.params import derive
 from sph_taichi.scene.build import build_particles, solids_of
 from sph_taichi.simulation import Simulation
-from sph_taichi.state import FLUID
+from sph_taichi.state import FLUID, REMOVED
 
 from conftest import CONFIGS
 
@@ -342,19 +342,27 @@ def test_air_refill_open_leaves_the_enclosed_hole_and_fills_the_slot_open_to_the
 
 
 def test_air_refill_is_counted_in_the_diagnostics_and_off_by_default(ti32):
-    """The refill tank run a step at a time through the time loop (a refill after each): added_air in the
-    diagnostics is the number of new ids seen after either step, each an air particle."""
+    """The refill tank run a step at a time through the time loop, a refill after each step; between the two
+    steps four of the air particles that the first refill added are deleted, so that the second refill has
+    nodes to fill again. added_air in the diagnostics is the number of new ids seen after either step (each
+    an air particle), counted against the ids of the start."""
     sim = Simulation(refill_tank(1))
     start = sim.snapshot()
     new_ids = []
-    for steps in (1, 2):  # the air deleted in step 2 (remove_escaped) has been seen after step 1
+    for steps in (1, 2):
         summary = sim.run(progress=False, max_steps=steps)
         assert summary["status"] == "ok" and summary["steps"] == steps
         snap = sim.snapshot()
         new = ~np.isin(snap["id"], start["id"])
-        assert np.all(snap["phase"][new] == 1)
+        assert np.all(snap["phase"][new] == 1) and np.all(snap["kind"][new] == FLUID)
         new_ids.append(snap["id"][new])
-    assert len(new_ids[0]) > 0 and len(np.setdiff1d(new_ids[1], new_ids[0])) > 0  # both refills added air
+        if steps == 1:
+            st = sim.solver.state
+            ids = st.id.to_numpy()[: st.n_active]
+            for i in np.flatnonzero(np.isin(ids, new_ids[0][:4])):
+                st.kind[int(i)] = REMOVED  # the next binning drops them
+    assert len(new_ids[0]) > 0 and not np.any(np.isin(new_ids[0][:4], new_ids[1]))
+    assert len(np.setdiff1d(new_ids[1], new_ids[0])) > 0  # the second refill added air too
     row = sim.diagnostics(snap, 0.0)
     assert row["added_air"] == len(np.union1d(*new_ids))
     assert "added_air" not in Simulation(refill_tank(None)).diagnostics(sim.snapshot(), 0.0)
