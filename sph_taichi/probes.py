@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import taichi as ti
 
-from .state import WALL
+from .state import REMOVED, WALL
 
 
 def probe_points(spec, dim: int) -> np.ndarray:
@@ -57,7 +57,7 @@ class ProbeKernel:
         r2 = r.dot(r)
         if r2 < acc.support2 and s.kind[j] == WALL:
             acc.sigma_wall += acc.volume * acc.alpha * self.solver.kernel.f(ti.sqrt(r2) * acc.inv_h)
-        elif r2 < acc.support2:
+        elif r2 < acc.support2 and s.kind[j] != REMOVED:  # marked by this step's kick: gone at the next binning
             w = acc.alpha * self.solver.kernel.f(ti.sqrt(r2) * acc.inv_h)
             m = self.solver.ph[self.solver.phase_of(j)].mass
             vol = m / s.rho[j]

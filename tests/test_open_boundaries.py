@@ -361,3 +361,36 @@ def test_probe_gives_the_fluid_own_velocity_where_walls_and_empty_space_fill_the
     rows = list(csv.DictReader(open(tmp_path / "probes" / "line_mean.csv")))
     assert float(rows[0]["fluid_u_x"]) == pytest.approx(U0, rel=1e-8)
     assert float(rows[0]["mean_u_x"]) < 0.75 * U0
+
+
+def test_probe_leaves_out_particles_marked_for_removal(ti64):
+    """A particle the step's kick marked REMOVED (non-finite, too fast, density out of its band) stays in the
+    link cells until the next binning; the probes, which sample after the step, leave it out: one NaN
+    particle must not poison a probe's means for the rest of its window."""
+    from sph_taichi.physics.kernels import get_kernel
+
+    scene, params, particles = probe_scene(1.0)
+    sim = Simulation(scene, params, particles)
+    st = sim.solver.state
+    n = st.n_active
+    x, kind, v = st.x.to_numpy(), st.kind.to_numpy(), st.v.to_numpy()
+    points = sim.probes.probes[0].points
+    near = np.linalg.norm(x[:n] - points[6], axis=1) < params.h  # around the middle point of the line
+    assert near.sum() >= 3
+    kind[:n][near] = REMOVED
+    v[:n][near] = np.nan
+    st.kind.from_numpy(kind)
+    st.v.from_numpy(v)
+    sim.probes.sample(sim)
+    got = sim.probes.probes[0].samples[0]
+    assert np.isfinite(got).all()
+    # Eq. 14 over the particles that stay, summed here over all pairs (the box is periodic; the line is
+    # 0.2 from its edges, farther than 2h, so no image is needed)
+    keep = kind[:n] != REMOVED
+    d = np.linalg.norm(points[:, None, :] - x[:n][keep][None, :, :], axis=-1)
+    w = params.kernel_alpha * get_kernel(params.kernel).f_np(d / params.h)
+    m = params.phases[0].mass
+    rho = st.rho.to_numpy()[:n][keep]
+    np.testing.assert_allclose(got[:, 2], (m * w).sum(1), rtol=1e-12)
+    np.testing.assert_allclose(got[:, 0], (m / rho * w * v[:n][keep][:, 0]).sum(1), rtol=1e-12, atol=1e-14)
+    assert got[6, 2] < 0.9 * got[0, 2]  # the middle point lost the removed particles' mass
