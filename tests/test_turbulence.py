@@ -85,6 +85,99 @@ def test_mixing_length_scales_the_smagorinsky_viscosity_by_the_distance_to_the_p
     assert (sel & ~capped & (want > 1.0)).sum() > 20
 
 
+def _lattice_mu_t(walk, velocity):
+    """mu_t of the continuity walk (dt = 0: the midpoints are the positions) for a 12 x 12 block of water
+    at rest density in a tank without gravity, moving with ``velocity`` (a function of the positions)."""
+    from sph_taichi.config import scene_from_dict
+    from sph_taichi.simulation import Simulation
+
+    scene = scene_from_dict({
+        "dim": 2, "domain": {"min": [0, 0], "max": [0.16, 0.16]}, "gravity": [0.0, 0.0],
+        "phases": [{"name": "water", "rho0": 1000.0, "mu": 1e-3}],
+        "solids": [{"type": "tank", "min": [0, 0], "size": [0.16, 0.16]}],
+        "fluids": [{"phase": "water", "min": [0.02, 0.02], "size": [0.12, 0.12]}],
+        "numerics": {"dx": 0.01, "t_end": 1.0, "u_ref": 1.0, "precision": "f64", "artificial_viscosity": 0.0,
+                     "sgs": {"enabled": True, "cs": 0.15}},
+        "runtime": {"pair_walk": walk},
+    })
+    sim = Simulation(scene)
+    s = sim.solver
+    st = s.state
+    n = st.n_active
+    x = st.x.to_numpy()[:n]
+    fluid = st.kind.to_numpy()[:n] == 0
+    v = np.zeros_like(x)
+    v[fluid] = velocity(x[fluid])
+    st.v.from_numpy(np.concatenate([v, np.zeros((st.v.shape[0] - n, 2))]))
+    m = s.prm[None]
+    m.dt = 0.0
+    s.prm[None] = m
+
+    @ti.kernel
+    def continuity():
+        s._midpoints()
+        s._continuity()
+
+    continuity()
+    return s.params, x, fluid, v, st.rho.to_numpy()[:n], st.mu_t.to_numpy()[:n]
+
+
+def _grad_w(r, h):
+    """grad_a W_ab of the paper's 2D cubic spline (physics.md section 2), rows r = x_a - x_b."""
+    d = np.linalg.norm(r, axis=1)
+    q = d / h
+    dfdq = np.where(q <= 1.0, 2.0 * (1.0 - q) ** 2 - 0.5 * (2.0 - q) ** 2, -0.5 * (2.0 - q) ** 2)
+    dfdq = np.where(q < 2.0, dfdq, 0.0)
+    return (15.0 / (7.0 * np.pi * h**2) * dfdq / (h * d))[:, None] * r
+
+
+@pytest.mark.parametrize("walk", ["gather", "once"])
+@pytest.mark.parametrize("flow", ["shear", "strain"])
+def test_smagorinsky_viscosity_of_a_uniform_velocity_gradient(ti64_exact, walk, flow):
+    """physics.md section 3: mu_t = rho (Cs dx)^2 |S|, |S| = sqrt(2 S:S). For u = (G y, 0), S:S = G^2/2 and
+    |S| = |G|; for u = (E x, -E y), S:S = 2 E^2 and |S| = 2 |E|. At the interior particles of a lattice (a
+    full support of fluid) the SPH gradient sum_b V_b (v_b - v_a) (x) grad_a W_ab of a linear field is the
+    exact gradient times the lattice moment M = sum_b V_b (y_b - y_a) d W/d y_a (1.0105 for the cubic spline
+    at h = 1.3 dx, not 1: the sum is not the integral), so mu_t = rho (Cs dx)^2 M |S| there. Also against the
+    brute-force numpy sum over each interior particle's neighbours."""
+    G, E = -3.0, 2.0
+    if flow == "shear":
+        velocity = lambda x: np.stack([G * x[:, 1], np.zeros(len(x))], axis=1)  # noqa: E731
+        S_norm = abs(G)
+    else:
+        velocity = lambda x: np.stack([E * x[:, 0], -E * x[:, 1]], axis=1)  # noqa: E731
+        S_norm = 2.0 * abs(E)
+    P, x, fluid, v, rho, mu_t = _lattice_mu_t(walk, velocity)
+    h, dx = P.h, P.dx
+    assert P.kernel == "cubic_spline" and P.sgs_cs == 0.15
+    np.testing.assert_allclose(rho[fluid], 1000.0, rtol=1e-12)
+    # interior: every lattice node within 2h is a fluid particle (the full disc of nodes, counted on a grid)
+    k = np.arange(-3, 4)
+    nodes = dx * np.stack(np.meshgrid(k, k), axis=-1).reshape(-1, 2)
+    full = int(np.sum((np.sum(nodes**2, axis=1) < (2 * h) ** 2) & np.any(nodes != 0, axis=1)))
+    xf = x[fluid]
+    V = P.phases[0].mass / rho[fluid]
+    want_bf, interior = [], []
+    for a in range(len(xf)):
+        r = xf[a] - xf
+        r2 = np.sum(r * r, axis=1)
+        nb = (r2 < (2 * h) ** 2) & (r2 > 0.0)
+        d_other = np.linalg.norm(x[~fluid] - xf[a], axis=1).min()
+        interior.append(nb.sum() == full and d_other >= 2 * h)
+        gv = np.einsum("b,bi,bj->ij", V[nb], v[fluid][nb] - v[fluid][a], _grad_w(r[nb], h))
+        S = 0.5 * (gv + gv.T)
+        want_bf.append(rho[fluid][a] * (P.sgs_cs * dx) ** 2 * np.sqrt(2.0 * np.sum(S * S)))
+    interior = np.array(interior)
+    assert interior.sum() >= 30
+    got = mu_t[fluid][interior]
+    np.testing.assert_allclose(got, np.array(want_bf)[interior], rtol=1e-9)
+    # the analytic value with the lattice moment (the same at every interior particle)
+    r = -nodes[np.any(nodes != 0, axis=1)]
+    M = np.sum(dx**2 * -r[:, 1] * _grad_w(r, h)[:, 1])
+    assert abs(M - 1.0) < 0.02
+    np.testing.assert_allclose(got, 1000.0 * (0.15 * dx) ** 2 * M * S_norm, rtol=1e-9)
+
+
 def test_mixing_length_follows_the_stepped_channel_into_its_periodic_stage(ti64):
     """The solver of each stage gets the distance raster (the periodic stage's solver is made from the
     particles of the main region): at the fluid particles it gives the distance to the chute's profile."""
