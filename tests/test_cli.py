@@ -14,6 +14,7 @@ from sph_taichi.output.vtk import read_frame, read_pvd
 from conftest import CONFIGS, ROOT, run_cli
 
 SHIPPED = sorted(p.name for p in CONFIGS.glob("*.yaml"))
+assert len(SHIPPED) >= 14, SHIPPED  # a glob that found nothing would leave the configs' test with no case
 PNG = b"\x89PNG\r\n\x1a\n"
 CONTRACT_ARRAYS = {"velocity", "pressure", "density", "mass", "phase", "kind", "id"}
 
@@ -60,6 +61,15 @@ def test_check_prints_derived_numbers_and_writes_nothing(tmp_path):
 
     params = derive(load_scene(CONFIGS / "dam_break.yaml"))  # the least number of steps: t_end over the start's dt
     assert f"steps to t_end: about {params.t_end / params.dt_initial:,.0f} at the start's step (" in stdout, stdout
+    cfg = yaml.safe_load((CONFIGS / "dam_break.yaml").read_text())  # the sound speed and step by hand
+    num, water = cfg["numerics"], cfg["phases"][0]
+    assert not {"c0", "c0_factor", "cfl_force", "cfl_viscous"} & set(num)  # the schema's defaults: 10, 0.25, 0.125
+    g, H = abs(cfg["gravity"][1]), cfg["fluids"][0]["size"][1]  # the column at rest, its height along gravity
+    h = num["h_over_dx"] * num["dx"]
+    c0 = 10.0 * math.sqrt(2.0 * g * H)
+    dt = min(num["cfl"] * h / c0, 0.25 * math.sqrt(h / g), 0.125 * h * h / (water["mu"] / water["rho0"]))
+    assert math.isclose(params.c0, c0, rel_tol=1e-12) and math.isclose(params.dt_initial, dt, rel_tol=1e-12)
+    assert f"c0 = {c0:.4g} m/s" in stdout and f"-> {dt:.3g} s (acoustic governs)" in stdout, stdout
     code, stdout, stderr = run_cli(CONFIGS / "dam_break.yaml", "--check", "--set", "numerics.c0=30",
                                    "--set", "numerics.max_steps=7")
     assert code == 0 and "steps to t_end: about " in stdout and "u_ref" not in stdout, stderr  # no u_ref
@@ -280,6 +290,12 @@ def test_unstable_run_exits_3_and_keeps_the_last_good_frame(tmp_path):
     assert summary["status"] == "unstable"
     info = summary["unstable"]
     assert info["t"] > 0 and len(info["x"]) == 2 and "reason" in info
+    assert info["reason"].startswith("density ratio rho/rho0 = ") and not 0.5 <= info["rho"] / 1000.0 <= 2.0, info
+    assert f"rho = {info['rho']:.6g} kg/m^3" in stderr, stderr
+    bad = read_frame(out / "unstable.vtp")  # the state it stopped in holds the particle named, where it was named
+    k = int(np.flatnonzero(bad["id"] == info["id"])[0])
+    np.testing.assert_allclose(bad["points"][k, :2], info["x"], rtol=1e-6)
+    assert math.isclose(bad["density"][k], info["rho"], rel_tol=1e-6)
     frames = read_pvd(out / "series.pvd")
     assert frames and all(Path(f).is_file() for _, f in frames)
     assert frames[-1][0] <= info["t"]
@@ -288,11 +304,98 @@ def test_unstable_run_exits_3_and_keeps_the_last_good_frame(tmp_path):
     assert (out / "diagnostics.png").read_bytes()[:8] == PNG  # drawn after an unstable end too
 
 
+def test_a_non_finite_value_stops_the_run_naming_the_particle_and_the_time(ti32):
+    """A NaN in one particle's velocity reaches its neighbours' sums within the step: the guard stops the run
+    after that step as unstable, the reason "non-finite value", naming a particle within 2h of the seeded one."""
+    from sph_taichi.config.loader import load_scene
+    from sph_taichi.simulation import Simulation
+
+    sim = Simulation(load_scene(CONFIGS / "dam_break.yaml", ["numerics.dx=0.01", "numerics.t_end=0.05"]))
+    st = sim.solver.state
+    n = st.n_active
+    kind, x0, ids = st.kind.to_numpy()[:n], st.x.to_numpy()[:n], st.id.to_numpy()[:n]
+    seeded = int(np.flatnonzero(kind == 0)[len(np.flatnonzero(kind == 0)) // 2])
+    v = st.v.to_numpy()
+    v[seeded, 0] = np.nan
+    st.v.from_numpy(v)
+    summary = sim.run(progress=False)
+    assert summary["status"] == "unstable" and summary["steps"] == 1, summary
+    info = summary["unstable"]
+    assert info["reason"].startswith("non-finite value"), info
+    assert info["step"] == 1 and math.isclose(info["t"], summary["t"])
+    named = int(np.flatnonzero(ids == info["id"])[0])
+    assert np.linalg.norm(x0[named] - x0[seeded]) < 2.0 * sim.params.h
+
+
+def test_frames_hold_the_state_and_the_output_keys_shape_them(tmp_path):
+    """The hydrostatic tank at t = 0 through the command line's defaults (no --out: runs/<stem> under the working
+    folder) in f64 and uncompressed: each fluid particle's frame values are the scene's, worked out here from its
+    numbers (p = rho0 g (H - y), the Tait pressure of its density, m = rho0 dx^2). output.fields picks the arrays;
+    output.frames false writes no frames and still ends ok with its checkpoint."""
+    cfg = yaml.safe_load((CONFIGS / "hydrostatic.yaml").read_text())
+    code, _, stderr = run_cli(CONFIGS / "hydrostatic.yaml", "--quiet", "--precision", "f64", "--set",
+                              "numerics.max_steps=1", "--set", "output.compress=false", cwd=tmp_path)
+    assert code == 0, stderr
+    out = tmp_path / "runs" / "hydrostatic"
+    assert json.loads((out / "params.json").read_text())["precision"] == "f64"
+    first = read_pvd(out / "series.pvd")[0]
+    assert first[0] == 0.0 and b"vtkZLibDataCompressor" not in Path(first[1]).read_bytes()
+    frame = read_frame(first[1])
+    fluid = frame["kind"] == 0
+    rho0, g = cfg["phases"][0]["rho0"], abs(cfg["gravity"][1])
+    H, dx = cfg["fluids"][0]["size"][1], cfg["numerics"]["dx"]
+    c0 = 10.0 * cfg["numerics"]["u_ref"]  # the schema's c0_factor
+    p, rho, y = frame["pressure"][fluid], frame["density"][fluid], frame["points"][fluid, 1]
+    assert fluid.sum() == round(cfg["fluids"][0]["size"][0] / dx) * round(H / dx)
+    np.testing.assert_allclose(p, rho0 * g * (H - y), rtol=0, atol=1e-9 * rho0 * g * H)
+    np.testing.assert_allclose(p, rho0 * c0**2 / 7 * ((rho / rho0) ** 7 - 1), rtol=0, atol=1e-9 * rho0 * g * H)
+    np.testing.assert_allclose(frame["mass"][fluid], rho0 * dx**2, rtol=1e-12)
+    assert np.all(frame["phase"][fluid] == 0) and np.all(frame["velocity"][fluid] == 0.0)
+
+    tiny = ["--quiet", "--set", "numerics.dx=0.02", "--set", "numerics.max_steps=1", "--set", "render=null"]
+    code, _, stderr = run_cli(CONFIGS / "dam_break.yaml", "--out", tmp_path / "some", *tiny,
+                              "--set", "output.fields=[velocity, id]")
+    assert code == 0, stderr
+    assert set(read_frame(read_pvd(tmp_path / "some" / "series.pvd")[-1][1])) == {"points", "velocity", "id"}
+    code, _, stderr = run_cli(CONFIGS / "dam_break.yaml", "--out", tmp_path / "none", *tiny,
+                              "--set", "output.frames=false")
+    assert code == 0, stderr
+    assert json.loads((tmp_path / "none" / "summary.json").read_text())["status"] == "ok"
+    assert (tmp_path / "none" / "checkpoint.npz").is_file()
+    assert not (tmp_path / "none" / "frames").exists() and not (tmp_path / "none" / "series.pvd").exists()
+
+
+def test_a_scene_without_fluid_and_a_capacity_the_inflow_outgrows_end_with_their_exit_codes(tmp_path):
+    """Fluid wholly inside a solid: exit 2 before any folder is made. A channel closed at its end (no outflow)
+    with room for three more particles than it starts with: the inflow outgrows it, the run stops with status
+    "capacity", exit 1, naming the key to raise."""
+    code, _, stderr = run_cli(CONFIGS / "dam_break.yaml", "--out", tmp_path / "dry", "--quiet",
+                              "--set", "fluids.0.min=[0.1,0.1]", "--set", "fluids.0.size=[0.05,0.05]",
+                              "--set", "solids.1={type: box, name: block, min: [0.05, 0.05], size: [0.2, 0.2]}")
+    assert code == 2 and "fluids: no fluid particle survives" in stderr and "Traceback" not in stderr, stderr
+    assert not (tmp_path / "dry").exists()
+    closed = ["--set", "numerics.dx=0.01", "--set", "numerics.t_end=1", "--set", "boundaries.outflow=null",
+              "--set", "fluids.0.size=[0.6,0.05]",
+              "--set", "solids.1={type: box, min: [0.6, -0.02], size: [0.03, 0.17]}"]
+    code, stdout, stderr = run_cli(CONFIGS / "channel_inflow_outflow.yaml", "--check", *closed)
+    assert code == 0, stderr
+    n = int(next(t for t in stdout.splitlines() if t.startswith("  particles: ")).split()[1])
+    out = tmp_path / "full"
+    code, _, stderr = run_cli(CONFIGS / "channel_inflow_outflow.yaml", "--out", out, "--quiet", *closed,
+                              "--set", f"numerics.capacity={n + 3}")
+    assert code == 1 and "Traceback" not in stderr, stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "capacity" and f"set numerics.capacity larger (now {n + 3})" in summary["message"]
+    assert summary["message"] in stderr
+
+
 def test_rerun_replaces_stale_results(tmp_path):
     out = tmp_path / "run"
-    run_cli(CONFIGS / "dam_break.yaml", "--out", out, "--quiet", "--set", "numerics.max_steps=2",
-            "--set", "numerics.dx=0.01", "--set", "output.interval=1e-5")
+    code, _, stderr = run_cli(CONFIGS / "dam_break.yaml", "--out", out, "--quiet", "--set", "numerics.max_steps=2",
+                              "--set", "numerics.dx=0.01", "--set", "output.interval=1e-5")
+    assert code == 0, stderr
     n_first = len(list((out / "frames").glob("*.vtp")))
+    assert n_first == 3  # t = 0 and after each step: more than the second run writes
     code, _, stderr = run_cli(CONFIGS / "dam_break.yaml", "--out", out, "--quiet", "--set", "numerics.max_steps=1",
                               "--set", "numerics.dx=0.01")
     assert code == 0, stderr
