@@ -152,6 +152,26 @@ BAD = [
 ]
 
 
+BAD_EXPRESSIONS = [  # checked as the scene is read (--check too), before any particle is built
+    ("dam_break.yaml", "fluids.0.where=__import__('os').getcwd() > 0", "fluids.0.where",
+     "only the listed functions may be called"),
+    ("dam_break.yaml", "fluids.0.where=y >", "fluids.0.where", "not a valid expression: invalid syntax (got 'y >')"),
+    ("dam_break.yaml", "fluids.0.where=x + 1", "fluids.0.where",
+     "must be a condition (a comparison), not a number (got 'x + 1')"),
+    ("dam_break.yaml", "fluids.0.where=z < 0.1", "fluids.0.where", "z is not a coordinate of a 2-D scene"),
+    ("channel_inflow_outflow.yaml", "boundaries.inflow.profile=U*(1 - 2*y/d)", "boundaries.inflow.profile",
+     "u = 0 m/s at y = 0.025 m: the inflow must move into the domain (u > 0)"),
+    ("channel_inflow_outflow.yaml", "boundaries.inflow.profile=U*x", "boundaries.inflow.profile", "unknown name 'x'"),
+]
+
+
+@pytest.mark.parametrize("config,setting,key,text", BAD_EXPRESSIONS, ids=[b[1] for b in BAD_EXPRESSIONS])
+def test_bad_expressions_exit_2_naming_the_key(tmp_path, config, setting, key, text):
+    code, stdout, stderr = run_cli(CONFIGS / config, "--check", "--set", setting)
+    assert code == 2 and "Traceback" not in stderr, (stdout, stderr)
+    assert f"{key}: " in stderr and text in stderr, stderr
+
+
 @pytest.mark.parametrize("args,key,text", BAD, ids=[b[1] + ":" + b[2] for b in BAD])
 def test_bad_input_exits_2_naming_the_key(tmp_path, args, key, text):
     out = tmp_path / "run"

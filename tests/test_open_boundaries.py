@@ -65,7 +65,7 @@ def test_inflow_injects_water_below_the_depth_and_air_above_it_at_the_profile_sp
     """The flat channel's inflow region on a floor raised by 2 cm (so that a height above the region's floor is
     not one above y = 0), 0.08 m high, with water 0.05 m deep under air (boundaries.inflow.air_phase) and the
     profile u = U (1/2 + y/d) (mean U over the depth), dx = 1 cm: 5 water rows at 0.3 ... 0.7 m/s and 3
-    air rows, which move at the surface speed (that of the top water row, 0.7 m/s). To t = 0.085 s, before an
+    air rows, which move at the surface speed u(d) = 0.75 m/s. To t = 0.085 s, before an
     injected particle reaches the main region: every inflow particle, the injected ones too, is water below
     the depth and air above it, on its row's height, at its row's speed; each row got a particle for every dx
     that its lattice advanced (u t / dx of them, less than one short), dx apart along x."""
@@ -87,7 +87,7 @@ def test_inflow_injects_water_below_the_depth_and_air_above_it_at_the_profile_sp
     new = snap["id"] > max_id0
     assert np.all(snap["kind"][new] == INFLOW) and np.all(snap["x"][new, 0] < x1)
     rows = (np.arange(8) + 0.5) * dx  # heights above the region's floor
-    speed = U * (0.5 + np.where(rows < d, rows, rows[4]) / d)
+    speed = U * (0.5 + np.minimum(rows, d) / d)  # the air rows at the surface speed u(d)
     for initial, (src, sel) in ((True, (start, start["kind"] == INFLOW)), (False, (snap, new))):
         x, v, phase = src["x"][sel], src["v"][sel], src["phase"][sel]
         row = np.rint((x[:, 1] - y0) / dx - 0.5).astype(int)

@@ -118,10 +118,15 @@ def _structure_problems(scene: Scene) -> list[str]:
             out.append(f"fluids.{i}.size: every edge must be positive (got {f.size!r})")
     for i, f in enumerate(scene.fluids):
         if f.where is not None:
-            from ..scene.expr import ExpressionError, check
+            import ast
+
+            from ..scene.expr import ExpressionError, check, evaluate
 
             try:
-                check(f.where)
+                tree = check(f.where)
+                if scene.dim == 2 and any(isinstance(n, ast.Name) and n.id == "z" for n in ast.walk(tree)):
+                    raise ExpressionError("z is not a coordinate of a 2-D scene (use x and y)")
+                evaluate(f.where, np.asarray([f.min], float))  # a number, not a condition, is found here
             except ExpressionError as exc:
                 out.append(f"fluids.{i}.where: {exc} (got {f.where!r})")
     if scene.air is not None:
@@ -224,10 +229,16 @@ def _region_problems(scene: Scene, names: list[str]) -> list[str]:
             out.append(f"boundaries.inflow.air_phase: no phase of that name; phases are {names} "
                        f"(got {reg.air_phase!r})")
         if reg.profile:
-            from ..scene.expr import ExpressionError, check_value
+            from ..scene.expr import ExpressionError, check_value, evaluate_value
 
             try:
                 check_value(reg.profile, {"y", "d", "U"})
+                y = np.linspace(0.0, reg.depth, 101)[1:]  # above the floor (a power law is 0 on it), to the surface
+                u = evaluate_value(reg.profile, {"y": y, "d": reg.depth, "U": reg.velocity})
+                bad = ~(np.isfinite(u) & (u > 0))
+                if bad.any():
+                    raise ExpressionError(f"u = {u[bad][0]:g} m/s at y = {y[bad][0]:g} m: the inflow must move "
+                                          f"into the domain (u > 0) at every height up to the depth")
             except ExpressionError as exc:
                 out.append(f"boundaries.inflow.profile: {exc} (got {reg.profile!r})")
     if b.outflow is not None and any(v <= 0 for v in b.outflow.size):

@@ -275,10 +275,10 @@ def inflow_region(scene: Scene, params: Params):
     if reg.profile:
         from .expr import evaluate_value
 
-        u_w = evaluate_value(reg.profile, {"y": np.minimum(y_rel, d), "d": d, "U": U})
+        # the air rows above the depth at the surface speed u(d)
+        u = evaluate_value(reg.profile, {"y": np.minimum(y_rel, d), "d": d, "U": U})
     else:
-        u_w = np.full(len(ys), U)
-    u = np.where(y_rel < d, u_w, u_w[y_rel < d].max() if np.any(y_rel < d) else U)
+        u = np.full(len(ys), U)
     keep = phase >= 0
     pts = grid_points([xs, ys[keep]])
     row_of = np.tile(np.arange(keep.sum()), len(xs))
