@@ -105,7 +105,6 @@ def test_inflow_injects_water_below_the_depth_and_air_above_it_at_the_profile_sp
 
 
 def test_capacity_overflow_stops_with_a_message(ti32):
-    scene = load_scene(CONFIGS / "channel_inflow_outflow.yaml", ["numerics.dx=0.01", "numerics.t_end=1"])
     scene = load_scene(CONFIGS / "channel_inflow_outflow.yaml",
                        ["numerics.dx=0.01", "numerics.t_end=1", "boundaries.outflow=null", "fluids.0.size=[0.6,0.05]",
                         "solids.1={type: box, min: [0.6, -0.02], size: [0.03, 0.17]}"])

@@ -63,7 +63,7 @@ def tiny_run(tmp_path_factory):
     return out
 
 
-def check_movie(frames, n, size, last_water_in_left_half=False):
+def check_movie(frames, n, size):
     w, h = size
     assert len(frames) == n
     for img in frames:
