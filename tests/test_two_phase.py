@@ -76,6 +76,37 @@ def test_air_band_fills_the_lattice_around_the_water_without_gaps_or_overlaps():
     assert np.all((xa >= 0) & (xa <= 0.584))
 
 
+def test_air_is_seeded_in_the_inflow_and_outflow_regions_of_the_first_stage():
+    """A stepped channel's column of water lies upstream of the main region (between the inflow and the
+    first riser) and its last cavity inside the outflow region: the band around the column and the
+    cavity's box are air, bounded by the first stage's domain (main region, inflow and outflow), not
+    by the main region alone."""
+    from sph_taichi.state import OUTFLOW
+
+    scene = load_scene(CONFIGS / "stepped_channel_d080.yaml", ["numerics.dx=0.0125"])
+    params = derive(scene)
+    ps = build_particles(scene, params)
+    dx, band = params.dx, scene.air.band_h * params.h
+    air = ps.phase == 1
+    xa = ps.x[air & (ps.kind == FLUID)]
+    col = scene.fluids[0]
+    top = col.min[1] + col.size[1]
+    # the band above the column, upstream of the main region: every node within the band's height
+    above = xa[(xa[:, 0] > col.min[0]) & (xa[:, 0] < 0.0) & (xa[:, 1] > top)]
+    xs = col.min[0] + (np.arange(int(round(col.size[0] / dx))) + 0.5) * dx
+    assert len(above) >= len(xs) * int(band // dx)
+    assert np.all(above[:, 1] <= top + band + dx)
+    # cavity 3 (in the outflow region) holds air; it starts as outflow there
+    cav = scene.air.boxes[2]
+    lo, hi = np.asarray(cav.min), np.add(cav.min, cav.size)
+    in_cav = np.all((ps.x >= lo) & (ps.x <= hi), axis=1) & air
+    assert in_cav.sum() >= 0.5 * np.prod(np.asarray(cav.size) / dx)
+    assert np.all(ps.kind[in_cav] == OUTFLOW)
+    # none outside the first stage's domain
+    xall = ps.x[air]
+    assert np.all((xall >= np.asarray(params.domain_lo) - 1e-12) & (xall <= np.asarray(params.domain_hi) + 1e-12))
+
+
 def test_two_layer_tank_at_1000_to_1_stays_flat_and_quiet(ti32):
     """configs/two_layer.yaml at 20 particles over each layer for 0.5 s: the interface height
     (highest water particle in bins of 2 dx) spreads less than half a spacing, the largest speed

@@ -208,11 +208,12 @@ def _block_points(block, dim: int, dx: float) -> np.ndarray:
 def _air_points(scene: Scene, params: Params, solids, fluid_x: np.ndarray, fluid_phase: np.ndarray,
                 lattice: Lattice, air_k: int) -> np.ndarray:
     """Air on the water's lattice: a band of the given thickness around every non-air block,
-    and the named boxes; never in solids, other fluid or outside the domain."""
+    and the named boxes; never in solids, other fluid or outside the domain of the first stage (with its
+    inflow and outflow regions, where a stepped channel's column and last cavity lie)."""
     air = scene.air
     dim, dx = scene.dim, params.dx
     band = air.band_m if air.band_m is not None else (air.band_h or 0.0) * params.h
-    lo_dom, hi_dom = np.asarray(scene.domain.min, float), np.asarray(scene.domain.max, float)
+    lo_dom, hi_dom = np.asarray(params.domain_lo, float), np.asarray(params.domain_hi, float)
     liquid = fluid_x[fluid_phase != air_k]
     tree = cKDTree(liquid) if len(liquid) else None
     candidates = []
