@@ -107,6 +107,24 @@ def test_air_is_seeded_in_the_inflow_and_outflow_regions_of_the_first_stage():
     assert np.all((xall >= np.asarray(params.domain_lo) - 1e-12) & (xall <= np.asarray(params.domain_hi) + 1e-12))
 
 
+def test_no_air_is_seeded_in_an_inflow_region_without_air_rows():
+    """With boundaries.inflow.air_phase null the inflow region holds its water rows only: the nodes above the
+    depth stay empty, and the band around the column stops at the region's edge (air seeded there would be free
+    fluid over the prescribed rows, which the inflow neither injects nor sets)."""
+    from sph_taichi.state import INFLOW
+
+    scene = load_scene(CONFIGS / "stepped_channel_d080.yaml", ["numerics.dx=0.0125", "boundaries.inflow.air_phase=null"])
+    params = derive(scene)
+    ps = build_particles(scene, params)
+    lo, hi = np.asarray(params.inflow["lo"]), np.asarray(params.inflow["hi"])
+    inside = np.all((ps.x >= lo) & (ps.x <= hi), axis=1)
+    assert inside.sum() > 0 and np.all(ps.kind[inside] == INFLOW)
+    assert np.all(ps.phase[inside] == 0)
+    # the band still surrounds the column just downstream of the region
+    air = (ps.phase == 1) & (ps.kind == FLUID)
+    assert np.any(air & (ps.x[:, 0] > hi[0]) & (ps.x[:, 0] < hi[0] + 3 * params.dx))
+
+
 def test_two_layer_tank_at_1000_to_1_stays_flat_and_quiet(ti32):
     """configs/two_layer.yaml at 20 particles over each layer for 0.5 s: the interface height
     (highest water particle in bins of 2 dx) spreads less than half a spacing, the largest speed

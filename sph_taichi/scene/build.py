@@ -208,8 +208,9 @@ def _block_points(block, dim: int, dx: float) -> np.ndarray:
 def _air_points(scene: Scene, params: Params, solids, fluid_x: np.ndarray, fluid_phase: np.ndarray,
                 lattice: Lattice, air_k: int) -> np.ndarray:
     """Air on the water's lattice: a band of the given thickness around every non-air block,
-    and the named boxes; never in solids, other fluid or outside the domain of the first stage (with its
-    inflow and outflow regions, where a stepped channel's column and last cavity lie)."""
+    and the named boxes; never in solids, other fluid, the inflow region (whose rows the inflow sets) or
+    outside the domain ``params`` were derived for (the first stage's: with its inflow and outflow regions,
+    where a stepped channel's column and last cavity lie)."""
     air = scene.air
     dim, dx = scene.dim, params.dx
     band = air.band_m if air.band_m is not None else (air.band_h or 0.0) * params.h
@@ -248,6 +249,11 @@ def _air_points(scene: Scene, params: Params, solids, fluid_x: np.ndarray, fluid
         return np.zeros((0, dim))
     pts = np.concatenate(candidates)
     keep = np.all((pts >= lo_dom) & (pts <= hi_dom), axis=1)
+    if params.inflow is not None:
+        # the inflow region's rows are the boundary condition's alone: with no air_phase the nodes above the
+        # depth stay empty (air there would be free fluid over the prescribed water, neither injected nor set)
+        in_lo, in_hi = np.asarray(params.inflow["lo"], float), np.asarray(params.inflow["hi"], float)
+        keep &= ~np.all((pts >= in_lo) & (pts <= in_hi), axis=1)
     if solids:
         keep &= min_solid_distance(solids, pts) >= 0.5 * dx * (1.0 - 1e-6)
     pts = pts[keep]
