@@ -1501,6 +1501,9 @@ class Solver:
                         s.v[slot][0] = self.row_u[r]
                         s.a[slot] = ti.Vector.zero(self.real, self.dim)
                         s.rho[slot] = self.row_rho[r]
+                        # its own pressure, for a frame written now and for what the next step reads before its
+                        # equation of state (the slot held a removed particle's)
+                        s.p[slot] = self.eos_p(s.rho[slot], self.ph[k].rho0, self.ph[k].B, self.ph[k].gamma, P.p_b)
                         s.phase[slot] = ti.cast(k, ti.u8)
                         s.kind[slot] = ti.cast(INFLOW, ti.u8)
                         s.slip[slot] = ti.cast(0, ti.u8)

@@ -8,6 +8,7 @@ import pytest
 
 from sph_taichi.config import load_scene, scene_from_dict
 from sph_taichi.params import derive
+from sph_taichi.physics.eos import tait_pressure_np
 from sph_taichi.scene.build import build_particles
 from sph_taichi.scene.geometry import Steps
 from sph_taichi.simulation import Simulation
@@ -81,8 +82,20 @@ def test_inflow_injects_water_below_the_depth_and_air_above_it_at_the_profile_sp
     y0, x1 = scene.boundaries.inflow.min[1], scene.boundaries.inflow.min[0] + scene.boundaries.inflow.size[0]
     start = sim.snapshot()
     max_id0 = int(start["id"].max())
+    seen, fresh = max_id0, 0
     while solver.t < 0.085:
         solver.step(solver.next_dt()[0])
+        # a particle injected in this step has its row's pressure already (its slot held another's)
+        now = sim.snapshot()
+        born = now["id"] > seen
+        fresh += int(born.sum())
+        for k, ph in enumerate(sim.params.phases):
+            sel = born & (now["phase"] == k)
+            np.testing.assert_allclose(now["p"][sel], tait_pressure_np(now["rho"][sel], ph.rho0, ph.B, ph.gamma,
+                                                                       sim.params.background_pressure),
+                                       rtol=1e-4, atol=1e-5 * ph.B)
+        seen = max(seen, int(now["id"].max()))
+    assert fresh > 0
     snap = sim.snapshot()
     new = snap["id"] > max_id0
     assert np.all(snap["kind"][new] == INFLOW) and np.all(snap["x"][new, 0] < x1)
