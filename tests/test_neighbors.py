@@ -494,24 +494,31 @@ def test_the_pressure_moves_with_its_particle_where_it_is_read_before_the_equati
     np.testing.assert_array_equal(st.p.to_numpy()[:n], moved)
 
 
-def test_inflow_and_outflow_particles_carry_no_sub_grid_viscosity(ti64):
+@pytest.mark.parametrize("walk", ["once", "gather"])
+def test_inflow_and_outflow_particles_carry_no_sub_grid_viscosity(ti64, walk):
     """The sub-grid viscosity is the fluid's: inflow and outflow neighbours add their phase's viscosity only, not
     a value left in their slot by a fluid particle before the reorder (mu_t is not reordered, so every step
-    writes it for every particle)."""
+    writes it for every particle), in the pair-once walk (the CPU's) and the gather walk (the GPU's) alike."""
     from sph_taichi.config import load_scene
     from sph_taichi.simulation import Simulation
 
     scene = load_scene(ROOT / "configs" / "channel_inflow_outflow.yaml",
-                       ["numerics.dx=0.02", "numerics.sgs.enabled=true", "numerics.max_steps=40"])
+                       ["numerics.dx=0.02", "numerics.sgs.enabled=true", "numerics.max_steps=40",
+                        f"runtime.pair_walk={walk}"])
     sim = Simulation(scene)
     sim.run(progress=False)
     st = sim.solver.state
+    n0 = st.n_active
+    was_open = st.id.to_numpy()[:n0][np.isin(st.kind.to_numpy()[:n0], (2, 3))]  # inflow or outflow before the step
     st.mu_t.fill(1.0)  # what slots may hold from before the reorder
     sim.run(progress=False, max_steps=41)
     assert sim.steps == 41
     n = st.n_active
-    kind, mu_t = st.kind.to_numpy()[:n], st.mu_t.to_numpy()[:n]
+    kind, mu_t, ids = st.kind.to_numpy()[:n], st.mu_t.to_numpy()[:n], st.id.to_numpy()[:n]
     fluid = kind == 0
     assert (mu_t[fluid] > 0).sum() > 10  # the fluid's shear makes a sub-grid viscosity
-    assert ((kind == 2) | (kind == 3)).sum() > 10
-    np.testing.assert_array_equal(mu_t[~fluid], 0.0)
+    # inflow or outflow before and after the step (kinds change one way only: inflow -> fluid -> outflow), so
+    # throughout its walk; not a particle the step's kick made outflow or one it injected after the walk
+    open_ = np.isin(kind, (2, 3)) & np.isin(ids, was_open)
+    assert open_.sum() > 10
+    np.testing.assert_array_equal(mu_t[open_], 0.0)
