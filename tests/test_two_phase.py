@@ -150,8 +150,8 @@ def test_two_layer_tank_at_1000_to_1_stays_flat_and_quiet(ti32):
 
 def test_rayleigh_taylor_heavy_fluid_falls_and_the_light_rises_losing_energy(ti32):
     """configs/rayleigh_taylor.yaml at dx = 0.05 to t = 1: the heavy fluid's spike at x = 1/4 falls and the
-    light fluid's bubble at x = 3/4 rises, by about a spacing each (0.052 and 0.059 measured at dx = 0.05,
-    0.053 and 0.057 at 0.04); the potential energy falls, partly into kinetic energy, and with the viscosity
+    light fluid's bubble at x = 3/4 rises, by about a spacing each (0.048 and 0.051 measured at dx = 0.05;
+    with the densities swapped both move the other way, by 0.052); the potential energy falls, partly into kinetic energy, and with the viscosity
     at Re = 420 their sum does not rise. Masses are exact in the closed box."""
     scene = load_scene(CONFIGS / "rayleigh_taylor.yaml", ["numerics.dx=0.05", "numerics.t_end=1.0",
                                                           "output.interval=0.5"])
@@ -163,8 +163,9 @@ def test_rayleigh_taylor_heavy_fluid_falls_and_the_light_rises_losing_energy(ti3
         m = np.array([p.mass for p in sim.params.phases])[ph]
         g = -sim.params.gravity[1]
         pe, ke = float(np.sum(m * g * x[:, 1])), float(0.5 * np.sum(m * (v ** 2).sum(axis=1)))
-        spike = x[(ph == 0) & (np.abs(x[:, 0] - 0.25) < 0.1), 1].min()
-        bubble = x[(ph == 1) & (np.abs(x[:, 0] - 0.75) < 0.1), 1].max()
+        # the tips as the mean of the 4 lowest (highest) in a band 4 columns wide, not one particle that strays
+        spike = np.sort(x[(ph == 0) & (np.abs(x[:, 0] - 0.25) < 0.1), 1])[:4].mean()
+        bubble = np.sort(x[(ph == 1) & (np.abs(x[:, 0] - 0.75) < 0.1), 1])[-4:].mean()
         return pe, ke, spike, bubble
 
     pe0, ke0, spike0, bubble0 = measure(sim.snapshot())
