@@ -113,7 +113,8 @@ def test_no_air_is_seeded_in_an_inflow_region_without_air_rows():
     fluid over the prescribed rows, which the inflow neither injects nor sets)."""
     from sph_taichi.state import INFLOW
 
-    scene = load_scene(CONFIGS / "stepped_channel_d080.yaml", ["numerics.dx=0.0125", "boundaries.inflow.air_phase=null"])
+    scene = load_scene(CONFIGS / "stepped_channel_d080.yaml",
+                       ["numerics.dx=0.0125", "boundaries.inflow.air_phase=null"])
     params = derive(scene)
     ps = build_particles(scene, params)
     lo, hi = np.asarray(params.inflow["lo"]), np.asarray(params.inflow["hi"])
@@ -151,8 +152,9 @@ def test_two_layer_tank_at_1000_to_1_stays_flat_and_quiet(ti32):
 def test_rayleigh_taylor_heavy_fluid_falls_and_the_light_rises_losing_energy(ti32):
     """configs/rayleigh_taylor.yaml at dx = 0.05 to t = 1: the heavy fluid's spike at x = 1/4 falls and the
     light fluid's bubble at x = 3/4 rises, by about a spacing each (0.048 and 0.051 measured at dx = 0.05;
-    with the densities swapped both move the other way, by 0.052); the potential energy falls, partly into kinetic energy, and with the viscosity
-    at Re = 420 their sum does not rise. Masses are exact in the closed box."""
+    with the densities swapped both move the other way, by 0.052); the potential energy falls, partly into
+    kinetic energy, and with the viscosity at Re = 420 their sum does not rise. Masses are exact in the closed
+    box."""
     scene = load_scene(CONFIGS / "rayleigh_taylor.yaml", ["numerics.dx=0.05", "numerics.t_end=1.0",
                                                           "output.interval=0.5"])
     sim = Simulation(scene)
