@@ -97,6 +97,34 @@ def ti32():
     return init_taichi("cpu", "f32", fresh=True)
 
 
+def continuity_walk_at_dt_zero(solver) -> None:
+    """One midpoint and continuity walk of ``solver`` with dt = 0 (the midpoints are the positions): the rates,
+    the velocity gradient and mu_t of the particles as they stand, for tests that compare them with numpy sums."""
+    import taichi as ti
+
+    m = solver.prm[None]
+    m.dt = 0.0
+    solver.prm[None] = m
+
+    @ti.kernel
+    def walk():
+        solver._midpoints()
+        solver._continuity()
+
+    walk()
+
+
+def cubic_spline_grad_2d(r, h):
+    """grad_a W_ab of the paper's 2D cubic spline (physics.md section 2) in numpy, rows r = x_a - x_b."""
+    import numpy as np
+
+    d = np.linalg.norm(r, axis=1)
+    q = d / h
+    dfdq = np.where(q <= 1.0, 2.0 * (1.0 - q) ** 2 - 0.5 * (2.0 - q) ** 2, -0.5 * (2.0 - q) ** 2)
+    dfdq = np.where(q < 2.0, dfdq, 0.0)
+    return (15.0 / (7.0 * np.pi * h**2) * dfdq / (h * d))[:, None] * r
+
+
 def run_cli(*args, cwd=None, timeout=600):
     """The real command line in a fresh process; returns (exit code, stdout, stderr)."""
     env = dict(os.environ)

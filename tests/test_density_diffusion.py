@@ -7,10 +7,11 @@ Molteni and Colagrossi (2009) with the hydrostatic density difference removed (F
 velocity zero the continuity walk's density rate is this term alone (Eq. 6 adds m_b v_ab . grad W = 0)."""
 import numpy as np
 import pytest
-import taichi as ti
 
 from sph_taichi.config import scene_from_dict
 from sph_taichi.simulation import Simulation
+
+from conftest import continuity_walk_at_dt_zero, cubic_spline_grad_2d
 
 DELTA = 0.1
 
@@ -43,26 +44,8 @@ def density_rate(scene, rho_of=None):
         rho = st.rho.to_numpy()
         rho[:n][fluid] = rho_of(x[fluid])
         st.rho.from_numpy(rho)
-    m = s.prm[None]
-    m.dt = 0.0
-    s.prm[None] = m
-
-    @ti.kernel
-    def continuity():
-        s._midpoints()
-        s._continuity()
-
-    continuity()
+    continuity_walk_at_dt_zero(s)
     return s.params, x, kind, st.rho.to_numpy()[:n], st.drho.to_numpy()[:n]
-
-
-def grad_w(r, h):
-    """grad_a W_ab of the paper's 2D cubic spline (physics.md section 2), rows r = x_a - x_b."""
-    d = np.linalg.norm(r, axis=1)
-    q = d / h
-    dfdq = np.where(q <= 1.0, 2.0 * (1.0 - q) ** 2 - 0.5 * (2.0 - q) ** 2, -0.5 * (2.0 - q) ** 2)
-    dfdq = np.where(q < 2.0, dfdq, 0.0)
-    return (15.0 / (7.0 * np.pi * h**2) * dfdq / (h * d))[:, None] * r
 
 
 def brute_force(P, x, kind, rho, hydrostatic=True):
@@ -82,7 +65,7 @@ def brute_force(P, x, kind, rho, hydrostatic=True):
         if hydrostatic:
             diff = diff - rho0 * (r @ g) / P.c0**2
         V_b = P.phases[0].mass / rho[b]
-        rg = np.sum(r * grad_w(r, h), axis=1)
+        rg = np.sum(r * cubic_spline_grad_2d(r, h), axis=1)
         out[n] = DELTA * h * P.c0 * np.sum(2.0 * diff * rg / (r2 + 0.01 * h * h) * V_b)
     return out
 

@@ -6,6 +6,8 @@ import numpy as np
 import pytest
 import taichi as ti
 
+from conftest import continuity_walk_at_dt_zero, cubic_spline_grad_2d
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -50,16 +52,7 @@ def _shear_mu_t(sets):
     L = 1.0e-3
     v[fluid, 0] = 1e-3 * np.sin(np.pi * x[fluid, 1] / L)  # a shear that vanishes only at the centre line
     st.v.from_numpy(np.concatenate([v, np.zeros((st.v.shape[0] - n, 2))]))
-    m = s.prm[None]
-    m.dt = 0.0
-    s.prm[None] = m
-
-    @ti.kernel
-    def continuity():
-        s._midpoints()
-        s._continuity()
-
-    continuity()
+    continuity_walk_at_dt_zero(s)
     return s, x, fluid, st.mu_t.to_numpy()[:n]
 
 
@@ -109,26 +102,8 @@ def _lattice_mu_t(walk, velocity):
     v = np.zeros_like(x)
     v[fluid] = velocity(x[fluid])
     st.v.from_numpy(np.concatenate([v, np.zeros((st.v.shape[0] - n, 2))]))
-    m = s.prm[None]
-    m.dt = 0.0
-    s.prm[None] = m
-
-    @ti.kernel
-    def continuity():
-        s._midpoints()
-        s._continuity()
-
-    continuity()
+    continuity_walk_at_dt_zero(s)
     return s.params, x, fluid, v, st.rho.to_numpy()[:n], st.mu_t.to_numpy()[:n]
-
-
-def _grad_w(r, h):
-    """grad_a W_ab of the paper's 2D cubic spline (physics.md section 2), rows r = x_a - x_b."""
-    d = np.linalg.norm(r, axis=1)
-    q = d / h
-    dfdq = np.where(q <= 1.0, 2.0 * (1.0 - q) ** 2 - 0.5 * (2.0 - q) ** 2, -0.5 * (2.0 - q) ** 2)
-    dfdq = np.where(q < 2.0, dfdq, 0.0)
-    return (15.0 / (7.0 * np.pi * h**2) * dfdq / (h * d))[:, None] * r
 
 
 @pytest.mark.parametrize("walk", ["gather", "once"])
@@ -164,7 +139,7 @@ def test_smagorinsky_viscosity_of_a_uniform_velocity_gradient(ti64_exact, walk, 
         nb = (r2 < (2 * h) ** 2) & (r2 > 0.0)
         d_other = np.linalg.norm(x[~fluid] - xf[a], axis=1).min()
         interior.append(nb.sum() == full and d_other >= 2 * h)
-        gv = np.einsum("b,bi,bj->ij", V[nb], v[fluid][nb] - v[fluid][a], _grad_w(r[nb], h))
+        gv = np.einsum("b,bi,bj->ij", V[nb], v[fluid][nb] - v[fluid][a], cubic_spline_grad_2d(r[nb], h))
         S = 0.5 * (gv + gv.T)
         want_bf.append(rho[fluid][a] * (P.sgs_cs * dx) ** 2 * np.sqrt(2.0 * np.sum(S * S)))
     interior = np.array(interior)
@@ -173,7 +148,7 @@ def test_smagorinsky_viscosity_of_a_uniform_velocity_gradient(ti64_exact, walk, 
     np.testing.assert_allclose(got, np.array(want_bf)[interior], rtol=1e-9)
     # the analytic value with the lattice moment (the same at every interior particle)
     r = -nodes[np.any(nodes != 0, axis=1)]
-    M = np.sum(dx**2 * -r[:, 1] * _grad_w(r, h)[:, 1])
+    M = np.sum(dx**2 * -r[:, 1] * cubic_spline_grad_2d(r, h)[:, 1])
     assert abs(M - 1.0) < 0.02
     np.testing.assert_allclose(got, 1000.0 * (0.15 * dx) ** 2 * M * S_norm, rtol=1e-9)
 
