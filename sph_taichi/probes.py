@@ -41,7 +41,9 @@ def probe_points(spec, dim: int) -> np.ndarray:
 
 @ti.data_oriented
 class ProbeKernel:
-    """The interpolation kernel bound to one solver's fields and link cells."""
+    """The interpolation kernel bound to one solver's fields and link cells. It walks the cells of the step's
+    binning, so a particle added after it (an inflow row's new particle, the air refill's) counts from the next
+    step's samples on."""
 
     def __init__(self, solver, points: np.ndarray):
         self.solver = solver
