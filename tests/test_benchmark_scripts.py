@@ -466,13 +466,26 @@ def test_cli_against_cold_runs_each_from_an_empty_kernel_cache(tmp_path):
 
 
 def test_cli_against_stops_with_the_failing_runs_message(tmp_path):
-    """A run that the CLI refuses ends the comparison with exit code 1 and the CLI's own message."""
-    proc = subprocess.run([sys.executable, "scripts/benchmark_against.py", "--against", str(ROOT), "--config",
-                           "hydrostatic.yaml", "--set", "numerics.dx=-1", "--rounds", "1", "--out", str(tmp_path),
-                           "--no-doc"], capture_output=True, text=True, cwd=ROOT, timeout=120)
-    assert proc.returncode == 1
-    assert "exited with 2" in proc.stderr and "numerics.dx" in proc.stderr and "Traceback" not in proc.stderr
-    assert not list(tmp_path.iterdir())
+    """A run that the other checkout's CLI refuses ends the comparison with exit code 1 and that CLI's own
+    message. (This tree's config and overrides are checked before any run, exit 2; the other tree's schema may
+    differ, so its refusals come from its runs.) The other tree here is this package beside a copy of the config
+    with a spacing its CLI refuses."""
+    import yaml
+
+    other = tmp_path / "other"
+    (other / "configs").mkdir(parents=True)
+    (other / "sph_taichi").symlink_to(ROOT / "sph_taichi")
+    config = yaml.safe_load((ROOT / "configs" / "hydrostatic.yaml").read_text())
+    config["numerics"]["dx"] = -1
+    (other / "configs" / "hydrostatic.yaml").write_text(yaml.safe_dump(config))
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, "scripts/benchmark_against.py", "--against", str(other), "--config",
+                           "hydrostatic.yaml", "--rounds", "1", "--out", str(out), "--no-doc"],
+                          capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert proc.returncode == 1, proc.stderr
+    assert "exited with 2" in proc.stderr and "numerics.dx" in proc.stderr and "got -1" in proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert not out.exists() or not list(out.iterdir())
 
 
 def test_matrix_report_flags_other_work_from_the_load_average_beyond_its_own_runs():
