@@ -112,7 +112,8 @@ class Inflow(Strict):
     velocity: float = Field(gt=0, description="[m/s] Mean inflow speed U along +x.")
     profile: Optional[str] = Field(
         None, description="Velocity profile u(y) as an expression of y (height above the region's floor), "
-        "d (depth) and U, e.g. 'U*(8/7)*(y/d)**(1/7)'; null: uniform U. Air rows move at the surface speed u(d). It must be positive above y = 0 up to d.")
+        "d (depth) and U, e.g. 'U*(8/7)*(y/d)**(1/7)'; null: uniform U. Air rows move at the surface speed u(d). "
+        "It must be positive above y = 0 up to d.")
     water_phase: str = Field(description="Phase injected below the depth.")
     air_phase: Optional[str] = Field(None, description="Phase injected above the depth (null: none).")
 
