@@ -22,6 +22,7 @@ import numpy as np
 from . import __version__
 from .config.loader import scene_to_dict
 from .field_copy import CopyGroup, group_key, leaves
+from .output.logs import replacing
 
 FORMAT = 1
 NAME = "checkpoint.npz"
@@ -133,12 +134,10 @@ def collect(sim, loop: dict) -> dict[str, np.ndarray]:
 def write(path: Path, arrays: dict[str, np.ndarray]) -> None:
     """Write atomically: a reader sees the old checkpoint or the new one, never part of one."""
     path = Path(path)
-    tmp = path.with_name(path.name + ".part")
-    with open(tmp, "wb") as fh:
+    with replacing(path, path.with_name(path.name + ".part")) as tmp, open(tmp, "wb") as fh:
         np.savez(fh, **arrays)
         fh.flush()
         os.fsync(fh.fileno())
-    os.replace(tmp, path)
 
 
 def read(path: Path) -> tuple[dict, dict[str, np.ndarray]]:

@@ -460,6 +460,43 @@ def test_plot_draws_a_run_folder_and_refuses_what_it_cannot_draw(tmp_path):
     assert not (empty / "diagnostics.png").exists()
 
 
+@pytest.mark.parametrize("stop", [OSError("No space left on device"), KeyboardInterrupt()],
+                         ids=["full disk", "Ctrl-C"])
+def test_a_write_that_fails_keeps_the_old_file_and_leaves_no_part_file(tmp_path, monkeypatch, stop):
+    """A frame, the series, a JSON document or the checkpoint that cannot be written whole leaves what was there
+    before and no .part file beside it, and the error goes on to the caller."""
+    import pyvista
+
+    from sph_taichi import checkpoint
+    from sph_taichi.output.logs import write_json
+    from sph_taichi.output.vtk import write_pvd, write_vtp
+
+    points = np.zeros((3, 3))
+    frame, series, doc, ckpt = (tmp_path / n for n in ("f.vtp", "series.pvd", "summary.json", "checkpoint.npz"))
+    write_vtp(frame, points, {"rho": np.ones(3)})
+    write_pvd(series, [(0.0, "f.vtp")])
+    write_json(doc, {"status": "completed"})
+    checkpoint.write(ckpt, {"a": np.arange(3)})
+    before = {f: f.read_bytes() for f in (frame, series, doc, ckpt)}
+
+    def half_then_stop(target):  # a writer that gets part of its file out, then meets the disk's end or Ctrl-C
+        if hasattr(target, "write"):
+            target.write(b"half a file")
+        else:
+            Path(target).write_bytes(b"half a file")
+        raise stop
+
+    monkeypatch.setattr(pyvista.PolyData, "save", lambda self, name, **kw: half_then_stop(name))
+    monkeypatch.setattr(checkpoint.np, "savez", lambda fh, **arrays: half_then_stop(fh))
+    monkeypatch.setattr(Path, "write_text", lambda self, text: half_then_stop(self))
+    for write in (lambda: write_vtp(frame, points, {"rho": np.zeros(3)}), lambda: write_pvd(series, []),
+                  lambda: write_json(doc, {"status": "running"}), lambda: checkpoint.write(ckpt, {"a": np.ones(2)})):
+        with pytest.raises(type(stop)):
+            write()
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(f.name for f in before)
+    assert all(f.read_bytes() == data for f, data in before.items())
+
+
 def test_diagnostics_plot_reads_complete_rows_and_mean_steps(tmp_path, capsys, monkeypatch):
     from sph_taichi.output import plot
 

@@ -4,6 +4,7 @@ import json
 import math
 import os
 import shlex
+from contextlib import contextmanager
 from pathlib import Path
 
 
@@ -18,10 +19,22 @@ def command(*words) -> str:
     return " ".join(["python -m sph_taichi"] + [shlex.quote(str(w)) for w in words])
 
 
+@contextmanager
+def replacing(path: Path, tmp: Path):
+    """Yields ``tmp`` to be written; then renames it onto ``path``, so a reader sees the old file or the new one,
+    never part of one. A write that fails or is interrupted (a full disk, Ctrl-C) removes ``tmp`` and the error
+    goes on: no partial file is left beside the result."""
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
 def write_json(path: Path, data: dict) -> None:
-    tmp = Path(str(path) + ".part")
-    tmp.write_text(json.dumps(_clean(data), indent=2, sort_keys=False) + "\n")
-    os.replace(tmp, path)
+    with replacing(path, Path(str(path) + ".part")) as tmp:
+        tmp.write_text(json.dumps(_clean(data), indent=2, sort_keys=False) + "\n")
 
 
 def _clean(obj):

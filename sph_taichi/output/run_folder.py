@@ -7,7 +7,6 @@ them. summary.json says "running" until the run ends; a folder whose summary doe
 "ok" is not a complete result.
 """
 import csv
-import os
 import queue
 import shutil
 import threading
@@ -18,7 +17,7 @@ import yaml
 
 from ..config.loader import ConfigError
 from .lock import NAME as LOCK_NAME
-from .logs import CsvLog, csv_rows, write_json
+from .logs import CsvLog, csv_rows, replacing, write_json
 from .vtk import write_pvd, write_vtp
 
 REDRAWN = ("diagnostics.png", "diagnostics_preview.png")  # drawn when a run or resume ends (output/plot.py)
@@ -204,10 +203,8 @@ class RunFolder:
                 f.unlink()
         if kept_rows is not None:
             diag = self.path / "diagnostics.csv"
-            tmp = diag.with_name(diag.name + ".part")
-            with open(tmp, "w", newline="") as fh:
+            with replacing(diag, diag.with_name(diag.name + ".part")) as tmp, open(tmp, "w", newline="") as fh:
                 csv.writer(fh).writerows(kept_rows)
-            os.replace(tmp, diag)
 
     def write_checkpoint(self, arrays: dict) -> None:
         """checkpoint.npz from the arrays of checkpoint.collect: in the frame writer's thread after the frames

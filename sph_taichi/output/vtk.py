@@ -4,11 +4,12 @@ series file (.pvd) that lists them with their times.
 PyVista is imported when the first frame is written, so the solver runs where it is not
 installed (frames off).
 """
-import os
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
 import numpy as np
+
+from .logs import replacing
 
 
 def _pyvista():
@@ -53,9 +54,8 @@ def write_vtp(path: Path, points: np.ndarray, data: dict, compress: bool = True)
     cloud = pv.PolyData(points)
     for name, values in data.items():
         cloud.point_data[name] = values
-    tmp = Path(str(path) + ".part.vtp")
-    cloud.save(str(tmp), binary=True, compression="zlib" if compress else None)
-    os.replace(tmp, path)
+    with replacing(path, Path(str(path) + ".part.vtp")) as tmp:
+        cloud.save(str(tmp), binary=True, compression="zlib" if compress else None)
 
 
 def write_pvd(path: Path, entries: list[tuple[float, str]]) -> None:
@@ -67,9 +67,8 @@ def write_pvd(path: Path, entries: list[tuple[float, str]]) -> None:
         # the shortest decimal that reads back as the same double: a frame's time as the run had it
         lines.append(f'    <DataSet timestep="{float(t)!r}" group="" part="0" file={quoteattr(rel)}/>')
     lines += ["  </Collection>", "</VTKFile>", ""]
-    tmp = Path(str(path) + ".part")
-    tmp.write_text("\n".join(lines))
-    os.replace(tmp, path)
+    with replacing(path, Path(str(path) + ".part")) as tmp:
+        tmp.write_text("\n".join(lines))
 
 
 def read_frame(path) -> dict:
