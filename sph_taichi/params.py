@@ -136,13 +136,20 @@ def dt_limits(h: float, c0: float, vmax: float, amax: float, numax: float, cfl: 
 
 
 def fluid_height_along_gravity(scene: Scene) -> float:
+    """Height along gravity of the fluid blocks of the densest phase: the water column whose fall sets the
+    speed sqrt(2 |g| H). Air blocks above or beside the water do not drive the flow; counting them would raise c0
+    and shorten every step for nothing."""
     g = np.asarray(scene.gravity, float)
     gn = np.linalg.norm(g)
-    if gn == 0:
+    if gn == 0 or not scene.fluids:
         return 0.0
     up = -g / gn
+    rho0 = {ph.name: ph.rho0 for ph in scene.phases}
+    densest = max(rho0.get(block.phase, 0.0) for block in scene.fluids)
     tops, bottoms = [], []
     for block in scene.fluids:
+        if rho0.get(block.phase, 0.0) != densest:
+            continue
         lo = np.asarray(block.min, float)
         hi = lo + np.asarray(block.size, float)
         corners = np.array(np.meshgrid(*[[lo[a], hi[a]] for a in range(scene.dim)], indexing="ij"))
@@ -201,7 +208,7 @@ def derive(scene: Scene, stage: str | None = None) -> Params:
                 raise ConfigError(["numerics.u_ref: needed to set the sound speed when gravity is zero "
                                    "(or give numerics.c0)"])
             u_ref = math.sqrt(2.0 * gmag * height)
-            source = f"c0_factor * sqrt(2 |g| H), H = {height:.6g} m"
+            source = f"c0_factor * sqrt(2 |g| H), H = {height:.6g} m (the densest phase's blocks)"
         else:
             source = "c0_factor * numerics.u_ref"
         c0 = num.c0_factor * u_ref

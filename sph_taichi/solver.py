@@ -55,7 +55,7 @@ import numpy as np
 import taichi as ti
 
 from .neighbors import GridSpec, LinkCells, make_grid_spec
-from .params import Params, dt_limits, pair_once_unsupported, verlet_unsupported
+from .params import ETA, Params, dt_limits, pair_once_unsupported, verlet_unsupported
 from .physics import terms
 from .physics.eos import make_eos
 from .physics.kernels import get_kernel
@@ -340,7 +340,7 @@ class Solver:
         m.support2 = P.support**2
         m.volume = P.volume
         m.c_mu = P.c_mu
-        m.eta2h2 = (0.1 * P.h) ** 2
+        m.eta2h2 = (ETA * P.h) ** 2
         m.cs_dx2 = (P.sgs_cs * P.dx) ** 2
         if self.mixing:
             m.ml_max = P.sgs_mixing_length
