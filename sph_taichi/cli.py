@@ -40,6 +40,13 @@ class _Parser(argparse.ArgumentParser):
         raise ArgumentError(f"{self.prog}: {message}")
 
 
+def _folder_name(text: str) -> str:
+    """--out's value: an empty one (an unset shell variable, --out "") would put the run in the default folder."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError(f"an empty folder name (got {text!r}); leave --out out for the default")
+    return text
+
+
 def run_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="python -m sph_taichi", description="Run an SPH scene described by a YAML file.",
                 epilog="Render a finished run with: python -m sph_taichi render OUT; go on from a run's "
@@ -47,7 +54,7 @@ def run_parser() -> argparse.ArgumentParser:
                        "python -m sph_taichi status OUT; draw its diagnostics (also while it runs) with: "
                        "python -m sph_taichi plot OUT")
     p.add_argument("config", help="scene YAML file")
-    p.add_argument("--out", help="output folder (default runs/<config stem>/)")
+    p.add_argument("--out", type=_folder_name, help="output folder (default runs/<config stem>/)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config value, e.g. --set numerics.dx=0.004 (repeatable)")
     p.add_argument("--arch", choices=["cpu", "gpu", "cuda", "vulkan", "metal"], help="Taichi backend")
@@ -127,8 +134,7 @@ def cmd_run(argv: list[str]) -> int:
         params = derive(scene)
     except ConfigError as exc:
         raise ConfigError([f"{args.config}: {p}" for p in exc.problems]) from None
-    _refuse_what_memory_cannot_hold(args.config, scene, params)
-    for note in lattice_shortfalls(scene, params) + _late_stills(scene):
+    for note in lattice_shortfalls(scene, params) + _late_stills(scene) + _late_probe_windows(scene):
         print(f"{args.config}: warning: {note}", file=sys.stderr)
     try:
         particles = build_particles(scene, params)
@@ -236,21 +242,13 @@ def _late_stills(scene) -> list[str]:
             f"will be left out"]
 
 
-BUILD_BYTES_PER_PARTICLE = 400  # the solver's ~210 B a particle (README, throughput) and the build's float64 arrays
-
-
-def _refuse_what_memory_cannot_hold(config, scene, params) -> None:
-    """Exit 2 before the build where the fluid blocks alone need more memory than the machine has (a typo in dx
-    that makes 10^8 particles), naming the count and the memory; --check too."""
-    n = sum(math.prod(f.size) for f in scene.fluids) / params.dx ** params.dim
-    try:
-        memory = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
-    except (ValueError, OSError, AttributeError):  # not a POSIX system that says
-        return
-    if n * BUILD_BYTES_PER_PARTICLE > memory:
-        raise ConfigError([f"{config}: numerics.dx: {params.dx:g} m fills the fluid blocks with about {n:,.0f} "
-                           f"particles, which need about {n * BUILD_BYTES_PER_PARTICLE / 2**30:,.0f} GiB to build "
-                           f"and run; this machine has {memory / 2**30:,.1f} GiB (a larger dx)"])
+def _late_probe_windows(scene) -> list[str]:
+    """Probes whose averaging window opens at or after t_end: their means would be NaN, with no sample (a warning,
+    as for the stills: a resume may carry the run on into the window)."""
+    t_end = scene.numerics.t_end
+    return [f"probes.{i}.average: the window {p.average[0]:g} to {p.average[1]:g} s opens after numerics.t_end = "
+            f"{t_end:g} s; its means will have no sample (NaN)"
+            for i, p in enumerate(scene.probes) if p.average is not None and p.average[0] >= t_end * (1 - 1e-9)]
 
 
 def _start_taichi(scene, params) -> dict:

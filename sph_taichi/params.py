@@ -140,7 +140,7 @@ def fluid_height_along_gravity(scene: Scene) -> float:
     speed sqrt(2 |g| H). Air blocks above or beside the water do not drive the flow; counting them would raise c0
     and shorten every step for nothing."""
     g = np.asarray(scene.gravity, float)
-    gn = np.linalg.norm(g)
+    gn = math.hypot(*g)  # no overflow of the squares for a huge (mistyped) gravity
     if gn == 0 or not scene.fluids:
         return 0.0
     up = -g / gn
@@ -196,7 +196,7 @@ def derive(scene: Scene, stage: str | None = None) -> Params:
     h = num.h_over_dx * dx
     kernel = get_kernel(num.kernel)
     g = tuple(float(v) for v in scene.gravity)
-    gmag = math.sqrt(sum(v * v for v in g))
+    gmag = math.hypot(*g)
 
     u_ref = num.u_ref
     if num.c0 is not None:

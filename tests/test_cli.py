@@ -106,7 +106,10 @@ def test_set_reaches_list_items(tmp_path):
 
 
 BAD = [
-    (["--set", "numerics.foo=1"], "numerics.foo", "unknown key (got 1)"),
+    (["--set", "numerics.foo=1"], "numerics.foo", "unknown key (got 1)\n"),  # nothing near it: no guess
+    (["--set", "numerics.cfll=0.2"], "numerics.cfll", "unknown key (got 0.2); did you mean cfl?"),
+    (["--set", "solids.0.sizee=[1,1]"], "solids.0.sizee", "unknown key (got [1, 1]); did you mean size?"),
+    (["--set", "numerics.guard.density_bnd=[0.5,2]"], "numerics.guard.density_bnd", "did you mean density_band?"),
     (["--set", "numerics.dx=abc"], "numerics.dx", "number (got 'abc')"),
     (["--set", "numerics.cfl=5"], "numerics.cfl", "less than or equal to 1 (got 5)"),
     (["--set", "numerics.precision=f16"], "numerics.precision", "'f32' or 'f64' (got 'f16')"),
@@ -149,6 +152,11 @@ BAD = [
      "1e-06 m fills the fluid blocks with about 42,632,000,000 particles"),
     (["--set", "probes=[{name: p, points: [[0.1, 0.1], [-1, 0]]}]"], "probes.0.points.1",
      "outside the domain [0, 0] to [0.584, 0.584] (got [-1.0, 0.0])"),
+    (["--set", "numerics.dx=.inf"], "numerics.dx", "Input should be a finite number (got inf)"),
+    (["--set", "gravity=[0,.nan]"], "gravity.1", "Input should be a finite number (got nan)"),
+    (["--set", "domain.max=[.inf,0.584]"], "domain.max.0", "Input should be a finite number (got inf)"),
+    (["--set", "phases.0.mu=.inf"], "phases.0.mu", "Input should be a finite number (got inf)"),
+    (["--out", ""], "--out", "an empty folder name (got ''); leave --out out for the default"),
 ]
 
 
@@ -619,3 +627,13 @@ def test_check_warns_of_stills_after_t_end():
                               "--set", "render.stills=[0.5, 1.5, 10]")
     assert code == 0 and "warning: render.stills: 1.5, 10 s after numerics.t_end = 1 s will be left out" in stderr, \
         stderr
+
+
+def test_check_warns_of_probe_windows_after_t_end():
+    code, _, stderr = run_cli(CONFIGS / "lid_driven_cavity.yaml", "--check", "--set", "numerics.t_end=15")
+    assert code == 0, stderr
+    for i in (0, 1):
+        assert (f"warning: probes.{i}.average: the window 15 to 20 s opens after numerics.t_end = 15 s; its means "
+                f"will have no sample (NaN)") in stderr, stderr
+    code, _, stderr = run_cli(CONFIGS / "lid_driven_cavity.yaml", "--check", "--set", "numerics.t_end=15.5")
+    assert code == 0 and "warning" not in stderr, stderr  # a window the run reaches, even in part

@@ -5,13 +5,14 @@ and exits with code 2.
 """
 from __future__ import annotations
 
+import difflib
+import re
+import typing
 from pathlib import Path
 from typing import Any
 
-import re
-
 import yaml
-from pydantic import ValidationError
+from pydantic import BaseModel, ValidationError
 
 from .schema import SOLID_TYPES, Scene
 
@@ -150,6 +151,28 @@ def _dotted(loc: tuple) -> str:
     return ".".join(out) if out else "(top level)"
 
 
+def _models(annotation) -> list[type[BaseModel]]:
+    """The models a field's annotation may hold: through Optional, unions (a solid's types), Annotated and lists."""
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return [annotation]
+    return [m for arg in typing.get_args(annotation) for m in _models(arg)]
+
+
+def _close_key(loc: tuple) -> str | None:
+    """The key of the model at ``loc`` (an unknown key's location) that the unknown one is most likely a typo of."""
+    here: list[type[BaseModel]] = [Scene]
+    for item in loc[:-1]:
+        if isinstance(item, int):
+            continue  # a list's entry: its element's models are already in ``here``
+        tagged = [m for m in here if item not in m.model_fields and "type" in m.model_fields
+                  and item in typing.get_args(m.model_fields["type"].annotation)]
+        here = tagged or [m for model in here if item in model.model_fields
+                          for m in _models(model.model_fields[item].annotation)]
+    names = sorted({name for model in here for name in model.model_fields})
+    close = difflib.get_close_matches(str(loc[-1]), names, n=1, cutoff=0.75)
+    return close[0] if close else None
+
+
 def format_validation_error(source: str, exc: ValidationError) -> list[str]:
     lines = []
     for err in exc.errors():
@@ -158,7 +181,9 @@ def format_validation_error(source: str, exc: ValidationError) -> list[str]:
         if err["type"] == "missing":
             lines.append(f"{source}: {key}: required key is missing")
         elif err["type"] == "extra_forbidden":
-            lines.append(f"{source}: {key}: unknown key (got {_short(err['input'])})")
+            near = _close_key(err["loc"])
+            hint = f"; did you mean {near}?" if near else ""
+            lines.append(f"{source}: {key}: unknown key (got {_short(err['input'])}){hint}")
         else:
             lines.append(f"{source}: {key}: {msg} (got {_short(err['input'])})")
     return lines

@@ -15,7 +15,7 @@ AXES = ("x", "y", "z")
 
 
 class Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", strict=True, validate_default=True)
+    model_config = ConfigDict(extra="forbid", strict=True, validate_default=True, allow_inf_nan=False)
 
 
 # --------------------------------------------------------------------------- domain

@@ -6,6 +6,7 @@ structure is sound, since it needs the derived numbers (h, wall thickness).
 from __future__ import annotations
 
 import math
+import os
 import re
 from pathlib import Path
 
@@ -292,6 +293,25 @@ def _probe_outside(scene: Scene, i: int, p) -> list[str]:
     return out
 
 
+BUILD_BYTES_PER_PARTICLE = 400  # the solver's ~210 B a particle (README, throughput) and the build's float64 arrays
+
+
+def memory_problem(scene: Scene, params) -> str | None:
+    """Why the fluid blocks alone need more memory than the machine has (a typo in dx that makes 10^8 particles),
+    naming the count and the memory; None where they fit or the system does not say. Checked before the geometry's
+    other checks, whose cost grows as dx shrinks."""
+    n = sum(math.prod(f.size) for f in scene.fluids) / params.dx ** params.dim
+    try:
+        memory = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):  # not a POSIX system that says
+        return None
+    if n * BUILD_BYTES_PER_PARTICLE <= memory:
+        return None
+    return (f"numerics.dx: {params.dx:g} m fills the fluid blocks with about {n:,.0f} particles, which need about "
+            f"{n * BUILD_BYTES_PER_PARTICLE / 2**30:,.0f} GiB to build and run; this machine has "
+            f"{memory / 2**30:,.1f} GiB (a larger dx)")
+
+
 def _geometry_problems(scene: Scene) -> list[str]:
     from ..params import derive
     from ..scene.geometry import Box, Polygon, Tank, make_solid
@@ -302,6 +322,9 @@ def _geometry_problems(scene: Scene) -> list[str]:
         params = derive(scene)
     except ConfigError as exc:
         return exc.problems
+    too_big = memory_problem(scene, params)
+    if too_big is not None:
+        return [too_big]
     d, dx = scene.dim, params.dx
     lo, hi = np.array(scene.domain.min, float), np.array(scene.domain.max, float)
     tol = 1e-9 * max(1.0, float(np.abs(hi - lo).max()))
