@@ -3,6 +3,7 @@ that never stopped, bit for bit; what a resume may not change is refused with ex
 import csv
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -528,13 +529,22 @@ def test_status_of_a_run_before_its_first_output_and_of_odd_folders(finished, tm
     a_file.write_text("not a folder")
     code, _, stderr = run_cli(CONFIGS / "dam_break.yaml", "--out", a_file, *DAM)
     assert code == 2 and f"{a_file}: cannot be the run folder" in stderr and "Traceback" not in stderr, stderr
+    stopped = tmp_path / "stopped"  # a run stopped by Ctrl-C ended, it did not finish
+    shutil.copytree(finished, stopped)
+    summary = json.loads((stopped / "summary.json").read_text())
+    assert summary["finished"]
+    (stopped / "summary.json").write_text(json.dumps({**summary, "status": "interrupted"}))
+    assert main(["status", str(stopped)]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith(f"{stopped}: interrupted: t = 0.01 s in ") and f"(ended {summary['finished']})" in out, out
+    assert main(["status", str(finished)]) == 0
+    assert f"(finished {summary['finished']})" in capsys.readouterr().out
 
 
 def test_the_commands_a_message_names_can_be_pasted_into_a_shell(finished, tmp_path, capsys):
     """A run folder whose name has a space and a quote: status's resume hint quotes it, so that pasting the line
     into a shell names the folder and not two words."""
     import shlex
-    import shutil
 
     from sph_taichi.cli import main
 
@@ -552,7 +562,6 @@ def test_a_stop_while_a_resume_sets_up_its_folder_leaves_a_summary(finished, tmp
     config and params are written leaves "interrupted" with the time it resumed at, never "running"; a folder the
     trim refuses (ConfigError, before anything changed) gets its own summary back. Taichi and the solver are left
     out (the stop comes before the time loop)."""
-    import shutil
 
     from sph_taichi import cli, simulation
     from sph_taichi.config.loader import ConfigError

@@ -87,6 +87,7 @@ def test_render_command_writes_gif_and_stills(tiny_run):
     assert code == 0, stderr
     assert "Traceback" not in stderr and "bad X server" not in stderr
     assert "movie.gif" in stdout and "still going" not in stderr
+    assert "%|" not in stderr  # stderr is a pipe here, as in a batch job's log: no bar redrawn with carriage returns
     check_movie(read_gif(tiny_run / "movie.gif"), len(read_pvd(tiny_run / "series.pvd")), (240, 160))
     from sph_taichi.output.lock import FolderLock
 

@@ -272,7 +272,7 @@ def colour_range(run: Run, opts: Render, quiet: bool) -> tuple[float, float]:
     if opts.range is not None:
         return float(opts.range[0]), float(opts.range[1])
     pool = []
-    for _, path in tqdm(run.frames, desc="colour range", unit="frame", disable=quiet, file=sys.stderr):
+    for _, path in tqdm(run.frames, desc="colour range", unit="frame", disable=_no_bar(quiet), file=sys.stderr):
         values = field_values(read_frame(path), opts.field, run)
         values = values[np.isfinite(values)]
         step = max(1, len(values) // 20000)
@@ -517,6 +517,12 @@ class _Movie:
         self.tmp.unlink(missing_ok=True)
 
 
+def _no_bar(quiet: bool) -> bool:
+    """A bar is drawn on a terminal only: in a log (a batch job's, a pipe) its carriage-return redraws pile up in
+    one line, as the run's own progress avoids by writing lines."""
+    return quiet or not sys.stderr.isatty()
+
+
 def _time_digits(times: np.ndarray) -> int:
     steps = np.diff(times)
     steps = steps[steps > 0]
@@ -602,7 +608,7 @@ def render_folder(folder, flags: dict | None = None, overrides: list[str] | None
             except (OSError, RuntimeError) as exc:  # no ffmpeg binary, or it refused the options
                 raise RenderError([f"{path}: cannot start the encoder: {exc}"]) from None
             try:
-                for i in tqdm(range(len(run.frames)), desc="render", unit="frame", disable=quiet,
+                for i in tqdm(range(len(run.frames)), desc="render", unit="frame", disable=_no_bar(quiet),
                               file=sys.stderr):
                     movie.append(image(i, first if i == 0 else None))
                 movie.close()

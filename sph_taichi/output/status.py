@@ -140,7 +140,8 @@ def _lines(info: dict) -> list[str]:
     else:
         t = info.get("summary_t")
         done = f": t = {t:.6g} s in {info.get('summary_steps', 0):,} steps" if t is not None else ""
-        lines = [f"{out}: {state}{done}" + (f" (finished {info['summary_finished']})"
+        ended = "finished" if state == "ok" else "ended"  # an interrupted or unstable run did not finish
+        lines = [f"{out}: {state}{done}" + (f" ({ended} {info['summary_finished']})"
                                             if info.get("summary_finished") else "")]
         if info.get("message") and (state != "ok" or info.get("stopped_by") == "max_steps"):
             lines.append(f"  {info['message']}")
