@@ -539,6 +539,15 @@ def test_status_of_a_run_before_its_first_output_and_of_odd_folders(finished, tm
     assert out.startswith(f"{stopped}: interrupted: t = 0.01 s in ") and f"(ended {summary['finished']})" in out, out
     assert main(["status", str(finished)]) == 0
     assert f"(finished {summary['finished']})" in capsys.readouterr().out
+    # a run whose time went NaN: summary.json and params.json keep the non-finite numbers as text
+    (stopped / "summary.json").write_text(json.dumps({**summary, "status": "unstable", "t": "nan"}))
+    params = json.loads((stopped / "params.json").read_text())
+    (stopped / "params.json").write_text(json.dumps({**params, "u_ref": "nan"}))
+    assert main(["status", str(stopped)]) == 0
+    assert capsys.readouterr().out.startswith(f"{stopped}: unstable: t = nan s in ")
+    assert main(["plot", str(stopped)]) == 0
+    captured = capsys.readouterr()
+    assert "not drawn" not in captured.err and (stopped / "diagnostics.png").is_file(), captured.err
 
 
 def test_the_commands_a_message_names_can_be_pasted_into_a_shell(finished, tmp_path, capsys):

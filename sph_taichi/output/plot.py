@@ -11,6 +11,7 @@ are drawn.
 from __future__ import annotations
 
 import json
+import math
 import os
 import sys
 from pathlib import Path
@@ -116,7 +117,7 @@ def plot_diagnostics(folder: Path, path: Path | None = None, note: str | None = 
     ax.set_ylabel(f"kinetic energy (J{per_length})")
     ax = axs[0, 1]
     ax.plot(t, cols.get("max_speed", [np.nan] * len(t)), color="tab:blue", **mark)
-    if params.get("u_ref"):
+    if isinstance(params.get("u_ref"), (int, float)) and math.isfinite(params["u_ref"]) and params["u_ref"] > 0:
         ax.axhline(params["u_ref"], ls="--", color="gray", lw=0.8, label=f"u_ref = {params['u_ref']:.3g} m/s")
         ax.legend(fontsize=8)
     ax.set_ylabel("largest fluid speed (m/s)")

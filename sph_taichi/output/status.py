@@ -110,7 +110,13 @@ def folder_status(out: Path) -> dict:
             info["wall_s_to_go"] = (t_end - last["t"]) / rate if rate > 0 else None
     for k in ("t", "steps", "loop_s", "started", "finished"):
         if k in summary and state != "running":
-            info["summary_" + k] = summary[k]
+            value = summary[k]
+            if k in ("t", "loop_s") and isinstance(value, str):  # summary.json keeps a NaN or inf time as text
+                try:
+                    value = float(value)
+                except ValueError:
+                    continue
+            info["summary_" + k] = value
     return info
 
 
