@@ -70,6 +70,12 @@ def _say(quiet: bool, text: str) -> None:
         print(text, flush=True)
 
 
+def _count(n: float) -> str:
+    """A step count as a person reads it: digits with separators, and 1.2e+40 past a thousand billion (a scene
+    whose numbers are off by powers of ten is read at a glance)."""
+    return f"{n:,.0f}" if n < 1e12 else f"{n:.2g}"
+
+
 def describe(params, counts: dict, max_steps: int | None = None) -> list[str]:
     P = params
     lines = [
@@ -108,10 +114,10 @@ def describe(params, counts: dict, max_steps: int | None = None) -> list[str]:
     # an estimate from the start's limits: the acoustic step takes c0 + |v|, so the flow at u_ref (where the scene
     # has one: a given c0 needs none) shortens it, and the force and viscous limits follow the flow too
     lo = P.t_end / P.dt_initial
-    line = f"  steps to t_end: about {lo:,.0f} at the start's step ({counts['total'] * lo:.2g} particle-steps)"
+    line = f"  steps to t_end: about {_count(lo)} at the start's step ({counts['total'] * lo:.2g} particle-steps)"
     hi = P.t_end / min(P.cfl * P.h / (P.c0 + P.u_ref), P.dt_force, P.dt_viscous) if P.u_ref else lo
     if hi > 1.005 * lo:
-        line += f", {hi:,.0f} with the fastest particle at u_ref = {P.u_ref:.3g} m/s"
+        line += f", {_count(hi)} with the fastest particle at u_ref = {P.u_ref:.3g} m/s"
     if max_steps is not None and max_steps < hi:
         line += f"; numerics.max_steps stops the run at {max_steps:,}"
     lines.append(line)

@@ -74,6 +74,10 @@ def test_check_prints_derived_numbers_and_writes_nothing(tmp_path):
                                    "--set", "numerics.max_steps=7")
     assert code == 0 and "steps to t_end: about " in stdout and "u_ref" not in stdout, stderr  # no u_ref
     assert "; numerics.max_steps stops the run at 7\n" in stdout, stdout
+    code, stdout, stderr = run_cli(CONFIGS / "dam_break.yaml", "--check", "--set", "gravity=[0,-1e30]")  # a typo
+    huge = derive(load_scene(CONFIGS / "dam_break.yaml", ["gravity=[0,-1e30]"]))
+    assert huge.t_end / huge.dt_initial > 1e18  # read at a glance, not as twenty digits
+    assert code == 0 and f"steps to t_end: about {huge.t_end / huge.dt_initial:.2g} at the start's step (" in stdout
     assert not out.exists()
 
 
