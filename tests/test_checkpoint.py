@@ -67,6 +67,7 @@ def test_a_run_that_stops_and_resumes_takes_the_same_steps(tmp_path, scene):
     assert code == 0, stderr
     code, _, stderr = run_cli(CONFIGS / config, "--out", split, *extra, "--set", f"numerics.t_end={t1}")
     assert code == 0, stderr
+    steps1 = json.loads((split / "summary.json").read_text())["steps"]
     (split / "frames" / "frame_00099.vtp").write_text("left by a run killed after its checkpoint")
     with open(split / "diagnostics.csv", "a") as fh:
         fh.write("99999" + ",0" * (len(diagnostics_rows(split)[0])) + "\n")
@@ -88,7 +89,7 @@ def test_a_run_that_stops_and_resumes_takes_the_same_steps(tmp_path, scene):
             if name.endswith(".csv"):
                 assert (straight / "probes" / name).read_text() == (split / "probes" / name).read_text(), name
     summary = json.loads((split / "summary.json").read_text())
-    assert summary["status"] == "ok" and summary["resumed"] == [{"t": t1, "step": summary["resumed"][0]["step"]}]
+    assert summary["status"] == "ok" and summary["resumed"] == [{"t": t1, "step": steps1}] and steps1 > 0
     params = json.loads((split / "params.json").read_text())
     assert params["resumes"][0]["overrides"] == [f"numerics.t_end={t2}"]
     assert yaml.safe_load((split / "config.yaml").read_text())["numerics"]["t_end"] == t2

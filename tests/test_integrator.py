@@ -286,9 +286,13 @@ def test_verlet_steps_the_viscous_terms_at_the_midpoint_schemes_margin():
     the lagged Couette run of test_couette_profile_matches_the_series_solution failed at its 462nd step, and
     configs/poiseuille.yaml with either damping within 0.05 s."""
     from sph_taichi.params import derive
+    from sph_taichi.physics.integrators import decay_step_limit
 
     base = derive(load_scene(CONFIGS / "poiseuille.yaml"))
-    for damping, factor in (("centred", 2 * 0.05 / 1.05 / 2), ("lagged", 0.4751)):
+    # the lagged damping's s* has no closed form: the limit that test_each_integrator_keeps_a_decaying_mode_up_to_
+    # its_limit brackets by iterating the scheme by hand (0.9502)
+    lagged = decay_step_limit("verlet", "lagged", 0.05) / 2
+    for damping, factor in (("centred", 2 * 0.05 / 1.05 / 2), ("lagged", lagged)):
         P = derive(load_scene(CONFIGS / "poiseuille.yaml", ["numerics.integrator=verlet",
                                                             f"numerics.verlet_damping={damping}"]))
         assert P.viscous_factor == pytest.approx(factor, abs=2e-4)

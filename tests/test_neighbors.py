@@ -516,6 +516,7 @@ def test_inflow_and_outflow_particles_carry_no_sub_grid_viscosity(ti64, walk):
     n = st.n_active
     kind, mu_t, ids = st.kind.to_numpy()[:n], st.mu_t.to_numpy()[:n], st.id.to_numpy()[:n]
     fluid = kind == 0
+    assert not np.any(mu_t[fluid] == 1.0)  # the step wrote every fluid particle's own (the fill is gone)
     assert (mu_t[fluid] > 0).sum() > 10  # the fluid's shear makes a sub-grid viscosity
     # inflow or outflow before and after the step (kinds change one way only: inflow -> fluid -> outflow), so
     # throughout its walk; not a particle the step's kick made outflow or one it injected after the walk

@@ -189,7 +189,7 @@ def test_vorticity_of_a_solid_body_rotation_is_twice_the_rate():
     omega = 3.0
     v = omega * np.stack([-(x[:, 1] - 0.5), x[:, 0] - 0.25], axis=1)
     w = vorticity(x, v, np.full(len(x), dx * dx), 1.3 * dx)
-    assert np.allclose(w, 2 * omega, atol=1e-9)  # also at the block's edges (corrected gradient)
+    np.testing.assert_allclose(w, 2 * omega, rtol=0, atol=1e-9)  # also at the block's edges (corrected gradient)
     a, b = neighbour_pairs(x, 2.6 * dx)
     d = np.linalg.norm(x[:, None] - x[None], axis=2)
     assert len(a) == int((d < 2.6 * dx).sum()) - len(x)

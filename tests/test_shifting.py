@@ -127,5 +127,5 @@ def test_shifting_keeps_the_taylor_green_decay(ti64):
     plain = taylor_green_energy(0.0)
     shifted = taylor_green_energy(6.0)
     print(f"E/E0 over exact at t = 0.5: unshifted {plain:.3f}, A = 6 {shifted:.3f}")
-    assert plain < 0.6
-    assert abs(shifted - 1.0) < 0.1
+    assert plain < 0.5  # most of it lost (0.227 measured)
+    assert abs(shifted - 1.0) < 0.07  # within about 5 % (0.949 measured)

@@ -230,9 +230,12 @@ def test_each_formulation_compiles_and_steps(ti32, form):
     """A small two-phase tank (ratio 10, so that every form survives a few steps)."""
     numerics = {"dx": 0.02, "t_end": 1.0, "u_ref": 1.4, "max_steps": 5, **form}
     sim = Simulation(small_tank(100.0, 1e-4, numerics))
+    for key, value in form.items():  # each option reached the solver's parameters
+        assert getattr(sim.params, key) == (value["enabled"] if key == "sgs" else value), key
     summary = sim.run(progress=False)
     assert summary["status"] == "ok" and summary["steps"] == 5
     assert np.isfinite(summary["final"]["max_speed"])
+    assert summary["final"]["max_density_error"] < 0.05  # five steps from rest stay near rho0
 
 
 @pytest.mark.parametrize("walk", ["gather", "once"])
