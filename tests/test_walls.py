@@ -212,23 +212,45 @@ def test_clearance_leaves_a_tank_at_rest_untouched(ti64_exact):
 
 
 def test_wall_force_pressure_scaling_gives_each_phase_the_same_force_per_volume(ti64):
+    """A water and an air particle at the same place relative to the floor's wall particles: the wall force's
+    acceleration (with the force on less off) is the same for both with acceleration scaling, and 1000 times the
+    water's for the air with pressure scaling, the same force per unit volume; D itself as the schema says."""
+    dx = 0.01
     phases = [{"name": "water", "rho0": 1000.0, "mu": 1e-3}, {"name": "air", "rho0": 1.0, "mu": 1.8e-5}]
-    out = {}
-    for scaling in ("acceleration", "pressure"):
-        scene = scene_from_dict({
+
+    def two_phase_tank(reach, scaling):
+        return scene_from_dict({
             "dim": 2, "domain": {"min": [0, 0], "max": [0.16, 0.16]}, "gravity": [0.0, -9.81], "phases": phases,
             "solids": [{"type": "tank", "min": [0, 0], "size": [0.16, 0.16]}],
             "fluids": [{"phase": "water", "min": [0, 0], "size": [0.08, 0.04]},
                        {"phase": "air", "min": [0.08, 0], "size": [0.08, 0.04]}],
-            "numerics": {"dx": 0.01, "t_end": 1.0, "u_ref": 1.0, "precision": "f64", "wall_repulsion": 0.5,
+            "numerics": {"dx": dx, "t_end": 1.0, "u_ref": 1.0, "precision": "f64", "wall_repulsion": reach,
                          "wall_repulsion_scaling": scaling},
         })
-        sim = Simulation(scene)
-        out[scaling] = (sim.solver.ph.rep_D.to_numpy(), sim.params.c0)
-    D, c0 = out["acceleration"]
-    np.testing.assert_allclose(D, [(0.1 * c0) ** 2] * 2)
-    Dp, _ = out["pressure"]
-    np.testing.assert_allclose(Dp, [(0.1 * c0) ** 2, 1000.0 * (0.1 * c0) ** 2])
+
+    def move(p):  # the first particle of each phase to 0.3 dx above the floor, at the same offset from its walls
+        for phase, x in ((0, 0.055), (1, 0.115)):
+            i = np.flatnonzero((p.kind == FLUID) & (p.phase == phase))[0]
+            p.x[i] = [x, 0.3 * dx]
+
+    def wall_force(reach, scaling):  # per phase: the moved particle's acceleration
+        snap, a, params = accelerations(two_phase_tank(reach, scaling), move)
+        out = []
+        for phase in (0, 1):
+            mine = np.flatnonzero((snap["kind"] == FLUID) & (snap["phase"] == phase))
+            i = mine[np.argmin(snap["id"][mine])]
+            assert snap["x"][i][1] == pytest.approx(0.3 * dx)
+            out.append(a[i])
+        return np.array(out), params
+
+    off, _ = wall_force(0.0, "acceleration")
+    for scaling, air_over_water in (("acceleration", 1.0), ("pressure", 1000.0)):
+        on, params = wall_force(0.9, scaling)
+        push = on - off
+        assert push[0][1] > 0  # away from the floor
+        np.testing.assert_allclose(push[1], air_over_water * push[0], rtol=1e-9)
+        D = np.asarray(Simulation(two_phase_tank(0.9, scaling)).solver.ph.rep_D.to_numpy())
+        np.testing.assert_allclose(D, [(0.1 * params.c0) ** 2, air_over_water * (0.1 * params.c0) ** 2])
 
 
 def test_clearance_survives_the_stage_switch(ti32):
