@@ -16,6 +16,7 @@ from .physics.integrators import viscous_step_factor
 from .physics.kernels import get_kernel, viscosity_coefficient
 
 ETA = 0.1  # the 0.01 h^2 regularisation of Eq. 9 is (ETA h)^2
+LIGHT_FRACTION = 0.1  # a phase below this share of the densest's rest density is light (air), not a liquid
 
 
 @dataclass(frozen=True)
@@ -136,19 +137,20 @@ def dt_limits(h: float, c0: float, vmax: float, amax: float, numax: float, cfl: 
 
 
 def fluid_height_along_gravity(scene: Scene) -> float:
-    """Height along gravity of the fluid blocks of the densest phase: the water column whose fall sets the
-    speed sqrt(2 |g| H). Air blocks above or beside the water do not drive the flow; counting them would raise c0
-    and shorten every step for nothing."""
+    """Height along gravity of the fluid blocks of the liquids: the column whose fall sets the speed
+    sqrt(2 |g| H). The blocks of light phases (below a tenth of the densest's rest density: air) are left out; air
+    above or beside the water does not drive the flow, and counting it would raise c0 and shorten every step for
+    nothing. Two liquids (oil over water) count both."""
     g = np.asarray(scene.gravity, float)
     gn = math.hypot(*g)  # no overflow of the squares for a huge (mistyped) gravity
     if gn == 0 or not scene.fluids:
         return 0.0
     up = -g / gn
     rho0 = {ph.name: ph.rho0 for ph in scene.phases}
-    densest = max(rho0.get(block.phase, 0.0) for block in scene.fluids)
+    heavy = max(rho0.get(block.phase, 0.0) for block in scene.fluids)
     tops, bottoms = [], []
     for block in scene.fluids:
-        if rho0.get(block.phase, 0.0) != densest:
+        if rho0.get(block.phase, 0.0) < LIGHT_FRACTION * heavy:
             continue
         lo = np.asarray(block.min, float)
         hi = lo + np.asarray(block.size, float)
@@ -208,10 +210,13 @@ def derive(scene: Scene, stage: str | None = None) -> Params:
                 raise ConfigError(["numerics.u_ref: needed to set the sound speed when gravity is zero "
                                    "(or give numerics.c0)"])
             u_ref = math.sqrt(2.0 * gmag * height)
-            source = f"c0_factor * sqrt(2 |g| H), H = {height:.6g} m (the densest phase's blocks)"
+            source = f"c0_factor * sqrt(2 |g| H), H = {height:.6g} m (the liquids' blocks)"
         else:
             source = "c0_factor * numerics.u_ref"
         c0 = num.c0_factor * u_ref
+        if not math.isfinite(c0):
+            raise ConfigError([f"numerics.c0: the sound speed {source} is not a finite number (got {c0}); check "
+                               f"gravity (got {list(g)}) and the fluid blocks, or give numerics.u_ref or numerics.c0"])
 
     volume = dx**dim
     band = tuple(num.guard.density_band)

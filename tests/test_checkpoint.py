@@ -546,6 +546,11 @@ def test_status_of_a_run_before_its_first_output_and_of_odd_folders(finished, tm
     (stopped / "params.json").write_text(json.dumps({**params, "u_ref": "nan"}))
     assert main(["status", str(stopped)]) == 0
     assert capsys.readouterr().out.startswith(f"{stopped}: unstable: t = nan s in ")
+    assert main(["status", "--json", str(stopped)]) == 0
+
+    def refuse(constant):
+        raise ValueError(f"{constant} is not JSON")
+    assert json.loads(capsys.readouterr().out, parse_constant=refuse)["summary_t"] == "nan"  # strict JSON
     assert main(["plot", str(stopped)]) == 0
     captured = capsys.readouterr()
     assert "not drawn" not in captured.err and (stopped / "diagnostics.png").is_file(), captured.err

@@ -161,6 +161,9 @@ BAD = [
     (["--set", "domain.max=[.inf,0.584]"], "domain.max.0", "Input should be a finite number (got inf)"),
     (["--set", "phases.0.mu=.inf"], "phases.0.mu", "Input should be a finite number (got inf)"),
     (["--out", ""], "--out", "an empty folder name (got ''); leave --out out for the default"),
+    (["--set", "gravity=[0,-1e308]"], "numerics.c0", "is not a finite number (got inf); check gravity"),
+    (["--set", "fluids.0.size=[146,292]", "--set", "numerics.dx=1e-6"], "fluids.0",  # not blamed on dx
+     "the block [0, 0, 146, 292] is not inside the domain"),
 ]
 
 

@@ -128,15 +128,18 @@ def test_no_air_is_seeded_in_an_inflow_region_without_air_rows():
 
 
 def test_the_sound_speed_follows_the_water_column_not_the_air_above_it():
-    """Without u_ref, c0 = c0_factor sqrt(2 |g| H) with H the height of the densest phase's blocks: the 0.2 m
-    water layer of the two-layer tank, not the 0.4 m of water and air."""
+    """Without u_ref, c0 = c0_factor sqrt(2 |g| H) with H the height of the liquids' blocks: the 0.2 m water
+    layer of the two-layer tank, not the 0.4 m of water and air; with a second liquid above it, both."""
     cfg = yaml.safe_load((CONFIGS / "two_layer.yaml").read_text())
     cfg["numerics"]["u_ref"] = None
     params = derive(scene_from_dict(cfg))
     g = float(np.linalg.norm(cfg["gravity"]))
     assert params.c0 == pytest.approx(10.0 * np.sqrt(2.0 * g * 0.2), rel=1e-12)
-    cfg["phases"][1]["rho0"] = 1000.0  # two phases of one density: both layers drive the flow
-    assert derive(scene_from_dict(cfg)).c0 == pytest.approx(10.0 * np.sqrt(2.0 * g * 0.4), rel=1e-12)
+    for rho0 in (1000.0, 999.0, 800.0):  # two liquids (oil over water): both layers make the column
+        cfg["phases"][1]["rho0"] = rho0
+        assert derive(scene_from_dict(cfg)).c0 == pytest.approx(10.0 * np.sqrt(2.0 * g * 0.4), rel=1e-12)
+    cfg["phases"][1]["rho0"] = 99.0  # below a tenth of the water's: light, left out
+    assert derive(scene_from_dict(cfg)).c0 == pytest.approx(10.0 * np.sqrt(2.0 * g * 0.2), rel=1e-12)
 
 
 def test_two_layer_tank_at_1000_to_1_stays_flat_and_quiet(ti32):

@@ -93,7 +93,8 @@ def rows(model: type[BaseModel] = Scene, prefix: str = "") -> list[tuple[str, st
 def markdown() -> str:
     lines = [
         "Every key below can be set in the YAML file or with `--set KEY=VALUE` (list items by index,",
-        "e.g. `--set fluids.0.size=[0.146,0.146]` or `--set fluids.0.size.1=0.2`). Units are SI.",
+        "e.g. `--set fluids.0.size=[0.146,0.146]` or `--set fluids.0.size.1=0.2`). Units are SI. Every",
+        "number must be finite: `.inf` and `.nan` are refused (exit 2), so an open bound takes a large number.",
         "",
         "| key | type | default | meaning |",
         "|---|---|---|---|",

@@ -454,8 +454,8 @@ class Numerics(Strict):
     c0_factor: float = Field(10.0, gt=0, description="c0 = c0_factor * u_ref when c0 is null.")
     u_ref: Optional[float] = Field(
         None, gt=0, description="[m/s] Expected maximum flow speed; null: sqrt(2 |g| H) with H the height "
-        "along gravity of the fluid blocks of the densest phase (the water column, not the air above it; an error "
-        "when gravity is zero).")
+        "along gravity of the liquids' fluid blocks (the water column, not the air above it: a phase below a tenth "
+        "of the densest's rho0 is left out; an error when gravity is zero).")
     cfl: float = Field(0.2, gt=0, le=1.0, description="Acoustic limit dt <= cfl h/(c0 + |v|max).")
     cfl_force: float = Field(0.25, gt=0, le=1.0, description="Force limit dt <= cfl_force sqrt(h/|a|max).")
     cfl_viscous: float = Field(0.125, gt=0, le=1.0, description="Viscous limit dt <= cfl_viscous h^2/nu_max, for "

@@ -298,8 +298,8 @@ BUILD_BYTES_PER_PARTICLE = 400  # the solver's ~210 B a particle (README, throug
 
 def memory_problem(scene: Scene, params) -> str | None:
     """Why the fluid blocks alone need more memory than the machine has (a typo in dx that makes 10^8 particles),
-    naming the count and the memory; None where they fit or the system does not say. Checked before the geometry's
-    other checks, whose cost grows as dx shrinks."""
+    naming the count and the memory; None where they fit or the system does not say. Checked once the blocks are
+    known to lie in the domain, before the checks whose cost grows as dx shrinks."""
     n = sum(math.prod(f.size) for f in scene.fluids) / params.dx ** params.dim
     try:
         memory = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
@@ -322,9 +322,6 @@ def _geometry_problems(scene: Scene) -> list[str]:
         params = derive(scene)
     except ConfigError as exc:
         return exc.problems
-    too_big = memory_problem(scene, params)
-    if too_big is not None:
-        return [too_big]
     d, dx = scene.dim, params.dx
     lo, hi = np.array(scene.domain.min, float), np.array(scene.domain.max, float)
     tol = 1e-9 * max(1.0, float(np.abs(hi - lo).max()))
@@ -366,6 +363,9 @@ def _geometry_problems(scene: Scene) -> list[str]:
                        f"[{_fmt(lo)}, {_fmt(hi)}]")
     if out:
         return out
+    too_big = memory_problem(scene, params)  # before the walk below, whose cost grows as dx shrinks
+    if too_big is not None:
+        return [too_big]
 
     # fluid that gravity would carry out of the domain without meeting a wall
     g = np.array(scene.gravity, float)

@@ -110,14 +110,16 @@ def folder_status(out: Path) -> dict:
             info["wall_s_to_go"] = (t_end - last["t"]) / rate if rate > 0 else None
     for k in ("t", "steps", "loop_s", "started", "finished"):
         if k in summary and state != "running":
-            value = summary[k]
-            if k in ("t", "loop_s") and isinstance(value, str):  # summary.json keeps a NaN or inf time as text
-                try:
-                    value = float(value)
-                except ValueError:
-                    continue
-            info["summary_" + k] = value
+            info["summary_" + k] = summary[k]  # as the file has it (a NaN time is text there, so --json stays JSON)
     return info
+
+
+def _number(value):
+    """A number of summary.json as a float: its non-finite ones are kept as text ("nan"); None if it is neither."""
+    try:
+        return float(value) if isinstance(value, (int, float, str)) else None
+    except ValueError:
+        return None
 
 
 def _lines(info: dict) -> list[str]:
@@ -144,7 +146,7 @@ def _lines(info: dict) -> list[str]:
         lines = [f"{out}: summary.json says {info['summary_status'] or 'nothing'}, and the folder has no lock "
                  f"file to tell whether a run is going (a run of an older version)", f"  its last output: {where}"]
     else:
-        t = info.get("summary_t")
+        t = _number(info.get("summary_t"))
         done = f": t = {t:.6g} s in {info.get('summary_steps', 0):,} steps" if t is not None else ""
         ended = "finished" if state == "ok" else "ended"  # an interrupted or unstable run did not finish
         lines = [f"{out}: {state}{done}" + (f" ({ended} {info['summary_finished']})"
