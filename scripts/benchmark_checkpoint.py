@@ -80,7 +80,8 @@ def one_run(flag: bool, t_end: float, interval: float, threads: int) -> dict:
             summary = sim.run(RunFolder(Path(tmp) / "run"), progress=False)
     finally:
         checkpoint.collect = original
-    return {"checkpoint": flag, "loop_s": summary["loop_s"], "blocked_s": summary["output"]["blocked_s"],
+    return {"checkpoint": flag, "particles": int(sim.solver.state.n_active), "loop_s": summary["loop_s"],
+            "blocked_s": summary["output"]["blocked_s"],
             "frames": summary["output"]["frames"], "steps": summary["steps"], "checkpoints": len(times),
             "first_ms": 1e3 * times[0] if times else None,
             "later_ms": 1e3 * st.median(times[1:]) if len(times) > 1 else None}
@@ -195,7 +196,7 @@ frame; the loop waits for the copy (part of "blocked", the time the loop spent o
   ({100 * extra:+.1f} %, {1e3 * per_output:.1f} ms per output); the time the loop waited on its outputs differs
   by {statistics.median(blocked_with) - statistics.median(blocked_without):.2f} s (medians), the first copy and
   the later ones. Here an output comes every {every:.0f} steps of a
-  {sizes[0]['particles']:,}-particle scene{worst}.
+  {runs[0]['particles']:,}-particle scene{worst}.
 """
     print(text)
     if not args.no_doc:

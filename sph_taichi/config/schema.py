@@ -414,7 +414,7 @@ class Numerics(Strict):
         "one walk, each pair once, with no skin limit on the step (so numerics.link_cell_skin can be 0.05), but a "
         "sound wave is kept only up to omega dt = 1 and a damping term makes its odd-even mode grow, which "
         "numerics.verlet_filter holds. In the dam break at CFL 0.6 it took 1.23 to 1.44 times less wall time to "
-        "t = 0.4 s at the same front error and ran to 1 s, but at CFL 0.7 (where the default runs) the run "
+        "t = 0.4 s at the same front error and ran to 1 s, but at CFL 0.7 (where midpoint runs to 1 s) the run "
         "stopped: the tip of a thin sheet of the jet, 7 neighbours within 2h, oscillated at omega dt = 0.97, past "
         "the filtered leapfrog's limit of 0.935 (scripts/trace_particle.py), and the filter at 0.1 stopped one of "
         "two runs at 0.6 "

@@ -692,7 +692,8 @@ def render_parser():
                 description="Render a finished run's frames offscreen to a movie (and stills), without "
                 "re-simulating. Defaults come from the run's config.yaml render section.")
     p.add_argument("out", help="run folder (holds series.pvd, frames/ and config.yaml)")
-    p.add_argument("--output", help="movie file in the run folder, .mp4 or .gif (default animation.mp4)")
+    p.add_argument("--output", help="movie file, .mp4 or .gif (default animation.mp4); a relative name goes into "
+                                    "the run folder, an absolute path where it says")
     p.add_argument("--stills", "--frames", dest="stills", type=_times, metavar="T1,T2",
                    help="write still_t<T>.png at these times [s]; only stills unless --output is also given")
     p.add_argument("--field", help="colour by phase (default), speed, pressure, density or vorticity")
