@@ -214,7 +214,7 @@ def test_clearance_leaves_a_tank_at_rest_untouched(ti64_exact):
 def test_wall_force_pressure_scaling_gives_each_phase_the_same_force_per_volume(ti64):
     """A water and an air particle at the same place relative to the floor's wall particles: the wall force's
     acceleration (with the force on less off) is the same for both with acceleration scaling, and 1000 times the
-    water's for the air with pressure scaling, the same force per unit volume; D itself as the schema says."""
+    water's for the air with pressure scaling, the same force per unit volume; the water's the same in both."""
     dx = 0.01
     phases = [{"name": "water", "rho0": 1000.0, "mu": 1e-3}, {"name": "air", "rho0": 1.0, "mu": 1.8e-5}]
 
@@ -244,13 +244,15 @@ def test_wall_force_pressure_scaling_gives_each_phase_the_same_force_per_volume(
         return np.array(out), params
 
     off, _ = wall_force(0.0, "acceleration")
+    pushes = {}
     for scaling, air_over_water in (("acceleration", 1.0), ("pressure", 1000.0)):
-        on, params = wall_force(0.9, scaling)
-        push = on - off
+        on, _ = wall_force(0.9, scaling)
+        pushes[scaling] = push = on - off
         assert push[0][1] > 0  # away from the floor
         np.testing.assert_allclose(push[1], air_over_water * push[0], rtol=1e-9)
-        D = np.asarray(Simulation(two_phase_tank(0.9, scaling)).solver.ph.rep_D.to_numpy())
-        np.testing.assert_allclose(D, [(0.1 * params.c0) ** 2, air_over_water * (0.1 * params.c0) ** 2])
+    # the water's own push is the same either way: D = (0.1 c0)^2 for the densest phase (its size is
+    # test_wall_force_is_monaghans_and_reaches_only_r0's)
+    np.testing.assert_allclose(pushes["pressure"][0], pushes["acceleration"][0], rtol=1e-12)
 
 
 def test_clearance_survives_the_stage_switch(ti32):
