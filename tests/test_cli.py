@@ -512,6 +512,36 @@ def test_a_write_that_fails_keeps_the_old_file_and_leaves_no_part_file(tmp_path,
     assert all(f.read_bytes() == data for f, data in before.items())
 
 
+def test_a_process_that_exits_during_a_write_leaves_no_part_file(tmp_path):
+    """The frame writer is a daemon thread: a third Ctrl-C ends the process while it may be writing. The write's
+    temporary file goes at exit, and the old file stays as it was."""
+    import subprocess
+    import sys
+
+    (tmp_path / "f.vtp").write_text("the frame before")
+    script = f"""
+import threading, time
+from pathlib import Path
+from sph_taichi.output.logs import replacing
+
+started = threading.Event()
+
+def write():
+    with replacing(Path({str(tmp_path / "f.vtp")!r}), Path({str(tmp_path / "f.vtp.part.vtp")!r})) as tmp:
+        tmp.write_text("half a frame")
+        started.set()
+        time.sleep(60)  # still writing when the process ends
+
+threading.Thread(target=write, daemon=True).start()
+started.wait(10)
+assert Path({str(tmp_path / "f.vtp.part.vtp")!r}).is_file()
+"""
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f.vtp"]
+    assert (tmp_path / "f.vtp").read_text() == "the frame before"
+
+
 def test_diagnostics_plot_reads_complete_rows_and_mean_steps(tmp_path, capsys, monkeypatch):
     from sph_taichi.output import plot
 

@@ -1,4 +1,5 @@
 """CSV diagnostics and JSON documents, written so that a crash leaves readable files."""
+import atexit
 import csv
 import json
 import math
@@ -19,17 +20,32 @@ def command(*words) -> str:
     return " ".join(["python -m sph_taichi"] + [shlex.quote(str(w)) for w in words])
 
 
+_UNFINISHED: set[Path] = set()  # temporary files being written now, in any thread
+
+
+@atexit.register
+def _remove_unfinished() -> None:
+    """At exit, the temporary files of writes still going: a frame the writer thread (a daemon) had begun when a
+    third Ctrl-C ended the process would be left half written beside the frames."""
+    for tmp in list(_UNFINISHED):
+        tmp.unlink(missing_ok=True)
+
+
 @contextmanager
 def replacing(path: Path, tmp: Path):
     """Yields ``tmp`` to be written; then renames it onto ``path``, so a reader sees the old file or the new one,
     never part of one. A write that fails or is interrupted (a full disk, Ctrl-C) removes ``tmp`` and the error
-    goes on: no partial file is left beside the result."""
+    goes on, as does the exit of the process during the write: no partial file is left beside the result."""
+    tmp = Path(tmp)
+    _UNFINISHED.add(tmp)
     try:
         yield tmp
         os.replace(tmp, path)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
         raise
+    finally:
+        _UNFINISHED.discard(tmp)
 
 
 def write_json(path: Path, data: dict) -> None:
