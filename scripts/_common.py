@@ -54,13 +54,34 @@ def number_list(kind, low=None):
     return check
 
 
+def out_folder(text: str) -> Path:
+    """argparse type of an output folder: a path that is a file is a usage error at the start (exit 2), not a
+    traceback after the runs."""
+    if not str(text).strip():
+        raise argparse.ArgumentTypeError(f"an empty folder name (got {text!r})")
+    if Path(text).exists() and not Path(text).is_dir():
+        raise argparse.ArgumentTypeError(f"{text} is a file, not a folder")
+    return Path(text)
+
+
+def out_file(text: str) -> Path:
+    """argparse type of a file to write (a document): a path that is a folder, or under a file, is a usage error."""
+    path = Path(text)
+    if path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text} is a folder, not a file")
+    if any(p.exists() and not p.is_dir() for p in path.parents):
+        raise argparse.ArgumentTypeError(f"{text}: a folder above it is a file")
+    return path
+
+
 def parser(description: str) -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=description)
     ap.add_argument("--arch", default=None, help="Taichi backend (runtime.arch; default: the config's)")
     ap.add_argument("--threads", type=int, default=None, help="CPU threads (runtime.threads)")
     ap.add_argument("--no-doc", action="store_true", help="print the table, write neither docs nor images")
-    ap.add_argument("--doc", type=Path, default=DOC, help="markdown file to update (default: docs/validation.md)")
-    ap.add_argument("--images", type=Path, default=IMAGES, help="folder for the PNG figures (default: docs/images)")
+    ap.add_argument("--doc", type=out_file, default=DOC, help="markdown file to update (default: docs/validation.md)")
+    ap.add_argument("--images", type=out_folder, default=IMAGES,
+                    help="folder for the PNG figures (default: docs/images)")
     ap.add_argument("--quiet", action="store_true", help="print only the final table")
     return ap
 
@@ -190,10 +211,11 @@ def save_benchmark_figure(fig, out, name: str) -> str:
 
 
 def _quick_keeps_docs(args) -> bool:
-    """--quick with the default --doc and --images: a trial run, which must not replace the full study that
-    docs/validation.md and docs/images hold (give --doc and --images to write a quick one elsewhere)."""
-    return bool(getattr(args, "quick", False)) and Path(args.doc).resolve() == DOC.resolve() \
-        and Path(args.images).resolve() == IMAGES.resolve()
+    """--quick with the default --doc or the default --images: a trial run, which must not replace the full study
+    that docs/validation.md and docs/images hold, neither its text nor its figures (give both --doc and --images
+    to write a quick one elsewhere)."""
+    return bool(getattr(args, "quick", False)) and (Path(args.doc).resolve() == DOC.resolve()
+                                                    or Path(args.images).resolve() == IMAGES.resolve())
 
 
 def save_figure(fig, args, name: str) -> str:
@@ -323,7 +345,7 @@ def two_mode_main(argv, doc: str, script: str, one, report):
     ap.add_argument("--steps", type=int, default=0, help="steps per timed block (0: about 0.25 s of work)")
     ap.add_argument("--rounds", type=int, default=9, help="timed blocks per mode, the two modes taking turns")
     ap.add_argument("--jitter", type=float, default=0.25, help="random offset of the fluid, in dx (0: lattice)")
-    ap.add_argument("--out", default=str(root / "docs"), help="folder of benchmarks.md and the JSON")
+    ap.add_argument("--out", type=out_folder, default=root / "docs", help="folder of benchmarks.md and the JSON")
     ap.add_argument("--child", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     sizes = [float(s) for s in args.sizes.split(",")]

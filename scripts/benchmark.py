@@ -986,7 +986,8 @@ def main(argv=None) -> int:
     ap.add_argument("--cases", nargs="+", choices=list(CASES), default=list(CASES))
     ap.add_argument("--jobs", type=_at_least_one, default=1,
                     help="runs at a time (default 1: timings want an idle machine)")
-    ap.add_argument("--out", type=Path, default=ROOT / "docs",
+    from _common import out_folder
+    ap.add_argument("--out", type=out_folder, default=ROOT / "docs",
                     help="folder for the CSV, JSON, benchmarks.md and images/ (default: docs/)")
     ap.add_argument("--limit", type=int, default=None, help="run only the first N runs of the plan (smoke tests)")
     ap.add_argument("--no-gpu", action="store_true", help="do not look for a GPU backend")

@@ -90,7 +90,8 @@ def main(argv=None) -> int:
     ap.add_argument("--threads", type=int, default=None, help="runtime.threads (default: the config's)")
     ap.add_argument("--rounds", type=int, default=3, help="timed runs per checkout, taking turns")
     ap.add_argument("--section", default=None, help="docs section and JSON name (default against_<config stem>)")
-    ap.add_argument("--out", type=Path, default=ROOT / "docs", help="folder of the JSON (default docs/)")
+    from _common import out_folder
+    ap.add_argument("--out", type=out_folder, default=ROOT / "docs", help="folder of the JSON (default docs/)")
     ap.add_argument("--no-doc", action="store_true", help="leave docs/benchmarks.md alone")
     ap.add_argument("--cold", action="store_true",
                     help="every run from an empty kernel cache (its set-up time is then the compilation)")

@@ -130,7 +130,8 @@ def main(argv=None) -> int:
     ap.add_argument("--rounds", type=int, default=2)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--no-doc", action="store_true")
-    ap.add_argument("--out", default=str(ROOT / "docs"))
+    from _common import out_folder
+    ap.add_argument("--out", type=out_folder, default=ROOT / "docs")
     ap.add_argument("--section", default="checkpoint",
                     help="section of docs/benchmarks.md (and docs/benchmark_<section>.json) to write")
     ap.add_argument("--first-copy", action="store_true", help=argparse.SUPPRESS)

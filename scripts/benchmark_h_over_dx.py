@@ -205,7 +205,8 @@ def main(argv=None) -> int:
     ap.add_argument("--res", type=float, nargs="+", default=[10, 20, 40, 73], help="a/dx of the front runs")
     ap.add_argument("--pairing-res", type=float, default=73, help="a/dx of the pairing runs (one of the matrix's)")
     ap.add_argument("--jobs", type=int, default=1, help="runs at a time (one Taichi thread each)")
-    ap.add_argument("--out", default=str(ROOT / "docs"), help="folder of benchmarks.md and the JSON")
+    from _common import out_folder
+    ap.add_argument("--out", type=out_folder, default=ROOT / "docs", help="folder of benchmarks.md and the JSON")
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                     help="a config override for every run (repeatable), e.g. numerics.artificial_viscosity=0.0185")
     ap.add_argument("--pairing-config", default=None, metavar="NAME.yaml",

@@ -620,7 +620,8 @@ def main(argv=None) -> int:
                     help="lattices NXxNY (default ~12k and 78k particles)")
     ap.add_argument("--threads", default="1,2", type=number_list(int, 1))
     ap.add_argument("--repeats", type=int, default=15)
-    ap.add_argument("--out", default=str(ROOT / "docs"))
+    from _common import out_folder
+    ap.add_argument("--out", type=out_folder, default=ROOT / "docs")
     ap.add_argument("--lists", type=float, metavar="SKIN",
                     help="also the Verlet-list walks, lists to 2h + SKIN h (section verlet_list)")
     ap.add_argument("--vector", action="store_true",

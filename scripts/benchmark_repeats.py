@@ -212,7 +212,8 @@ def main(argv=None) -> int:
     ap.add_argument("--momenta", nargs="+", choices=benchmark.MOMENTA, default=None)
     ap.add_argument("--kernels", nargs="+", choices=benchmark.KERNELS, default=None)
     ap.add_argument("--precisions", nargs="+", choices=benchmark.PRECISIONS, default=None)
-    ap.add_argument("--out", default=str(ROOT / "docs"), help="folder of benchmarks.md and the JSON")
+    from _common import out_folder
+    ap.add_argument("--out", type=out_folder, default=ROOT / "docs", help="folder of benchmarks.md and the JSON")
     ap.add_argument("--report-only", action="store_true",
                     help="rewrite the section and the figure from the JSON of an earlier run in --out")
     args = ap.parse_args(argv)

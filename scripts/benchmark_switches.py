@@ -119,7 +119,8 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=25, help="steps per timed block")
     ap.add_argument("--rounds", type=int, default=15, help="timed blocks per variant, the variants taking turns")
     ap.add_argument("--jitter", type=float, default=0.25, help="random offset of the fluid, in dx (0: lattice)")
-    ap.add_argument("--out", default=str(ROOT / "docs"), help="folder of benchmarks.md and the JSON")
+    from _common import out_folder
+    ap.add_argument("--out", type=out_folder, default=ROOT / "docs", help="folder of benchmarks.md and the JSON")
     ap.add_argument("--child", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child is not None:

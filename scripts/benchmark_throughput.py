@@ -329,8 +329,10 @@ def main(argv=None) -> int:
     ap.add_argument("--tts", type=float, default=0.1, help="simulated seconds of the default dam break (0: skip)")
     ap.add_argument("--jitter", type=float, default=0.25,
                     help="also time the particles moved off the lattice by up to this many dx (0: skip)")
-    ap.add_argument("--no-readme", action="store_true")
-    ap.add_argument("--out", default=str(ROOT / "docs"), help="folder of benchmark_throughput.json")
+    ap.add_argument("--no-readme", action="store_true",
+                    help="leave README.md alone (without it the run rewrites the README's throughput table)")
+    from _common import out_folder
+    ap.add_argument("--out", type=out_folder, default=ROOT / "docs", help="folder of benchmark_throughput.json")
     ap.add_argument("--no-warm", action="store_true",
                     help="skip the untimed first pass that fills the kernel cache (then a case that compiles "
                          "counts the compiler's memory as its own)")

@@ -59,7 +59,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--res", type=float, nargs="+", default=[10, 20, 40, 73], help="a/dx of the runs")
     ap.add_argument("--jobs", type=int, default=2, help="runs at a time (one Taichi thread each)")
-    ap.add_argument("--out", default=str(ROOT / "docs"), help="folder of benchmarks.md and the JSON")
+    from _common import out_folder
+    ap.add_argument("--out", type=out_folder, default=ROOT / "docs", help="folder of benchmarks.md and the JSON")
     ap.add_argument("--all-options", action="store_true",
                     help="every option set of the matrix (momentum form, kernel, precision) with the walls out, "
                          "and its Pareto front of run time against error_ref (section wall_av_matrix)")

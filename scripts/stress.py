@@ -234,7 +234,8 @@ def main(argv=None) -> int:
     ap.add_argument("--only", nargs="+", choices=("slosh", "cfl", "c0", "jitter", "reference"), default=None)
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--limit", type=int, default=None, help="run only the first N runs (smoke tests)")
-    ap.add_argument("--out", type=Path, default=ROOT / "docs", help="folder of stability.md and the CSV")
+    from _common import out_folder
+    ap.add_argument("--out", type=out_folder, default=ROOT / "docs", help="folder of stability.md and the CSV")
     args = ap.parse_args(argv)
     todo = cases(args)
     started, load = time.perf_counter(), os.getloadavg()[0]

@@ -60,7 +60,8 @@ def parse(argv):
     ap.add_argument("--until-step", type=int, default=None, help="with --id: the last step to trace")
     ap.add_argument("--steps", type=int, default=120, help="how many steps up to the last one to record")
     ap.add_argument("--window", type=int, default=40, help="steps at the end that the reading takes")
-    ap.add_argument("--out", type=Path, default=Path("trace"), help="folder for trace.csv and trace.png")
+    from _common import out_folder
+    ap.add_argument("--out", type=out_folder, default=Path("trace"), help="folder for trace.csv and trace.png")
     ap.add_argument("--doc", default=None, metavar="NAME", help="write section NAME of docs/stability.md")
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args(argv)

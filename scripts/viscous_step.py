@@ -73,7 +73,8 @@ def main(argv=None) -> int:
     ap.add_argument("--t-end", type=float, default=None, help="simulated time of each run (default 0.2 s, quick 0.05)")
     ap.add_argument("--threads", type=int, default=None)
     ap.add_argument("--no-doc", action="store_true")
-    ap.add_argument("--out", default=str(C.ROOT / "docs"), help="folder of benchmarks.md (default docs/)")
+    from _common import out_folder
+    ap.add_argument("--out", type=out_folder, default=C.ROOT / "docs", help="folder of benchmarks.md (default docs/)")
     args = ap.parse_args(argv)
     started = time.perf_counter()
     t_end = args.t_end or (0.05 if args.quick else 0.2)

@@ -937,6 +937,13 @@ def test_a_quick_validation_leaves_the_shipped_study_alone_and_bad_script_argume
     out = run_script("scripts/validate_poiseuille.py", "--quick", "--quiet")
     assert "--quick: " in out and "keep the full study" in out, out
     assert (doc.read_bytes(), images.read_bytes() if images.is_file() else None) == before
+    for moved in (["--doc", tmp_path / "v.md"], ["--images", tmp_path / "images"]):  # one of the two moved only
+        out = run_script("scripts/validate_poiseuille.py", "--quick", "--quiet", *moved)
+        assert "keep the full study" in out, out
+        assert (doc.read_bytes(), images.read_bytes() if images.is_file() else None) == before
+    assert not (tmp_path / "v.md").exists() and not (tmp_path / "images").exists()
+    a_file = tmp_path / "a_file"
+    a_file.write_text("not a folder")
     for script, args in (("benchmark_throughput.py", ["--sizes", "abc"]), ("benchmark.py", ["--jobs", "0"]),
                          ("benchmark_pair_walk.py", ["--sizes", "abc"]), ("gen_config_reference.py", ["--bad"]),
                          ("profile_step.py", ["--set", "foo.bar=1", "--no-doc"]),
@@ -948,10 +955,17 @@ def test_a_quick_validation_leaves_the_shipped_study_alone_and_bad_script_argume
                                                    "foo.bar=1", "--no-doc"]),
                          ("stepped_channel_terminal.py", ["--runs", tmp_path / "r", "--variant", "a=foo.bar=1"]),
                          ("stepped_channel_terminal.py", ["--runs", tmp_path / "r", "--config", "nope"]),
-                         ("validate_stepped_channel.py", ["--runs", tmp_path / "r", "--set", "foo.bar=1"])):
+                         ("validate_stepped_channel.py", ["--runs", tmp_path / "r", "--set", "foo.bar=1"]),
+                         # an output folder that is a file: refused at the start, not after the runs
+                         ("benchmark.py", ["--quick", "--out", a_file]), ("stress.py", ["--quick", "--out", a_file]),
+                         ("benchmark_checkpoint.py", ["--out", a_file]), ("benchmark_reach.py", ["--out", a_file]),
+                         ("validate_dam_break.py", ["--quick", "--images", a_file]),
+                         ("validate_dam_break.py", ["--quick", "--doc", tmp_path])):
         proc = subprocess.run([sys.executable, f"scripts/{script}", *args], cwd=ROOT, capture_output=True,
                               text=True, timeout=120)
         said = "error:" in proc.stderr or "foo: unknown key" in proc.stderr or "nope.yaml: no such file" in \
             proc.stderr  # argparse's, or the config's
+        assert a_file not in args or "is a file, not a folder" in proc.stderr, proc.stderr
+        assert tmp_path not in args or "is a folder, not a file" in proc.stderr, proc.stderr
         assert proc.returncode == 2 and "Traceback" not in proc.stderr and said, (script, proc.stderr)
     assert not (tmp_path / "r").exists()  # no run folder made
