@@ -14,8 +14,8 @@ sigma_wall): near a step the walls fill part of the support, and without that di
 next to a tread would read as partly air (away from walls sigma_wall = 0 and <rho>' is Eq. 14's density). Empty space
 (above the air band) counts as air. In pure water C is not exactly 0: the water's compression (rho/rho0 - 1 up to
 g d / c0^2 at depth d) and the unnormalised sum's error in disordered particles read as a small C of either sign,
-which the mean files keep as computed (the profile picture clips C to [0, 1]). The turbulence intensities come from the fluctuations
-of u about its mean at each point.
+which the mean files keep as computed (the profile picture clips C to [0, 1]). The turbulence intensities come
+from the fluctuations of u about its mean at each point.
 """
 
 import csv
