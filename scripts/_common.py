@@ -54,6 +54,22 @@ def number_list(kind, low=None):
     return check
 
 
+def positive(kind, zero: bool = False):
+    """An argparse type for one ``kind`` (int or float) above 0 (at least 0 with ``zero``): a count or a size
+    that is not is a usage error (exit 2), not runs that fail one after the other."""
+    def check(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {'an' if kind is int else 'a'} {kind.__name__}, "
+                                             f"got {text!r}") from None
+        if not (value >= 0 if zero else value > 0):
+            raise argparse.ArgumentTypeError(f"must be {'at least 0' if zero else 'above 0'}, got {text!r}")
+        return value
+    check.__name__ = kind.__name__
+    return check
+
+
 def out_folder(text: str) -> Path:
     """argparse type of an output folder: a path that is a file is a usage error at the start (exit 2), not a
     traceback after the runs."""
@@ -342,8 +358,9 @@ def two_mode_main(argv, doc: str, script: str, one, report):
     ap.add_argument("--sizes", default="0.002,0.0007725,0.0003883", type=number_list(float, 1e-9),
                     help="particle spacings of the dam break (default: ~14k, ~80k, ~300k particles)")
     ap.add_argument("--threads", default="1,2", type=number_list(int, 1), help="thread counts, one child process each")
-    ap.add_argument("--steps", type=int, default=0, help="steps per timed block (0: about 0.25 s of work)")
-    ap.add_argument("--rounds", type=int, default=9, help="timed blocks per mode, the two modes taking turns")
+    ap.add_argument("--steps", type=positive(int, zero=True), default=0,
+                    help="steps per timed block (0: about 0.25 s of work)")
+    ap.add_argument("--rounds", type=positive(int), default=9, help="timed blocks per mode, the two modes taking turns")
     ap.add_argument("--jitter", type=float, default=0.25, help="random offset of the fluid, in dx (0: lattice)")
     ap.add_argument("--out", type=out_folder, default=root / "docs", help="folder of benchmarks.md and the JSON")
     ap.add_argument("--child", help=argparse.SUPPRESS)

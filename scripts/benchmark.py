@@ -989,7 +989,9 @@ def main(argv=None) -> int:
     from _common import out_folder
     ap.add_argument("--out", type=out_folder, default=ROOT / "docs",
                     help="folder for the CSV, JSON, benchmarks.md and images/ (default: docs/)")
-    ap.add_argument("--limit", type=int, default=None, help="run only the first N runs of the plan (smoke tests)")
+    from _common import positive
+    ap.add_argument("--limit", type=positive(int), default=None,
+                    help="run only the first N runs of the plan (smoke tests)")
     ap.add_argument("--no-gpu", action="store_true", help="do not look for a GPU backend")
     ap.add_argument("--momenta", nargs="+", choices=[*MOMENTA, "shipped"],
                     help="only these momentum forms (shipped: each case's own)")

@@ -323,8 +323,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", default="20000,80000,300000", type=number_list(int, 1))
     ap.add_argument("--precisions", default="f32,f64", type=_precisions)
-    ap.add_argument("--steps", type=int, default=60)
-    ap.add_argument("--repeats", type=int, default=5)
+    from _common import positive
+    ap.add_argument("--steps", type=positive(int), default=60)
+    ap.add_argument("--repeats", type=positive(int), default=5)
     ap.add_argument("--threads", type=int, default=None)
     ap.add_argument("--tts", type=float, default=0.1, help="simulated seconds of the default dam break (0: skip)")
     ap.add_argument("--jitter", type=float, default=0.25,
@@ -339,7 +340,7 @@ def main(argv=None) -> int:
     ap.add_argument("--against", type=Path, default=None, metavar="TREE",
                     help="time the cases side by side with the same script of another checkout (no README, "
                          "no --tts; writes docs/benchmark_throughput_against.json and a benchmarks.md section)")
-    ap.add_argument("--rounds", type=int, default=2, help="with --against: turns per case and tree")
+    ap.add_argument("--rounds", type=positive(int), default=2, help="with --against: turns per case and tree")
     ap.add_argument("--no-doc", action="store_true", help="with --against: leave docs/benchmarks.md alone")
     ap.add_argument("--child", choices=["case", "tts"], help=argparse.SUPPRESS)
     ap.add_argument("--dx", type=float, help=argparse.SUPPRESS)

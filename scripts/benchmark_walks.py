@@ -141,9 +141,10 @@ def child(dx: float, threads: int, calls: int, config: str, sets: list[str]) -> 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--dx", type=float, default=0.00084)
-    ap.add_argument("--rounds", type=int, default=3)
-    ap.add_argument("--calls", type=int, default=25)
+    from _common import positive
+    ap.add_argument("--dx", type=positive(float), default=0.00084)
+    ap.add_argument("--rounds", type=positive(int), default=3)
+    ap.add_argument("--calls", type=positive(int), default=25)
     ap.add_argument("--config", default="dam_break.yaml", help="a shipped config (configs/)")
     ap.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                     help="config override (repeatable)")

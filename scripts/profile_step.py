@@ -28,7 +28,8 @@ sys.path.insert(0, str(ROOT))
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--threads", type=int, default=1)
-    ap.add_argument("--steps", type=int, default=100)
+    from _common import positive
+    ap.add_argument("--steps", type=positive(int), default=100)
     ap.add_argument("--jitter", type=float, default=0.25)
     ap.add_argument("--t-late", type=float, default=0.2)
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",

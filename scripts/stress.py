@@ -230,10 +230,11 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="dx = 0.02, 2 s of sloshing, short sweeps")
     ap.add_argument("--t-end", type=float, default=None, help="sloshing time [s] (default 20; quick 2); sweeps "
                     "run min(t_end, 2 s) (quick 0.5 s)")
-    ap.add_argument("--dx", type=float, default=None, help="particle spacing [m] (default 0.01; quick 0.02)")
+    from _common import positive
+    ap.add_argument("--dx", type=positive(float), default=None, help="particle spacing [m] (default 0.01; quick 0.02)")
     ap.add_argument("--only", nargs="+", choices=("slosh", "cfl", "c0", "jitter", "reference"), default=None)
     ap.add_argument("--jobs", type=int, default=1)
-    ap.add_argument("--limit", type=int, default=None, help="run only the first N runs (smoke tests)")
+    ap.add_argument("--limit", type=positive(int), default=None, help="run only the first N runs (smoke tests)")
     from _common import out_folder
     ap.add_argument("--out", type=out_folder, default=ROOT / "docs", help="folder of stability.md and the CSV")
     args = ap.parse_args(argv)

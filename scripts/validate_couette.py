@@ -49,7 +49,8 @@ def two_phase(argv=None):
     two-layer profile (analysis.couette_two_layer): the section couette_two_phase."""
     ap = C.parser("Two-phase Couette flow (water under air at 1000:1) against its steady two-layer profile.")
     ap.add_argument("--two-phase", action="store_true", help="this case (the default is the start-up flow)")
-    ap.add_argument("--resolutions", type=int, nargs="+", default=[20, 40, 80],
+    from _common import positive
+    ap.add_argument("--resolutions", type=positive(int), nargs="+", default=[20, 40, 80],
                     help="particles across the channel, L/dx (default: 20 40 80)")
     args = ap.parse_args(argv)
     started = time.perf_counter()

@@ -29,7 +29,8 @@ INSIDE = 0.25  # dx: a fluid particle whose centre is this far behind a wall sur
 
 def main(argv=None):
     ap = C.parser(__doc__.split("\n\n")[0])
-    ap.add_argument("--resolutions", type=float, nargs="+", default=[20, 40, 73, 146],
+    from _common import positive
+    ap.add_argument("--resolutions", type=positive(float), nargs="+", default=[20, 40, 73, 146],
                     help="particles across the column, a/dx (default: 20 40 73 146; 73 is the config's dx)")
     ap.add_argument("--quick", action="store_true", help="a/dx = 20 only")
     ap.add_argument("--t-end", type=float, default=0.4, help="simulated time [s] (default 0.4)")

@@ -27,7 +27,8 @@ INSIDE = slice(1, -1)  # Ghia's points without the two on the walls, where the v
 
 def main(argv=None):
     ap = C.parser(__doc__.split("\n\n")[0])
-    ap.add_argument("--resolutions", type=int, nargs="+", default=[25, 50, 100],
+    from _common import positive
+    ap.add_argument("--resolutions", type=positive(int), nargs="+", default=[25, 50, 100],
                     help="particles across the cavity, L/dx (default: 25 50 100)")
     ap.add_argument("--quick", action="store_true", help="L/dx = 25 only, to t = 5 s, the window 4 to 5 s")
     ap.add_argument("--window", default=None, metavar="T0:T1",

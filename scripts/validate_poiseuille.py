@@ -46,7 +46,8 @@ POISEUILLE = dict(
 def main(argv=None, flow=POISEUILLE):
     NAME, TABLE, series_of = flow["name"], flow["table"], flow["series"]
     ap = C.parser((flow.get("doc") or __doc__).split("\n\n")[0])
-    ap.add_argument("--resolutions", type=int, nargs="+", default=[20, 40, 80],
+    from _common import positive
+    ap.add_argument("--resolutions", type=positive(int), nargs="+", default=[20, 40, 80],
                     help="particles across the channel, L/dx, at the config's h/dx (default: 20 40 80)")
     ap.add_argument("--quick", action="store_true", help="L/dx = 20 only, no second h/dx run")
     ap.add_argument("--alt-h-over-dx", type=float, default=1.3,

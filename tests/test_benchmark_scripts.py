@@ -956,6 +956,10 @@ def test_a_quick_validation_leaves_the_shipped_study_alone_and_bad_script_argume
                          ("stepped_channel_terminal.py", ["--runs", tmp_path / "r", "--variant", "a=foo.bar=1"]),
                          ("stepped_channel_terminal.py", ["--runs", tmp_path / "r", "--config", "nope"]),
                          ("validate_stepped_channel.py", ["--runs", tmp_path / "r", "--set", "foo.bar=1"]),
+                         # a count or size that is not positive
+                         ("benchmark_throughput.py", ["--steps", "-3", "--no-readme"]),
+                         ("validate_couette.py", ["--resolutions", "0", "--no-doc"]),
+                         ("stress.py", ["--quick", "--dx", "-0.01"]), ("benchmark_reach.py", ["--rounds", "-2"]),
                          # an output folder that is a file: refused at the start, not after the runs
                          ("benchmark.py", ["--quick", "--out", a_file]), ("stress.py", ["--quick", "--out", a_file]),
                          ("benchmark_checkpoint.py", ["--out", a_file]), ("benchmark_reach.py", ["--out", a_file]),
