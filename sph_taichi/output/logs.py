@@ -25,8 +25,8 @@ _UNFINISHED: set[Path] = set()  # temporary files being written now, in any thre
 
 @atexit.register
 def _remove_unfinished() -> None:
-    """At exit, the temporary files of writes still going: a frame the writer thread (a daemon) had begun when a
-    third Ctrl-C ended the process would be left half written beside the frames."""
+    """At exit, the temporary files of writes still going: a frame the writer thread (a daemon) had begun when
+    repeated Ctrl-Cs ended the process would be left half written beside the frames."""
     for tmp in list(_UNFINISHED):
         tmp.unlink(missing_ok=True)
 
