@@ -354,7 +354,7 @@ def two_mode_main(argv, doc: str, script: str, one, report):
     import json
 
     root = Path(script).resolve().parent.parent
-    ap = argparse.ArgumentParser(description=doc.splitlines()[0])
+    ap = argparse.ArgumentParser(description=doc.split("\n\n")[0])
     ap.add_argument("--sizes", default="0.002,0.0007725,0.0003883", type=number_list(float, 1e-9),
                     help="particle spacings of the dam break (default: ~14k, ~80k, ~300k particles)")
     ap.add_argument("--threads", default="1,2", type=number_list(int, 1), help="thread counts, one child process each")

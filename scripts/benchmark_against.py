@@ -80,7 +80,7 @@ def run_cli(root: Path, config: str, sets: list[str], cold: bool = False) -> dic
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--against", type=Path, required=True, metavar="TREE", help="the other checkout")
     ap.add_argument("--config", required=True, help="a shipped config (configs/), the same name in both trees")
     ap.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",

@@ -80,7 +80,7 @@ def run(data: dict) -> dict:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--dx", type=float, default=0.004)
     ap.add_argument("--t-end", type=float, default=0.3)
     ap.add_argument("--bands", type=float, nargs="+", default=[2, 4, 6, 12],

@@ -122,7 +122,7 @@ def first_copies(threads: int, repeats: int) -> list[dict]:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--sizes", type=float, nargs="+", default=[0.004, 0.00077], help="dx of the dam break")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--t-end", type=float, default=0.1)

@@ -199,7 +199,7 @@ def main(argv=None) -> int:
     import benchmark
     from _common import load_average, markdown_table, save_benchmark, short_machine
 
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--h", type=float, nargs="+", default=[1.1, 1.2, 1.3, 1.5], help="h/dx values")
     ap.add_argument("--kernels", nargs="+", choices=KERNELS, default=list(KERNELS))
     ap.add_argument("--res", type=float, nargs="+", default=[10, 20, 40, 73], help="a/dx of the front runs")

@@ -615,7 +615,7 @@ def _lattices(text: str) -> str:
 def main(argv=None) -> int:
     from _common import number_list
 
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--sizes", default="120x100,300x260", type=_lattices,
                     help="lattices NXxNY (default ~12k and 78k particles)")
     ap.add_argument("--threads", default="1,2", type=number_list(int, 1))

@@ -204,7 +204,7 @@ def main(argv=None) -> int:
 
     from _common import load_average, save_benchmark, short_machine
 
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--res", type=float, nargs="+", default=[40, 73], help="a/dx (among the matrix's)")
     ap.add_argument("--repeats", type=int, default=3, help="starts per set: the lattice and repeats - 1 perturbed")
     ap.add_argument("--jitter", type=float, default=0.01, help="largest offset of a perturbed start per axis [dx]")

@@ -114,7 +114,7 @@ def one(dx: float, variants: list[list[str]], steps: int, rounds: int, jitter: f
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--dx", type=float, default=0.002, help="particle spacing (default 0.002: ~14k particles)")
     ap.add_argument("--steps", type=int, default=25, help="steps per timed block")
     ap.add_argument("--rounds", type=int, default=15, help="timed blocks per variant, the variants taking turns")

@@ -320,7 +320,7 @@ def _precisions(text: str) -> str:
 def main(argv=None) -> int:
     from _common import number_list
 
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--sizes", default="20000,80000,300000", type=number_list(int, 1))
     ap.add_argument("--precisions", default="f32,f64", type=_precisions)
     from _common import positive

@@ -103,7 +103,7 @@ def cli_side_by_side(old_tree: Path, t_end: float, threads, extra: list[str]) ->
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--dx", type=float, default=None, help="particle spacing (default: the config's 0.002)")
     ap.add_argument("--t-end", type=float, default=0.4)
     ap.add_argument("--threads", type=int, default=None)

@@ -140,7 +140,7 @@ def child(dx: float, threads: int, calls: int, config: str, sets: list[str]) -> 
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     from _common import positive
     ap.add_argument("--dx", type=positive(float), default=0.00084)
     ap.add_argument("--rounds", type=positive(int), default=3)

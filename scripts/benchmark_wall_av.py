@@ -56,7 +56,7 @@ def main(argv=None) -> int:
     import benchmark
     from _common import load_average, markdown_table, save_benchmark, short_machine
 
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--res", type=float, nargs="+", default=[10, 20, 40, 73], help="a/dx of the runs")
     ap.add_argument("--jobs", type=int, default=2, help="runs at a time (one Taichi thread each)")
     from _common import out_folder

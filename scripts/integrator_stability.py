@@ -130,7 +130,7 @@ def table(ys, zetas) -> str:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--no-doc", action="store_true")
     args = ap.parse_args(argv)
     ys = (0.3, 0.6, 0.8, 0.9, 1.0, 1.5)

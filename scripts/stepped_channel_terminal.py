@@ -53,7 +53,7 @@ def default_variants(config: str) -> tuple[str, ...]:
 
 
 def parse(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--config", default="stepped_channel_d080", help="a shipped stepped-channel config (stem)")
     ap.add_argument("--runs", type=Path, required=True, help="folder of the run folders (one per variant)")
     ap.add_argument("--reuse", action="store_true", help="analyse the run folders in --runs, do not run")

@@ -52,7 +52,7 @@ PERIOD_MATCH = 0.15  # how far (relative) a measured period may be from the anal
 
 
 def parse(argv):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("config", type=Path)
     ap.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                     help="config override, as for the CLI (repeatable)")

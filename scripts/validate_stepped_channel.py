@@ -45,7 +45,7 @@ G = 9.81
 
 
 def parse(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--depths", nargs="+", default=["025", "080", "180"], help="config suffixes")
     ap.add_argument("--runs", default=str(ROOT / "runs"), help="folder of the run folders")
     ap.add_argument("--reuse", action="store_true", help="analyse existing run folders, do not run")

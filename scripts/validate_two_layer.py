@@ -27,7 +27,7 @@ INTRO = "# Validation\n\nMeasured by the scripts named in each section; every nu
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--dx", type=float, default=None, help="particle spacing (default: the config's)")
     ap.add_argument("--t-end", type=float, default=2.0)
     args = ap.parse_args(argv)

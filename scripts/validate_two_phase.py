@@ -105,7 +105,7 @@ def reuse_case(config: str, overrides: list[str], out: Path):
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--dx", type=float, default=None, help="particle spacing (default: the configs')")
     ap.add_argument("--t-end", type=float, default=1.0)
     ap.add_argument("--skip-rt", action="store_true")

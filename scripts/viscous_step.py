@@ -68,7 +68,7 @@ def run_one(integrator: str, damping: str, c_eff: float, t_end: float, threads):
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="two runs per scheme, to t = 0.05 s")
     ap.add_argument("--t-end", type=float, default=None, help="simulated time of each run (default 0.2 s, quick 0.05)")
     ap.add_argument("--threads", type=int, default=None)
