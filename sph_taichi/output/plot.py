@@ -17,7 +17,7 @@ import sys
 from pathlib import Path
 
 from ..config.loader import ConfigError
-from .logs import csv_rows
+from .logs import csv_rows, replacing
 
 NAME = "diagnostics.png"
 PREVIEW = "diagnostics_preview.png"  # what plot draws while a run holds the folder
@@ -208,13 +208,11 @@ def plot_diagnostics(folder: Path, path: Path | None = None, note: str | None = 
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     # a name of this process's own (a preview may be drawn beside the run); the suffix names the format
-    tmp = path.with_name(f"{path.stem}.{os.getpid()}.part{path.suffix}")
     try:
-        fig.savefig(tmp, dpi=90)
-        os.replace(tmp, path)
+        with replacing(path, path.with_name(f"{path.stem}.{os.getpid()}.part{path.suffix}")) as tmp:
+            fig.savefig(tmp, dpi=90)
     finally:
         plt.close(fig)
-        tmp.unlink(missing_ok=True)
     return path
 
 
