@@ -327,7 +327,9 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=positive(int), default=60)
     ap.add_argument("--repeats", type=positive(int), default=5)
     ap.add_argument("--threads", type=int, default=None)
-    ap.add_argument("--tts", type=float, default=0.1, help="simulated seconds of the default dam break (0: skip)")
+    ap.add_argument("--tts", type=positive(float, zero=True), default=1.0,
+                    help="simulated seconds of the default dam break (default 1, its whole run: the first 0.1 s "
+                    "costs more a step than the rest; 0: skip)")
     ap.add_argument("--jitter", type=float, default=0.25,
                     help="also time the particles moved off the lattice by up to this many dx (0: skip)")
     ap.add_argument("--no-readme", action="store_true",
