@@ -2,12 +2,14 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import datetime
 import os
 import platform
 import shlex
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -90,16 +92,40 @@ def out_file(text: str) -> Path:
     return path
 
 
-def parser(description: str) -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(description=description)
-    ap.add_argument("--arch", default=None, help="Taichi backend (runtime.arch; default: the config's)")
-    ap.add_argument("--threads", type=int, default=None, help="CPU threads (runtime.threads)")
+def doc_options(ap: argparse.ArgumentParser) -> None:
+    """--no-doc, --doc and --images: where a validation script writes its section and its figures."""
     ap.add_argument("--no-doc", action="store_true", help="print the table, write neither docs nor images")
     ap.add_argument("--doc", type=out_file, default=DOC, help="markdown file to update (default: docs/validation.md)")
     ap.add_argument("--images", type=out_folder, default=IMAGES,
                     help="folder for the PNG figures (default: docs/images)")
+
+
+def parser(description: str) -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(description=description)
+    ap.add_argument("--arch", default=None, help="Taichi backend (runtime.arch; default: the config's)")
+    ap.add_argument("--threads", type=int, default=None, help="CPU threads (runtime.threads)")
+    doc_options(ap)
     ap.add_argument("--quiet", action="store_true", help="print only the final table")
     return ap
+
+
+def images_link(args) -> str:
+    """The doc's link to its images folder: 'images' as shipped, else the path from --doc's folder to --images."""
+    try:
+        return Path(os.path.relpath(Path(args.images).resolve(), Path(args.doc).resolve().parent)).as_posix()
+    except ValueError:  # another drive
+        return Path(args.images).resolve().as_posix()
+
+
+@contextlib.contextmanager
+def figures_folder(args):
+    """The folder a script draws its figures into: --images, or with --no-doc a temporary one removed after."""
+    if args.no_doc:
+        with tempfile.TemporaryDirectory(prefix="figures_") as tmp:
+            yield Path(tmp)
+    else:
+        Path(args.images).mkdir(parents=True, exist_ok=True)
+        yield Path(args.images)
 
 
 def runtime_overrides(args) -> list[str]:

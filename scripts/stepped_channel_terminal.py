@@ -38,7 +38,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "scripts"))
 
 import validate_stepped_channel as vsc  # noqa: E402
-from _common import check_scene, parse_variants, plt  # noqa: E402
+from _common import check_scene, parse_variants, positive, plt  # noqa: E402
 from sph_taichi.analysis import write_doc_section  # noqa: E402
 
 SECTION = "stepped_channel_terminal"
@@ -57,9 +57,9 @@ def parse(argv=None):
     ap.add_argument("--config", default="stepped_channel_d080", help="a shipped stepped-channel config (stem)")
     ap.add_argument("--runs", type=Path, required=True, help="folder of the run folders (one per variant)")
     ap.add_argument("--reuse", action="store_true", help="analyse the run folders in --runs, do not run")
-    ap.add_argument("--t-end", type=float, default=10.0, help="simulated seconds (default 10)")
+    ap.add_argument("--t-end", type=positive(float), default=10.0, help="simulated seconds (default 10)")
     ap.add_argument("--windows", default="2.5:4,5.5:7,8.5:10", help="averaging windows T0:T1, comma-separated")
-    ap.add_argument("--interval", type=float, default=0.05, help="output interval of the frames [s]")
+    ap.add_argument("--interval", type=positive(float), default=0.05, help="output interval of the frames [s]")
     ap.add_argument("--variant", action="append", default=None, metavar="LABEL=KEY=VALUE",
                     help="a run with an override (LABEL= for none); default: shipped= and, where the config "
                     "refills the air, " + ", ".join(NOREFILL) + ", else " + ", ".join(REFILL))

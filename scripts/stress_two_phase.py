@@ -10,7 +10,8 @@ runs at the CFL values of --fine-cfl (default: 0.2, the shipped configs' value) 
 formulations of --fine-forms (default: paper, volume and the two Hu-Adams forms; "all" for all).
 
 Writes docs/stability_two_phase.csv, docs/images/stability_map.png and the two-phase section
-of docs/stability.md. Every number comes from the runs made here.
+of docs/stability.md (--quick: the _quick CSV and map, section two_phase_quick; --out moves all
+three). Every number comes from the runs made here.
 """
 from __future__ import annotations
 
@@ -19,6 +20,7 @@ import csv
 import math
 import multiprocessing as mp
 import platform
+import shlex
 import sys
 import time
 from pathlib import Path
@@ -28,6 +30,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from _common import out_folder, positive  # noqa: E402
 from sph_taichi.analysis import write_doc_section  # noqa: E402
 
 FORMS = {
@@ -272,7 +275,9 @@ def verdict(rows, forms, ratios) -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--jobs", type=positive(int), default=2, help="runs side by side (default 2)")
+    ap.add_argument("--out", type=out_folder, default=ROOT / "docs",
+                    help="folder of stability.md, the CSV and images/ (default docs)")
     ap.add_argument("--fresh", action="store_true", help="ignore the results of an interrupted run")
     ap.add_argument("--fine-cfl", type=float, nargs="+", default=[0.2],
                     help="CFL values also run at the fine resolution (default 0.2)")
@@ -282,8 +287,7 @@ def main(argv=None) -> int:
                     help="formulations also run at the fine resolution ('all': every one)")
     args = ap.parse_args(argv)
     suffix = "_quick" if args.quick else ""
-    docs = ROOT / "docs"
-    docs.mkdir(exist_ok=True)
+    docs = args.out
     partial = docs / f"stability_two_phase{suffix}.partial.csv"
     key = lambda r: (r["scene"], r["form"], float(r["ratio"]), float(r["cfl"]), float(r["dx"]))  # noqa: E731
     done = {}
@@ -295,6 +299,9 @@ def main(argv=None) -> int:
                 for k in ("mixed", "air_removed", "n_air", "steps", "particles"):
                     r[k] = int(float(r[k])) if r.get(k) not in (None, "") else 0
                 done[key(r)] = r
+    if args.report_only and not done:
+        ap.error(f"--report-only: no runs to report in {partial}" + (" (--fresh ignores them)" if args.fresh else ""))
+    docs.mkdir(parents=True, exist_ok=True)
     fine_forms = tuple(FORMS) if args.fine_forms == ["all"] else tuple(args.fine_forms)
     planned = cases(args.quick, tuple(args.fine_cfl), fine_forms)
     todo = [] if args.report_only else [c for c in planned if key(c) not in done]
@@ -325,7 +332,8 @@ def main(argv=None) -> int:
     make_figure(rows, docs / "images" / f"stability_map{suffix}.png")
     cmd = "python scripts/stress_two_phase.py" + (" --quick" if args.quick else "") + (
         "" if args.quick or args.fine_cfl == [0.2] else " --fine-cfl " + " ".join(map(str, args.fine_cfl))) + (
-        "" if args.quick or args.fine_forms == list(FINE_FORMS) else " --fine-forms " + " ".join(args.fine_forms))
+        "" if args.quick or args.fine_forms == list(FINE_FORMS) else " --fine-forms " + " ".join(args.fine_forms)) + (
+        "" if docs.resolve() == (ROOT / "docs").resolve() else f" --out {shlex.quote(str(docs))}")
     text = report(rows, args.quick, elapsed, cmd)
     if args.report_only and len(done) < len(planned):
         missing = sorted({(c["scene"], c["dx"]) for c in planned if key(c) not in done})
@@ -335,6 +343,8 @@ def main(argv=None) -> int:
     if args.quick:
         text = text.replace("images/stability_map.png", "images/stability_map_quick.png").replace(
             "stability_two_phase.csv", "stability_two_phase_quick.csv")
+    shown = docs.resolve().relative_to(ROOT) if docs.resolve().is_relative_to(ROOT) else docs.resolve()
+    text = text.replace("`docs/stability_two_phase", f"`{(shown / 'stability_two_phase').as_posix()}")
     print(text)
     write_doc_section(docs / "stability.md", "two_phase_quick" if args.quick else "two_phase", text,
                       "# Stability\n\nMeasured by the scripts named in each section.\n")

@@ -16,7 +16,8 @@ pseudo-bottom (the line through the step edges) measured normal to it:
 
 compared with the correlations at the run's S/dc (`../shared/data/ohtsu2004_correlations_
 theta15.9deg.csv`, dc = (q^2/g)^(1/3) with q = U d the inflow's unit discharge). Writes the
-stepped_channel section of docs/validation.md and PNGs under docs/images/.
+stepped_channel section of docs/validation.md and PNGs under docs/images/ (--doc and --images
+move them; --no-doc prints the section only).
 """
 from __future__ import annotations
 
@@ -37,6 +38,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from _common import check_scene, doc_options, figures_folder, images_link, out_folder  # noqa: E402
 from sph_taichi.analysis import data_path, read_reference_csv, write_doc_section  # noqa: E402
 
 INTRO = "# Validation\n\nMeasured by the scripts named in each section; every number comes from their runs.\n"
@@ -47,7 +49,7 @@ G = 9.81
 def parse(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--depths", nargs="+", default=["025", "080", "180"], help="config suffixes")
-    ap.add_argument("--runs", default=str(ROOT / "runs"), help="folder of the run folders")
+    ap.add_argument("--runs", type=out_folder, default=ROOT / "runs", help="folder of the run folders")
     ap.add_argument("--reuse", action="store_true", help="analyse existing run folders, do not run")
     ap.add_argument("--set", action="append", default=[], help="extra --set for every run")
     ap.add_argument("--remark", default="", help="a sentence for the report about how the runs were made "
@@ -55,6 +57,7 @@ def parse(argv=None):
     ap.add_argument("--also", action="append", default=[], metavar="LABEL=FOLDER",
                     help="analyse a further run folder (e.g. a variant made with --set) and report it under "
                     "LABEL (a name usable in file names)")
+    doc_options(ap)
     return ap.parse_args(argv)
 
 
@@ -303,7 +306,8 @@ def fmt(v, f="{:.3f}"):
     return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else f.format(v)
 
 
-def report(results, images: Path, command: str, started: float) -> str:
+def report(results, images: Path, command: str, started: float, link: str = "images") -> str:
+    """The section: figures drawn and stills copied into ``images``, which the doc reaches as ``link``."""
     fig = figure(results, images)
     rows, notes = [], []
     for r in results:
@@ -378,13 +382,13 @@ def report(results, images: Path, command: str, started: float) -> str:
             dst = images / f"{r['name']}_t{t:.1f}.png"
             shutil.copyfile(src, dst)
             stills.append((r["name"], t, dst.name))
-    prof = [f"![{r['name']} probe profile](images/{r['name']}_profile.png)" for r in results
+    prof = [f"![{r['name']} probe profile]({link}/{r['name']}_profile.png)" for r in results
             if (r["out"] / "probes" / "step_centre_profile.png").is_file()]
     for r in results:
         src = r["out"] / "probes" / "step_centre_profile.png"
         if src.is_file():
             shutil.copyfile(src, images / f"{r['name']}_profile.png")
-    still_lines = "\n".join(f"![{n} at t = {t:g} s](images/{f})" for n, t, f in stills if "080" in n)
+    still_lines = "\n".join(f"![{n} at t = {t:g} s]({link}/{f})" for n, t, f in stills if "080" in n)
     return f"""## Stepped channel: skimming flow over 15.9 degree steps (Ohtsu et al. 2004)
 
 Command: `{command}` ({time.strftime('%Y-%m-%d')}, {time.time() - started:.0f} s in all on this machine).
@@ -426,7 +430,7 @@ stepped_channel_norefill and stepped_channel_d180_long; before 2026-12-24 both a
 to 4 s, a flow still speeding up); the 2.5 cm config, with no reference, over 2.5 to 4 s. The
 notes give each run's kinetic energy at its window's ends.
 
-{('![profiles](images/' + fig + ')') if fig else ''}
+{f'![profiles]({link}/{fig})' if fig else ''}
 
 {chr(10).join(prof)}
 
@@ -437,8 +441,6 @@ notes give each run's kinetic energy at its window's ends.
 def main(argv=None):
     args = parse(argv)
     if not args.reuse:
-        from _common import check_scene
-
         for d in args.depths:
             check_scene(ROOT / "configs" / f"stepped_channel_d{d}.yaml", args.set)
     started = time.time()
@@ -466,12 +468,14 @@ def main(argv=None):
     if not results:
         sys.exit("nothing to compare")
     command = "python scripts/validate_stepped_channel.py " + shlex.join(sys.argv[1:])
-    text = report(results, ROOT / "docs" / "images", command.strip(), started)
+    with figures_folder(args) as images:
+        text = report(results, images, command.strip(), started, images_link(args))
     if args.remark:
         head, rest = text.split("\n\n", 2)[0:2], text.split("\n\n", 2)[2]
         text = "\n\n".join(head) + "\n\n" + args.remark.strip() + "\n\n" + rest
-    path = write_doc_section(ROOT / "docs" / "validation.md", "stepped_channel", text, INTRO)
-    print(f"wrote {path}")
+    print(text)
+    if not args.no_doc:
+        print(f"updated {write_doc_section(args.doc, 'stepped_channel', text, INTRO)} (section stepped_channel)")
 
 
 if __name__ == "__main__":

@@ -7,11 +7,12 @@ speeds stay small, no particle crosses the interface, and the phase masses are e
 Measures at every output: the interface height (highest water particle in bins of 2 dx) and its
 spread (max - min over the bins), the largest speed over c0 per phase, and the particles on the
 wrong side of the interface by more than dx. Writes the two_layer section of docs/validation.md
-and docs/images/two_layer.png.
+and docs/images/two_layer.png (--doc and --images move them; --no-doc prints the section only).
 """
 from __future__ import annotations
 
 import argparse
+import shlex
 import sys
 import time
 from pathlib import Path
@@ -21,6 +22,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from _common import doc_options, images_link, positive  # noqa: E402
 from sph_taichi.analysis import interface_heights, mixed_particles, write_doc_section  # noqa: E402
 
 INTRO = "# Validation\n\nMeasured by the scripts named in each section; every number comes from their runs.\n"
@@ -28,8 +30,9 @@ INTRO = "# Validation\n\nMeasured by the scripts named in each section; every nu
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--dx", type=float, default=None, help="particle spacing (default: the config's)")
-    ap.add_argument("--t-end", type=float, default=2.0)
+    ap.add_argument("--dx", type=positive(float), default=None, help="particle spacing (default: the config's)")
+    ap.add_argument("--t-end", type=positive(float), default=2.0, help="simulated seconds (default 2)")
+    doc_options(ap)
     args = ap.parse_args(argv)
     from sph_taichi.config import load_scene
     from sph_taichi.simulation import Simulation
@@ -76,9 +79,9 @@ def main(argv=None) -> int:
     for ax in axs:
         ax.grid(alpha=0.3)
     fig.tight_layout()
-    images = ROOT / "docs" / "images"
-    images.mkdir(parents=True, exist_ok=True)
-    fig.savefig(images / "two_layer.png", dpi=90)
+    if not args.no_doc:
+        args.images.mkdir(parents=True, exist_ok=True)
+        fig.savefig(args.images / "two_layer.png", dpi=90)
     plt.close(fig)
 
     masses = summary["final"]["mass"]
@@ -91,8 +94,7 @@ def main(argv=None) -> int:
         tail = format(v[late].max() / scale, fmt) if late.any() else "-"
         return f"{format(v.max() / scale, fmt)} | {tail}"
 
-    cmd = "python scripts/validate_two_layer.py" + (f" --dx {args.dx}" if args.dx else "") + (
-        "" if args.t_end == 2.0 else f" --t-end {args.t_end}")
+    cmd = shlex.join(["python", "scripts/validate_two_layer.py", *(sys.argv[1:] if argv is None else map(str, argv))])
     text = f"""## Two-layer tank at rest, 1000:1
 
 Command: `{cmd}` ({time.strftime('%Y-%m-%d')}).
@@ -112,10 +114,11 @@ dx/2 for its extent.
 
 Phase masses at the end: {exact}. c0 = {c0:.3g} m/s.
 
-![two-layer tank](images/two_layer.png)
+![two-layer tank]({images_link(args)}/two_layer.png)
 """
-    write_doc_section(ROOT / "docs" / "validation.md", "two_layer", text, INTRO)
     print(text)
+    if not args.no_doc:
+        print(f"updated {write_doc_section(args.doc, 'two_layer', text, INTRO)} (section two_layer)")
     return 0 if summary["status"] == "ok" else 3
 
 

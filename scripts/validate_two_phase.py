@@ -6,7 +6,8 @@ the single-phase run and Martin and Moyce, and the Rayleigh-Taylor interface at 
     python scripts/validate_two_phase.py --skip-rt --set numerics.artificial_viscosity_walls=false
 
 Writes PNGs under docs/images/ and the two_phase and rayleigh_taylor sections of
-docs/validation.md. Every number comes from the runs made here.
+docs/validation.md (--doc and --images move them; --no-doc prints the sections only). Every number
+comes from the runs made here.
 """
 from __future__ import annotations
 
@@ -23,10 +24,12 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "scripts"))
 sys.path.insert(0, str(ROOT))
 
+from _common import doc_options, figures_folder, images_link, out_folder, positive  # noqa: E402
 from sph_taichi.analysis import front_error, read_reference_csv, surge_front, write_doc_section  # noqa: E402
 
 A = 0.146
 OBSTACLE_X = 0.292
+STILLS = (0.2, 0.4, 0.6)  # s: the snapshots of each case in the doc
 PAIRING_TIMES = (0.2, 0.6, 1.0)  # s: the water's close pairs (the pairing instability) at these outputs
 INTRO = "# Validation\n\nMeasured by the scripts named in each section; every number comes from their runs.\n"
 
@@ -106,17 +109,19 @@ def reuse_case(config: str, overrides: list[str], out: Path):
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--dx", type=float, default=None, help="particle spacing (default: the configs')")
-    ap.add_argument("--t-end", type=float, default=1.0)
+    ap.add_argument("--dx", type=positive(float), default=None, help="particle spacing (default: the configs')")
+    ap.add_argument("--t-end", type=positive(float), default=1.0, help="simulated seconds (default 1)")
     ap.add_argument("--skip-rt", action="store_true")
     ap.add_argument("--rt-only", action="store_true", help="the Rayleigh-Taylor case alone")
-    ap.add_argument("--runs", default=str(ROOT / "runs" / "validate_two_phase"))
+    ap.add_argument("--runs", type=out_folder, default=ROOT / "runs" / "validate_two_phase",
+                    help="folder of the run folders (default runs/validate_two_phase)")
     ap.add_argument("--reuse", action="store_true", help="measure the run folders already in --runs, run nothing")
     ap.add_argument("--remark", default="", help="a sentence for the doc, e.g. how reused folders were made")
     ap.add_argument("--reuse-case", action="append", default=[], metavar="LABEL",
                     help="measure this case (e.g. 'single phase') from its folder in --runs and run the others")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="overrides",
                     help="a config override for every case (e.g. numerics.artificial_viscosity_walls=false)")
+    doc_options(ap)
     args = ap.parse_args(argv)
     argv_used = list(sys.argv[1:] if argv is None else argv)
     if "--remark" in argv_used:  # the remark is printed as a sentence of its own
@@ -126,11 +131,19 @@ def main(argv=None) -> int:
 
     init_taichi("cpu", "f32")
     runs = Path(args.runs)
-    images = ROOT / "docs" / "images"
-    images.mkdir(parents=True, exist_ok=True)
-    if args.rt_only:
-        rayleigh_taylor(runs, images, "python scripts/validate_two_phase.py " + shlex.join(argv_used))
-        return 0
+    command = "python scripts/validate_two_phase.py " + shlex.join(argv_used)
+    with figures_folder(args) as images:
+        if args.rt_only:
+            rayleigh_taylor(runs, images, command, args)
+            return 0
+        two_phase(args, runs, images, argv_used)
+        if not args.skip_rt:
+            rayleigh_taylor(runs, images, command, args)
+    return 0
+
+
+def two_phase(args, runs: Path, images: Path, argv_used: list[str]) -> None:
+    """The three dam breaks with the obstacle, their table and figures: the two_phase section."""
     base = ([f"numerics.t_end={args.t_end}", "output.interval=0.005"]
             + ([f"numerics.dx={args.dx}"] if args.dx else []) + args.overrides)
     table = read_reference_csv(ROOT.parent / "shared" / "data" / "martin_moyce_1952_n2_2_a2.25in_front_table2.csv")
@@ -144,10 +157,10 @@ def main(argv=None) -> int:
         if args.reuse or label in args.reuse_case:
             summary, t, front, n_air, params = reuse_case(config, base + extra, runs / tag)
         else:
-            summary, t, front, n_air, sim = run_case(config, base + extra, runs / tag, [0.2, 0.4, 0.6])
+            summary, t, front, n_air, sim = run_case(config, base + extra, runs / tag, list(STILLS))
             params = sim.params
         results[label] = (summary, t, front, n_air, params)
-        for still in (0.2, 0.4, 0.6):
+        for still in STILLS:
             src = runs / tag / f"still_t{still:.3f}.png"
             if src.is_file():
                 (images / f"two_phase_{tag}_t{still:.1f}.png").write_bytes(src.read_bytes())
@@ -264,24 +277,20 @@ def main(argv=None) -> int:
                   f"{label}: {v:.1f} m/s ({v / c0:.1f} c0)" for label, (v, c0) in fastest.items()) + ". " if fastest else "")
               + "`tests/test_two_phase.py` runs the scene coarse (dx = 14.6 mm) to 0.6 s: without the clearance "
               "air leaves the tank through the walls and the run stops; with it every particle stays."]
-    lines += ["", "![fronts](images/two_phase_front.png)", "",
+    link = images_link(args)
+    lines += ["", f"![fronts]({link}/two_phase_front.png)", "",
               "Snapshots at 0.2 s and 0.4 s, the times of Koshizuka's comparison, and at 0.6 s (water blue, air "
               "light blue and smaller; the air trapped behind the obstacle and under the falling jet):", ""]
     for label in results:
         tag = label.replace(" ", "_").replace(":", "")
-        lines.append(f"{label}: ![](images/two_phase_{tag}_t0.2.png) ![](images/two_phase_{tag}_t0.4.png) "
-                     f"![](images/two_phase_{tag}_t0.6.png)")
+        lines.append(f"{label}: " + " ".join(f"![]({link}/two_phase_{tag}_t{still:.1f}.png)" for still in STILLS))
     text = "\n".join(lines) + "\n"
     print(text)
-    write_doc_section(ROOT / "docs" / "validation.md", "two_phase", text, INTRO)
-
-    if not args.skip_rt:
-        rayleigh_taylor(runs, images, "python scripts/validate_two_phase.py "
-                        + shlex.join(argv_used))
-    return 0
+    if not args.no_doc:
+        print(f"updated {write_doc_section(args.doc, 'two_phase', text, INTRO)} (section two_phase)")
 
 
-def rayleigh_taylor(runs: Path, images: Path, command: str) -> None:
+def rayleigh_taylor(runs: Path, images: Path, command: str, args) -> None:
     """Run configs/rayleigh_taylor.yaml and write its section: the interface at t = 1, 3 and 5 s."""
     print("Rayleigh-Taylor: running configs/rayleigh_taylor.yaml", flush=True)
     out = runs / "rayleigh_taylor"
@@ -303,9 +312,10 @@ def rayleigh_taylor(runs: Path, images: Path, command: str) -> None:
             "(heavy fluid blue, light fluid red): the rising bubble and the falling spikes roll up into the "
             "mushroom shapes of the published SPH results (Cummins and Rudman 1999; Grenier et al. 2009); no "
             "table of positions exists for this set-up, so the comparison is by eye.\n\n"
-            "![Rayleigh-Taylor](images/rayleigh_taylor.png)\n")
-    write_doc_section(ROOT / "docs" / "validation.md", "rayleigh_taylor", text, INTRO)
+            f"![Rayleigh-Taylor]({images_link(args)}/rayleigh_taylor.png)\n")
     print(text)
+    if not args.no_doc:
+        print(f"updated {write_doc_section(args.doc, 'rayleigh_taylor', text, INTRO)} (section rayleigh_taylor)")
 
 
 if __name__ == "__main__":

@@ -693,6 +693,87 @@ def test_two_phase_validation_counts_the_water_pairs_at_its_times_only():
     assert pairing == {0.2: 2 / 50}
 
 
+def test_validate_two_layer_writes_where_doc_and_images_say_and_nothing_with_no_doc(tmp_path):
+    """validate_two_layer.py at a coarse dx for a few hundredths of a second: --doc and --images take the section
+    and the figure (the doc's link reaches the figure from the doc's folder), --no-doc writes neither, and the
+    shipped docs are left alone by both."""
+    shipped = (ROOT / "docs" / "validation.md").read_bytes()
+    doc, images = tmp_path / "notes" / "v.md", tmp_path / "figures"
+    out = run_script("scripts/validate_two_layer.py", "--dx", "0.04", "--t-end", "0.02", "--doc", doc, "--images",
+                     images)
+    text = doc.read_text()
+    assert "<!-- two_layer:begin -->" in text and "| interface spread / dx |" in text
+    assert "![two-layer tank](../figures/two_layer.png)" in text and (images / "two_layer.png").is_file()
+    assert f"--doc {doc}" in text  # the command that made it
+    assert f"updated {doc}" in out
+    quiet = tmp_path / "quiet"
+    out = run_script("scripts/validate_two_layer.py", "--dx", "0.04", "--t-end", "0.02", "--no-doc", "--doc",
+                     quiet / "v.md", "--images", quiet / "figures")
+    assert "| interface spread / dx |" in out and "updated" not in out and not quiet.exists()
+    assert (ROOT / "docs" / "validation.md").read_bytes() == shipped
+
+
+def test_validate_stepped_channel_reuse_writes_where_doc_and_images_say(tmp_path):
+    """validate_stepped_channel.py --reuse on a three-step run of the 2.5 cm config (the shipped-configs test's
+    command, so its kernels are in the cache): the section and the profile figure go to --doc and --images,
+    the doc's link reaching the figure from the doc's folder, and --no-doc prints the section and writes
+    nothing."""
+    from conftest import run_cli
+
+    code, _, stderr = run_cli(ROOT / "configs" / "stepped_channel_d025.yaml", "--out",
+                              tmp_path / "runs" / "stepped_channel_d025", "--quiet", "--set", "numerics.max_steps=3")
+    assert code == 0, stderr
+    shipped = (ROOT / "docs" / "validation.md").read_bytes()
+    doc, images = tmp_path / "notes" / "v.md", tmp_path / "figures"
+    common = ["--reuse", "--runs", tmp_path / "runs", "--depths", "025"]
+    out = run_script("scripts/validate_stepped_channel.py", *common, "--doc", doc, "--images", images)
+    text = doc.read_text()
+    assert "<!-- stepped_channel:begin -->" in text and "## Stepped channel" in text
+    assert "![profiles](../figures/stepped_channel_profiles.png)" in text
+    assert (images / "stepped_channel_profiles.png").is_file() and f"updated {doc}" in out
+    out = run_script("scripts/validate_stepped_channel.py", *common, "--no-doc", "--doc", tmp_path / "no.md",
+                     "--images", tmp_path / "no_figures")
+    assert "## Stepped channel" in out and "updated" not in out
+    assert not (tmp_path / "no.md").exists() and not (tmp_path / "no_figures").exists()
+    assert (ROOT / "docs" / "validation.md").read_bytes() == shipped
+
+
+def test_stress_two_phase_reports_into_out_and_refuses_an_empty_report(tmp_path):
+    """stress_two_phase.py --report-only from a partial map kept in --out (two runs of the quick map, written by
+    hand): the CSV, the map and the stability.md section go to --out, the section names the CSV there and the
+    shipped docs are left alone; with no runs to report it is a usage error that writes nothing."""
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import stress_two_phase as s2p
+
+    shipped = (ROOT / "docs" / "stability.md").read_bytes()
+    out = tmp_path / "map"
+    out.mkdir()
+    base = {"form": "paper", "cfl": 0.2, "status": "ok", "reason": "", "failed_phase": "", "spread_dx": 0.1,
+            "speed_c0": 1e-3, "mixed": 0, "mass_error": 0.0, "air_removed": 0, "n_air": 100, "steps": 50,
+            "particles": 400, "wall_s": 3.0}
+    rows = [dict(base, scene="two_layer", ratio=1000, dx=0.02, t_reached=0.5),
+            dict(base, scene="dam_break", ratio=1000, dx=0.0146, t_reached=0.21, status="unstable",
+                 reason="density out of range")]
+    with open(out / "stability_two_phase_quick.partial.csv", "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=s2p.COLUMNS)
+        writer.writeheader()
+        writer.writerows(rows)
+    printed = run_script("scripts/stress_two_phase.py", "--quick", "--report-only", "--out", out)
+    assert "report of 2 of the" in printed
+    _, kept = read_rows(out / "stability_two_phase_quick.csv")
+    assert sorted((r["scene"], r["status"]) for r in kept) == [("dam_break", "unstable"), ("two_layer", "ok")]
+    assert (out / "images" / "stability_map_quick.png").is_file()
+    section = (out / "stability.md").read_text()
+    assert "<!-- two_phase_quick:begin -->" in section and "Interrupted map: 2 of the" in section
+    assert f"`{out.as_posix()}/stability_two_phase_quick.csv`" in section
+    assert "--out" in section and (ROOT / "docs" / "stability.md").read_bytes() == shipped
+    empty = tmp_path / "empty"
+    proc = subprocess.run([sys.executable, "scripts/stress_two_phase.py", "--quick", "--report-only", "--out", empty],
+                          cwd=ROOT, capture_output=True, text=True)
+    assert proc.returncode == 2 and "--report-only: no runs to report" in proc.stderr, proc.stderr
+    assert "Traceback" not in proc.stderr and not empty.exists()
+
+
 def test_stepped_channel_terminal_reports_every_window_and_reuses_its_runs(tmp_path):
     """stepped_channel_terminal.py for a few hundredths of a second: a probe per window in the run's config,
     a table row per window, the same table again from --reuse without running, and bad windows exit 2."""
@@ -955,6 +1036,7 @@ def test_a_quick_validation_leaves_the_shipped_study_alone_and_bad_script_argume
                                                    "foo.bar=1", "--no-doc"]),
                          ("stepped_channel_terminal.py", ["--runs", tmp_path / "r", "--variant", "a=foo.bar=1"]),
                          ("stepped_channel_terminal.py", ["--runs", tmp_path / "r", "--config", "nope"]),
+                         ("stepped_channel_terminal.py", ["--runs", tmp_path / "r", "--t-end", "-1"]),
                          ("validate_stepped_channel.py", ["--runs", tmp_path / "r", "--set", "foo.bar=1"]),
                          # a count or size that is not positive
                          ("benchmark_throughput.py", ["--steps", "-3", "--no-readme"]),
@@ -964,12 +1046,16 @@ def test_a_quick_validation_leaves_the_shipped_study_alone_and_bad_script_argume
                          ("benchmark.py", ["--quick", "--out", a_file]), ("stress.py", ["--quick", "--out", a_file]),
                          ("benchmark_checkpoint.py", ["--out", a_file]), ("benchmark_reach.py", ["--out", a_file]),
                          ("validate_dam_break.py", ["--quick", "--images", a_file]),
-                         ("validate_dam_break.py", ["--quick", "--doc", tmp_path])):
+                         ("validate_dam_break.py", ["--quick", "--doc", tmp_path]),
+                         ("validate_two_layer.py", ["--images", a_file]), ("validate_two_phase.py", ["--doc", tmp_path]),
+                         ("validate_stepped_channel.py", ["--reuse", "--images", a_file]),
+                         ("stress_two_phase.py", ["--quick", "--out", a_file])):
         proc = subprocess.run([sys.executable, f"scripts/{script}", *args], cwd=ROOT, capture_output=True,
                               text=True, timeout=120)
         said = "error:" in proc.stderr or "foo: unknown key" in proc.stderr or "nope.yaml: no such file" in \
             proc.stderr  # argparse's, or the config's
         assert a_file not in args or "is a file, not a folder" in proc.stderr, proc.stderr
         assert tmp_path not in args or "is a folder, not a file" in proc.stderr, proc.stderr
+        assert "--t-end" not in args or "argument --t-end: must be above 0" in proc.stderr, proc.stderr
         assert proc.returncode == 2 and "Traceback" not in proc.stderr and said, (script, proc.stderr)
     assert not (tmp_path / "r").exists()  # no run folder made
