@@ -281,9 +281,11 @@ def two_phase(args, runs: Path, images: Path, argv_used: list[str]) -> None:
     lines += ["", f"![fronts]({link}/two_phase_front.png)", "",
               "Snapshots at 0.2 s and 0.4 s, the times of Koshizuka's comparison, and at 0.6 s (water blue, air "
               "light blue and smaller; the air trapped behind the obstacle and under the falling jet):", ""]
-    for label in results:
+    for label in results:  # the stills the runs reached (a run stopped early, or not rendered, has fewer)
         tag = label.replace(" ", "_").replace(":", "")
-        lines.append(f"{label}: " + " ".join(f"![]({link}/two_phase_{tag}_t{still:.1f}.png)" for still in STILLS))
+        shown = [f"two_phase_{tag}_t{still:.1f}.png" for still in STILLS
+                 if (runs / tag / f"still_t{still:.3f}.png").is_file()]
+        lines.append(f"{label}: " + (" ".join(f"![]({link}/{name})" for name in shown) or "no stills"))
     text = "\n".join(lines) + "\n"
     print(text)
     if not args.no_doc:

@@ -738,6 +738,38 @@ def test_validate_stepped_channel_reuse_writes_where_doc_and_images_say(tmp_path
     assert (ROOT / "docs" / "validation.md").read_bytes() == shipped
 
 
+def test_validate_two_phase_reuse_writes_where_doc_and_images_say(tmp_path):
+    """validate_two_phase.py --reuse on three-step runs of the obstacle scenes (the shipped-configs test's
+    commands, so their kernels are in the cache; the 1:100 case is a copy of the 1:1000 run): the section and
+    the front figure go to --doc and --images with links from the doc's folder, a case without stills says so
+    instead of linking pictures that are not there, and --no-doc prints the section and writes nothing."""
+    import shutil
+
+    from conftest import run_cli
+
+    runs = tmp_path / "runs"
+    for config, tag in (("dam_break_obstacle.yaml", "single_phase"), ("dam_break_obstacle_two_phase.yaml",
+                                                                      "two_phase_11000")):
+        code, _, stderr = run_cli(ROOT / "configs" / config, "--out", runs / tag, "--quiet", "--set",
+                                  "numerics.max_steps=3")
+        assert code == 0, stderr
+    shutil.copytree(runs / "two_phase_11000", runs / "two_phase_1100")
+    shipped = (ROOT / "docs" / "validation.md").read_bytes()
+    doc, images = tmp_path / "notes" / "v.md", tmp_path / "figures"
+    out = run_script("scripts/validate_two_phase.py", "--reuse", "--skip-rt", "--runs", runs, "--doc", doc,
+                     "--images", images)
+    text = doc.read_text()
+    assert "<!-- two_phase:begin -->" in text and "| single phase | ok |" in text
+    assert "![fronts](../figures/two_phase_front.png)" in text and (images / "two_phase_front.png").is_file()
+    assert "single phase: no stills" in text and "two phase 1:100: no stills" in text
+    assert f"updated {doc}" in out
+    out = run_script("scripts/validate_two_phase.py", "--reuse", "--skip-rt", "--runs", runs, "--no-doc", "--doc",
+                     tmp_path / "no.md", "--images", tmp_path / "no_figures")
+    assert "| single phase | ok |" in out and "updated" not in out
+    assert not (tmp_path / "no.md").exists() and not (tmp_path / "no_figures").exists()
+    assert (ROOT / "docs" / "validation.md").read_bytes() == shipped
+
+
 def test_stress_two_phase_reports_into_out_and_refuses_an_empty_report(tmp_path):
     """stress_two_phase.py --report-only from a partial map kept in --out (two runs of the quick map, written by
     hand): the CSV, the map and the stability.md section go to --out, the section names the CSV there and the
@@ -1047,7 +1079,8 @@ def test_a_quick_validation_leaves_the_shipped_study_alone_and_bad_script_argume
                          ("benchmark_checkpoint.py", ["--out", a_file]), ("benchmark_reach.py", ["--out", a_file]),
                          ("validate_dam_break.py", ["--quick", "--images", a_file]),
                          ("validate_dam_break.py", ["--quick", "--doc", tmp_path]),
-                         ("validate_two_layer.py", ["--images", a_file]), ("validate_two_phase.py", ["--doc", tmp_path]),
+                         ("validate_two_layer.py", ["--images", a_file]),
+                         ("validate_two_phase.py", ["--doc", tmp_path]),
                          ("validate_stepped_channel.py", ["--reuse", "--images", a_file]),
                          ("stress_two_phase.py", ["--quick", "--out", a_file])):
         proc = subprocess.run([sys.executable, f"scripts/{script}", *args], cwd=ROOT, capture_output=True,
