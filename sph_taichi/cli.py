@@ -201,11 +201,20 @@ def _run_new(args, scene, params, particles, counts, name, overrides, out: Path)
 
 
 def _ended_by(exc: BaseException) -> dict:
-    """The status and message of a command ended by ``exc``: a Ctrl-C or SIGTERM is "interrupted" (a SIGTERM's
-    message says so), anything else an "error" named by its type."""
+    """The status, message and exit code of a command ended by ``exc``: a Ctrl-C or SIGTERM is "interrupted" (a
+    SIGTERM's message says so), anything else an "error" named by its type; main() exits with the code."""
+    code = EXIT_CONFIG if isinstance(exc, (ConfigError, ArgumentError)) else EXIT_ERROR
     if isinstance(exc, KeyboardInterrupt):
-        return {"status": "interrupted", "message": str(exc) or "interrupted"}
-    return {"status": "error", "message": f"{type(exc).__name__}: {exc}"}
+        return {"status": "interrupted", "message": str(exc) or "interrupted", "exit_code": code}
+    return {"status": "error", "message": f"{type(exc).__name__}: {exc}", "exit_code": code}
+
+
+def _finish(folder, summary: dict, code: int) -> int:
+    """summary.json once more with the command's exit status, the last thing a run writes: a render after the run
+    that fails is exit 1 where the run's own status is ok."""
+    summary["exit_code"] = code
+    folder.write_summary(summary)
+    return code
 
 
 def _stopped_in_set_up(out: Path, folder, exc: BaseException, started: str, **extra) -> None:
@@ -214,7 +223,7 @@ def _stopped_in_set_up(out: Path, folder, exc: BaseException, started: str, **ex
     said = _ended_by(exc)
     try:
         write_json(out / "summary.json", {"status": said["status"], "started": started, **extra,
-                                          "message": said["message"]})
+                                          "message": said["message"], "exit_code": said["exit_code"]})
     except OSError:  # a folder that cannot be written: the error under way says why
         pass
     if folder is not None:
@@ -270,6 +279,7 @@ def _run_and_report(args, label: str, scene, out: Path, folder, started: str, ma
     summary, say how it ended and render; the exit code. ``label`` names the run in messages (the config, or the
     folder of a resume)."""
     summary = {"status": "error", "started": started}
+    sim = None
     try:
         sim = make_sim()
         summary["setup_s"] = sim.setup_s
@@ -280,6 +290,8 @@ def _run_and_report(args, label: str, scene, out: Path, folder, started: str, ma
         summary = sim.run(folder, progress=not args.quiet, resume=resume, graceful_interrupt=True)
     except BaseException as exc:
         summary.update(_ended_by(exc))
+        if sim is not None:  # how far it got
+            summary.update(t=sim.t, steps=sim.steps)
         folder.write_summary(summary)
         if isinstance(exc, Exception):  # not after a second Ctrl-C or SIGTERM, which asked to stop at once
             remove_previews(out)
@@ -289,16 +301,17 @@ def _run_and_report(args, label: str, scene, out: Path, folder, started: str, ma
     summary["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S")
     folder.write_summary(summary)
     remove_previews(out)
-    plot_after_run(out)
+    if not summary.get("stopped_at_once"):  # a second Ctrl-C or SIGTERM asked to stop at once: no picture
+        plot_after_run(out)
     kept = scene.output.checkpoint and (out / "checkpoint.npz").is_file()
     if summary["status"] == "capacity":
         print(f"{label}: {summary['message']}", file=sys.stderr)
-        return EXIT_ERROR
+        return _finish(folder, summary, EXIT_ERROR)
     if summary["status"] == "interrupted":
         print(f"{label}: {summary['message']}", file=sys.stderr)
         if kept:
             print(f"  go on with: {command('resume', out)}", file=sys.stderr)
-        return EXIT_ERROR
+        return _finish(folder, summary, EXIT_ERROR)
     # the render section renders what was saved, also the frames kept by an unstable run
     render = scene.render is not None and scene.render.enabled and scene.output.frames
     if summary["status"] == "unstable":
@@ -314,7 +327,7 @@ def _run_and_report(args, label: str, scene, out: Path, folder, started: str, ma
             from .output.render import render_after_run
 
             render_after_run(out, args.quiet)
-        return EXIT_UNSTABLE
+        return _finish(folder, summary, EXIT_UNSTABLE)
     if summary.get("stopped_by") == "max_steps":  # as the config asked, but short of t_end: said even with --quiet
         print(f"{label}: {summary['message']}; go on with: {command('resume', out)} --set numerics.max_steps=..."
               if kept else f"{label}: {summary['message']}", file=sys.stderr)
@@ -329,8 +342,8 @@ def _run_and_report(args, label: str, scene, out: Path, folder, started: str, ma
     if render:
         from .output.render import render_after_run
 
-        return render_after_run(out, args.quiet)
-    return EXIT_OK
+        return _finish(folder, summary, render_after_run(out, args.quiet))
+    return _finish(folder, summary, EXIT_OK)
 
 
 def resume_parser() -> argparse.ArgumentParser:

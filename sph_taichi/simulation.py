@@ -260,6 +260,7 @@ class Simulation:
             next_out = float(resume["next_out"]) if resume["interval"] == interval else self.t + interval
         last_row = {"t": self.t, "step": self.steps}  # a resumed run's output here was the checkpoint's
         stop = _StopOnInterrupt(graceful_interrupt, "an output and a checkpoint" if checkpoints else "an output")
+        at_once = False
         try:
             if resume is None:
                 last_row = output()
@@ -316,8 +317,9 @@ class Simulation:
                     pass
         except CapacityExceeded as exc:
             status, message = "capacity", str(exc)
-        except KeyboardInterrupt:
+        except KeyboardInterrupt:  # a second Ctrl-C or SIGTERM (or a first one without graceful_interrupt)
             status, message = "interrupted", stop.message(self.t, self.steps)
+            at_once = True
         except BaseException:  # anything else: the frame writer finishes what it has before the error goes on
             if folder is not None:
                 folder.close_after_error()
@@ -337,7 +339,10 @@ class Simulation:
                 raise
         if folder is not None:
             folder.close()  # waits for the frame writer
-        return self.summary(status, message, info, loop_s, blocked_s, folder)
+        summary = self.summary(status, message, info, loop_s, blocked_s, folder)
+        if at_once:
+            summary["stopped_at_once"] = True
+        return summary
 
     def summary(self, status, message, info, loop_s, blocked_s, folder) -> dict:
         final = self.diagnostics(self.snapshot(), loop_s)

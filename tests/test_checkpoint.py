@@ -118,7 +118,8 @@ def test_ctrl_c_stops_after_a_step_with_a_checkpoint_and_the_run_resumes(tmp_pat
     assert "stopping after this step" in err and "interrupted at t =" in err and "Traceback" not in err
     assert f"python -m sph_taichi resume {stopped}" in err
     summary = json.loads((stopped / "summary.json").read_text())
-    assert summary["status"] == "interrupted" and 0 < summary["t"] < 0.3
+    assert summary["status"] == "interrupted" and 0 < summary["t"] < 0.3 and summary["exit_code"] == 1
+    assert "stopped_at_once" not in summary and (stopped / "diagnostics.png").is_file()
     meta, _ = checkpoint_arrays(stopped)
     assert meta["solver"]["t"] == summary["t"] and meta["solver"]["steps"] == summary["steps"]
     assert read_pvd(stopped / "series.pvd")[-1][0] == summary["t"]
@@ -130,6 +131,31 @@ def test_ctrl_c_stops_after_a_step_with_a_checkpoint_and_the_run_resumes(tmp_pat
     times = [t for t, _ in read_pvd(straight / "series.pvd")]
     assert [t for t, _ in read_pvd(stopped / "series.pvd")] == sorted(set(times) | {summary["t"]})
 
+
+
+def test_a_second_ctrl_c_stops_at_once_without_the_picture(tmp_path):
+    """Two SIGINTs in quick succession: the second stops the run where it is (exit 1, status interrupted, said in
+    summary.json's stopped_at_once), with no frame at the stop and no diagnostics picture drawn after it."""
+    out = tmp_path / "twice"
+    proc = subprocess.Popen([sys.executable, "-m", "sph_taichi", str(CONFIGS / "dam_break.yaml"), "--out", str(out),
+                             *DAM, "--set", "numerics.t_end=100", "--set", "output.interval=50"], cwd=ROOT,
+                            env=dict(os.environ, PYTHONUNBUFFERED="1"), stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))  # not ignored
+    deadline = time.monotonic() + 300
+    while not (out / "checkpoint.npz").is_file() and time.monotonic() < deadline:  # the loop has started
+        time.sleep(0.05)
+    time.sleep(0.2)
+    proc.send_signal(signal.SIGINT)
+    time.sleep(0.001)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 1 and "Traceback" not in err, err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "interrupted" and summary["exit_code"] == 1, summary
+    assert summary["stopped_at_once"] is True and 0 < summary["t"] < 50, summary
+    assert [t for t, _ in read_pvd(out / "series.pvd")] == [0.0]  # the first output only: none at the stop
+    assert not (out / "diagnostics.png").exists()
 
 
 def test_sigterm_stops_after_a_step_with_a_checkpoint(tmp_path):
@@ -174,7 +200,7 @@ def test_sigterm_before_the_time_loop_leaves_an_interrupted_summary(tmp_path):
     assert "stopping after this step" not in err  # it had not reached the time loop
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "interrupted" and summary["message"] == "stopped by SIGTERM", summary
-    assert not (out / "checkpoint.npz").exists()
+    assert summary["exit_code"] == 1 and not (out / "checkpoint.npz").exists()
     FolderLock(out, "after the run").acquire().release()
 
 def test_a_stop_while_the_folder_is_set_up_leaves_a_summary(tmp_path, monkeypatch, capsys):

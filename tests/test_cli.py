@@ -26,7 +26,7 @@ def test_every_shipped_config_runs_a_few_steps(tmp_path, name):
     assert code == 0, stderr
     assert "Traceback" not in stderr
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["status"] == "ok" and summary["steps"] == 3
+    assert summary["status"] == "ok" and summary["steps"] == 3 and summary["exit_code"] == 0
     assert summary["stopped_by"] == "max_steps" and "numerics.max_steps = 3 reached at t =" in summary["message"]
     assert "numerics.max_steps = 3 reached" in stderr  # said even with --quiet: the run is short of t_end
     assert summary["light_passes"] in ("serial", "parallel")
@@ -322,7 +322,7 @@ def test_unstable_run_exits_3_and_keeps_the_last_good_frame(tmp_path):
     assert "Traceback" not in stderr
     assert "unstable at t =" in stderr and "particle id" in stderr and "x = (" in stderr
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["status"] == "unstable"
+    assert summary["status"] == "unstable" and summary["exit_code"] == 3
     info = summary["unstable"]
     assert info["t"] > 0 and len(info["x"]) == 2 and "reason" in info
     assert info["reason"].startswith("density ratio rho/rho0 = ") and not 0.5 <= info["rho"] / 1000.0 <= 2.0, info

@@ -248,6 +248,30 @@ def test_missing_offscreen_opengl_says_what_to_install(tmp_path, capsys, monkeyp
     assert not (run / "still_t0.000.png").exists()
 
 
+@pytest.mark.skipif(ctypes.util.find_library("OSMesa") is not None, reason="OSMesa is installed here")
+def test_a_render_that_fails_after_the_run_is_exit_1_in_summary_json_too(tmp_path, monkeypatch):
+    """The run ends ok and its render section cannot draw (VTK told to use OSMesa, which is not here): exit 1,
+    and summary.json keeps the run's status ok beside the exit code 1 of the command."""
+    monkeypatch.setenv(render.GL_VAR, render.GL_OSMESA)  # run_cli's child inherits it
+    out = tmp_path / "run"
+    code, _, stderr = run_cli(CONFIGS / "dam_break.yaml", "--out", out, "--quiet", *TINY, "--set",
+                              "numerics.t_end=0.02", "--set", "render.size=[160,120]")
+    assert code == 1 and "rendering failed; the run's results" in stderr and "Traceback" not in stderr, stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "ok" and summary["exit_code"] == 1, summary
+
+
+def test_the_end_of_a_run_takes_a_removed_preview_off_the_list_of_renders(tmp_path):
+    """remove_previews deletes animation_preview.* and drops it from rendered.txt, keeping the other movies."""
+    from sph_taichi.output.run_folder import RENDERED, remove_previews
+
+    (tmp_path / "animation_preview.mp4").write_bytes(b"partial")
+    (tmp_path / RENDERED).write_text("clips/dam.gif\nanimation_preview.mp4\nmovie.gif\n")
+    remove_previews(tmp_path)
+    assert not (tmp_path / "animation_preview.mp4").exists()
+    assert (tmp_path / RENDERED).read_text() == "clips/dam.gif\nmovie.gif\n"
+
+
 def test_solver_package_imports_without_pyvista():
     code = ("import sys; sys.modules['pyvista'] = sys.modules['imageio'] = sys.modules['PIL'] = None; "
             "sys.modules['matplotlib'] = None; "

@@ -32,9 +32,15 @@ PREVIEWS = ("animation_preview.*",)  # render's movie of part of the frames whil
 def remove_previews(path: Path) -> None:
     """What render drew of a run still going (animation_preview.mp4): partial, so gone when a run starts or ends
     (its stills are of frames written whole, and stay)."""
+    gone = set()
     for pattern in PREVIEWS:
         for old in Path(path).glob(pattern):
             old.unlink(missing_ok=True)
+            gone.add(old.name)
+    listed = Path(path) / RENDERED
+    if gone and listed.is_file():  # the list of render's movies names them no more
+        known = listed.read_text().splitlines()
+        listed.write_text("".join(f"{name}\n" for name in known if name not in gone))
 
 
 RENDERED = "rendered.txt"  # the movies render wrote in this folder, one path relative to it a line
