@@ -1454,10 +1454,11 @@ class Solver:
                     ti.atomic_min(bad, i)
                 ti.atomic_max(vmax2, v2)
                 ti.atomic_max(amax2, a2)
-                mu = self.ph[k].mu
-                if ti.static(self.sgs):
-                    mu += s.mu_t[i]
-                ti.atomic_max(numax, mu / rho)
+                if s.kind[i] != REMOVED:  # a deleted particle limits no step (its density may be out of band)
+                    mu = self.ph[k].mu
+                    if ti.static(self.sgs):
+                        mu += s.mu_t[i]
+                    ti.atomic_max(numax, mu / rho)
                 if ti.static(self.has_outflow):
                     if s.kind[i] == FLUID and xi[0] >= P.out_x0:
                         s.kind[i] = ti.cast(OUTFLOW, ti.u8)  # it keeps the velocity it entered with

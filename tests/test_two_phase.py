@@ -268,6 +268,30 @@ def test_deleted_light_particles_are_counted_by_reason(ti32, walk):
     assert summary["final"]["mass"]["air"]["final"] == pytest.approx((air.size - 3) * params.phases[1].mass)
 
 
+def test_a_deleted_particle_does_not_set_the_viscous_step_limit(ti32):
+    """An air particle thrown out of the tank with its density stretched to 1e-6 kg/m^3 is deleted by the guard
+    in the step that finds it; the largest mu/rho that limits the next step is that of the particles still
+    there (it was the deleted one's 18 m^2/s, a step 56 times too short)."""
+    scene = load_scene(CONFIGS / "two_layer.yaml", ["numerics.dx=0.02", "numerics.guard.remove_escaped=[air]"])
+    sim = Simulation(scene)
+    solver, st = sim.solver, sim.solver.state
+    n = st.n_active
+    x, rho = st.x.to_numpy(), st.rho.to_numpy()
+    phase, kind = st.phase.to_numpy()[:n], st.kind.to_numpy()[:n]
+    k = int(np.flatnonzero((phase == 1) & (kind == FLUID))[-1])
+    x[k], rho[k] = [0.2, 5.0], 1e-6
+    st.x.from_numpy(x)
+    st.rho.from_numpy(rho)
+    solver.step(solver.next_dt()[0])
+    assert solver.removed_why.to_numpy()[1].sum() == 1  # the air particle, deleted
+    kind, rho, phase = st.kind.to_numpy()[:n], st.rho.to_numpy()[:n], st.phase.to_numpy()[:n]
+    living = kind == FLUID
+    mu = np.array([ph.mu for ph in sim.params.phases])[phase]
+    assert (kind == REMOVED).sum() == 1  # marked in this step, dropped at the next binning
+    assert solver.last_stats["numax"] == pytest.approx(float((mu[living] / rho[living]).max()), rel=1e-5)
+    assert solver.next_dt()[1] != "viscous"
+
+
 def test_pair_once_walk_sums_the_wall_fraction_from_both_ends(ti64):
     """remove_escaped decides on sum_walls V W_ab of each fluid particle; the pair-once walk adds a
     wall's part from whichever end of the pair its strip visits. After the initial momentum walk the
