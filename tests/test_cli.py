@@ -164,7 +164,32 @@ BAD = [
     (["--set", "gravity=[0,-1e308]"], "numerics.c0", "is not a finite number (got inf); check gravity"),
     (["--set", "fluids.0.size=[146,292]", "--set", "numerics.dx=1e-6"], "fluids.0",  # not blamed on dx
      "the block [0, 0, 146, 292] is not inside the domain"),
+    (["--set", "domain.periodic=[{axis: y}]"], "solids.0",  # the tank's floor and lid across the seam
+     "the tank has walls across the periodic axis y (domain.periodic.0; on y-, y+)"),
 ]
+
+BAD_GEOMETRY = [  # scenes that would run, but not as written (--check finds them)
+    ("stepped_channel_d080.yaml", "solids.0.step_length=0.2", "domain",
+     "the period along x (0.35 m) is not a whole number of solids.0's steps (l = 0.2 m; 1.75 steps)"),
+    ("stepped_channel_d080.yaml", "domain.periodic.0.shift=[0.0,-0.1]", "domain.periodic.0.shift",
+     "re-enters 2 steps higher, shift [0, 0.1] (got [0.0, -0.1])"),
+    ("stepped_channel_d080.yaml", "domain.max=[0.525,0.2]", "domain.periodic.0.shift",
+     "re-enters 3 steps higher, shift [0, 0.15] (got [0.0, 0.1])"),
+    ("stepped_channel_d080.yaml", "solids.0.count=1", "solids.0.count",
+     "the period x = 0 to 0.35 m spans steps 1 to 2, but the chute has 1 (got 1)"),
+    ("stepped_channel_d080.yaml", "solids.0.origin=[0.05,0.0]", "domain.min", "the period must start at a riser"),
+    ("stepped_channel_d080.yaml", "boundaries.inflow.size=[0.001,0.1]", "boundaries.inflow.size",
+     "an edge is smaller than numerics.dx = 0.005 (got [0.001, 0.1])"),
+    ("poiseuille.yaml", "solids.0.open=[x-]", "solids.0",
+     "walls across the periodic axis x (domain.periodic.0; on x+)"),
+]
+
+
+@pytest.mark.parametrize("config,setting,key,text", BAD_GEOMETRY, ids=[b[1] for b in BAD_GEOMETRY])
+def test_geometry_that_contradicts_itself_exits_2_naming_the_key(config, setting, key, text):
+    code, stdout, stderr = run_cli(CONFIGS / config, "--check", "--set", setting)
+    assert code == 2 and "Traceback" not in stderr, (stdout, stderr)
+    assert f"{key}: " in stderr and text in stderr, stderr
 
 
 BAD_EXPRESSIONS = [  # checked as the scene is read (--check too), before any particle is built

@@ -312,6 +312,34 @@ def memory_problem(scene: Scene, params) -> str | None:
             f"{memory / 2**30:,.1f} GiB (a larger dx)")
 
 
+def _stepped_period_problems(scene: Scene, i: int, s, tread: float) -> list[str]:
+    """A stepped chute (falling towards +x) in a domain periodic along x: the period must be whole steps, start at
+    a riser, lie on the steps, and re-enter as many steps higher as it holds."""
+    out = []
+    for k, per in enumerate(scene.domain.periodic):
+        if per.axis != "x":
+            continue
+        x0, x1 = float(scene.domain.min[0]), float(scene.domain.max[0])
+        n = (x1 - x0) / tread
+        start = (x0 - float(s.origin[0])) / tread
+        if abs(n - round(n)) > 1e-6 or round(n) < 1:
+            out.append(f"domain: the period along x ({x1 - x0:g} m) is not a whole number of solids.{i}'s steps "
+                       f"(l = {tread:g} m; {n:.4g} steps)")
+            continue
+        if abs(start - round(start)) > 1e-6:
+            out.append(f"domain.min: the period must start at a riser of solids.{i} (origin x = {s.origin[0]:g} m, "
+                       f"l = {tread:g} m; got x = {x0:g} m, {start:.4g} steps from the origin)")
+        elif round(start) < 0 or round(start) + round(n) > s.count:
+            out.append(f"solids.{i}.count: the period x = {x0:g} to {x1:g} m spans steps {round(start) + 1} to "
+                       f"{round(start) + round(n)}, but the chute has {s.count} (got {s.count})")
+        want = [0.0, round(n) * s.step_height]
+        got = list(per.shift) if per.shift is not None else [0.0, 0.0]
+        if any(abs(a - b) > 1e-9 * max(1.0, abs(b)) for a, b in zip(got, want)):
+            out.append(f"domain.periodic.{k}.shift: a particle leaving the period of {round(n)} steps re-enters "
+                       f"{round(n)} steps higher, shift [{want[0]:g}, {want[1]:g}] (got {per.shift!r})")
+    return out
+
+
 def _geometry_problems(scene: Scene) -> list[str]:
     from ..params import derive
     from ..scene.geometry import Box, Polygon, Tank, make_solid
@@ -330,6 +358,10 @@ def _geometry_problems(scene: Scene) -> list[str]:
     for i, f in enumerate(scene.fluids):
         if min(f.size) < dx:
             out.append(f"fluids.{i}.size: an edge is smaller than numerics.dx = {dx:g} (got {f.size!r})")
+    for key in ("inflow", "outflow"):
+        reg = getattr(scene.boundaries, key)
+        if reg is not None and min(reg.size) < dx:
+            out.append(f"boundaries.{key}.size: an edge is smaller than numerics.dx = {dx:g} (got {reg.size!r})")
     solids = []
     for i, s in enumerate(scene.solids):
         solid = make_solid(s, params.wall_thickness, i)
@@ -339,10 +371,20 @@ def _geometry_problems(scene: Scene) -> list[str]:
         if s.type == "steps" and scene.domain.periodic:
             from ..scene.geometry import step_length
 
-            for key, value in (("step_height", s.step_height), ("step_length", step_length(s))):
+            tread = "step_length" if s.step_length is not None else "slope_deg"  # the key the user gave
+            for key, value in (("step_height", s.step_height), (tread, step_length(s))):
                 if abs(value / dx - round(value / dx)) > 1e-6:
                     out.append(f"solids.{i}.{key}: a periodic stepped channel needs a whole number of dx "
-                               f"(got {value:g} m = {value / dx:.4g} dx)")
+                               f"(got {'l = ' if key == 'slope_deg' else ''}{value:g} m = {value / dx:.4g} dx)")
+            out += _stepped_period_problems(scene, i, s, step_length(s))
+        if s.type == "tank":
+            for k, per in enumerate(scene.domain.periodic):
+                walled = [f"{per.axis}{side}" for side in "-+" if f"{per.axis}{side}" not in s.open]
+                if walled:
+                    out.append(f"solids.{i}: the tank has walls across the periodic axis {per.axis} "
+                               f"(domain.periodic.{k}; on {', '.join(walled)}): the flow would pass through them "
+                               f"at the seam. Open those sides (solids.{i}.open: [{per.axis}-, {per.axis}+]) or "
+                               f"drop the periodic axis")
         if isinstance(solid, Polygon):
             ext = solid.v.max(axis=0) - solid.v.min(axis=0)
             if solid.area() <= 0:
