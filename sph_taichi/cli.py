@@ -140,13 +140,18 @@ def cmd_run(argv: list[str]) -> int:
         params = derive(scene)
     except ConfigError as exc:
         raise ConfigError([f"{args.config}: {p}" for p in exc.problems]) from None
-    for note in lattice_shortfalls(scene, params) + _late_stills(scene) + _late_probe_windows(scene):
+    for note in lattice_shortfalls(scene, params) + _late_stills(scene) + _late_probe_windows(scene) \
+            + _late_stages(scene):
         print(f"{args.config}: warning: {note}", file=sys.stderr)
     try:
         particles = build_particles(scene, params)
     except MemoryError:
         raise ConfigError([f"{args.config}: numerics.dx: {params.dx:g} m makes more particles than this machine's "
                            f"memory holds while the scene is built; a larger dx"]) from None
+    for i, n in enumerate(particles.block_counts or []):
+        if n == 0:
+            print(f"{args.config}: warning: fluids.{i}: no particle: the block lies inside solids, under earlier "
+                  f"blocks (where blocks overlap the first listed wins) or outside its where", file=sys.stderr)
     counts = particles.counts([p.name for p in params.phases])
     if counts["fluid"] == 0:
         raise ConfigError([f"{args.config}: fluids: no fluid particle survives (blocks inside solids?)"])
@@ -266,6 +271,14 @@ def _late_probe_windows(scene) -> list[str]:
             for i, p in enumerate(scene.probes) if p.average is not None and p.average[0] >= t_end * (1 - 1e-9)]
 
 
+def _late_stages(scene) -> list[str]:
+    """Stages that start at or after t_end: the run never reaches them (a warning, as for the stills)."""
+    t_end = scene.numerics.t_end
+    return [f"boundaries.stages.{i}: the {st.mode} stage starts at t = {st.t:g} s, not before numerics.t_end = "
+            f"{t_end:g} s: the run will not reach it"
+            for i, st in enumerate(scene.boundaries.stages) if i > 0 and st.t >= t_end * (1 - 1e-9)]
+
+
 def _start_taichi(scene, params) -> dict:
     """Taichi started as the scene's runtime section asks, at the params' precision."""
     from .runtime import init_taichi
@@ -335,6 +348,10 @@ def _run_and_report(args, label: str, scene, out: Path, folder, started: str, ma
                      f"({summary['particle_steps_per_s'] / 1e6:.2f} M particle-steps/s, "
                      f"{summary['wall_s_per_simulated_s']:.1f} s per simulated s); results in {out}"
                      + (" (diagnostics.png: the run at a glance)" if (out / "diagnostics.png").is_file() else ""))
+    for ev in summary.get("stages", []):  # the particles a switch to the periodic stage left out
+        _say(args.quiet, f"  stage {ev['stage']} from t = {ev['t']:.4g} s: {ev['fluid_particles']:,} of "
+                         f"{ev['fluid_before']:,} fluid particles kept (those in the period), "
+                         f"{ev['dropped_region_particles']:,} particles outside it dropped")
     for name, why in summary.get("removed", {}).items():
         if sum(why.values()):
             _say(args.quiet, f"  deleted {sum(why.values())} {name} particles (guard.remove_escaped, air.prune_every): "

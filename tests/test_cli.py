@@ -182,6 +182,10 @@ BAD_GEOMETRY = [  # scenes that would run, but not as written (--check finds the
      "an edge is smaller than numerics.dx = 0.005 (got [0.001, 0.1])"),
     ("poiseuille.yaml", "solids.0.open=[x-]", "solids.0",
      "walls across the periodic axis x (domain.periodic.0; on x+)"),
+    ("dam_break_obstacle.yaml", "solids.1={type: polygon, vertices: [[0.4,0.0],[0.55,0.08],[0.55,0.0],[0.5,0.1]]}",
+     "solids.1.vertices", "the polygon's edges 0 and 2 cross"),  # a bow tie
+    ("dam_break_obstacle_two_phase.yaml", "air.phase=water", "air.phase",
+     "'water' is the densest phase (rho0 = 1000 kg/m^3)"),
 ]
 
 
@@ -689,6 +693,20 @@ def test_check_warns_of_stills_after_t_end():
                               "--set", "render.stills=[0.5, 1.5, 10]")
     assert code == 0 and "warning: render.stills: 1.5, 10 s after numerics.t_end = 1 s will be left out" in stderr, \
         stderr
+
+
+def test_check_warns_of_stages_after_t_end_and_of_blocks_that_place_nothing():
+    code, _, stderr = run_cli(CONFIGS / "stepped_channel_d080.yaml", "--check", "--set", "numerics.t_end=1")
+    assert code == 0 and ("warning: boundaries.stages.1: the periodic stage starts at t = 1.5 s, not before "
+                          "numerics.t_end = 1 s: the run will not reach it") in stderr, stderr
+    code, _, stderr = run_cli(CONFIGS / "stepped_channel_d080.yaml", "--check", "--set", "numerics.t_end=2")
+    assert code == 0 and "boundaries.stages" not in stderr, stderr
+    blocks = ("fluids=[{phase: water, min: [0, 0], size: [0.146, 0.292]}, {phase: water, min: [0.02, 0.02], "
+              "size: [0.05, 0.05]}, {phase: water, min: [0.3, 0.0], size: [0.1, 0.1], where: 'y > 1'}]")
+    code, stdout, stderr = run_cli(CONFIGS / "dam_break.yaml", "--check", "--set", blocks)
+    assert code == 0, stderr
+    for i, placed in ((0, True), (1, False), (2, False)):  # under the first block; outside its where
+        assert (f"warning: fluids.{i}: no particle" in stderr) != placed, stderr
 
 
 def test_check_warns_of_probe_windows_after_t_end():

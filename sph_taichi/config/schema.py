@@ -163,7 +163,9 @@ class Probe(Strict):
 class FluidBlock(Strict):
     phase: str = Field(description="Name of the phase that fills the block.")
     min: Vector = Field(description="[m] Lower corner of the block.")
-    size: Vector = Field(description="[m] Edge lengths of the block.")
+    size: Vector = Field(description="[m] Edge lengths of the block. Where blocks overlap, the first listed keeps "
+                         "the lattice points; points closer than dx/2 to a solid are left out (a block that places "
+                         "nothing is warned of).")
     where: Optional[str] = Field(
         None, description="Keep only lattice points where this expression of x, y, z holds, e.g. "
         "'y > 1 - 0.15*sin(2*pi*x)' (numpy functions sin cos tan exp log sqrt abs, pi; "

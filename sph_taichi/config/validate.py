@@ -139,8 +139,14 @@ def _structure_problems(scene: Scene) -> list[str]:
                        f"band_m = {air.band_m!r})")
         if air.band_h is None and air.band_m is None and not air.boxes:
             out.append("air: seeds nothing: give band_h, band_m or boxes")
-        if air.phase in names and all(f.phase == air.phase for f in scene.fluids) and not air.boxes:
-            out.append("air.band_h: there is no non-air fluid block to put a band around")
+        banded = air.band_h is not None or air.band_m is not None
+        if air.phase in names and all(f.phase == air.phase for f in scene.fluids) and (banded or not air.boxes):
+            out.append(f"air.{'band_m' if air.band_m is not None else 'band_h'}: there is no non-air fluid block to "
+                       f"put a band around (every fluid block is of air.phase {air.phase!r})")
+        rho0 = {ph.name: ph.rho0 for ph in scene.phases}
+        if air.phase in rho0 and len(rho0) > 1 and rho0[air.phase] >= max(rho0.values()):
+            out.append(f"air.phase: {air.phase!r} is the densest phase (rho0 = {rho0[air.phase]:g} kg/m^3); the air "
+                       f"seeded around the water is the light phase (got {air.phase!r})")
         for i, b in enumerate(air.boxes):
             if any(v <= 0 for v in b.size):
                 out.append(f"air.boxes.{i}.size: every edge must be positive (got {b.size!r})")
@@ -312,6 +318,27 @@ def memory_problem(scene: Scene, params) -> str | None:
             f"{memory / 2**30:,.1f} GiB (a larger dx)")
 
 
+def _crossing_edges(v: np.ndarray) -> tuple[int, int] | None:
+    """The first two edges of the closed polygon ``v`` that are not neighbours and meet, or None."""
+    n = len(v)
+
+    def side(p, q, r) -> float:
+        return float((q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0]))
+
+    for a in range(n):
+        p1, p2 = v[a], v[(a + 1) % n]
+        for b in range(a + 2, n):
+            if a == 0 and b == n - 1:  # the last edge ends where the first starts
+                continue
+            q1, q2 = v[b], v[(b + 1) % n]
+            d1, d2, d3, d4 = side(q1, q2, p1), side(q1, q2, p2), side(p1, p2, q1), side(p1, p2, q2)
+            if d1 * d2 <= 0 and d3 * d4 <= 0 and not (d1 == d2 == d3 == d4 == 0 and (
+                    max(p1[0], p2[0]) < min(q1[0], q2[0]) or max(q1[0], q2[0]) < min(p1[0], p2[0]) or
+                    max(p1[1], p2[1]) < min(q1[1], q2[1]) or max(q1[1], q2[1]) < min(p1[1], p2[1]))):
+                return a, b
+    return None
+
+
 def _stepped_period_problems(scene: Scene, i: int, s, tread: float) -> list[str]:
     """A stepped chute (falling towards +x) in a domain periodic along x: the period must be whole steps, start at
     a riser, lie on the steps, and re-enter as many steps higher as it holds."""
@@ -387,7 +414,12 @@ def _geometry_problems(scene: Scene) -> list[str]:
                                f"drop the periodic axis")
         if isinstance(solid, Polygon):
             ext = solid.v.max(axis=0) - solid.v.min(axis=0)
-            if solid.area() <= 0:
+            crossing = _crossing_edges(solid.v)
+            if crossing is not None:
+                a, b = crossing
+                out.append(f"solids.{i}.vertices: the polygon's edges {a} and {b} cross (edge k runs from vertex k "
+                           f"to the next): give the corners in order around the outline (got {s.vertices!r})")
+            elif solid.area() <= 0:
                 out.append(f"solids.{i}.vertices: the polygon has no area (got {s.vertices!r})")
             elif ext.min() < dx:
                 out.append(f"solids.{i}.vertices: the polygon is thinner than numerics.dx = {dx:g}")

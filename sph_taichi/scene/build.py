@@ -37,6 +37,7 @@ class ParticleSet:
     slip: np.ndarray
     id: np.ndarray
     inflow_rows: dict | None = None  # per lattice row of the inflow region: y, u, rho, phase, cursor
+    block_counts: list | None = None  # per fluid block of the scene: the particles it placed
     # per particle, for wall particles: signed distance to the solid surface (negative inside)
     # and the unit outward normal there (zeros for fluid); used by numerics.wall_clearance
     wall_sdf: np.ndarray | None = None
@@ -313,6 +314,7 @@ def build_particles(scene: Scene, params: Params) -> ParticleSet:
         vs.append(vel)
         phases.append(np.full(len(pts), params.phase_index(block.phase)))
         hydro.append(np.full(len(pts), block.pressure == "hydrostatic"))
+    block_counts = [len(pts) for pts in xs]
     inflow = None
     if params.inflow is not None:
         inflow = inflow_region(scene, params)
@@ -378,7 +380,7 @@ def build_particles(scene: Scene, params: Params) -> ParticleSet:
     kind = np.concatenate([kind_f, np.full(n_wall, WALL)]).astype(np.uint8)
     slip = np.concatenate([np.zeros(n_fluid, int)] + wall_slip).astype(np.uint8)
     out = ParticleSet(x=x, v=v, rho=rho, phase=phase, kind=kind, slip=slip, id=np.arange(n, dtype=np.int32),
-                      inflow_rows=rows)
+                      inflow_rows=rows, block_counts=block_counts)
     attach_geometry(out, solids, params)
     return out
 
