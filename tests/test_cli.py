@@ -186,6 +186,13 @@ BAD_GEOMETRY = [  # scenes that would run, but not as written (--check finds the
      "solids.1.vertices", "the polygon's edges 0 and 2 cross"),  # a bow tie
     ("dam_break_obstacle_two_phase.yaml", "air.phase=water", "air.phase",
      "'water' is the densest phase (rho0 = 1000 kg/m^3)"),
+    ("stepped_channel_d080.yaml", "boundaries.inflow.min=[-0.45,-0.05]", "boundaries.inflow.min",
+     "the region reaches into a solid at x = -0.4475 m just above its floor y = -0.05 m"),  # sunk into the flat
+    ("channel_inflow_outflow.yaml", "boundaries.inflow.min=[-0.08,0.02]", "boundaries.inflow.min",
+     "the region's floor y = 0.02 m is not on a solid at x = -0.07875 m"),  # above the bed
+    ("stepped_channel_d080.yaml", "air.boxes.0.min=[0.0,-0.5]", "air.boxes.0",
+     "the block [0, -0.5, 0.175, -0.45] is not inside the domain"),
+    ("poiseuille.yaml", "solids.0.open=[x-, x+, x+]", "solids.0.open", "a side is listed twice"),
 ]
 
 

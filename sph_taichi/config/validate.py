@@ -424,16 +424,40 @@ def _geometry_problems(scene: Scene) -> list[str]:
             elif ext.min() < dx:
                 out.append(f"solids.{i}.vertices: the polygon is thinner than numerics.dx = {dx:g}")
 
+    inflow = scene.boundaries.inflow
+    if inflow is not None:  # its floor on a solid: the water it injects runs along that floor
+        x0, y0 = float(inflow.min[0]), float(inflow.min[1])
+        xs = x0 + (np.arange(max(1, int(round(inflow.size[0] / dx)))) + 0.5) * dx
+
+        def in_solid(y: float) -> np.ndarray:
+            pts = np.stack([xs, np.full_like(xs, y)], axis=1)
+            return np.any([sol.sdf(pts) < 0 for sol in solids], axis=0) if solids else np.zeros(len(xs), bool)
+
+        below, above = in_solid(y0 - 0.5 * dx), in_solid(y0 + 0.5 * dx)
+        if not below.all():
+            out.append(f"boundaries.inflow.min: the region's floor y = {y0:g} m is not on a solid at "
+                       f"x = {xs[int(np.argmin(below))]:.4g} m (no solid just below it); its floor must lie on a "
+                       f"solid surface (got {inflow.min!r})")
+        elif above.any():
+            out.append(f"boundaries.inflow.min: the region reaches into a solid at x = {xs[int(np.argmax(above))]:.4g} "
+                       f"m just above its floor y = {y0:g} m; its floor must lie on the solid's surface "
+                       f"(got {inflow.min!r})")
+    for i, sp in enumerate(scene.solids):
+        if sp.type == "tank" and len(set(sp.open)) < len(sp.open):
+            out.append(f"solids.{i}.open: a side is listed twice (got {sp.open!r})")
+
     # fluid blocks inside the domain (and the boundary regions next to it)
     for reg in (scene.boundaries.inflow, scene.boundaries.outflow):
         if reg is not None:
             lo = np.minimum(lo, np.array(reg.min, float))
             hi = np.maximum(hi, np.array(reg.min, float) + np.array(reg.size, float))
-    for i, f in enumerate(scene.fluids):
+    blocks = [(f"fluids.{i}", f) for i, f in enumerate(scene.fluids)]
+    blocks += [(f"air.boxes.{i}", b) for i, b in enumerate(scene.air.boxes)] if scene.air is not None else []
+    for key, f in blocks:
         flo = np.array(f.min, float)
         fhi = flo + np.array(f.size, float)
         if np.any(flo < lo - tol) or np.any(fhi > hi + tol):
-            out.append(f"fluids.{i}: the block [{_fmt(flo)}, {_fmt(fhi)}] is not inside the domain "
+            out.append(f"{key}: the block [{_fmt(flo)}, {_fmt(fhi)}] is not inside the domain "
                        f"[{_fmt(lo)}, {_fmt(hi)}]")
     if out:
         return out
