@@ -51,7 +51,8 @@ air:
   # so the cavities and the voids that open in the water hold air, not empty space; only where
   # the particles fill less than half of a node's support, since in disordered water many nodes
   # lie 0.9 dx from every particle and air put there stays between the water's particles;
-  # and only on nodes connected to open space, so a void enclosed by water stays a void (here
+  # and only on nodes connected to open space, so a void enclosed by water (narrower than about
+  # 4h: air.refill_open's description) stays a void (here
   # the cavities hold air open to the nappes, and dw/dc, Y90/dc and Ce of a run to t = 4 s moved
   # by at most 0.033: docs/validation.md, section stepped_channel). The 8 and 18 cm configs do
   # not refill: there the refill lowered the friction (section stepped_channel_norefill)
