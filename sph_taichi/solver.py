@@ -66,6 +66,20 @@ MIN_SKIN = 0.05  # [h] the thinnest skin a short periodic axis may shrink the li
 
 BIG = 1e30
 NONE = 2147483647
+INDEX_SPLIT = 4096  # a particle index returned through f32 as index // 4096 and index % 4096, each exact
+
+
+@ti.func
+def split_index(i):
+    """A particle index (up to NONE) as two f32 that hold it exactly: one f32 rounds an index above 2^24."""
+    return ti.Vector([ti.cast(i // INDEX_SPLIT, ti.f32), ti.cast(i % INDEX_SPLIT, ti.f32)])
+
+
+def join_index(hi, lo) -> int:
+    """The index split_index returned in two parts."""
+    return int(hi) * INDEX_SPLIT + int(lo)
+
+
 REMOVAL_REASONS = ("wall", "domain", "density", "speed", "far")  # why a light particle was deleted
 WHY_WALL, WHY_DOMAIN, WHY_DENSITY, WHY_SPEED, WHY_FAR = range(len(REMOVAL_REASONS))
 WALL_FRACTION_ESCAPED = 0.75  # sum of V W over wall neighbours: ~0.5 at a wall surface, ~1 inside
@@ -1477,7 +1491,8 @@ class Solver:
                     s.kind[i] = ti.cast(REMOVED, ti.u8)
                 else:
                     ti.atomic_max(vmax2, s.v[i].dot(s.v[i]))
-        return ti.Vector([vmax2, amax2, numax, ti.cast(bad, ti.f32)])
+        hi_lo = split_index(bad)
+        return ti.Vector([vmax2, amax2, numax, hi_lo[0], hi_lo[1]])
 
     @ti.func
     def _inject(self):
@@ -1696,7 +1711,7 @@ class Solver:
 
     # ------------------------------------------------------------------ schedule
     @ti.kernel
-    def _step(self, dt: float, u_shift: float) -> ti.types.vector(5, ti.f32):
+    def _step(self, dt: float, u_shift: float) -> ti.types.vector(6, ti.f32):
         """One whole step in one launch; each loop in the functions below is a pass of its own
         (the walks parallel, the light passes serial or parallel by runtime.light_passes)."""
         self.prm[None].dt = dt
@@ -1716,10 +1731,10 @@ class Solver:
             if self.state.n[None] > self.capacity:  # never overwrite: report and stop
                 over = self.state.n[None] - self.capacity
                 self.state.n[None] = self.capacity
-        return ti.Vector([out[0], out[1], out[2], out[3], ti.cast(over, ti.f32)])
+        return ti.Vector([out[0], out[1], out[2], out[3], out[4], ti.cast(over, ti.f32)])
 
     @ti.kernel
-    def _step_verlet(self, dt: float, dt_prev: float, euler: float) -> ti.types.vector(4, ti.f32):
+    def _step_verlet(self, dt: float, dt_prev: float, euler: float) -> ti.types.vector(5, ti.f32):
         """One step of numerics.integrator verlet in one launch: advance from the last walk's rates, bin,
         the pressure and the wall condition, then the one walk for the next step's rates."""
         self.prm[None].dt = dt
@@ -1732,7 +1747,7 @@ class Solver:
         return self._kick(0)
 
     @ti.kernel
-    def _start(self) -> ti.types.vector(4, ti.f32):
+    def _start(self) -> ti.types.vector(5, ti.f32):
         """Bin the initial state and compute its accelerations (the first kick needs them), and with
         numerics.integrator verlet its density rates too (the first step advances from both)."""
         s = self.state
@@ -1760,7 +1775,7 @@ class Solver:
         st = st.to_numpy()
         self.last_stats = {"vmax": math.sqrt(max(float(st[0]), 0.0)), "amax": math.sqrt(max(float(st[1]), 0.0)),
                            "numax": float(st[2])}
-        return int(st[3])
+        return join_index(st[3], st[4])
 
     def next_dt(self) -> tuple[float, str]:
         P = self.params
@@ -1788,7 +1803,7 @@ class Solver:
             over = 0  # no inflow with verlet
         else:
             st = self._step(dt, self.last_stats["vmax"])
-            over = int(st[4])
+            over = int(st[5])
         bad = self._read_stats(st)
         self.t += dt
         self.steps += 1

@@ -523,3 +523,27 @@ def test_inflow_and_outflow_particles_carry_no_sub_grid_viscosity(ti64, walk):
     open_ = np.isin(kind, (2, 3)) & np.isin(ids, was_open)
     assert open_.sum() > 10
     np.testing.assert_array_equal(mu_t[open_], 0.0)
+
+
+def test_the_guard_returns_a_particle_index_past_2_to_the_24_exactly(ti32):
+    """The step kernels return their maxima and the bad particle's index through an f32 vector; the index goes
+    as two parts, so 16,777,217 (which one f32 rounds to 16,777,216) and the no-particle sentinel come back
+    exact."""
+    import taichi as ti
+
+    from sph_taichi.solver import NONE, join_index, split_index
+
+    wanted = [0, 1, 4095, 4096, 2**24 - 1, 2**24 + 1, 2**24 + 3, 30_000_001, NONE]
+    got = ti.Vector.field(2, ti.f32, shape=len(wanted))
+    src = ti.field(ti.i32, shape=len(wanted))
+    src.from_numpy(np.array(wanted, dtype=np.int32))
+
+    @ti.kernel
+    def split():
+        for k in src:
+            got[k] = split_index(src[k])
+
+    split()
+    parts = got.to_numpy()
+    assert [join_index(hi, lo) for hi, lo in parts] == wanted
+    assert int(np.float32(2**24 + 1)) != 2**24 + 1  # what a single f32 gave
