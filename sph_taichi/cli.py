@@ -348,7 +348,7 @@ def _run_and_report(args, label: str, scene, out: Path, folder, started: str, ma
                      f"({summary['particle_steps_per_s'] / 1e6:.2f} M particle-steps/s, "
                      f"{summary['wall_s_per_simulated_s']:.1f} s per simulated s); results in {out}"
                      + (" (diagnostics.png: the run at a glance)" if (out / "diagnostics.png").is_file() else ""))
-    for ev in summary.get("stages", []):  # the particles a switch to the periodic stage left out
+    for ev in [e for e in summary.get("stages", []) if e["stage"] == "periodic"]:  # what the switch left out
         _say(args.quiet, f"  stage {ev['stage']} from t = {ev['t']:.4g} s: {ev['fluid_particles']:,} of "
                          f"{ev['fluid_before']:,} fluid particles kept (those in the period), "
                          f"{ev['dropped_region_particles']:,} particles outside it dropped")
