@@ -193,6 +193,8 @@ BAD_GEOMETRY = [  # scenes that would run, but not as written (--check finds the
     ("stepped_channel_d080.yaml", "air.boxes.0.min=[0.0,-0.5]", "air.boxes.0",
      "the block [0, -0.5, 0.175, -0.45] is not inside the domain"),
     ("poiseuille.yaml", "solids.0.open=[x-, x+, x+]", "solids.0.open", "a side is listed twice"),
+    ("dam_break_obstacle.yaml", "probes=[{name: p, points: [[0.1, 0.1], [0.3, 0.01]]}]", "probes.0.points.1",
+     "inside solids.1, where no fluid comes (got [0.3, 0.01])"),  # in the obstacle
 ]
 
 

@@ -442,6 +442,11 @@ def _geometry_problems(scene: Scene) -> list[str]:
             out.append(f"boundaries.inflow.min: the region reaches into a solid at x = {xs[int(np.argmax(above))]:.4g} "
                        f"m just above its floor y = {y0:g} m; its floor must lie on the solid's surface "
                        f"(got {inflow.min!r})")
+    for i, p in enumerate(scene.probes):  # a point inside a solid has no fluid to sample, ever
+        for j, v in enumerate(p.points or []):
+            hits = [k for k, sol in enumerate(solids) if float(sol.sdf(np.asarray([v], float))[0]) < 0]
+            if hits:
+                out.append(f"probes.{i}.points.{j}: inside solids.{hits[0]}, where no fluid comes (got {list(v)!r})")
     for i, sp in enumerate(scene.solids):
         if sp.type == "tank" and len(set(sp.open)) < len(sp.open):
             out.append(f"solids.{i}.open: a side is listed twice (got {sp.open!r})")
