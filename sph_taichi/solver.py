@@ -1481,16 +1481,22 @@ class Solver:
                 if s.x[i][0] >= P.in_x1:
                     s.kind[i] = ti.cast(FLUID, ti.u8)
                     ti.atomic_add(self.inflow_count[self.phase_of(i)], 1)
-                ti.atomic_max(vmax2, s.v[i].dot(s.v[i]))
+                v2 = s.v[i].dot(s.v[i])
+                if not (ti.abs(v2) < BIG and ti.abs(s.x[i].dot(s.x[i])) < BIG):  # NaN: named, not carried on
+                    ti.atomic_min(bad, i)
+                ti.atomic_max(vmax2, v2)
             elif ti.static(self.has_outflow) and s.kind[i] == OUTFLOW:
                 xi = s.x[i]
+                v2 = s.v[i].dot(s.v[i])
+                if not (ti.abs(v2) < BIG and ti.abs(xi.dot(xi)) < BIG):  # a NaN would neither leave nor limit dt
+                    ti.atomic_min(bad, i)
                 gone = xi[0] >= P.out_x1
                 for d in ti.static(range(self.dim)):
                     gone = gone or xi[d] < P.lo[d] or xi[d] > P.hi[d]
                 if gone:
                     s.kind[i] = ti.cast(REMOVED, ti.u8)
                 else:
-                    ti.atomic_max(vmax2, s.v[i].dot(s.v[i]))
+                    ti.atomic_max(vmax2, v2)
         hi_lo = split_index(bad)
         return ti.Vector([vmax2, amax2, numax, hi_lo[0], hi_lo[1]])
 

@@ -62,6 +62,25 @@ def test_injection_and_deletion_keep_ids_unique_arrays_compact_and_mass_booked(t
     assert len(ids_alive) == len(np.unique(ids_alive))
 
 
+@pytest.mark.parametrize("region", [INFLOW, OUTFLOW])
+def test_a_region_particle_gone_non_finite_stops_the_run_naming_it(ti32, region):
+    """An inflow or outflow particle whose velocity is NaN: the guard names it (before, an outflow one was kept
+    for ever, neither leaving nor limiting the step, and the step itself became NaN)."""
+    from sph_taichi.solver import Unstable
+
+    scene = load_scene(CONFIGS / "channel_inflow_outflow.yaml", ["numerics.dx=0.01", "numerics.t_end=1"])
+    sim = Simulation(scene)
+    solver, st = sim.solver, sim.solver.state
+    n = st.n_active
+    kind, v, ids = st.kind.to_numpy(), st.v.to_numpy(), st.id.to_numpy()
+    k = int(np.flatnonzero(kind[:n] == region)[0])
+    v[k] = [math.nan, 0.0]
+    st.v.from_numpy(v)
+    with pytest.raises(Unstable) as err:
+        solver.step(solver.next_dt()[0])
+    assert err.value.info["id"] == int(ids[k]) and "non-finite value" in err.value.info["reason"], err.value.info
+
+
 def test_inflow_injects_water_below_the_depth_and_air_above_it_at_the_profile_speed(ti32):
     """The flat channel's inflow region on a floor raised by 2 cm (so that a height above the region's floor is
     not one above y = 0), 0.08 m high, with water 0.05 m deep under air (boundaries.inflow.air_phase) and the
