@@ -122,7 +122,9 @@ class Outflow(Strict):
     """Downstream region: particles keep the velocity they entered with and are deleted at its end."""
 
     min: Vector = Field(description="[m] Lower corner of the outflow region.")
-    size: Vector = Field(description="[m] Edge lengths; particles that leave through its +x face are deleted.")
+    size: Vector = Field(description="[m] Edge lengths; particles that leave through its +x face are deleted. "
+                         "Only the x-range acts: every fluid particle past min.x becomes an outflow particle, "
+                         "whatever its height (the height sizes the domain the region adds).")
     velocity: Literal["keep", "extrapolate"] = Field(
         "keep", description="keep: a particle moves on with the velocity it entered with (the paper's rule; "
         "right for supercritical outflow); extrapolate: within 2h of the outlet plane it takes the velocity "
