@@ -272,6 +272,10 @@ class Simulation:
                 next_stage = self.stages[self.stage_index + 1][0] if self.stage_index + 1 < len(self.stages) \
                     else math.inf
                 if self.t >= next_stage * (1 - 1e-12):
+                    if bar is not None:  # the new solver compiles its kernels where they are not in the cache
+                        bar.write(f"stage {self.stages[self.stage_index + 1][1]} from t = {self.t:.4g} s: a solver "
+                                  f"of its own (its kernels compile the first time, then load from the cache)",
+                                  file=sys.stderr)
                     self.switch_stage()
                     continue
                 dt, limit = self.solver.next_dt()
@@ -411,6 +415,14 @@ class _LineProgress:
         self._postfix, self._postfix_n = "", start
         self._said_n, self._estimated, self._broken = None, False, False
         self._stream = stream or sys.stderr
+
+    def write(self, text: str, file=None) -> None:
+        """A line of its own between the progress lines (tqdm's write, for the same calls)."""
+        if not self._broken:
+            try:
+                print(text, file=file or self._stream, flush=True)
+            except (OSError, ValueError):
+                self._broken = True
 
     def set_postfix_str(self, text: str, refresh: bool = False) -> None:
         self._postfix, self._postfix_n = text, self.n  # what it says holds at this time only

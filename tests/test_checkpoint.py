@@ -153,7 +153,7 @@ def test_a_second_ctrl_c_stops_at_once_without_the_picture(tmp_path):
     assert proc.returncode == 1 and "Traceback" not in err, err
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "interrupted" and summary["exit_code"] == 1, summary
-    assert summary["stopped_at_once"] is True and 0 < summary["t"] < 50, summary
+    assert summary["stopped_at_once"] is True and 0 <= summary["t"] < 50, summary  # 0 if the first step compiled
     assert [t for t, _ in read_pvd(out / "series.pvd")] == [0.0]  # the first output only: none at the stop
     assert not (out / "diagnostics.png").exists()
 

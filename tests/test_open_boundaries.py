@@ -256,14 +256,16 @@ def test_steps_walls_repeat_across_the_shifted_seam():
     assert len(a) > 0 and key(a) == key(b + np.array([-L, dz]))
 
 
-def test_stages_switch_from_open_to_periodic(ti32):
+def test_stages_switch_from_open_to_periodic(ti32, capsys):
     scene = load_scene(CONFIGS / "stepped_channel_d080.yaml", [
         "numerics.dx=0.0125", "numerics.t_end=0.08", "boundaries.stages.1.t=0.04", "probes.0.every=5",
         "probes.0.average=[0.0, 0.08]", "air.band_h=2"])
     sim = Simulation(scene)
-    summary = sim.run(progress=False)
+    summary = sim.run(progress=True)  # stderr is not a terminal here: progress lines, and one at the switch
     assert summary["status"] == "ok", summary["message"]
     assert [e["stage"] for e in summary["stages"]] == ["periodic"]
+    assert "\nstage periodic from t = 0.04 s: a solver of its own (its kernels compile the first time" in \
+        capsys.readouterr().err
     a = raw(sim)
     assert not np.any(np.isin(a["kind"], [INFLOW, OUTFLOW]))
     lo, hi = scene.domain.min[0], scene.domain.max[0]
