@@ -305,6 +305,8 @@ def _run_and_report(args, label: str, scene, out: Path, folder, started: str, ma
         summary.update(_ended_by(exc))
         if sim is not None:  # how far it got
             summary.update(t=sim.t, steps=sim.steps)
+        if isinstance(exc, KeyboardInterrupt):  # a Ctrl-C or SIGTERM that no graceful stop took: at once
+            summary["stopped_at_once"] = True
         folder.write_summary(summary)
         if isinstance(exc, Exception):  # not after a second Ctrl-C or SIGTERM, which asked to stop at once
             remove_previews(out)

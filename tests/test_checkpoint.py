@@ -135,7 +135,8 @@ def test_ctrl_c_stops_after_a_step_with_a_checkpoint_and_the_run_resumes(tmp_pat
 
 def test_a_second_ctrl_c_stops_at_once_without_the_picture(tmp_path):
     """Two SIGINTs in quick succession: the second stops the run where it is (exit 1, status interrupted, said in
-    summary.json's stopped_at_once), with no frame at the stop and no diagnostics picture drawn after it."""
+    summary.json's stopped_at_once) with no diagnostics picture drawn after it, whether it lands in a step or
+    after the first one's stop has written its frame (on a busy machine the two can arrive that far apart)."""
     out = tmp_path / "twice"
     proc = subprocess.Popen([sys.executable, "-m", "sph_taichi", str(CONFIGS / "dam_break.yaml"), "--out", str(out),
                              *DAM, "--set", "numerics.t_end=100", "--set", "output.interval=50"], cwd=ROOT,
@@ -154,7 +155,6 @@ def test_a_second_ctrl_c_stops_at_once_without_the_picture(tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "interrupted" and summary["exit_code"] == 1, summary
     assert summary["stopped_at_once"] is True and 0 <= summary["t"] < 50, summary  # 0 if the first step compiled
-    assert [t for t, _ in read_pvd(out / "series.pvd")] == [0.0]  # the first output only: none at the stop
     assert not (out / "diagnostics.png").exists()
 
 

@@ -264,8 +264,9 @@ def test_stages_switch_from_open_to_periodic(ti32, capsys):
     summary = sim.run(progress=True)  # stderr is not a terminal here: progress lines, and one at the switch
     assert summary["status"] == "ok", summary["message"]
     assert [e["stage"] for e in summary["stages"]] == ["periodic"]
-    assert "\nstage periodic from t = 0.04 s: a solver of its own (its kernels compile the first time" in \
-        capsys.readouterr().err
+    lines = capsys.readouterr().err.splitlines()  # a line of its own, the first or between the progress lines
+    assert any(line.startswith("stage periodic from t = 0.04 s: a solver of its own (its kernels compile the first "
+                               "time") for line in lines), lines
     a = raw(sim)
     assert not np.any(np.isin(a["kind"], [INFLOW, OUTFLOW]))
     lo, hi = scene.domain.min[0], scene.domain.max[0]
