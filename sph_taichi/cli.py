@@ -141,7 +141,7 @@ def cmd_run(argv: list[str]) -> int:
     except ConfigError as exc:
         raise ConfigError([f"{args.config}: {p}" for p in exc.problems]) from None
     for note in lattice_shortfalls(scene, params) + _late_stills(scene) + _late_probe_windows(scene) \
-            + _late_stages(scene):
+            + _late_stages(scene) + _probe_counts_unused(scene):
         print(f"{args.config}: warning: {note}", file=sys.stderr)
     try:
         particles = build_particles(scene, params)
@@ -269,6 +269,17 @@ def _late_probe_windows(scene) -> list[str]:
     return [f"probes.{i}.average: the window {p.average[0]:g} to {p.average[1]:g} s opens after numerics.t_end = "
             f"{t_end:g} s; its means will have no sample (NaN)"
             for i, p in enumerate(scene.probes) if p.average is not None and p.average[0] >= t_end * (1 - 1e-9)]
+
+
+def _probe_counts_unused(scene) -> list[str]:
+    """Probes given as points with counts other than the default: n counts a line's or a grid's points, and a
+    list of points has its own (a warning: the resolved config.yaml of every run names the default n)."""
+    from .config.schema import Probe
+
+    default = Probe.model_fields["n"].default
+    return [f"probes.{i}.n: {p.n!r} is not used beside points (it counts the points of a line or a grid); the "
+            f"probe samples its {len(p.points)} points" for i, p in enumerate(scene.probes)
+            if p.points is not None and list(p.n) != list(default)]
 
 
 def _late_stages(scene) -> list[str]:

@@ -154,6 +154,10 @@ BAD = [
      "wholly outside the domain [0, 0] to [0.584, 0.584] (got [[5.0, 5.0], [6.0, 6.0]])"),
     (["--set", "numerics.dx=1e-6"], "numerics.dx",
      "1e-06 m fills the fluid blocks with about 42,632,000,000 particles"),
+    (["--set", "probes=[{name: p, line: [[0.1, 0.1], [0.2, 0.2]], n: [5, 7]}]"], "probes.0.n",
+     "a line takes one count, its number of points (got [5, 7])"),
+    (["--set", "probes=[{name: p, grid: [[0.1, 0.1], [0.2, 0.2]], n: [5, 7, 3]}]"], "probes.0.n",
+     "a grid takes one count for every axis or one per axis, 2 here (got [5, 7, 3])"),
     (["--set", "probes=[{name: p, points: [[0.1, 0.1], [-1, 0]]}]"], "probes.0.points.1",
      "outside the domain [0, 0] to [0.584, 0.584] (got [-1.0, 0.0])"),
     (["--set", "numerics.dx=.inf"], "numerics.dx", "Input should be a finite number (got inf)"),
@@ -716,6 +720,16 @@ def test_check_warns_of_stages_after_t_end_and_of_blocks_that_place_nothing():
     assert code == 0, stderr
     for i, placed in ((0, True), (1, False), (2, False)):  # under the first block; outside its where
         assert (f"warning: fluids.{i}: no particle" in stderr) != placed, stderr
+
+
+def test_check_warns_of_probe_counts_beside_points():
+    code, _, stderr = run_cli(CONFIGS / "dam_break.yaml", "--check", "--set",
+                              "probes=[{name: p, points: [[0.1, 0.1], [0.2, 0.1]], n: [5]}]")
+    assert code == 0 and ("warning: probes.0.n: [5] is not used beside points (it counts the points of a line or a "
+                          "grid); the probe samples its 2 points") in stderr, stderr
+    for probe in ("{name: p, points: [[0.1, 0.1], [0.2, 0.1]]}", "{name: p, line: [[0.1, 0.1], [0.2, 0.1]], n: [5]}"):
+        code, _, stderr = run_cli(CONFIGS / "dam_break.yaml", "--check", "--set", f"probes=[{probe}]")
+        assert code == 0 and "warning" not in stderr, stderr
 
 
 def test_check_warns_of_probe_windows_after_t_end():

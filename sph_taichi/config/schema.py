@@ -154,7 +154,9 @@ class Probe(Strict):
                                          description="[m] Segment from the first to the second point.")
     grid: Optional[list[Vector]] = Field(None, min_length=2, max_length=2,
                                          description="[m] Lower and upper corner of a box of points.")
-    n: list[int] = Field([21], min_length=1, description="Points along the line, or per axis of the grid.")
+    n: list[int] = Field([21], min_length=1, description="Points along the line (one count), or of the grid (one "
+                         "for every axis or one per axis); not used beside points (a count other than the default is "
+                         "warned of).")
     every: int = Field(10, ge=1, description="Sample every this many steps.")
     average: Optional[list[float]] = Field(
         None, min_length=2, max_length=2, description="[s] Time window of the running averages (null: the "

@@ -274,6 +274,11 @@ def _region_problems(scene: Scene, names: list[str]) -> list[str]:
             out.append(f"probes.{i}.name: duplicate probe name (got {p.name!r})")
         if any(k < 1 for k in p.n):
             out.append(f"probes.{i}.n: counts must be at least 1 (got {p.n!r})")
+        elif p.line is not None and len(p.n) != 1:
+            out.append(f"probes.{i}.n: a line takes one count, its number of points (got {p.n!r})")
+        elif p.grid is not None and len(p.n) not in (1, scene.dim):
+            out.append(f"probes.{i}.n: a grid takes one count for every axis or one per axis, {scene.dim} here "
+                       f"(got {p.n!r})")
         if p.average is not None and p.average[1] <= p.average[0]:
             out.append(f"probes.{i}.average: the window must end after it starts (got {p.average!r})")
         out += _probe_outside(scene, i, p)
