@@ -223,8 +223,9 @@ class Air(Strict):
         "which stays as it is (in disordered water such voids are common, and air put there adds to the aeration "
         "in proportion to them, more as dx falls). Open space is found locally: a wider enclosed void holds "
         "nodes with no water or wall within 2h and is refilled as open space; and across a periodic seam the "
-        "connection is not followed (a void opening to the air only through the seam stays closed). In the 8 cm stepped channel without it 74 to 83 % of the cavities' air was put "
-        "there by the refill, and the friction factor at t = 8.5 to 10 s was 0.92 / 0.89 / 0.71 / 0.50 of "
+        "connection is not followed (a void opening to the air only through the seam stays closed). In the 8 cm "
+        "stepped channel without it 74 to 83 % of the cavities' air was put there by the refill, and the friction "
+        "factor at t = 8.5 to 10 s was 0.92 / 0.89 / 0.71 / 0.50 of "
         "Ohtsu's at dx = 6.25 / 5 / 4.17 / 3.57 mm, the finer flows still speeding up; with it 0.78 / 0.72 / 0.89 / "
         "0.87, every flow at a terminal state, with less air (Ce 0.17 to 0.19 against Ohtsu's 0.28; docs/"
         "validation.md, section stepped_channel_refill_open). Compiled out when false.")
