@@ -77,6 +77,40 @@ def test_air_band_fills_the_lattice_around_the_water_without_gaps_or_overlaps():
     assert np.all((xa >= 0) & (xa <= 0.584))
 
 
+@pytest.mark.parametrize("shift", [0.0, -2.5e-5, -1.0e-5])
+def test_air_band_reaches_across_a_periodic_seam(shift):
+    """Water against the max face of a periodic axis (the two-phase Couette channel, x of period 10 dx): its band
+    goes on at the min face, and the water's distance counts across the seam, with the re-entry's shift too (one
+    of a whole dx, and one of 0.4 dx, which puts the wrapped air off the lattice: then no two air particles closer
+    than dx/2)."""
+    sets = ["fluids=[{phase: water, min: [1.5e-4, 0.0], size: [1.0e-4, 2.5e-4]}]", "air={phase: air, band_m: 5.0e-5}",
+            f"domain.periodic=[{{axis: x, shift: [0.0, {shift}]}}]"]
+    scene = load_scene(CONFIGS / "couette_two_phase.yaml", sets)
+    params = derive(scene)
+    ps = build_particles(scene, params)
+    dx, L, band = params.dx, 2.5e-4, 5.0e-5
+    xw = ps.x[(ps.kind == FLUID) & (ps.phase == 0)]
+    xa = ps.x[(ps.kind == FLUID) & (ps.phase == 1)]
+    images = np.concatenate([xw + k * np.array([L, -shift]) for k in (-1, 0, 1)])
+    def dist(p, q):
+        return np.sqrt(((p[:, None] - q[None]) ** 2).sum(-1)).min(axis=1)
+
+    assert dist(xa, images).min() > 0.5 * dx and np.all((xa[:, 1] >= 0.5 * dx * (1 - 1e-6)) & (xa[:, 0] < L))
+    assert np.all(dist(xa, images) <= band + 0.5 * dx * (1 + 1e-6))
+    d_aa = np.sqrt(((xa[:, None] - xa[None]) ** 2).sum(-1)) + np.eye(len(xa))
+    assert d_aa.min() > 0.5 * dx
+    nodes = np.stack([m.ravel() for m in np.meshgrid((np.arange(10) + 0.5) * dx, (np.arange(40) + 0.5) * dx,
+                                                     indexing="ij")], axis=1)
+    d = dist(nodes, images)
+    want = nodes[(d > 0.5 * dx) & (d <= band + 0.5 * dx * (1 + 1e-6))]
+    assert np.any(want[:, 0] < 2 * dx)  # the band across the seam, on the min side
+    if shift / dx == round(shift / dx):  # on the lattice: every band node, nothing else
+        key = lambda p: {tuple(k) for k in np.round(p / dx - 0.5).astype(int)}  # noqa: E731
+        assert key(xa) == key(want)
+    else:  # every band node has air within 0.6 dx, its own or a wrapped one (0.4 dx off the lattice)
+        assert dist(want, xa).max() <= 0.6 * dx * (1 + 1e-6)
+
+
 def test_air_is_seeded_in_the_inflow_and_outflow_regions_of_the_first_stage():
     """A stepped channel's column of water lies upstream of the main region (between the inflow and the
     first riser) and its last cavity inside the outflow region: the band around the column and the

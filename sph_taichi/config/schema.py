@@ -193,7 +193,8 @@ class Air(Strict):
 
     phase: str = Field(description="Name of the air phase in the phase table.")
     band_h: Optional[float] = Field(None, ge=0, description="Thickness of the air band around every "
-                                    "non-air fluid block, in units of h.")
+                                    "non-air fluid block, in units of h (on a periodic axis of the first stage "
+                                    "it reaches across the seam).")
     band_m: Optional[float] = Field(None, ge=0, description="[m] The same thickness in metres (give one "
                                     "of band_h, band_m).")
     boxes: list[AirBox] = Field(default_factory=list, description="Further regions seeded with air, e.g. "

@@ -206,18 +206,54 @@ def _block_points(block, dim: int, dx: float) -> np.ndarray:
     return pts
 
 
+def periodic_images(x: np.ndarray, params: Params) -> np.ndarray:
+    """``x`` and its images one period away along each periodic axis of ``params`` (and across both where two
+    are): the point that the periodic re-entry (x - L e_a + s on leaving the max face) maps onto x."""
+    out = [np.asarray(x, float)]
+    for a, shift in params.periodic.items():
+        step = np.asarray(shift, float).copy()
+        step[a] -= params.domain_hi[a] - params.domain_lo[a]  # re-entry moves by step = s - L e_a
+        out = [y + k * step for y in out for k in (0.0, 1.0, -1.0)]
+    return np.concatenate(out) if len(out) > 1 else out[0]
+
+
+def periodic_wrap(pts: np.ndarray, params: Params) -> np.ndarray:
+    """Which of ``pts`` lie beyond a periodic face (and would re-enter at the other side)."""
+    out = np.zeros(len(pts), bool)
+    for a in params.periodic:
+        out |= (pts[:, a] < params.domain_lo[a]) | (pts[:, a] >= params.domain_hi[a])
+    return out
+
+
+def _wrapped_positions(pts: np.ndarray, params: Params) -> np.ndarray:
+    """``pts`` moved into the domain along its periodic axes by the re-entry (the solver's wrap)."""
+    y = np.array(pts, float)
+    for a, shift in params.periodic.items():
+        s = np.asarray(shift, float)
+        L = params.domain_hi[a] - params.domain_lo[a]
+        hi, lo = y[:, a] >= params.domain_hi[a], y[:, a] < params.domain_lo[a]
+        y[hi] += s
+        y[hi, a] -= L
+        y[lo] -= s
+        y[lo, a] += L
+    return y
+
+
 def _air_points(scene: Scene, params: Params, solids, fluid_x: np.ndarray, fluid_phase: np.ndarray,
                 lattice: Lattice, air_k: int) -> np.ndarray:
     """Air on the water's lattice: a band of the given thickness around every non-air block,
     and the named boxes; never in solids, other fluid, the inflow region (whose rows the inflow sets) or
     outside the domain ``params`` were derived for (the first stage's: with its inflow and outflow regions,
-    where a stepped channel's column and last cavity lie)."""
+    where a stepped channel's column and last cavity lie). On a periodic axis of that stage the band reaches
+    across the seam: its points beyond a periodic face re-enter at the other, and the water's distance is taken
+    across it."""
     air = scene.air
     dim, dx = scene.dim, params.dx
     band = air.band_m if air.band_m is not None else (air.band_h or 0.0) * params.h
     lo_dom, hi_dom = np.asarray(params.domain_lo, float), np.asarray(params.domain_hi, float)
     liquid = fluid_x[fluid_phase != air_k]
-    tree = cKDTree(liquid) if len(liquid) else None
+    # distances to the water across a periodic seam too: the water's images one period away
+    tree = cKDTree(periodic_images(liquid, params)) if len(liquid) else None
     candidates = []
     if band > 0 and tree is not None:
         for block in scene.fluids:
@@ -249,6 +285,8 @@ def _air_points(scene: Scene, params: Params, solids, fluid_x: np.ndarray, fluid
     if not candidates:
         return np.zeros((0, dim))
     pts = np.concatenate(candidates)
+    wrapped = periodic_wrap(pts, params)  # a band reaching across a periodic seam goes on at the other side
+    pts = _wrapped_positions(pts, params)
     keep = np.all((pts >= lo_dom) & (pts <= hi_dom), axis=1)
     if params.inflow is not None:
         # the inflow region's rows are the boundary condition's alone: with no air_phase the nodes above the
@@ -257,11 +295,21 @@ def _air_points(scene: Scene, params: Params, solids, fluid_x: np.ndarray, fluid
         keep &= ~np.all((pts >= in_lo) & (pts <= in_hi), axis=1)
     if solids:
         keep &= min_solid_distance(solids, pts) >= 0.5 * dx * (1.0 - 1e-6)
-    pts = pts[keep]
-    pts = pts[lattice.free(pts)]
+    pts, wrapped = pts[keep], wrapped[keep]
+    free = lattice.free(pts)
+    pts, wrapped = pts[free], wrapped[free]
     # bands of neighbouring blocks and the boxes overlap: keep the first point of each node
     _, first_idx = np.unique(np.floor((pts - lattice.origin) / dx).astype(np.int64), axis=0, return_index=True)
-    pts = pts[np.sort(first_idx)]
+    first_idx = np.sort(first_idx)
+    pts, wrapped = pts[first_idx], wrapped[first_idx]
+    if wrapped.any():
+        # a shift that is no whole number of dx puts the wrapped points off the lattice: one closer than dx/2 to
+        # another air point goes
+        near = cKDTree(pts).query_pairs(0.5 * dx * (1.0 - 1e-6), output_type="ndarray")
+        drop = np.zeros(len(pts), bool)
+        for i, j in near:
+            drop[j if wrapped[j] else i] = True
+        pts = pts[~drop]
     lattice.add(pts)
     return pts
 
