@@ -81,6 +81,39 @@ def test_a_region_particle_gone_non_finite_stops_the_run_naming_it(ti32, region)
     assert err.value.info["id"] == int(ids[k]) and "non-finite value" in err.value.info["reason"], err.value.info
 
 
+def test_an_outflow_particle_carried_back_upstream_is_fluid_again(ti32):
+    """A backflow at the outlet plane: an outflow particle that moves back upstream of it becomes fluid of the
+    main region (before, it went on as an outflow particle at its fixed velocity through the main region, a
+    ghost that nothing integrated), and the outflow count goes down by one, so the main region's water is still
+    its start plus what crossed in less what crossed out."""
+    scene = load_scene(CONFIGS / "channel_inflow_outflow.yaml", ["numerics.dx=0.01", "numerics.t_end=1",
+                                                                 "boundaries.outflow.velocity=keep"])
+    sim = Simulation(scene)
+    solver, st = sim.solver, sim.solver.state
+    n = st.n_active
+    kind, x, v, ids = st.kind.to_numpy(), st.x.to_numpy(), st.v.to_numpy(), st.id.to_numpy()
+    x0 = scene.boundaries.outflow.min[0]
+    out = np.flatnonzero(kind[:n] == OUTFLOW)
+    k = int(out[np.argmin(x[out, 0])])  # the first column past the plane, 0.5 dx downstream of it
+    v[k] = [-0.5, 0.0]
+    st.v.from_numpy(v)
+    n_fluid0 = int(np.sum(kind[:n] == FLUID))
+    crossed_at = None
+    for step in range(200):
+        solver.step(solver.next_dt()[0])
+        a = raw(sim)
+        j = int(np.flatnonzero(a["id"] == ids[k])[0])
+        if crossed_at is None and a["x"][j, 0] < x0:
+            crossed_at = step
+        if crossed_at is not None:
+            assert a["kind"][j] == FLUID, (step, a["x"][j])
+            if step > crossed_at + 5:
+                break
+        c = sim.counters()
+        assert np.sum(a["kind"] == FLUID) == n_fluid0 + c["inflow"][0] - c["outflow"][0], step
+    assert crossed_at is not None
+
+
 def test_inflow_injects_water_below_the_depth_and_air_above_it_at_the_profile_speed(ti32):
     """The flat channel's inflow region on a floor raised by 2 cm (so that a height above the region's floor is
     not one above y = 0), 0.08 m high, with water 0.05 m deep under air (boundaries.inflow.air_phase) and the
