@@ -77,13 +77,13 @@ def run_case(case: dict) -> dict:
 
     form = FORMS[case["form"]]
     ov = overrides_for(case["scene"], form, case["ratio"], case["cfl"], case["dx"])
-    scene = load_scene(ROOT / SCENES[case["scene"]]["config"], ov)
-    if form.get("background"):
-        air = derive(scene).phases[1]
-        scene = load_scene(ROOT / SCENES[case["scene"]]["config"], ov + [f"numerics.background_pressure={air.B}"])
     rec = dict(case)
     t0 = time.perf_counter()
-    try:
+    try:  # a scene the validation refuses is an outcome too, not the end of the map
+        scene = load_scene(ROOT / SCENES[case["scene"]]["config"], ov)
+        if form.get("background"):
+            air = derive(scene).phases[1]
+            scene = load_scene(ROOT / SCENES[case["scene"]]["config"], ov + [f"numerics.background_pressure={air.B}"])
         sim = Simulation(scene)
     except Exception as exc:  # a set-up failure is an outcome too
         rec.update(status="error", reason=f"{type(exc).__name__}: {exc}", wall_s=time.perf_counter() - t0)

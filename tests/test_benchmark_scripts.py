@@ -806,6 +806,21 @@ def test_stress_two_phase_reports_into_out_and_refuses_an_empty_report(tmp_path)
     assert "Traceback" not in proc.stderr and not empty.exists()
 
 
+def test_stress_two_phase_loads_every_ratio_and_records_a_refused_scene():
+    """Every scene of the map loads at every density ratio, 1 (both phases water) included, and a case whose
+    scene the validation refuses comes back as an 'error' row naming the key, not as an exception that ends the
+    map (the worker pool would re-raise it)."""
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import stress_two_phase as s2p
+    from sph_taichi.config import load_scene
+
+    for name, spec in s2p.SCENES.items():
+        for ratio in s2p.RATIOS:
+            load_scene(ROOT / spec["config"], s2p.overrides_for(name, s2p.FORMS["paper"], ratio, 0.2, spec["dx"][0]))
+    rec = s2p.run_case({"scene": "two_layer", "form": "paper", "ratio": 1000, "cfl": 0.2, "dx": -0.02})
+    assert rec["status"] == "error" and "numerics.dx" in rec["reason"], rec
+
+
 def test_stepped_channel_terminal_reports_every_window_and_reuses_its_runs(tmp_path):
     """stepped_channel_terminal.py for a few hundredths of a second: a probe per window in the run's config,
     a table row per window, the same table again from --reuse without running, and bad windows exit 2."""

@@ -202,6 +202,20 @@ BAD_GEOMETRY = [  # scenes that would run, but not as written (--check finds the
 ]
 
 
+GOOD_GEOMETRY = [  # outlines with vertices that make no corner, and phases of one density: --check accepts them
+    ("dam_break_obstacle.yaml", "solids.1={type: polygon, vertices: [[0.4,0.0],[0.55,0.0],[0.55,0.08],[0.4,0.0]]}"),
+    ("dam_break_obstacle.yaml", "solids.1={type: steps, origin: [0.4, 0.2], step_height: 0.04, step_length: 0.05, "
+                                "count: 2, upstream: 0, downstream: 0}"),  # a riser first and last: folds
+    ("dam_break_obstacle_two_phase.yaml", "phases.1.rho0=1000.0"),  # the stress map's ratio 1
+]
+
+
+@pytest.mark.parametrize("config,setting", GOOD_GEOMETRY, ids=[g[1] for g in GOOD_GEOMETRY])
+def test_geometry_with_degenerate_corners_or_equal_densities_is_accepted(config, setting):
+    code, stdout, stderr = run_cli(CONFIGS / config, "--check", "--set", setting)
+    assert code == 0, (stdout, stderr)
+
+
 @pytest.mark.parametrize("config,setting,key,text", BAD_GEOMETRY, ids=[b[1] for b in BAD_GEOMETRY])
 def test_geometry_that_contradicts_itself_exits_2_naming_the_key(config, setting, key, text):
     code, stdout, stderr = run_cli(CONFIGS / config, "--check", "--set", setting)

@@ -144,7 +144,8 @@ def _structure_problems(scene: Scene) -> list[str]:
             out.append(f"air.{'band_m' if air.band_m is not None else 'band_h'}: there is no non-air fluid block to "
                        f"put a band around (every fluid block is of air.phase {air.phase!r})")
         rho0 = {ph.name: ph.rho0 for ph in scene.phases}
-        if air.phase in rho0 and len(rho0) > 1 and rho0[air.phase] >= max(rho0.values()):
+        others = [r for name, r in rho0.items() if name != air.phase]
+        if air.phase in rho0 and others and rho0[air.phase] > max(others):  # equal densities: a 1:1 test
             out.append(f"air.phase: {air.phase!r} is the densest phase (rho0 = {rho0[air.phase]:g} kg/m^3); the air "
                        f"seeded around the water is the light phase (got {air.phase!r})")
         for i, b in enumerate(air.boxes):
@@ -323,8 +324,27 @@ def memory_problem(scene: Scene, params) -> str | None:
             f"{memory / 2**30:,.1f} GiB (a larger dx)")
 
 
+def _outline(v: np.ndarray) -> np.ndarray:
+    """The closed polygon ``v`` without the vertices that make no corner: one repeated (also a first vertex
+    repeated at the end) and one where the outline goes straight on or turns straight back along itself (a steps
+    solid with no upstream or downstream length has both)."""
+    v = np.asarray(v, float)
+    changed = True
+    while changed and len(v) > 3:
+        changed = False
+        for i in range(len(v)):
+            a, b = v[i] - v[i - 1], v[(i + 1) % len(v)] - v[i]
+            scale = float(np.linalg.norm(a) * np.linalg.norm(b))
+            if scale == 0.0 or abs(a[0] * b[1] - a[1] * b[0]) <= 1e-12 * scale:
+                v = np.delete(v, i, axis=0)
+                changed = True
+                break
+    return v
+
+
 def _crossing_edges(v: np.ndarray) -> tuple[int, int] | None:
-    """The first two edges of the closed polygon ``v`` that are not neighbours and meet, or None."""
+    """The first two edges of the closed polygon ``v`` that are not neighbours and meet, or None (``v`` as
+    _outline leaves it: a repeated vertex or a fold back along an edge would count as edges that meet)."""
     n = len(v)
 
     def side(p, q, r) -> float:
@@ -419,9 +439,10 @@ def _geometry_problems(scene: Scene) -> list[str]:
                                f"drop the periodic axis")
         if isinstance(solid, Polygon):
             ext = solid.v.max(axis=0) - solid.v.min(axis=0)
-            crossing = _crossing_edges(solid.v)
+            outline = _outline(solid.v)
+            crossing = _crossing_edges(outline) if s.type == "polygon" else None  # a steps solid's never cross
             if crossing is not None:
-                a, b = crossing
+                a, b = (int(np.flatnonzero(np.all(solid.v == outline[k], axis=1))[0]) for k in crossing)
                 out.append(f"solids.{i}.vertices: the polygon's edges {a} and {b} cross (edge k runs from vertex k "
                            f"to the next): give the corners in order around the outline (got {s.vertices!r})")
             elif solid.area() <= 0:
