@@ -326,6 +326,17 @@ def _run_and_report(args, label: str, scene, out: Path, folder, started: str, ma
     summary["started"] = started
     summary["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S")
     folder.write_summary(summary)
+    try:
+        return _after_run(args, label, scene, out, folder, summary)
+    except KeyboardInterrupt:  # while the picture or the render was drawn (the run's own handler is gone): at once
+        summary["stopped_at_once"] = True
+        _finish(folder, summary, EXIT_ERROR)
+        raise
+
+
+def _after_run(args, label: str, scene, out: Path, folder, summary: dict) -> int:
+    """What follows a run whose summary is written: the picture, what it says on stderr, the render; the exit
+    code, written into summary.json (_finish)."""
     remove_previews(out)
     if not summary.get("stopped_at_once"):  # a second Ctrl-C or SIGTERM asked to stop at once: no picture
         plot_after_run(out)

@@ -134,9 +134,11 @@ def test_ctrl_c_stops_after_a_step_with_a_checkpoint_and_the_run_resumes(tmp_pat
 
 
 def test_a_second_ctrl_c_stops_at_once_without_the_picture(tmp_path):
-    """Two SIGINTs in quick succession: the second stops the run where it is (exit 1, status interrupted, said in
-    summary.json's stopped_at_once) with no diagnostics picture drawn after it, whether it lands in a step or
-    after the first one's stop has written its frame (on a busy machine the two can arrive that far apart)."""
+    """A second SIGINT sent once the first has been taken (its message read): it stops the run where it is (exit 1,
+    status interrupted, said in summary.json's stopped_at_once) with no diagnostics picture drawn after it, whether
+    it lands in a step, after the first one's stop has written its frame or while the picture is drawn (on a busy
+    machine the two can arrive that far apart). Two sent together may reach the run as one (a signal does not
+    queue), so the second waits for the first's message."""
     out = tmp_path / "twice"
     proc = subprocess.Popen([sys.executable, "-m", "sph_taichi", str(CONFIGS / "dam_break.yaml"), "--out", str(out),
                              *DAM, "--set", "numerics.t_end=100", "--set", "output.interval=50"], cwd=ROOT,
@@ -146,16 +148,36 @@ def test_a_second_ctrl_c_stops_at_once_without_the_picture(tmp_path):
     deadline = time.monotonic() + 300
     while not (out / "checkpoint.npz").is_file() and time.monotonic() < deadline:  # the loop has started
         time.sleep(0.05)
-    time.sleep(0.2)
     proc.send_signal(signal.SIGINT)
-    time.sleep(0.001)
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=300)
-    assert proc.returncode == 1 and "Traceback" not in err, err
+    lines = []
+    for line in proc.stderr:  # --quiet: the stop's message is the first line the run writes
+        lines.append(line)
+        if "stopping after this step" in line:
+            proc.send_signal(signal.SIGINT)
+            break
+    err = "".join(lines) + proc.communicate(timeout=300)[1]
+    assert "stopping after this step" in err and proc.returncode == 1 and "Traceback" not in err, err
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "interrupted" and summary["exit_code"] == 1, summary
-    assert summary["stopped_at_once"] is True and 0 <= summary["t"] < 50, summary  # 0 if the first step compiled
+    assert summary["stopped_at_once"] is True and 0 <= summary["t"] < 50, summary  # 0: in the first step
     assert not (out / "diagnostics.png").exists()
+
+
+def test_a_ctrl_c_after_the_run_while_its_picture_is_drawn_is_in_the_summary(tmp_path):
+    """A Ctrl-C that comes after the run's time loop, while the picture is drawn (when the run's own handler is
+    gone): the command stops at once (exit 1, "interrupted", no traceback) and summary.json keeps the run's status
+    with exit_code 1 and stopped_at_once; it said exit_code 0 or nothing before. The picture raises the
+    KeyboardInterrupt here, in the real command line."""
+    out = tmp_path / "late"
+    code = ("import sys; from sph_taichi import cli\n"
+            "def drawn(out): raise KeyboardInterrupt\n"
+            "cli.plot_after_run = drawn\n"
+            "sys.exit(cli.main(sys.argv[1:]))")
+    proc = subprocess.run([sys.executable, "-c", code, str(CONFIGS / "dam_break.yaml"), "--out", str(out), *DAM,
+                           "--set", "numerics.t_end=0.01"], cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 1 and "interrupted" in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "ok" and summary["exit_code"] == 1 and summary["stopped_at_once"] is True, summary
 
 
 def test_sigterm_stops_after_a_step_with_a_checkpoint(tmp_path):
