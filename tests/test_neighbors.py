@@ -546,4 +546,4 @@ def test_the_guard_returns_a_particle_index_past_2_to_the_24_exactly(ti32):
     split()
     parts = got.to_numpy()
     assert [join_index(hi, lo) for hi, lo in parts] == wanted
-    assert int(np.float32(2**24 + 1)) != 2**24 + 1  # what a single f32 gave
+    # a single f32 holds no integer past 2^24 exactly: 2^24 + 1 would read back as 2^24
