@@ -6,6 +6,9 @@ variable driven by the velocity:
     kick/drift  v_h = v^n + dt/2 a^n,  x^{n+1} = x^n + dt v_h
     bin         link cells at x^{n+1}, particles reordered by cell
     midpoints   x^{n+1/2} = x^{n+1} - dt/2 v_h, once per particle
+    outlet      (boundaries.outflow.velocity extrapolate) v and rho of the outflow particles near
+                the outlet plane from their mirror images (after the midpoints, which take the
+                velocity they moved with)
     continuity  drho = D(x^{n+1/2}, v_h) (Eq. 6), the pairs taken at the midpoint positions;
                 the sub-grid viscosity from grad v_h in the same walk
     walls       rho^{n+1} = rho^n + dt drho, fluid pressure from the EOS; wall pressure and
@@ -1728,9 +1731,9 @@ class Solver:
         self.prm[None].shift_u = u_shift
         self._kick_drift_and_bin()
         self.cells.build(self.state.n)
+        self._midpoints()  # before the outlet: halfway along the move an outflow particle made, at its old v
         if ti.static(self.out_extrapolate):
             self._outlet()
-        self._midpoints()
         self._continuity()
         self._update_and_walls(1)
         self._momentum()

@@ -114,6 +114,33 @@ def test_an_outflow_particle_carried_back_upstream_is_fluid_again(ti32):
     assert crossed_at is not None
 
 
+def test_the_continuity_walk_sees_outflow_particles_halfway_along_the_move_they_made(ti64):
+    """x^{n+1/2} of the continuity walk is halfway between a particle's positions before and after the step, for
+    the fluid and for the outflow particles whose velocity the zero-gradient outlet sets (before, their midpoint
+    was taken back along the velocity the outlet had just given them, not the one they moved with)."""
+    scene = load_scene(CONFIGS / "channel_inflow_outflow.yaml", ["numerics.dx=0.01", "numerics.t_end=1",
+                                                                 "numerics.precision=f64"])
+    sim = Simulation(scene)
+    solver, st = sim.solver, sim.solver.state
+    for _ in range(3):
+        solver.step(solver.next_dt()[0])
+    n = st.n_active
+    before = dict(zip(st.id.to_numpy()[:n], st.x.to_numpy()[:n]))
+    v_before = dict(zip(st.id.to_numpy()[:n], st.v.to_numpy()[:n]))
+    solver.step(solver.next_dt()[0])
+    n = st.n_active
+    ids, kind, x, x_mid, v = (getattr(st, k).to_numpy()[:n] for k in ("id", "kind", "x", "x_mid", "v"))
+    checked = {FLUID: 0, OUTFLOW: 0}
+    x0 = scene.boundaries.outflow.min[0]
+    for i in range(n):
+        if kind[i] in checked and ids[i] in before:
+            np.testing.assert_allclose(x_mid[i], 0.5 * (before[ids[i]] + x[i]), rtol=0, atol=1e-14)
+            checked[kind[i]] += 1
+    set_by_outlet = [i for i in range(n) if kind[i] == OUTFLOW and x[i, 0] < x0 + 2 * solver.params.h
+                     and ids[i] in v_before and np.any(v[i] != v_before[ids[i]])]
+    assert checked[FLUID] > 100 and checked[OUTFLOW] > 10 and len(set_by_outlet) > 5, (checked, len(set_by_outlet))
+
+
 def test_inflow_injects_water_below_the_depth_and_air_above_it_at_the_profile_speed(ti32):
     """The flat channel's inflow region on a floor raised by 2 cm (so that a height above the region's floor is
     not one above y = 0), 0.08 m high, with water 0.05 m deep under air (boundaries.inflow.air_phase) and the
