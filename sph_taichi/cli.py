@@ -155,9 +155,9 @@ def cmd_run(argv: list[str]) -> int:
     counts = particles.counts([p.name for p in params.phases])
     if counts["fluid"] == 0:
         raise ConfigError([f"{args.config}: fluids: no fluid particle survives (blocks inside solids?)"])
-    from .solver import set_up_problems
+    from .solver import later_stage_problems, set_up_problems
 
-    problems = set_up_problems(params, particles)
+    problems = set_up_problems(params, particles) + later_stage_problems(scene, particles)
     if problems:
         raise ConfigError([f"{args.config}: {p}" for p in problems])
     name = scene.name or Path(args.config).stem

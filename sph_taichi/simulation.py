@@ -35,9 +35,8 @@ class Simulation:
         self.stages = stages_of(scene)
         self.stage_index = stage_index
         self.params = params or derive(scene, self.stages[stage_index][1])
-        if self.params.integrator == "verlet":  # a later stage it cannot run is refused now, not at its switch
-            for _, mode in self.stages[1:]:
-                derive(scene, mode)
+        for _, mode in self.stages[1:]:  # a later stage whose numbers are refused is refused now, not at its switch
+            derive(scene, mode)
         ensure_taichi(scene.runtime.arch, self.params.precision, scene.runtime.threads, scene.runtime.offline_cache,
                       fast_math=scene.runtime.fast_math,
                       advanced_optimization=scene.runtime.advanced_optimization)

@@ -181,11 +181,35 @@ def set_up_problems(params: Params, particles: ParticleSet) -> list[str]:
         room = f", {need:,} with room for its inflow or air refill" if need > n else ""
         problems.append(f"numerics.capacity: {params.capacity} is below the {n:,} particles of the scene; null sizes "
                         f"it for the scene{room}")
+    problems += _grid_problems(params, particles)
+    return problems
+
+
+def _grid_problems(params: Params, particles: ParticleSet, stage: str = "") -> list[str]:
     try:
         grid_spec_of(params, particles)
     except ValueError as exc:
-        problems.append(f"domain.periodic: {exc}, for a support 2h = {params.support:g} m (numerics.dx "
-                        f"{params.dx:g} m, h_over_dx {params.h / params.dx:g}); a longer period or a smaller dx")
+        return [f"domain.periodic: {stage}{exc}, for a support 2h = {params.support:g} m (numerics.dx "
+                f"{params.dx:g} m, h_over_dx {params.h / params.dx:g}); a longer period or a smaller dx"]
+    return []
+
+
+def later_stage_problems(scene, particles: ParticleSet) -> list[str]:
+    """What would stop a run at the switch to a later stage (boundaries.stages), found before its first step: the
+    stage's numbers refused (derive) or a periodic axis too short for its link cells. ``particles`` is the first
+    stage's set (the later one's is part of it)."""
+    from .config.loader import ConfigError
+    from .params import derive, stages_of
+
+    problems = []
+    for k, (t, mode) in enumerate(stages_of(scene)[1:], start=1):
+        stage = f"the {mode} stage from t = {t:g} s (boundaries.stages.{k})"
+        try:
+            params = derive(scene, mode)
+        except ConfigError as exc:
+            problems += [f"{q}; in {stage}" for q in exc.problems]
+            continue
+        problems += _grid_problems(params, particles, f"in {stage}, ")
     return problems
 
 

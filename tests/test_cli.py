@@ -197,6 +197,13 @@ BAD_GEOMETRY = [  # scenes that would run, but not as written (--check finds the
     ("stepped_channel_d080.yaml", "air.boxes.0.min=[0.0,-0.5]", "air.boxes.0",
      "the block [0, -0.5, 0.175, -0.45] is not inside the domain"),
     ("poiseuille.yaml", "solids.0.open=[x-, x+, x+]", "solids.0.open", "a side is listed twice"),
+    ("stepped_channel_d080.yaml", ("numerics.dx=0.025", "numerics.h_over_dx=2.5"), "domain.periodic",
+     "in the periodic stage from t = 1.5 s (boundaries.stages.1), periodic axis 0: length 0.35 m holds 2 link "
+     "cells"),  # a traceback at the switch before
+    ("channel_inflow_outflow.yaml", ("runtime.pair_walk=once", "domain.periodic=[{axis: x}, {axis: y}]",
+                                     "boundaries.stages=[{t: 0, mode: open}, {t: 0.5, mode: periodic}]"),
+     "runtime.pair_walk", "cannot run this scene: it needs an axis that is not periodic; use 'gather' or 'auto' "
+     "(got 'once'); in the periodic stage from t = 0.5 s (boundaries.stages.1)"),
     ("dam_break_obstacle.yaml", "probes=[{name: p, points: [[0.1, 0.1], [0.3, 0.01]]}]", "probes.0.points.1",
      "inside solids.1, where no fluid comes (got [0.3, 0.01])"),  # in the obstacle
 ]
@@ -216,9 +223,10 @@ def test_geometry_with_degenerate_corners_or_equal_densities_is_accepted(config,
     assert code == 0, (stdout, stderr)
 
 
-@pytest.mark.parametrize("config,setting,key,text", BAD_GEOMETRY, ids=[b[1] for b in BAD_GEOMETRY])
+@pytest.mark.parametrize("config,setting,key,text", BAD_GEOMETRY, ids=[str(b[1]) for b in BAD_GEOMETRY])
 def test_geometry_that_contradicts_itself_exits_2_naming_the_key(config, setting, key, text):
-    code, stdout, stderr = run_cli(CONFIGS / config, "--check", "--set", setting)
+    sets = [a for one in ((setting,) if isinstance(setting, str) else setting) for a in ("--set", one)]
+    code, stdout, stderr = run_cli(CONFIGS / config, "--check", *sets)
     assert code == 2 and "Traceback" not in stderr, (stdout, stderr)
     assert f"{key}: " in stderr and text in stderr, stderr
 
