@@ -124,7 +124,8 @@ class Outflow(Strict):
     min: Vector = Field(description="[m] Lower corner of the outflow region.")
     size: Vector = Field(description="[m] Edge lengths; particles that leave through its +x face are deleted. "
                          "Only the x-range acts: every fluid particle past min.x becomes an outflow particle, "
-                         "whatever its height (the height sizes the domain the region adds).")
+                         "whatever its height (the height sizes the domain the region adds), and one that moves "
+                         "back upstream of min.x (a backflow) is fluid again.")
     velocity: Literal["keep", "extrapolate"] = Field(
         "keep", description="keep: a particle moves on with the velocity it entered with (the paper's rule; "
         "right for supercritical outflow); extrapolate: within 2h of the outlet plane it takes the velocity "
