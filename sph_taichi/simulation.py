@@ -208,6 +208,7 @@ class Simulation:
             folder.open_diagnostics(columns)
         bar = _progress(t_end, progress, self.t)
         steps_at_start = self.steps  # a resumed run's rate counts its own steps
+        self.t_at_start = self.t  # and its wall seconds per simulated second its own time
         wall0 = time.perf_counter()
         out_index = int(resume["out_index"]) if resume else 0
         entries = [tuple(e) for e in resume["entries"]] if resume else []  # the frames so far, for a checkpoint
@@ -349,6 +350,7 @@ class Simulation:
 
     def summary(self, status, message, info, loop_s, blocked_s, folder) -> dict:
         final = self.diagnostics(self.snapshot(), loop_s)
+        t0 = getattr(self, "t_at_start", 0.0)  # where this run (a resume: since its checkpoint) started
         mass_check = {}
         for ph in self.params.phases:
             key = f"mass_{ph.name}"
@@ -371,7 +373,7 @@ class Simulation:
             "integrator": self.params.integrator,
             "loop_s": loop_s,
             "particle_steps_per_s": getattr(self, "particle_steps", 0) / loop_s if loop_s > 0 else 0.0,
-            "wall_s_per_simulated_s": loop_s / self.t if self.t > 0 else math.nan,
+            "wall_s_per_simulated_s": loop_s / (self.t - t0) if self.t > t0 else math.nan,
             "dt_limit_counts": dict(self.limit_counts),
             "final": {"max_speed": final["max_speed"], "kinetic_energy": final["kinetic_energy"],
                       "max_density_error": final["max_density_error"], "mass": mass_check},

@@ -90,6 +90,8 @@ def test_a_run_that_stops_and_resumes_takes_the_same_steps(tmp_path, scene):
                 assert (straight / "probes" / name).read_text() == (split / "probes" / name).read_text(), name
     summary = json.loads((split / "summary.json").read_text())
     assert summary["status"] == "ok" and summary["resumed"] == [{"t": t1, "step": steps1}] and steps1 > 0
+    # the rates are the resumed run's own: its loop time over the simulated time since the checkpoint
+    assert summary["wall_s_per_simulated_s"] == pytest.approx(summary["loop_s"] / (summary["t"] - t1), rel=1e-12)
     params = json.loads((split / "params.json").read_text())
     assert params["resumes"][0]["overrides"] == [f"numerics.t_end={t2}"]
     assert yaml.safe_load((split / "config.yaml").read_text())["numerics"]["t_end"] == t2
