@@ -141,7 +141,7 @@ def cmd_run(argv: list[str]) -> int:
     except ConfigError as exc:
         raise ConfigError([f"{args.config}: {p}" for p in exc.problems]) from None
     for note in lattice_shortfalls(scene, params) + _late_stills(scene) + _late_probe_windows(scene) \
-            + _late_stages(scene) + _probe_counts_unused(scene):
+            + _late_stages(scene) + _probe_counts_unused(scene) + _solids_out_of_reach(scene, params):
         print(f"{args.config}: warning: {note}", file=sys.stderr)
     try:
         particles = build_particles(scene, params)
@@ -280,6 +280,26 @@ def _probe_counts_unused(scene) -> list[str]:
     return [f"probes.{i}.n: {p.n!r} is not used beside points (it counts the points of a line or a grid); the "
             f"probe samples its {len(p.points)} points" for i, p in enumerate(scene.probes)
             if p.points is not None and list(p.n) != list(default)]
+
+
+def _solids_out_of_reach(scene, params) -> list[str]:
+    """Solids that lie wholly outside the domain, farther than the support from it (with the regions of the first
+    stage): no fluid ever reaches them, and their wall particles only cost time (a warning: a solid may be kept
+    in a scene for a later change of its domain)."""
+    import numpy as np
+
+    from .scene.build import solids_of
+
+    lo, hi = np.asarray(params.domain_lo, float), np.asarray(params.domain_hi, float)
+    out = []
+    for i, solid in enumerate(solids_of(scene, params)):
+        slo, shi = (np.asarray(v, float) for v in solid.bbox(params.wall_thickness))
+        if np.any(slo > hi + params.support) or np.any(shi < lo - params.support):
+            out.append(f"solids.{i}: lies wholly outside the domain [{', '.join(f'{v:g}' for v in lo)}] to "
+                       f"[{', '.join(f'{v:g}' for v in hi)}] m (its walls span [{', '.join(f'{v:g}' for v in slo)}] "
+                       f"to [{', '.join(f'{v:g}' for v in shi)}] m): no fluid reaches it, and its wall particles "
+                       f"only cost time")
+    return out
 
 
 def _late_stages(scene) -> list[str]:

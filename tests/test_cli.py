@@ -177,7 +177,8 @@ BAD_GEOMETRY = [  # scenes that would run, but not as written (--check finds the
      "the period along x (0.35 m) is not a whole number of solids.0's steps (l = 0.2 m; 1.75 steps)"),
     ("stepped_channel_d080.yaml", "domain.periodic.0.shift=[0.0,-0.1]", "domain.periodic.0.shift",
      "re-enters 2 steps higher, shift [0, 0.1] (got [0.0, -0.1])"),
-    ("stepped_channel_d080.yaml", "domain.max=[0.525,0.2]", "domain.periodic.0.shift",
+    ("stepped_channel_d080.yaml", ("domain.max=[0.525,0.2]", "boundaries.outflow.min=[0.525,-0.15]"),
+     "domain.periodic.0.shift",
      "re-enters 3 steps higher, shift [0, 0.15] (got [0.0, 0.1])"),
     ("stepped_channel_d080.yaml", "solids.0.count=1", "solids.0.count",
      "the period x = 0 to 0.35 m spans steps 1 to 2, but the chute has 1 (got 1)"),
@@ -192,8 +193,8 @@ BAD_GEOMETRY = [  # scenes that would run, but not as written (--check finds the
      "'water' is the densest phase (rho0 = 1000 kg/m^3)"),
     ("stepped_channel_d080.yaml", "boundaries.inflow.min=[-0.45,-0.05]", "boundaries.inflow.min",
      "the region reaches into a solid at x = -0.4475 m just above its floor y = -0.05 m"),  # sunk into the flat
-    ("channel_inflow_outflow.yaml", "boundaries.inflow.min=[-0.08,0.02]", "boundaries.inflow.min",
-     "the region's floor y = 0.02 m is not on a solid at x = -0.07875 m"),  # above the bed
+    ("channel_inflow_outflow.yaml", "boundaries.inflow.min=[-0.1,0.02]", "boundaries.inflow.min",
+     "the region's floor y = 0.02 m is not on a solid at x = -0.09875 m"),  # above the bed
     ("stepped_channel_d080.yaml", "air.boxes.0.min=[0.0,-0.5]", "air.boxes.0",
      "the block [0, -0.5, 0.175, -0.45] is not inside the domain"),
     ("poiseuille.yaml", "solids.0.open=[x-, x+, x+]", "solids.0.open", "a side is listed twice"),
@@ -204,6 +205,13 @@ BAD_GEOMETRY = [  # scenes that would run, but not as written (--check finds the
                                      "boundaries.stages=[{t: 0, mode: open}, {t: 0.5, mode: periodic}]"),
      "runtime.pair_walk", "cannot run this scene: it needs an axis that is not periodic; use 'gather' or 'auto' "
      "(got 'once'); in the periodic stage from t = 0.5 s (boundaries.stages.1)"),
+    ("dam_break.yaml", "solids.0.size=[1.0,1.0]", "solids.0.size",  # the surge left the domain: exit 3
+     "the tank's x+ wall at x = 1 m lies outside the domain (x from 0 to 0.584 m)"),
+    ("dam_break.yaml", "solids.0.min=[-0.1,0.0]", "solids.0.min", "the tank's x- wall at x = -0.1 m lies outside"),
+    ("channel_inflow_outflow.yaml", "boundaries.inflow.min=[-0.05,0.0]", "boundaries.inflow.min",
+     "the region reaches into the main region (its +x face at x = 0.05 m, past domain.min x = 0 m)"),
+    ("channel_inflow_outflow.yaml", "boundaries.outflow.min=[0.5,0.0]", "boundaries.outflow.min",
+     "the region starts inside the main region (x = 0.5 m, before domain.max x = 0.6 m)"),
     ("dam_break_obstacle.yaml", "probes=[{name: p, points: [[0.1, 0.1], [0.3, 0.01]]}]", "probes.0.points.1",
      "inside solids.1, where no fluid comes (got [0.3, 0.01])"),  # in the obstacle
 ]
@@ -742,6 +750,17 @@ def test_check_warns_of_stages_after_t_end_and_of_blocks_that_place_nothing():
     assert code == 0, stderr
     for i, placed in ((0, True), (1, False), (2, False)):  # under the first block; outside its where
         assert (f"warning: fluids.{i}: no particle" in stderr) != placed, stderr
+
+
+def test_check_warns_of_a_solid_wholly_outside_the_domain():
+    tank = "{type: tank, min: [0, 0], size: [0.584, 0.584]}"
+    code, _, stderr = run_cli(CONFIGS / "dam_break.yaml", "--check", "--set",
+                              f"solids=[{tank}, {{type: box, name: far, min: [2, 2], size: [0.1, 0.1]}}]")
+    assert code == 0 and ("warning: solids.1: lies wholly outside the domain [0, 0] to [0.584, 0.584] m (its walls "
+                          "span [2, 2] to [2.1, 2.1] m)") in stderr, stderr
+    code, _, stderr = run_cli(CONFIGS / "dam_break.yaml", "--check", "--set",  # within the support: it may act
+                              f"solids=[{tank}, {{type: box, name: near, min: [0.587, 0.1], size: [0.1, 0.1]}}]")
+    assert code == 0 and "warning" not in stderr, stderr
 
 
 def test_check_warns_of_probe_counts_beside_points():

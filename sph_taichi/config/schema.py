@@ -74,7 +74,8 @@ class BoxSolid(SolidBase):
 class TankSolid(SolidBase):
     type: Literal["tank"]
     min: Vector = Field(description="[m] Lower corner of the tank's inside.")
-    size: Vector = Field(description="[m] Inside dimensions of the tank; walls are built outside this box.")
+    size: Vector = Field(description="[m] Inside dimensions of the tank; walls are built outside this box. Its "
+                         "walled sides lie within the domain (with the inflow and outflow regions).")
     open: list[Literal["x-", "x+", "y-", "y+", "z-", "z+"]] = Field(
         default_factory=list, description="Sides of the tank without a wall, e.g. [y+] for an open top.")
 
@@ -105,7 +106,8 @@ SOLID_TYPES = ("box", "tank", "polygon", "steps")
 class Inflow(Strict):
     """Upstream region whose particles are set by the boundary condition (paper, Fig. 1)."""
 
-    min: Vector = Field(description="[m] Lower corner of the inflow region (its floor is a solid).")
+    min: Vector = Field(description="[m] Lower corner of the inflow region (its floor is a solid), upstream of the "
+                        "domain: its +x face at or before domain.min.")
     size: Vector = Field(description="[m] Edge lengths; the flow enters the main region through its +x face.")
     depth: float = Field(gt=0, description="[m] Water depth above the region's floor; above it, air (if "
                          "air_phase is set) up to the region's top.")
@@ -121,7 +123,8 @@ class Inflow(Strict):
 class Outflow(Strict):
     """Downstream region: particles keep the velocity they entered with and are deleted at its end."""
 
-    min: Vector = Field(description="[m] Lower corner of the outflow region.")
+    min: Vector = Field(description="[m] Lower corner of the outflow region, downstream of the domain: at or after "
+                        "domain.max along x.")
     size: Vector = Field(description="[m] Edge lengths; particles that leave through its +x face are deleted. "
                          "Only the x-range acts: every fluid particle past min.x becomes an outflow particle, "
                          "whatever its height (the height sizes the domain the region adds), and one that moves "

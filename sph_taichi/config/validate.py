@@ -251,6 +251,18 @@ def _region_problems(scene: Scene, names: list[str]) -> list[str]:
                 out.append(f"boundaries.inflow.profile: {exc} (got {reg.profile!r})")
     if b.outflow is not None and any(v <= 0 for v in b.outflow.size):
         out.append(f"boundaries.outflow.size: every edge must be positive (got {b.outflow.size!r})")
+    if scene.dim == 2:  # the regions lie beside the main region, upstream and downstream of it along x
+        x_lo, x_hi = float(scene.domain.min[0]), float(scene.domain.max[0])
+        tol = 1e-9 * max(1.0, abs(x_lo), abs(x_hi))
+        if b.inflow is not None and b.inflow.size[0] > 0 and b.inflow.min[0] + b.inflow.size[0] > x_lo + tol:
+            out.append(f"boundaries.inflow.min: the region reaches into the main region (its +x face at x = "
+                       f"{b.inflow.min[0] + b.inflow.size[0]:g} m, past domain.min x = {x_lo:g} m); it lies upstream "
+                       f"of the domain, its +x face at or before domain.min (got min {list(b.inflow.min)!r}, size "
+                       f"{list(b.inflow.size)!r})")
+        if b.outflow is not None and b.outflow.min[0] < x_hi - tol:
+            out.append(f"boundaries.outflow.min: the region starts inside the main region (x = {b.outflow.min[0]:g} "
+                       f"m, before domain.max x = {x_hi:g} m), where every fluid particle past it would leave the "
+                       f"flow; it lies downstream of the domain, from domain.max on (got {list(b.outflow.min)!r})")
     times = [st.t for st in b.stages]
     if b.stages:
         if times[0] != 0:
@@ -490,6 +502,19 @@ def _geometry_problems(scene: Scene) -> list[str]:
         if np.any(flo < lo - tol) or np.any(fhi > hi + tol):
             out.append(f"{key}: the block [{_fmt(flo)}, {_fmt(fhi)}] is not inside the domain "
                        f"[{_fmt(lo)}, {_fmt(hi)}]")
+    for i, sp in enumerate(scene.solids):  # past a tank's wall outside the domain the fluid leaves it
+        if sp.type != "tank":
+            continue
+        tlo = np.array(sp.min, float)
+        thi = tlo + np.array(sp.size, float)
+        for a in range(scene.dim):
+            for side, face, bound, key in (("-", tlo[a], lo[a], "min"), ("+", thi[a], hi[a], "size")):
+                beyond = bound - face if side == "-" else face - bound
+                if f"{'xyz'[a]}{side}" not in sp.open and beyond > 0.5 * dx:
+                    out.append(f"solids.{i}.{key}: the tank's {'xyz'[a]}{side} wall at {'xyz'[a]} = {face:g} m lies "
+                               f"outside the domain ({'xyz'[a]} from {lo[a]:g} to {hi[a]:g} m): the fluid would leave "
+                               f"the domain before it reaches the wall; a tank inside the domain or a larger domain "
+                               f"(got min {list(sp.min)!r}, size {list(sp.size)!r})")
     if out:
         return out
     too_big = memory_problem(scene, params)  # before the walk below, whose cost grows as dx shrinks
