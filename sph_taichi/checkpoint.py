@@ -113,8 +113,9 @@ def collect(sim, loop: dict) -> dict[str, np.ndarray]:
         "config": scene_to_dict(sim.scene),
         "stage_index": sim.stage_index,
         "solver": {k: getattr(solver, k) for k in SOLVER_ATTRS},
-        "sim": {"limit_counts": sim.limit_counts, "dt": sim.dt, "limit": sim.limit, "events": sim.events,
-                "initial": sim.initial, "carried": {k: np.asarray(v).tolist() for k, v in sim._carried.items()}},
+        "sim": {"limit_counts": sim.limit_counts, "dt": sim.dt, "dt_set": sim.dt_set, "limit": sim.limit,
+                "events": sim.events, "initial": sim.initial,
+                "carried": {k: np.asarray(v).tolist() for k, v in sim._carried.items()}},
         "loop": loop,
     }
     if sim.stage_index > 0:
@@ -179,6 +180,7 @@ def restore(sim, meta: dict, arrays: dict[str, np.ndarray], folder: Path) -> Non
     s = meta["sim"]
     sim.limit_counts = dict(s["limit_counts"])
     sim.dt, sim.limit, sim.events, sim.initial = s["dt"], s["limit"], list(s["events"]), dict(s["initial"])
+    sim.dt_set = s.get("dt_set", sim.dt)  # a checkpoint from before it was kept: the step taken
     sim._carried = {k: (np.asarray(v, int) if isinstance(v, list) else v) for k, v in s["carried"].items()}
     if sim.probes is not None:
         logs = []

@@ -141,7 +141,8 @@ def cmd_run(argv: list[str]) -> int:
     except ConfigError as exc:
         raise ConfigError([f"{args.config}: {p}" for p in exc.problems]) from None
     for note in lattice_shortfalls(scene, params) + _late_stills(scene) + _late_probe_windows(scene) \
-            + _late_stages(scene) + _probe_counts_unused(scene) + _solids_out_of_reach(scene, params):
+            + _late_stages(scene) + _probe_counts_unused(scene) + _solids_out_of_reach(scene, params) \
+            + _output_interval_notes(scene, params):
         print(f"{args.config}: warning: {note}", file=sys.stderr)
     try:
         particles = build_particles(scene, params)
@@ -300,6 +301,22 @@ def _solids_out_of_reach(scene, params) -> list[str]:
                        f"to [{', '.join(f'{v:g}' for v in shi)}] m): no fluid reaches it, and its wall particles "
                        f"only cost time")
     return out
+
+
+def _output_interval_notes(scene, params) -> list[str]:
+    """An output interval shorter than the step at the start (every step is cut to land on an output time, and
+    the run writes a frame at each), or longer than the run (only its start and end are written): warnings, as
+    either may be meant."""
+    interval, t_end, dt = params.output_interval, params.t_end, params.dt_initial
+    if interval < dt * (1 - 1e-9):
+        frames = f"about {t_end / interval:,.0f} frames" if scene.output.frames else "a diagnostics row at each"
+        return [f"output.interval: {interval:g} s is shorter than the step at the start ({dt:.3g} s, "
+                f"{params.dt_governing}): every step will be cut to it, and the run writes {frames} to t_end = "
+                f"{t_end:g} s"]
+    if interval > t_end * (1 + 1e-9):
+        return [f"output.interval: {interval:g} s is longer than numerics.t_end = {t_end:g} s: the run writes its "
+                f"start and its end only"]
+    return []
 
 
 def _late_stages(scene) -> list[str]:

@@ -61,8 +61,9 @@ class Simulation:
         self.solver.initialise()
         self.setup_s = time.perf_counter() - t0
         self.limit_counts = {"acoustic": 0, "force": 0, "viscous": 0, "skin": 0}
-        self.dt = 0.0
-        self.limit = ""
+        self.dt = 0.0  # the last step taken
+        self.dt_set, self.limit = 0.0, ""  # the step the limits set then, and which one (a step cut short to land
+        # on an output time, a stage's start or t_end takes less; limit_counts counts it as "output" or "stage")
         self.events: list[dict] = []
         self.probes = None
         if scene.probes:
@@ -109,7 +110,7 @@ class Simulation:
         """One row of diagnostics.csv. Masses count the fluid of the main region (kind fluid);
         inflow_/outflow_ are the cumulative masses that crossed into and out of it."""
         fluid = snap["kind"] == FLUID
-        row = {"step": self.steps, "t": self.t, "dt": self.dt, "dt_limit": self.limit, "stage": self.stage,
+        row = {"step": self.steps, "t": self.t, "dt": self.dt_set, "dt_limit": self.limit, "stage": self.stage,
                "n_active": int(len(snap["x"])), "wall_s": wall_s}
         c = self.counters()
         for k, ph in enumerate(self.params.phases):
@@ -281,11 +282,15 @@ class Simulation:
                 dt, limit = self.solver.next_dt()
                 target = min(t_end, next_out, next_stage)
                 hit_out = False
+                self.dt_set, self.limit = dt, limit
                 if self.t + dt >= target * (1 - 1e-12):
-                    dt = max(target - self.t, 0.0)
+                    cut = max(target - self.t, 0.0)
+                    if cut < dt * (1 - 1e-9):  # the schedule, not a limit, sets this step
+                        limit = "stage" if target == next_stage and target not in (next_out, t_end) else "output"
+                    dt = cut
                     hit_out = target == next_out or target == t_end
-                self.dt, self.limit = dt, limit
-                self.limit_counts[limit] += 1
+                self.dt = dt
+                self.limit_counts[limit] = self.limit_counts.get(limit, 0) + 1
                 self.solver.step(dt)
                 if self.probes is not None:
                     self.probes.after_step(self)

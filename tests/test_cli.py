@@ -752,6 +752,40 @@ def test_check_warns_of_stages_after_t_end_and_of_blocks_that_place_nothing():
         assert (f"warning: fluids.{i}: no particle" in stderr) != placed, stderr
 
 
+def test_diagnostics_rows_give_the_step_the_limits_set_and_the_summary_counts_the_cut_ones(ti32):
+    """The step that lands on an output time is cut short: a row gives the step the limits set then (what the
+    solver's next_dt gave for it) with the limit that set it, and dt_limit_counts counts the cut steps as
+    "output", every step once. Before, a row gave the cut step under the limit's name."""
+    from sph_taichi.config import load_scene
+    from sph_taichi.simulation import Simulation
+
+    sim = Simulation(load_scene(CONFIGS / "dam_break.yaml", ["numerics.dx=0.02", "numerics.t_end=0.05",
+                                                               "output.interval=0.01"]))
+    given, rows = [], []
+    next_dt = sim.solver.next_dt
+
+    def recorded():
+        given.append(next_dt())
+        return given[-1]
+
+    sim.solver.next_dt = recorded
+    summary = sim.run(progress=False, observers=(lambda s, snap: rows.append((s.diagnostics(snap, 0.0), s.dt)),))
+    assert summary["status"] == "ok" and len(rows) == 6
+    for row, taken in rows[1:]:
+        assert (row["dt"], row["dt_limit"]) == given[row["step"] - 1] and taken < row["dt"], (row, taken)
+    counts = summary["dt_limit_counts"]
+    assert sum(counts.values()) == summary["steps"] == len(given) and counts["output"] == 5, counts
+
+
+def test_check_warns_of_an_output_interval_shorter_than_the_step_or_longer_than_the_run():
+    code, _, stderr = run_cli(CONFIGS / "dam_break.yaml", "--check", "--set", "output.interval=1e-6")
+    assert code == 0 and ("warning: output.interval: 1e-06 s is shorter than the step at the start (") in stderr
+    assert "every step will be cut to it, and the run writes about 1,000,000 frames to t_end = 1 s" in stderr, stderr
+    code, _, stderr = run_cli(CONFIGS / "hydrostatic.yaml", "--check", "--set", "numerics.t_end=0.1")
+    assert code == 0 and ("warning: output.interval: 0.5 s is longer than numerics.t_end = 0.1 s: the run writes its "
+                          "start and its end only") in stderr, stderr
+
+
 def test_check_warns_of_a_solid_wholly_outside_the_domain():
     tank = "{type: tank, min: [0, 0], size: [0.584, 0.584]}"
     code, _, stderr = run_cli(CONFIGS / "dam_break.yaml", "--check", "--set",
