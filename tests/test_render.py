@@ -314,18 +314,25 @@ def test_a_preview_movie_is_named_so_and_a_short_run_renders_what_its_frames_rea
     assert not (out / "clips" / "dam.gif").exists() and (tmp_path / "outside.gif").is_file()
 
 
-def test_a_preview_whose_run_ends_while_it_is_drawn_is_removed(tmp_path, monkeypatch, capsys):
-    """The run removes animation_preview.mp4 at its end; a preview that finishes after that end removes its own
-    movie and says how to render the whole run (the drawing itself is stubbed: the lock goes while it runs)."""
+@pytest.mark.parametrize("end", ["lock released", "summary written"])
+def test_a_preview_whose_run_ends_while_it_is_drawn_is_removed(tmp_path, monkeypatch, capsys, end):
+    """The run removes animation_preview.mp4 at its end, after it writes its summary; a preview that finishes
+    after that end removes its own movie and says how to render the whole run (the drawing itself is stubbed:
+    while it runs the lock goes, or the summary stops saying running while the run still holds the lock, drawing
+    its picture; before, the preview was kept then, and stayed once the run had let go)."""
     from sph_taichi.output.lock import FolderLock
 
     out = tmp_path / "run"
     out.mkdir()
     (out / "config.yaml").write_text((CONFIGS / "dam_break.yaml").read_text())
+    (out / "summary.json").write_text(json.dumps({"status": "running"}))
     lock = FolderLock(out, "a run of this test").acquire()
 
     def draws_while_the_run_ends(folder, *a, **k):
-        lock.release()
+        if end == "lock released":
+            lock.release()
+        else:
+            (out / "summary.json").write_text(json.dumps({"status": "ok"}))
         movie = Path(folder) / "animation_preview.mp4"
         movie.write_bytes(b"partial")
         still = Path(folder) / "still_t0.020.png"
@@ -337,3 +344,5 @@ def test_a_preview_whose_run_ends_while_it_is_drawn_is_removed(tmp_path, monkeyp
     err = capsys.readouterr().err
     assert "the run ended while this preview was drawn; removed" in err, err
     assert not (out / "animation_preview.mp4").exists() and (out / "still_t0.020.png").is_file()
+    if end == "summary written":
+        lock.release()

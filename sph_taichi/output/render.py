@@ -729,6 +729,16 @@ def _say_if_incomplete(folder: Path) -> None:
         print(f"{folder}: the run did not end ok ({info['state']}); rendering its frames{until}", file=sys.stderr)
 
 
+def _run_ended(folder: Path) -> bool:
+    """Whether the run's summary.json says it ended (not "running"); unreadable counts as not ended."""
+    import json
+
+    try:
+        return json.loads((folder / "summary.json").read_text()).get("status") != "running"
+    except (OSError, ValueError, AttributeError):
+        return False
+
+
 def cmd_render(argv: list[str]) -> int:
     """``python -m sph_taichi render OUT``: 0 done, 2 bad folder or options, 1 cannot render here."""
     args = render_parser().parse_args(argv)
@@ -749,7 +759,9 @@ def cmd_render(argv: list[str]) -> int:
     try:
         written = render_folder(args.out, flags, args.overrides, quiet=args.quiet, skip_missing=own_stills,
                                 preview=busy is not None)
-        if busy is not None and holder(args.out) is None:  # the run ended while the preview was drawn
+        if busy is not None and (holder(args.out) is None or _run_ended(Path(args.out))):
+            # the run ended while the preview was drawn: its end removes previews after it writes its summary,
+            # so a summary that no longer says running may have come before this movie was there
             for path in written:
                 if any(path.match(pattern) for pattern in run_folder.PREVIEWS):
                     path.unlink(missing_ok=True)  # the run's end did not see it: removed here, as promised
