@@ -170,6 +170,20 @@ def test_still_puts_water_where_the_particles_are_at_their_size(tmp_path, capsys
     assert 2.5 < coverage[dx] / coverage[dx / 2] < 5.5
 
 
+def test_a_zoomed_view_draws_only_the_particles_in_it(tmp_path, capsys):
+    """A view box [0, 0.3] x [0, 0.5] of the water block x < 0.5 (spacing 0.02 m) at 400 x 400: the box's height
+    sets the scale (with the 3 % margin, 400 / 0.53 pixels per metre) and its centre x = 0.15 m the middle
+    column, so its right edge plus half a disc is column 200 + 0.16 * 400 / 0.53; the water beyond it, which
+    would lie under the colour bar's strip, is not drawn."""
+    dx = 0.02
+    run = synthetic_run(tmp_path / "run", left_block(dx), dx=dx)
+    assert main(["render", str(run), "--stills", "0", "--size", "400x400", "--no-time", "--no-colorbar",
+                 "--set", "view=[[0, 0], [0.3, 0.5]]", "--quiet"]) == 0, capsys.readouterr().err
+    blue = water_mask(read_png(run / "still_t0.000.png"), tol=10)
+    edge = int(200 + 0.16 * 400 / 0.53)
+    assert blue[:, edge + 3:].sum() == 0 and blue[:, edge - 40:edge - 3].mean() > 0.4
+
+
 def test_scalar_field_uses_the_given_fixed_range(tmp_path, capsys):
     """Speed 1 m/s in a range [0, 1] is the top of viridis (yellow); no phase blue is drawn."""
     pts = left_block()

@@ -586,7 +586,8 @@ class Render(Strict):
     view: Optional[list[Vector]] = Field(
         None, min_length=2, max_length=2,
         description="[m] Region to frame, [lower corner, upper corner] with dim entries each, e.g. "
-        "[[0, 0], [0.3, 0.2]]; null: the domain and the walls around it, with a small margin.")
+        "[[0, 0], [0.3, 0.2]], of which only the particles inside are drawn; null: the domain and the walls "
+        "around it, with a small margin.")
 
 
 # --------------------------------------------------------------------------- scene

@@ -365,6 +365,11 @@ class Painter:
         self.back = back
         diameter = opts.point_size if opts.point_size is not None else run.dx
         self.diameter = diameter
+        # a view box given (a zoom): only the particles in it (to half a diameter) are drawn, so that none lies
+        # under the colour bar's strip or the time stamp's
+        self.clip = None
+        if opts.view is not None:
+            self.clip = (lo[:d] - 0.5 * diameter, hi[:d] + 0.5 * diameter)
 
         self.lut = None
         if self.scalar:
@@ -437,8 +442,12 @@ class Painter:
         kind = np.zeros(n, np.int32) if kind is None else kind
         phase = frame.get("phase")
         phase = np.zeros(n, np.int32) if phase is None else phase
+        shown = np.ones(n, bool)
+        if self.clip is not None:
+            xy = np.asarray(frame["points"])[:, : self.run.dim]
+            shown = np.all((xy >= self.clip[0]) & (xy <= self.clip[1]), axis=1)
         for key, k, rgb, scale in self.groups:
-            sel = (kind == 1) if k is None else ((kind != 1) & (phase == k))
+            sel = shown & ((kind == 1) if k is None else ((kind != 1) & (phase == k)))
             if not sel.any():
                 if key in self.actors:
                     self.actors[key].SetVisibility(False)
