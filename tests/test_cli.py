@@ -210,18 +210,23 @@ BAD_GEOMETRY = [  # scenes that would run, but not as written (--check finds the
     ("dam_break.yaml", "solids.0.min=[-0.1,0.0]", "solids.0.min", "the tank's x- wall at x = -0.1 m lies outside"),
     ("channel_inflow_outflow.yaml", "boundaries.inflow.min=[-0.05,0.0]", "boundaries.inflow.min",
      "the region reaches into the main region (its +x face at x = 0.05 m, past domain.min x = 0 m)"),
-    ("channel_inflow_outflow.yaml", "boundaries.outflow.min=[0.5,0.0]", "boundaries.outflow.min",
-     "the region starts inside the main region (x = 0.5 m, before domain.max x = 0.6 m)"),
+    ("channel_inflow_outflow.yaml", "boundaries.outflow.min=[0.3,0.0]", "boundaries.outflow.min",
+     "the region lies inside the main region (x = 0.3 to 0.4 m, short of domain.max x = 0.6 m)"),
+    ("dam_break_obstacle.yaml", "solids.1={type: polygon, vertices: [[0.3,0],[0.35,0],[0.35,0.05],[0.45,0.05],"
+     "[0.35,0.05],[0.35,0.1],[0.3,0.1]]}", "solids.1.vertices", "the polygon's edges"),  # a spike of no width
     ("dam_break_obstacle.yaml", "probes=[{name: p, points: [[0.1, 0.1], [0.3, 0.01]]}]", "probes.0.points.1",
      "inside solids.1, where no fluid comes (got [0.3, 0.01])"),  # in the obstacle
 ]
 
 
-GOOD_GEOMETRY = [  # outlines with vertices that make no corner, and phases of one density: --check accepts them
+GOOD_GEOMETRY = [  # outlines with vertices that make no corner, phases of one density, regions and tanks that reach
+    # the domain's bounds: --check accepts them
     ("dam_break_obstacle.yaml", "solids.1={type: polygon, vertices: [[0.4,0.0],[0.55,0.0],[0.55,0.08],[0.4,0.0]]}"),
     ("dam_break_obstacle.yaml", "solids.1={type: steps, origin: [0.4, 0.2], step_height: 0.04, step_length: 0.05, "
                                 "count: 2, upstream: 0, downstream: 0}"),  # a riser first and last: folds
     ("dam_break_obstacle_two_phase.yaml", "phases.1.rho0=1000.0"),  # the stress map's ratio 1
+    ("channel_inflow_outflow.yaml", "domain.max=[0.7,0.15]"),  # a domain that holds its outflow region
+    ("hydrostatic.yaml", "solids.0={type: tank, min: [0, 0], size: [2.0, 1.2]}"),  # a lid above the domain
 ]
 
 
@@ -777,13 +782,12 @@ def test_diagnostics_rows_give_the_step_the_limits_set_and_the_summary_counts_th
     assert sum(counts.values()) == summary["steps"] == len(given) and counts["output"] == 5, counts
 
 
-def test_check_warns_of_an_output_interval_shorter_than_the_step_or_longer_than_the_run():
+def test_check_warns_of_an_output_interval_shorter_than_the_step():
     code, _, stderr = run_cli(CONFIGS / "dam_break.yaml", "--check", "--set", "output.interval=1e-6")
     assert code == 0 and ("warning: output.interval: 1e-06 s is shorter than the step at the start (") in stderr
     assert "every step will be cut to it, and the run writes about 1,000,000 frames to t_end = 1 s" in stderr, stderr
     code, _, stderr = run_cli(CONFIGS / "hydrostatic.yaml", "--check", "--set", "numerics.t_end=0.1")
-    assert code == 0 and ("warning: output.interval: 0.5 s is longer than numerics.t_end = 0.1 s: the run writes its "
-                          "start and its end only") in stderr, stderr
+    assert code == 0 and "warning" not in stderr, stderr  # longer than the run: a short trial, not warned of
 
 
 def test_check_warns_of_a_solid_wholly_outside_the_domain():

@@ -75,7 +75,8 @@ class TankSolid(SolidBase):
     type: Literal["tank"]
     min: Vector = Field(description="[m] Lower corner of the tank's inside.")
     size: Vector = Field(description="[m] Inside dimensions of the tank; walls are built outside this box. Its "
-                         "walled sides lie within the domain (with the inflow and outflow regions).")
+                         "walls lie within the domain (with the inflow and outflow regions), but for a lid above it, "
+                         "which the fluid reaches rising, if at all.")
     open: list[Literal["x-", "x+", "y-", "y+", "z-", "z+"]] = Field(
         default_factory=list, description="Sides of the tank without a wall, e.g. [y+] for an open top.")
 

@@ -259,10 +259,13 @@ def _region_problems(scene: Scene, names: list[str]) -> list[str]:
                        f"{b.inflow.min[0] + b.inflow.size[0]:g} m, past domain.min x = {x_lo:g} m); it lies upstream "
                        f"of the domain, its +x face at or before domain.min (got min {list(b.inflow.min)!r}, size "
                        f"{list(b.inflow.size)!r})")
-        if b.outflow is not None and b.outflow.min[0] < x_hi - tol:
-            out.append(f"boundaries.outflow.min: the region starts inside the main region (x = {b.outflow.min[0]:g} "
-                       f"m, before domain.max x = {x_hi:g} m), where every fluid particle past it would leave the "
-                       f"flow; it lies downstream of the domain, from domain.max on (got {list(b.outflow.min)!r})")
+        if b.outflow is not None and b.outflow.min[0] < x_hi - tol \
+                and b.outflow.min[0] + b.outflow.size[0] < x_hi - tol:
+            out.append(f"boundaries.outflow.min: the region lies inside the main region (x = {b.outflow.min[0]:g} to "
+                       f"{b.outflow.min[0] + b.outflow.size[0]:g} m, short of domain.max x = {x_hi:g} m), where "
+                       f"every fluid particle past its start would leave the flow, the main region's downstream end "
+                       f"included; it lies downstream of the domain, from domain.max on, or reaches the domain's end "
+                       f"(got min {list(b.outflow.min)!r}, size {list(b.outflow.size)!r})")
     times = [st.t for st in b.stages]
     if b.stages:
         if times[0] != 0:
@@ -338,8 +341,8 @@ def memory_problem(scene: Scene, params) -> str | None:
 
 def _outline(v: np.ndarray) -> np.ndarray:
     """The closed polygon ``v`` without the vertices that make no corner: one repeated (also a first vertex
-    repeated at the end) and one where the outline goes straight on or turns straight back along itself (a steps
-    solid with no upstream or downstream length has both)."""
+    repeated at the end) and one where the outline goes straight on. One where it turns straight back along itself
+    stays (a spike of no width, whose edges meet: _crossing_edges finds them)."""
     v = np.asarray(v, float)
     changed = True
     while changed and len(v) > 3:
@@ -347,7 +350,7 @@ def _outline(v: np.ndarray) -> np.ndarray:
         for i in range(len(v)):
             a, b = v[i] - v[i - 1], v[(i + 1) % len(v)] - v[i]
             scale = float(np.linalg.norm(a) * np.linalg.norm(b))
-            if scale == 0.0 or abs(a[0] * b[1] - a[1] * b[0]) <= 1e-12 * scale:
+            if scale == 0.0 or (abs(a[0] * b[1] - a[1] * b[0]) <= 1e-12 * scale and float(a @ b) > 0.0):
                 v = np.delete(v, i, axis=0)
                 changed = True
                 break
@@ -502,6 +505,7 @@ def _geometry_problems(scene: Scene) -> list[str]:
         if np.any(flo < lo - tol) or np.any(fhi > hi + tol):
             out.append(f"{key}: the block [{_fmt(flo)}, {_fmt(fhi)}] is not inside the domain "
                        f"[{_fmt(lo)}, {_fmt(hi)}]")
+    g = np.array(scene.gravity, float)
     for i, sp in enumerate(scene.solids):  # past a tank's wall outside the domain the fluid leaves it
         if sp.type != "tank":
             continue
@@ -510,7 +514,8 @@ def _geometry_problems(scene: Scene) -> list[str]:
         for a in range(scene.dim):
             for side, face, bound, key in (("-", tlo[a], lo[a], "min"), ("+", thi[a], hi[a], "size")):
                 beyond = bound - face if side == "-" else face - bound
-                if f"{'xyz'[a]}{side}" not in sp.open and beyond > 0.5 * dx:
+                up = (side == "+" and g[a] < 0) or (side == "-" and g[a] > 0)  # a lid: reached rising, if at all
+                if f"{'xyz'[a]}{side}" not in sp.open and beyond > 0.5 * dx and not up:
                     out.append(f"solids.{i}.{key}: the tank's {'xyz'[a]}{side} wall at {'xyz'[a]} = {face:g} m lies "
                                f"outside the domain ({'xyz'[a]} from {lo[a]:g} to {hi[a]:g} m): the fluid would leave "
                                f"the domain before it reaches the wall; a tank inside the domain or a larger domain "
