@@ -108,7 +108,8 @@ class Simulation:
 
     def diagnostics(self, snap: dict, wall_s: float) -> dict:
         """One row of diagnostics.csv. Masses count the fluid of the main region (kind fluid);
-        inflow_/outflow_ are the cumulative masses that crossed into and out of it."""
+        inflow_/outflow_ are the net masses that crossed into and out of it (a particle a backflow carries back
+        out of the outflow region counts against the outflow)."""
         fluid = snap["kind"] == FLUID
         row = {"step": self.steps, "t": self.t, "dt": self.dt_set, "dt_limit": self.limit, "stage": self.stage,
                "n_active": int(len(snap["x"])), "wall_s": wall_s}

@@ -269,7 +269,8 @@ class Solver:
         self.has_inflow = params.inflow is not None
         self.has_outflow = params.outflow is not None
         self.inflow_count = ti.field(ti.i32, shape=self.n_phases)   # particles that entered the main region
-        # particles that entered the outflow region, less those a backflow carried back out of it
+        # particles that entered the outflow region, less those a backflow carried back out of it (net: below zero
+        # where the region's fluid of the start goes upstream)
         self.outflow_count = ti.field(ti.i32, shape=self.n_phases)
         self.next_id = ti.field(ti.i32, shape=())
         rows = particles.inflow_rows if self.has_inflow else None
@@ -1527,6 +1528,9 @@ class Solver:
                     ti.atomic_max(vmax2, v2)
                     if xi[0] < P.out_x0:  # carried back upstream of the plane (a backflow): fluid again
                         s.kind[i] = ti.cast(FLUID, ti.u8)
+                        # its first half kick without an acceleration: the momentum walk left it out as an
+                        # outflow particle, and the one it kept is from when it left the main region
+                        s.a[i] = ti.Vector.zero(self.real, self.dim)
                         ti.atomic_sub(self.outflow_count[self.phase_of(i)], 1)
         hi_lo = split_index(bad)
         return ti.Vector([vmax2, amax2, numax, hi_lo[0], hi_lo[1]])

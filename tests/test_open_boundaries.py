@@ -84,8 +84,9 @@ def test_a_region_particle_gone_non_finite_stops_the_run_naming_it(ti32, region)
 def test_an_outflow_particle_carried_back_upstream_is_fluid_again(ti32):
     """A backflow at the outlet plane: an outflow particle that moves back upstream of it becomes fluid of the
     main region (before, it went on as an outflow particle at its fixed velocity through the main region, a
-    ghost that nothing integrated), and the outflow count goes down by one, so the main region's water is still
-    its start plus what crossed in less what crossed out."""
+    ghost that nothing integrated), with no acceleration for its first kick (none was computed for it as an
+    outflow particle), and the outflow count goes down by one, so the main region's water is still its start plus
+    what crossed in less what crossed out."""
     scene = load_scene(CONFIGS / "channel_inflow_outflow.yaml", ["numerics.dx=0.01", "numerics.t_end=1",
                                                                  "boundaries.outflow.velocity=keep"])
     sim = Simulation(scene)
@@ -105,6 +106,8 @@ def test_an_outflow_particle_carried_back_upstream_is_fluid_again(ti32):
         j = int(np.flatnonzero(a["id"] == ids[k])[0])
         if crossed_at is None and a["x"][j, 0] < x0:
             crossed_at = step
+            # its first kick as fluid without an acceleration (the momentum walk left it out as an outflow particle)
+            assert np.all(st.a.to_numpy()[j] == 0.0), st.a.to_numpy()[j]
         if crossed_at is not None:
             assert a["kind"][j] == FLUID, (step, a["x"][j])
             if step > crossed_at + 5:
