@@ -206,15 +206,18 @@ def _block_points(block, dim: int, dx: float) -> np.ndarray:
     return pts
 
 
-def periodic_images(x: np.ndarray, params: Params) -> np.ndarray:
-    """``x`` and its images one period away along each periodic axis of ``params`` (and across both where two
-    are): the point that the periodic re-entry (x - L e_a + s on leaving the max face) maps onto x."""
-    out = [np.asarray(x, float)]
+def periodic_images(x: np.ndarray, params: Params, reach: float) -> np.ndarray:
+    """``x`` and the images one period away, along each periodic axis of ``params`` (and across both where two
+    are), of its points within ``reach`` of a periodic face: the points that the periodic re-entry (x - L e_a + s
+    on leaving the max face) maps onto them, near the other face."""
+    out = np.asarray(x, float)
     for a, shift in params.periodic.items():
+        lo, hi = params.domain_lo[a], params.domain_hi[a]
         step = np.asarray(shift, float).copy()
-        step[a] -= params.domain_hi[a] - params.domain_lo[a]  # re-entry moves by step = s - L e_a
-        out = [y + k * step for y in out for k in (0.0, 1.0, -1.0)]
-    return np.concatenate(out) if len(out) > 1 else out[0]
+        step[a] -= hi - lo  # re-entry moves by step = s - L e_a
+        near_hi, near_lo = out[out[:, a] > hi - reach], out[out[:, a] < lo + reach]
+        out = np.concatenate([out, near_hi + step, near_lo - step])
+    return out
 
 
 def periodic_wrap(pts: np.ndarray, params: Params) -> np.ndarray:
@@ -253,7 +256,8 @@ def _air_points(scene: Scene, params: Params, solids, fluid_x: np.ndarray, fluid
     lo_dom, hi_dom = np.asarray(params.domain_lo, float), np.asarray(params.domain_hi, float)
     liquid = fluid_x[fluid_phase != air_k]
     # distances to the water across a periodic seam too: the water's images one period away
-    tree = cKDTree(periodic_images(liquid, params)) if len(liquid) else None
+    # (the band's candidates reach band + 2 dx past a face, and look band + dx farther)
+    tree = cKDTree(periodic_images(liquid, params, 2.0 * band + 4.0 * dx)) if len(liquid) else None
     candidates = []
     if band > 0 and tree is not None:
         for block in scene.fluids:
