@@ -304,18 +304,15 @@ def _solids_out_of_reach(scene, params) -> list[str]:
 
 
 def _output_interval_notes(scene, params) -> list[str]:
-    """An output interval shorter than the step at the start (every step is cut to land on an output time, and
-    the run writes a frame at each), or longer than the run (only its start and end are written): warnings, as
-    either may be meant."""
+    """An output interval shorter than the step at the start: every step is cut to land on an output time, and the
+    run writes a frame at each (a warning, as it may be meant). One longer than the run, which writes its start
+    and end only, is what a short trial run with --set numerics.t_end gives, and is not warned of."""
     interval, t_end, dt = params.output_interval, params.t_end, params.dt_initial
     if interval < dt * (1 - 1e-9):
         frames = f"about {t_end / interval:,.0f} frames" if scene.output.frames else "a diagnostics row at each"
         return [f"output.interval: {interval:g} s is shorter than the step at the start ({dt:.3g} s, "
                 f"{params.dt_governing}): every step will be cut to it, and the run writes {frames} to t_end = "
                 f"{t_end:g} s"]
-    if interval > t_end * (1 + 1e-9):
-        return [f"output.interval: {interval:g} s is longer than numerics.t_end = {t_end:g} s: the run writes its "
-                f"start and its end only"]
     return []
 
 
@@ -357,8 +354,12 @@ def _run_and_report(args, label: str, scene, out: Path, folder, started: str, ma
             summary["stopped_at_once"] = True
         folder.write_summary(summary)
         if isinstance(exc, Exception):  # not after a second Ctrl-C or SIGTERM, which asked to stop at once
-            remove_previews(out)
-            plot_after_run(out)
+            try:
+                remove_previews(out)
+                plot_after_run(out)
+            except KeyboardInterrupt:  # while the picture is drawn: at once, the run's error kept in the summary
+                _finish(folder, {**summary, "stopped_at_once": True}, EXIT_ERROR)
+                raise
         raise
     summary["started"] = started
     summary["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S")
