@@ -328,6 +328,28 @@ def test_a_preview_movie_is_named_so_and_a_short_run_renders_what_its_frames_rea
     assert not (out / "clips" / "dam.gif").exists() and (tmp_path / "outside.gif").is_file()
 
 
+def test_a_preview_of_a_resume_that_is_setting_up_is_kept(tmp_path, monkeypatch, capsys):
+    """A resume holds the folder while it sets up, with the last run's ended summary still in it: a preview drawn
+    then is kept (the resume's end removes it), not taken for one whose run has ended."""
+    from sph_taichi.output.lock import FolderLock
+
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "config.yaml").write_text((CONFIGS / "dam_break.yaml").read_text())
+    (out / "summary.json").write_text(json.dumps({"status": "interrupted"}))
+
+    def draws(folder, *a, **k):
+        movie = Path(folder) / "animation_preview.mp4"
+        movie.write_bytes(b"partial")
+        return [movie]
+
+    monkeypatch.setattr(render, "render_folder", draws)
+    with FolderLock(out, "a resume of this test"):
+        assert render.cmd_render([str(out), "--quiet"]) == 0
+    assert "ended while this preview" not in capsys.readouterr().err
+    assert (out / "animation_preview.mp4").is_file()
+
+
 @pytest.mark.parametrize("end", ["lock released", "summary written"])
 def test_a_preview_whose_run_ends_while_it_is_drawn_is_removed(tmp_path, monkeypatch, capsys, end):
     """The run removes animation_preview.mp4 at its end, after it writes its summary; a preview that finishes

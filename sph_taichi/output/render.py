@@ -738,13 +738,25 @@ def _say_if_incomplete(folder: Path) -> None:
         print(f"{folder}: the run did not end ok ({info['state']}); rendering its frames{until}", file=sys.stderr)
 
 
-def _run_ended(folder: Path) -> bool:
-    """Whether the run's summary.json says it ended (not "running"); unreadable counts as not ended."""
+def _summary_text(folder: Path) -> str | None:
+    try:
+        return (folder / "summary.json").read_text()
+    except OSError:
+        return None
+
+
+def _run_ended(folder: Path, before: str | None) -> bool:
+    """Whether the run's summary.json, ``before`` when the preview started, has since been written anew with an
+    end (not "running"). A resume that holds the folder but is still setting up has left the last run's ended
+    summary as it was; unreadable counts as not ended."""
     import json
 
+    now = _summary_text(folder)
+    if now is None or now == before:
+        return False
     try:
-        return json.loads((folder / "summary.json").read_text()).get("status") != "running"
-    except (OSError, ValueError, AttributeError):
+        return json.loads(now).get("status") != "running"
+    except (ValueError, AttributeError):
         return False
 
 
@@ -757,6 +769,7 @@ def cmd_render(argv: list[str]) -> int:
     from .lock import holder
 
     busy = holder(args.out)
+    summary_before = _summary_text(Path(args.out))
     if busy is not None:  # a preview: the run renders its own movie at its end (if its config asks for one)
         print(f"{args.out}: a run is still going there ({busy}); rendering the frames written so far (a movie "
               f"named *{PREVIEW_TAG}, which the run's end removes)", file=sys.stderr)
@@ -768,7 +781,7 @@ def cmd_render(argv: list[str]) -> int:
     try:
         written = render_folder(args.out, flags, args.overrides, quiet=args.quiet, skip_missing=own_stills,
                                 preview=busy is not None)
-        if busy is not None and (holder(args.out) is None or _run_ended(Path(args.out))):
+        if busy is not None and (holder(args.out) is None or _run_ended(Path(args.out), summary_before)):
             # the run ended while the preview was drawn: its end removes previews after it writes its summary,
             # so a summary that no longer says running may have come before this movie was there
             for path in written:
