@@ -97,6 +97,19 @@ def test_a_run_that_stops_and_resumes_takes_the_same_steps(tmp_path, scene):
     assert yaml.safe_load((split / "config.yaml").read_text())["numerics"]["t_end"] == t2
 
 
+def started_run(out, *args):
+    """The dam break run by the real command line into ``out`` in a child process (SIGINT not ignored there, as
+    in a background job it would be), once its time loop has written the first checkpoint."""
+    proc = subprocess.Popen([sys.executable, "-m", "sph_taichi", str(CONFIGS / "dam_break.yaml"), "--out", str(out),
+                             *args], cwd=ROOT, env=dict(os.environ, PYTHONUNBUFFERED="1"), stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    deadline = time.monotonic() + 300
+    while not (out / "checkpoint.npz").is_file() and time.monotonic() < deadline:  # the loop has started
+        time.sleep(0.05)
+    return proc
+
+
 def test_ctrl_c_stops_after_a_step_with_a_checkpoint_and_the_run_resumes(tmp_path):
     """SIGINT once the run steps: exit 1, status interrupted, a last frame and a checkpoint at the step it stopped
     after, and a message that says how to go on; the resumed run ends where an uninterrupted one does, bit for
@@ -106,14 +119,7 @@ def test_ctrl_c_stops_after_a_step_with_a_checkpoint_and_the_run_resumes(tmp_pat
     straight, stopped = tmp_path / "straight", tmp_path / "stopped"
     code, _, stderr = run_cli(CONFIGS / "dam_break.yaml", "--out", straight, "--quiet", *args)
     assert code == 0, stderr
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
-    proc = subprocess.Popen([sys.executable, "-m", "sph_taichi", str(CONFIGS / "dam_break.yaml"), "--out",
-                             str(stopped), "--quiet", *args], cwd=ROOT, env=env, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE, text=True,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))  # not ignored
-    deadline = time.monotonic() + 300
-    while not (stopped / "checkpoint.npz").is_file() and time.monotonic() < deadline:  # the loop has started
-        time.sleep(0.05)
+    proc = started_run(stopped, "--quiet", *args)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=300)
     assert proc.returncode == 1, err
@@ -142,14 +148,7 @@ def test_a_second_ctrl_c_stops_at_once_without_the_picture(tmp_path):
     machine the two can arrive that far apart). Two sent together may reach the run as one (a signal does not
     queue), so the second waits for the first's message."""
     out = tmp_path / "twice"
-    proc = subprocess.Popen([sys.executable, "-m", "sph_taichi", str(CONFIGS / "dam_break.yaml"), "--out", str(out),
-                             *DAM, "--set", "numerics.t_end=100", "--set", "output.interval=50"], cwd=ROOT,
-                            env=dict(os.environ, PYTHONUNBUFFERED="1"), stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE, text=True,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))  # not ignored
-    deadline = time.monotonic() + 300
-    while not (out / "checkpoint.npz").is_file() and time.monotonic() < deadline:  # the loop has started
-        time.sleep(0.05)
+    proc = started_run(out, *DAM, "--set", "numerics.t_end=100", "--set", "output.interval=50")
     proc.send_signal(signal.SIGINT)
     lines = []
     for line in proc.stderr:  # --quiet: the stop's message is the first line the run writes
@@ -186,13 +185,7 @@ def test_sigterm_stops_after_a_step_with_a_checkpoint(tmp_path):
     """A batch system ends a job with SIGTERM: the run stops as after a Ctrl-C (exit 1, status interrupted, a last
     frame and a checkpoint at the step it stopped after, the resume command), and the message names the signal."""
     out = tmp_path / "terminated"
-    proc = subprocess.Popen([sys.executable, "-m", "sph_taichi", str(CONFIGS / "dam_break.yaml"), "--out", str(out),
-                             "--quiet", *DAM, "--set", "numerics.t_end=100"], cwd=ROOT,
-                            env=dict(os.environ, PYTHONUNBUFFERED="1"), stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 300
-    while not (out / "checkpoint.npz").is_file() and time.monotonic() < deadline:
-        time.sleep(0.05)
+    proc = started_run(out, "--quiet", *DAM, "--set", "numerics.t_end=100")
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=300)
     assert proc.returncode == 1, err
