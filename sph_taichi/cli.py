@@ -411,9 +411,10 @@ def _after_run(args, label: str, scene, out: Path, folder, summary: dict) -> int
                      f"{summary['wall_s_per_simulated_s']:.1f} s per simulated s); results in {out}"
                      + (" (diagnostics.png: the run at a glance)" if (out / "diagnostics.png").is_file() else ""))
     for ev in [e for e in summary.get("stages", []) if e["stage"] == "periodic"]:  # what the switch left out
+        built = f"; its solver built in {ev['setup_s']:.1f} s of the loop's time" if "setup_s" in ev else ""
         _say(args.quiet, f"  stage {ev['stage']} from t = {ev['t']:.4g} s: {ev['fluid_particles']:,} of "
                          f"{ev['fluid_before']:,} fluid particles kept (those in the period), "
-                         f"{ev['dropped_region_particles']:,} particles outside it dropped")
+                         f"{ev['dropped_region_particles']:,} particles outside it dropped{built}")
     for name, why in summary.get("removed", {}).items():
         if sum(why.values()):
             _say(args.quiet, f"  deleted {sum(why.values())} {name} particles (guard.remove_escaped, air.prune_every): "

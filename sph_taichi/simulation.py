@@ -142,6 +142,7 @@ class Simulation:
     def switch_stage(self) -> None:
         """Start the next stage: a new solver (its compile-time structure may differ: regions,
         periodicity) on the particles of the main region; inflow and outflow particles end."""
+        t0 = time.perf_counter()
         old = self.solver
         c = self.counters()
         self._carried = c
@@ -171,7 +172,10 @@ class Simulation:
         self.events.append({"t": self.t, "step": self.steps, "stage": mode,
                             "fluid_particles": int(np.sum(particles.kind == FLUID)),
                             "dropped_region_particles": dropped,
-                            "fluid_before": n_before})
+                            "fluid_before": n_before,
+                            # wall seconds to build the solver, its kernels compiled where not in the cache (in
+                            # the loop's time and rates)
+                            "setup_s": time.perf_counter() - t0})
 
     @classmethod
     def from_checkpoint(cls, scene: Scene, meta: dict, arrays: dict, folder) -> "Simulation":

@@ -782,6 +782,24 @@ def test_diagnostics_rows_give_the_step_the_limits_set_and_the_summary_counts_th
     assert sum(counts.values()) == summary["steps"] == len(given) and counts["output"] == 5, counts
 
 
+def test_the_end_of_a_staged_run_says_what_the_switch_kept_and_what_it_cost(tmp_path):
+    """The stepped channel switching to its periodic stage at t = 0.04 s: the run's last lines say how many fluid
+    particles the period kept and how many outside it went, and how long the new solver took to build, which
+    summary.json's stage event holds and the loop's time includes."""
+    out = tmp_path / "staged"
+    code, stdout, stderr = run_cli(CONFIGS / "stepped_channel_d080.yaml", "--out", out, "--set", "numerics.dx=0.0125",
+                                   "--set", "numerics.t_end=0.08", "--set", "boundaries.stages.1.t=0.04",
+                                   "--set", "render=null", "--set", "probes=[]", "--set", "air.band_h=2")
+    assert code == 0, stderr
+    ev = json.loads((out / "summary.json").read_text())["stages"][0]
+    assert ev["stage"] == "periodic" and 0 < ev["setup_s"] < json.loads((out / "summary.json").read_text())["loop_s"]
+    line = (f"  stage periodic from t = 0.04 s: {ev['fluid_particles']:,} of {ev['fluid_before']:,} fluid particles "
+            f"kept (those in the period), {ev['dropped_region_particles']:,} particles outside it dropped; its solver "
+            f"built in {ev['setup_s']:.1f} s of the loop's time")
+    assert line in stdout.splitlines(), stdout
+    assert 0 < ev["fluid_particles"] < ev["fluid_before"] and ev["dropped_region_particles"] > 0, ev
+
+
 def test_check_warns_of_an_output_interval_shorter_than_the_step():
     code, _, stderr = run_cli(CONFIGS / "dam_break.yaml", "--check", "--set", "output.interval=1e-6")
     assert code == 0 and ("warning: output.interval: 1e-06 s is shorter than the step at the start (") in stderr
