@@ -22,7 +22,18 @@ import matplotlib  # noqa: E402
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402,F401
 
-from sph_taichi.analysis import write_doc_section  # noqa: E402
+from sph_taichi.analysis import ReferenceDataMissing, write_doc_section  # noqa: E402
+
+
+def _missing_data_hook(kind, exc, tb, default=sys.excepthook):
+    """A script whose reference table is missing says where it looked and exits 2, without a traceback."""
+    if isinstance(exc, ReferenceDataMissing):
+        print(f"{Path(sys.argv[0]).name}: {exc}", file=sys.stderr)
+        sys.exit(2)
+    default(kind, exc, tb)
+
+
+sys.excepthook = _missing_data_hook
 from sph_taichi.config import load_scene  # noqa: E402
 from sph_taichi.simulation import Simulation  # noqa: E402
 

@@ -5,16 +5,28 @@ from __future__ import annotations
 
 import csv
 import math
+import os
 from pathlib import Path
 
 import numpy as np
 
-DATA_DIR = Path(__file__).resolve().parent.parent.parent / "shared" / "data"
+# the published reference data: ../shared/data beside the project, or the folder SPH_TAICHI_DATA names
+DATA_DIR = Path(os.environ.get("SPH_TAICHI_DATA") or Path(__file__).resolve().parent.parent.parent / "shared" / "data")
+
+
+class ReferenceDataMissing(FileNotFoundError):
+    """A reference table that is not in the data folder (a checkout without ../shared beside it)."""
 
 
 def data_path(name: str) -> Path:
-    """A file of the reference data folder (``../shared/data`` beside the project)."""
-    return DATA_DIR / name
+    """A file of the reference data folder (``../shared/data`` beside the project, or ``$SPH_TAICHI_DATA``);
+    ReferenceDataMissing, saying where it was looked for, if it is not there."""
+    path = DATA_DIR / name
+    if not path.is_file():
+        raise ReferenceDataMissing(f"the reference table {name} is not in {DATA_DIR}: the published data lies in "
+                                   f"../shared/data beside the project; set SPH_TAICHI_DATA to the folder that "
+                                   f"holds it")
+    return path
 
 
 def read_reference_csv(path) -> dict[str, np.ndarray]:

@@ -2,6 +2,7 @@
 tables (CSV with the documented columns and finite numbers) into the folder given by --out."""
 import csv
 import math
+import os
 import subprocess
 import sys
 
@@ -804,6 +805,22 @@ def test_stress_two_phase_reports_into_out_and_refuses_an_empty_report(tmp_path)
                           cwd=ROOT, capture_output=True, text=True)
     assert proc.returncode == 2 and "--report-only: no runs to report" in proc.stderr, proc.stderr
     assert "Traceback" not in proc.stderr and not empty.exists()
+
+
+def test_a_missing_reference_table_is_named_with_where_it_was_looked_for(tmp_path):
+    """The reference data lies in ../shared/data beside the project, or where SPH_TAICHI_DATA says: a table that
+    is not there is named with the folder and the variable, and a script (through scripts/_common) exits 2 with
+    that line, no traceback (a clone without ../shared beside it failed with a bare FileNotFoundError)."""
+    code = ("import sys; sys.path.insert(0, 'scripts'); import _common; from sph_taichi.analysis import data_path; "
+            "data_path('hydrostatic_tank_adami2012.csv')")
+    env = dict(os.environ, SPH_TAICHI_DATA=str(tmp_path / "nowhere"))
+    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True, text=True)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
+    assert (f"the reference table hydrostatic_tank_adami2012.csv is not in {tmp_path / 'nowhere'}" in proc.stderr
+            and "set SPH_TAICHI_DATA" in proc.stderr), proc.stderr
+    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
+                          env={k: v for k, v in os.environ.items() if k != "SPH_TAICHI_DATA"})
+    assert proc.returncode == 0, proc.stderr  # the shared folder beside the project holds it
 
 
 def test_stress_two_phase_loads_every_ratio_and_records_a_refused_scene():
