@@ -289,6 +289,7 @@ def _solids_out_of_reach(scene, params) -> list[str]:
     in a scene for a later change of its domain)."""
     import numpy as np
 
+    from .config.validate import _fmt
     from .scene.build import solids_of
 
     lo, hi = np.asarray(params.domain_lo, float), np.asarray(params.domain_hi, float)
@@ -296,10 +297,9 @@ def _solids_out_of_reach(scene, params) -> list[str]:
     for i, solid in enumerate(solids_of(scene, params)):
         slo, shi = (np.asarray(v, float) for v in solid.bbox(params.wall_thickness))
         if np.any(slo > hi + params.support) or np.any(shi < lo - params.support):
-            out.append(f"solids.{i}: lies wholly outside the domain [{', '.join(f'{v:g}' for v in lo)}] to "
-                       f"[{', '.join(f'{v:g}' for v in hi)}] m (its walls span [{', '.join(f'{v:g}' for v in slo)}] "
-                       f"to [{', '.join(f'{v:g}' for v in shi)}] m): no fluid reaches it, and its wall particles "
-                       f"only cost time")
+            out.append(f"solids.{i}: lies wholly outside the domain [{_fmt(lo)}] to [{_fmt(hi)}] m (its walls span "
+                       f"[{_fmt(slo)}] to [{_fmt(shi)}] m): no fluid reaches it, and its wall particles only cost "
+                       f"time")
     return out
 
 

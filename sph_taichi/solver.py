@@ -58,7 +58,7 @@ import numpy as np
 import taichi as ti
 
 from .neighbors import GridSpec, LinkCells, make_grid_spec
-from .params import ETA, Params, dt_limits, pair_once_unsupported, verlet_unsupported
+from .params import ETA, Params, derive, dt_limits, pair_once_unsupported, stages_of, verlet_unsupported
 from .physics import terms
 from .physics.eos import make_eos
 from .physics.kernels import get_kernel
@@ -199,7 +199,6 @@ def later_stage_problems(scene, particles: ParticleSet) -> list[str]:
     stage's numbers refused (derive) or a periodic axis too short for its link cells. ``particles`` is the first
     stage's set (the later one's is part of it)."""
     from .config.loader import ConfigError
-    from .params import derive, stages_of
 
     problems = []
     for k, (t, mode) in enumerate(stages_of(scene)[1:], start=1):

@@ -262,7 +262,9 @@ def test_missing_offscreen_opengl_says_what_to_install(tmp_path, capsys, monkeyp
     assert not (run / "still_t0.000.png").exists()
 
 
-@pytest.mark.skipif(ctypes.util.find_library("OSMesa") is not None, reason="OSMesa is installed here")
+@pytest.mark.skipif(ctypes.util.find_library("OSMesa") is not None,
+                    reason="the test makes the render fail by asking VTK for OSMesa, which is installed here and "
+                           "would draw")
 def test_a_render_that_fails_after_the_run_is_exit_1_in_summary_json_too(tmp_path, monkeypatch):
     """The run ends ok and its render section cannot draw (VTK told to use OSMesa, which is not here): exit 1,
     and summary.json keeps the run's status ok beside the exit code 1 of the command."""

@@ -220,14 +220,6 @@ def periodic_images(x: np.ndarray, params: Params, reach: float) -> np.ndarray:
     return out
 
 
-def periodic_wrap(pts: np.ndarray, params: Params) -> np.ndarray:
-    """Which of ``pts`` lie beyond a periodic face (and would re-enter at the other side)."""
-    out = np.zeros(len(pts), bool)
-    for a in params.periodic:
-        out |= (pts[:, a] < params.domain_lo[a]) | (pts[:, a] >= params.domain_hi[a])
-    return out
-
-
 def _wrapped_positions(pts: np.ndarray, params: Params) -> np.ndarray:
     """``pts`` moved into the domain along its periodic axes by the re-entry (the solver's wrap)."""
     y = np.array(pts, float)
@@ -289,8 +281,9 @@ def _air_points(scene: Scene, params: Params, solids, fluid_x: np.ndarray, fluid
     if not candidates:
         return np.zeros((0, dim))
     pts = np.concatenate(candidates)
-    wrapped = periodic_wrap(pts, params)  # a band reaching across a periodic seam goes on at the other side
-    pts = _wrapped_positions(pts, params)
+    moved = _wrapped_positions(pts, params)  # a band reaching across a periodic seam goes on at the other side
+    wrapped = np.any(moved != pts, axis=1)
+    pts = moved
     keep = np.all((pts >= lo_dom) & (pts <= hi_dom), axis=1)
     if params.inflow is not None:
         # the inflow region's rows are the boundary condition's alone: with no air_phase the nodes above the
